@@ -4,6 +4,7 @@
 #   ttimpact params --yaml --algorithm 1
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
 # Use: processor_node --ros-args --params-file config/algorithm1.yaml
+# Values: schema defaults (not tuned yet).
 processor_node:
   ros__parameters:
     # --- node ---

@@ -60,6 +60,19 @@ def test_reproduce_cli(tiny_manifest, tmp_path, capsys) -> None:
     doc = json.loads((out / "report.json").read_text())
     assert list(doc["algorithms"]) == ["2"] and doc["figures"] == []
     assert "| #2 |" in capsys.readouterr().out
+    # the preset is the tuned one unless --untuned; the report says which
+    from ttimpact_ros.core.params import preset
+    from ttimpact_ros.evaluate.report import _preset_origin
+
+    assert doc["algorithms"]["2"]["preset"] == json.loads(json.dumps(_preset_origin("2", None)))
+    assert _cli("reproduce", "--manifest", tiny_manifest, "--out", tmp_path / "u",
+                "--algorithms", "2", "--no-figures", "--jobs", "1", "--warmup-s", "1",
+                "--no-progress", "--untuned") == 0
+    untuned = json.loads((tmp_path / "u" / "report.json").read_text())["algorithms"]["2"]
+    assert untuned["preset"] == {"values": "untuned schema defaults"}
+    assert (untuned["gadj"] == doc["algorithms"]["2"]["gadj"]) == \
+        (preset(2) == preset(2, tuned=False))
+    assert "- #2: untuned schema defaults" in (tmp_path / "u" / "report.md").read_text()
     assert _cli("reproduce", "--grid", "quick", "--out", tmp_path / "x",
                 "--algorithms", "5") == 2
     bad = tmp_path / "bad.yaml"

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from ttimpact_ros.core.params import preset
 from ttimpact_ros.tools.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -65,7 +66,7 @@ def test_load_params_sets_a_running_processor_live(tuned: Path, tmp_path: Path) 
     proc = NodeProcess("processor", params_file=REPO / "config" / "algorithm4.yaml").start()
     try:
         assert probe.get_parameters("processor_node", ["emd_tau_s"], timeout=30)["emd_tau_s"] \
-            == pytest.approx(0.03)
+            == pytest.approx(preset(4)["emd_tau_s"])
         assert main(["load-params", str(custom), "--timeout", "30"]) == 0
         got = probe.get_parameters("processor_node", ["emd_tau_s", "lptc_cutoff_hz"])
         assert got["emd_tau_s"] == pytest.approx(0.0123)
@@ -79,3 +80,98 @@ def test_load_params_sets_a_running_processor_live(tuned: Path, tmp_path: Path) 
     finally:
         proc.close()
         probe.close()
+
+
+def test_a_run_is_adopted_as_the_tuned_preset(tuned: Path, tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    from ttimpact_ros.core import tuned as tuned_mod
+    from ttimpact_ros.tools.params import adopt
+
+    monkeypatch.setattr(tuned_mod, "TUNED", {})     # the package's own presets stay untouched
+    log = json.loads((tuned / "log.json").read_text())
+    (tmp_path / "config").mkdir()
+    module = tmp_path / "tuned.py"
+    written = adopt([tuned], module=module, config_dir=tmp_path / "config",
+                    docs=tmp_path / "parameters.md")
+    assert module in written and len(written) == 6
+    best = log["best"]["values"]
+    assert all(preset(4)[k] == pytest.approx(v) for k, v in best.items())
+    assert any(preset(4, tuned=False)[k] != v for k, v in best.items())
+    assert preset(3) == preset(3, tuned=False)   # only algorithm 4 was adopted
+    ns: dict = {}
+    exec(module.read_text(), ns)
+    entry = ns["TUNED"][4]
+    assert entry["values"] == pytest.approx(best)
+    prov = entry["provenance"]
+    assert prov["gadj"] == pytest.approx(log["best"]["fitness"])
+    assert prov["gadj_start"] == pytest.approx(log["start_fitness"])
+    assert prov["evaluations"] == 9 and prov["generations"] == 2
+    assert prov["command"].startswith("ttimpact tune --algorithm 4 --grid ")
+    cfg = (tmp_path / "config" / "algorithm4.yaml").read_text()
+    assert "# Values: tuned on the " in cfg and "9 evaluations" in cfg
+    assert "not tuned yet" in (tmp_path / "config" / "algorithm1.yaml").read_text()
+    from ttimpact_ros.nodes.param_load import read_parameter_file
+
+    assert read_parameter_file(tmp_path / "config" / "algorithm4.yaml")["emd_tau_s"] == \
+        pytest.approx(preset(4)["emd_tau_s"])
+    assert "| `emd_tau_s` |" in (tmp_path / "parameters.md").read_text().split(
+        "## Pipeline")[0]
+
+
+def test_a_run_of_the_wrong_shape_is_not_adopted(tuned: Path, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from ttimpact_ros.core import tuned as tuned_mod
+    from ttimpact_ros.tools.params import adopt, adoption_entry
+
+    monkeypatch.setattr(tuned_mod, "TUNED", {})
+    with pytest.raises(ValueError, match="not a finished tuner log"):
+        adoption_entry(tmp_path)   # no log.json there
+    log = json.loads((tuned / "log.json").read_text())
+    log["best"]["values"]["lamina_enabled"] = False   # would turn #4 into another algorithm
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(log))
+    module = tmp_path / "tuned.py"
+    with pytest.raises(ValueError, match="stage switches"):
+        adopt([bad], module=module, config_dir=tmp_path, docs=tmp_path / "p.md")
+    assert not module.exists() and tuned_mod.TUNED == {}
+    del log["run"]
+    bad.write_text(json.dumps(log))
+    with pytest.raises(ValueError, match="give --grid"):
+        adoption_entry(bad)
+    assert adoption_entry(bad, grid="paper")[1]["provenance"]["grid"] == "paper"
+
+
+def test_tune_starts_from_a_given_yaml_or_log(tuned: Path, tmp_path: Path) -> None:
+    from ttimpact_ros.tools.tune import start_values
+
+    log = json.loads((tuned / "log.json").read_text())
+    from_log = start_values(4, tuned / "log.json")
+    from_yaml = start_values(4, tuned / "algorithm4_tuned.yaml")
+    for k, v in log["best"]["values"].items():
+        assert from_log[k] == pytest.approx(v) and from_yaml[k] == pytest.approx(v, rel=1e-6)
+    assert start_values(4, None) == preset(4)
+    with pytest.raises(ValueError, match="log of algorithm 4, not 2"):
+        start_values(2, tuned / "log.json")
+    with pytest.raises(ValueError, match="does not match algorithm 1"):
+        start_values(1, tuned / "algorithm4_tuned.yaml")   # #4's switches are on
+    broken = tmp_path / "log.json"
+    broken.write_text("{")
+    with pytest.raises(ValueError, match="not a tuner log"):
+        start_values(4, broken)
+
+
+def test_reproduce_records_which_preset_each_algorithm_ran(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from ttimpact_ros.core import tuned as tuned_mod
+    from ttimpact_ros.evaluate.report import _preset_origin
+
+    prov = {"grid": "paper", "gadj": 1.0, "gadj_start": -2.0, "evaluations": 9}
+    monkeypatch.setattr(tuned_mod, "TUNED", {2: {"values": {"emd_tau_s": 0.05},
+                                                 "provenance": prov}})
+    assert preset(2)["emd_tau_s"] == 0.05 and preset(2, tuned=False)["emd_tau_s"] != 0.05
+    assert _preset_origin("2", None) == {"values": "tuned preset", "tuned": prov}
+    assert _preset_origin("3", None)["values"].startswith("schema defaults")
+    assert _preset_origin("2", preset(2, tuned=False)) == {"values": "untuned schema defaults"}
+    over = _preset_origin("2", {"emd_tau_s": 0.05, "lmc_gain": 3.0})
+    assert over["overridden"] == ["lmc_gain"] and over["tuned"] == prov
+    assert _preset_origin("dis", None) is None

@@ -183,6 +183,7 @@ def reproduce(ev: GridEvaluation, out_dir: str | os.PathLike[str], *,
         r = dict(results[a])
         recordings = r.pop("recordings", recordings)
         r["params"] = dict(params.get(a) or {})
+        r["preset"] = _preset_origin(a, params.get(a))
         r["paper"] = PAPER.get(a)
         entries[a] = r
     report: dict[str, Any] = {
@@ -260,6 +261,38 @@ def _f(x: Any, fmt: str = ".3f") -> str:
     return format(x, fmt)
 
 
+def _preset_origin(algorithm: str, params: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """Which parameter values an algorithm ran with: its tuned preset (and how it was tuned),
+    the untuned schema defaults, or the preset under user overrides."""
+    if algorithm == DIS:
+        return None
+    from ttimpact_ros.core.params import preset, tuned_provenance
+
+    n = int(algorithm)
+    prov = tuned_provenance(n)
+    if params:
+        untuned = preset(n, tuned=False)
+        if all(params.get(k) == v for k, v in untuned.items()):
+            return {"values": "untuned schema defaults"}
+        tuned = preset(n)
+        return {"values": "preset with overrides",
+                "overridden": sorted(k for k in params if params[k] != tuned.get(k)),
+                "tuned": prov}
+    if prov is None:
+        return {"values": "schema defaults (algorithm not tuned yet)"}
+    return {"values": "tuned preset", "tuned": prov}
+
+
+def _preset_line(a: str, origin: Mapping[str, Any] | None) -> str | None:
+    if not origin:
+        return None
+    prov = origin.get("tuned")
+    how = (f"; tuned on the {prov['grid']} grid, {prov['evaluations']} evaluations, Gadj "
+           f"{_f(prov['gadj_start'])} -> {_f(prov['gadj'])} there" if prov else "")
+    extra = f" ({', '.join(origin['overridden'])})" if origin.get("overridden") else ""
+    return f"- #{a}: {origin['values']}{extra}{how}"
+
+
 def markdown_report(report: Mapping[str, Any]) -> str:
     """The headline table (ours beside the paper's) and Table 4 in Markdown."""
     algos = report["algorithms"]
@@ -279,6 +312,9 @@ def markdown_report(report: Mapping[str, Any]) -> str:
                      f"{_f(r.get('g_raw'))} | {npos} | {rho} | {prho} | "
                      f"{'yes' if r.get('overlap_free') else 'no'} | "
                      f"{_f(r.get('separation'), '.2f')} |")
+    origins = [_preset_line(a, r.get("preset")) for a, r in algos.items()]
+    if any(origins):
+        lines += ["", "Parameter values:", "", *[o for o in origins if o]]
     lines += ["", "## Table 4: eq. 19 estimate at mean +σ / mean / mean −σ (s)", ""]
     shown = [a for a in algos]
     lines.append("| TTI (s) | " + " | ".join(

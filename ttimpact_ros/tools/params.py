@@ -5,6 +5,10 @@
 description and range as a comment); ``config/algorithm{1..4}.yaml`` are exactly this output
 (a test keeps them in sync: regenerate with ``ttimpact params --write-config``). Without
 ``--yaml`` it prints the parameters as a Markdown table.
+
+``ttimpact params --adopt RUN_DIR [RUN_DIR ...]`` makes the best candidates of ``ttimpact
+tune`` runs the algorithms' tuned presets: it rewrites :mod:`ttimpact_ros.core.tuned` (values
+and provenance), then ``config/algorithm{1..4}.yaml`` and ``docs/parameters.md`` from it.
 """
 from __future__ import annotations
 
@@ -18,6 +22,8 @@ HELP = "print the processor's parameters (Markdown table, or ROS YAML per algori
 from ttimpact_ros.nodes.node_params import yaml_value
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+DOCS_PARAMETERS = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
+TUNED_MODULE = Path(__file__).resolve().parents[1] / "core" / "tuned.py"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", type=Path, help="write to this file")
     parser.add_argument("--write-config", action="store_true",
                         help=f"regenerate config/algorithm{{1..4}}.yaml ({CONFIG_DIR})")
+    parser.add_argument("--adopt", nargs="+", type=Path, metavar="RUN_DIR",
+                        help="make the best candidates of these `ttimpact tune` runs (their "
+                             "--out directories or log.json files) the tuned presets, then "
+                             "regenerate config/ and docs/parameters.md")
+    parser.add_argument("--grid", default=None,
+                        help="with --adopt: the grid of a run whose log does not record it")
 
 
 def _range_text(p: Any) -> str:
@@ -46,8 +58,11 @@ def processor_yaml(algorithm: int = 4, node: str = "processor_node", *,
     """The parameter file of ``algorithm`` for the processor node (deterministic text).
 
     ``overrides`` replace defaults (validated against the schema), e.g. a tuner's best values;
-    ``note`` is a comment line saying where they come from.
+    ``note`` is a comment line saying where they come from (default: the provenance of the
+    algorithm's tuned preset).
     """
+    if note is None:
+        note = tuned_note(algorithm)
     from ttimpact_ros.core.params import SCHEMA, STAGES, validate
     from ttimpact_ros.nodes.node_params import PROCESSOR_PARAMS, processor_defaults
 
@@ -97,18 +112,152 @@ def parameters_markdown() -> str:
 
     return ("# Parameters\n\n"
             "Generated from the schema (`ttimpact_ros/core/params.py`, "
-            "`ttimpact_ros/nodes/node_params.py`) by `ttimpact params -o docs/parameters.md`; a "
-            "test keeps it in sync. Defaults marked \"to be tuned\" are engineering starting "
-            "points (issue 7's tuner replaces them); the paper does not publish its tuned "
-            "values.\n\n## Processor node\n\n" + node_markdown_table()
+            "`ttimpact_ros/nodes/node_params.py`) and the tuned presets "
+            "(`ttimpact_ros/core/tuned.py`) by `ttimpact params -o docs/parameters.md`; a "
+            "test keeps it in sync. Schema defaults marked \"to be tuned\" are engineering "
+            "starting points; each algorithm's preset lays its tuned values (below) over them. "
+            "The paper does not publish its tuned values.\n\n## Processor node\n\n"
+            + node_markdown_table()
+            + "\n\n## Tuned presets\n\n" + tuned_markdown()
             + "\n\n## Pipeline (every stage)\n\n" + markdown_table() + "\n")
 
 
+def tuned_markdown() -> str:
+    """Per-algorithm tuned values beside the schema defaults, and how each was tuned."""
+    from ttimpact_ros.core.params import SCHEMA, tuned_values
+
+    tuned = {n: tuned_values(n) for n in (1, 2, 3, 4)}
+    lines = []
+    for n in (1, 2, 3, 4):
+        lines.append(f"- #{n}: " + tuned_note(n))
+    names = [p for p in SCHEMA if any(p.name in t for t in tuned.values())]
+    if not names:
+        return "\n".join(lines)
+    lines += ["", "| name | schema default | #1 | #2 | #3 | #4 |", "|---|---|---|---|---|---|"]
+    for p in names:
+        cells = [f"{tuned[n][p.name]:.4g}" if p.name in tuned[n] else "" for n in (1, 2, 3, 4)]
+        lines.append(f"| `{p.name}` | {p.default:g} | " + " | ".join(cells) + " |")
+    lines += ["", "Empty cells: the parameter does not act in that algorithm, or was not "
+              "searched; the schema default applies."]
+    return "\n".join(lines)
+
+
+def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[str, Any]]:
+    """``(algorithm, {"values", "provenance"})`` of a tuner log's best candidate."""
+    import json
+
+    from ttimpact_ros.core.params import SCHEMA_BY_NAME, validate
+
+    path = log_path / "log.json" if log_path.is_dir() else log_path
+    try:
+        log = json.loads(path.read_text())
+        algorithm = int(log["config"]["algorithm"])
+        best = log["best"]
+        values, metrics = dict(best["values"]), dict(best["metrics"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: not a finished tuner log ({exc})") from None
+    run_meta = log.get("run") or {}
+    grid = run_meta.get("grid", grid)
+    if grid is None:
+        raise ValueError(f"{path}: the log does not record its grid; give --grid")
+    values = validate({k: v for k, v in values.items() if k in SCHEMA_BY_NAME})
+    gens = log.get("generations", [])
+    provenance = {
+        "command": run_meta.get("command", f"ttimpact tune --algorithm {algorithm} "
+                                           f"--grid {grid} (config {log['config']})"),
+        "grid": grid, "optimizer": log["config"]["optimizer"],
+        "popsize": log["config"]["popsize"], "generations": len(gens),
+        "evaluations": int(log.get("evaluations", 0)),
+        "elapsed_s": round(float(log.get("elapsed_s", 0.0)), 1),
+        "workers": run_meta.get("workers"),
+        "gadj_start": log.get("start_fitness"), "gadj": float(best["fitness"]),
+        "spearman_mean": metrics.get("spearman_mean"),
+        "separation": metrics.get("separation"),
+        "overlap_free": metrics.get("overlap_free"),
+    }
+    return algorithm, {"values": values, "provenance": provenance}
+
+
+def tuned_module_text(tuned: Mapping[int, Mapping[str, Any]]) -> str:
+    """The source of :mod:`ttimpact_ros.core.tuned` (deterministic)."""
+    import pprint
+
+    body = pprint.pformat({int(k): {"values": dict(sorted(v["values"].items())),
+                                    "provenance": dict(v["provenance"])}
+                           for k, v in sorted(tuned.items())}, width=96, sort_dicts=False)
+    return ('"""Tuned values of the paper\'s four algorithms (section 3.9). GENERATED by\n'
+            '``ttimpact params --adopt RUN_DIR`` from ``ttimpact tune`` runs -- do not edit by '
+            'hand.\n\n``TUNED[algorithm] = {"values": {...}, "provenance": {...}}``; read '
+            'through\n:func:`ttimpact_ros.core.params.preset` / '
+            ':func:`~ttimpact_ros.core.params.tuned_values`.\n"""\n'
+            "from __future__ import annotations\n\nfrom typing import Any\n\n"
+            f"TUNED: dict[int, dict[str, Any]] = {body}\n")
+
+
+def adopt(run_dirs: list[Path], grid: str | None = None, *, module: Path = TUNED_MODULE,
+          config_dir: Path = CONFIG_DIR, docs: Path = DOCS_PARAMETERS) -> list[Path]:
+    """Adopt tuner runs as the tuned presets: rewrite ``module`` (the source of
+    :mod:`ttimpact_ros.core.tuned`), update the loaded presets, and regenerate the config
+    files and the parameter docs from them; returns the files written."""
+    from ttimpact_ros.core import tuned as tuned_mod
+
+    tuned = {k: dict(v) for k, v in tuned_mod.TUNED.items()}
+    for d in run_dirs:
+        algorithm, entry = adoption_entry(d, grid)
+        tuned[algorithm] = entry
+    text = tuned_module_text(tuned)
+    namespace: dict[str, Any] = {}
+    exec(compile(text, str(module), "exec"), namespace)  # never write a module that won't load
+    if namespace["TUNED"] != tuned:
+        raise AssertionError("tuned module text does not round-trip")  # pragma: no cover
+    old = dict(tuned_mod.TUNED)
+    tuned_mod.TUNED.clear()
+    tuned_mod.TUNED.update(tuned)
+    try:
+        from ttimpact_ros.core.params import preset
+
+        for n in tuned:
+            preset(n)  # validates the values and that the stage switches are untouched
+    except ValueError:
+        tuned_mod.TUNED.clear()
+        tuned_mod.TUNED.update(old)
+        raise
+    module.write_text(text)
+    return [module, *write_generated(config_dir=config_dir, docs=docs)]
+
+
+def write_generated(node: str = "processor_node", *, config_dir: Path = CONFIG_DIR,
+                    docs: Path = DOCS_PARAMETERS) -> list[Path]:
+    """Regenerate ``config/algorithm{1..4}.yaml`` and ``docs/parameters.md``."""
+    written = []
+    for n in (1, 2, 3, 4):
+        path = config_dir / f"algorithm{n}.yaml"
+        path.write_text(processor_yaml(n, node))
+        written.append(path)
+    docs.write_text(parameters_markdown())
+    return [*written, docs]
+
+
+def tuned_note(algorithm: int) -> str:
+    """The config file's comment line saying where its values come from."""
+    from ttimpact_ros.core.params import tuned_provenance
+
+    prov = tuned_provenance(algorithm)
+    if prov is None:
+        return "Values: schema defaults (not tuned yet)."
+    return (f"Values: tuned on the {prov['grid']} grid by `{prov['command']}` "
+            f"({prov['generations']} generations, {prov['evaluations']} evaluations, "
+            f"{prov['elapsed_s'] / 60:.0f} min): Gadj {prov['gadj_start']:.4g} -> "
+            f"{prov['gadj']:.4g}.")
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.adopt:
+        for path in adopt(args.adopt, args.grid):
+            print(f"wrote {path}")
+        return 0
     if args.write_config:
-        for n in (1, 2, 3, 4):
-            path = CONFIG_DIR / f"algorithm{n}.yaml"
-            path.write_text(processor_yaml(n, args.node))
+        for path in write_generated(args.node):
             print(f"wrote {path}")
         return 0
     if args.yaml:

@@ -10,9 +10,11 @@ written by ``ttimpact simulate``), through the same batched evaluation the tuner
 numbers beside the paper's) and the figures ``fig7`` ... ``fig11`` as PNG.
 
 Rendered frames are cached (``--cache``, default ``$TTIMPACT_CACHE`` or ``~/.cache/ttimpact``),
-so a second run only processes. ``--params 4=tuned.yaml`` evaluates a parameter set (a ROS
-parameter file such as ``config/algorithm4.yaml`` or a flat YAML of schema names) instead of
-an algorithm's preset defaults.
+so a second run only processes. Each algorithm runs with its preset: the tuned values of
+``ttimpact_ros/core/tuned.py`` (the same values as ``config/algorithm<N>.yaml``); ``--untuned``
+runs the schema defaults instead, and ``--params 4=tuned.yaml`` a parameter set of your own (a
+ROS parameter file or a flat YAML of schema names) over the preset. ``report.json`` records
+which (``algorithms.<N>.preset``).
 """
 from __future__ import annotations
 
@@ -38,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated subset of 1,2,3,4,dis (default all)")
     parser.add_argument("--params", action="append", default=[], metavar="ALG=YAML",
                         help="parameters for one algorithm (e.g. 4=tuned.yaml), repeatable")
+    parser.add_argument("--untuned", action="store_true",
+                        help="run the schema defaults, not the tuned presets (--params still "
+                             "applies on top)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
 
@@ -95,6 +100,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--algorithms: {', '.join(bad) or 'empty'} not in "
                          f"{', '.join(ALGORITHMS)}")
     params = parse_params(args.params)
+    if args.untuned:
+        from ttimpact_ros.core.params import preset
+
+        for a in algos:
+            if a != "dis":  # the untuned values as explicit overrides of the tuned preset
+                params[a] = {**preset(int(a), tuned=False), **params.get(a, {})}
     t0 = time.perf_counter()
     ev = build_evaluation(args)
     render_s = time.perf_counter() - t0

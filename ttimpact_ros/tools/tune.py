@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 from typing import Any, Mapping
@@ -45,6 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--address", help="Ray cluster address (with --engine ray)")
     parser.add_argument("--cache", type=Path, default=None,
                         help="frame cache directory of the grid evaluation")
+    parser.add_argument("--start", type=Path, default=None,
+                        help="start point: a parameter YAML (e.g. an earlier run's "
+                             "algorithm<N>_tuned.yaml) or an earlier run's log.json (its best "
+                             "values); default: the algorithm's preset")
     parser.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
     parser.add_argument("--plot", action="store_true", help="draw fitness vs generation")
 
@@ -73,6 +78,52 @@ def _evaluation(grid: str, cache: str | None) -> Any:
 
         _EVALUATIONS[key] = GridEvaluation(grid, cache_dir=cache)
     return _EVALUATIONS[key]
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The ``ttimpact tune`` command that reproduces this run's search (for the log)."""
+    parts = ["ttimpact", "tune", "--algorithm", str(args.algorithm), "--grid", str(args.grid),
+             "--optimizer", args.optimizer, "--generations", str(args.generations),
+             "--popsize", str(args.popsize), "--sigma0", f"{args.sigma0:g}",
+             "--seed", str(args.seed)]
+    if args.params:
+        parts += ["--params", *args.params]
+    if args.start:
+        parts += ["--start", str(args.start)]
+    return shlex.join(parts)
+
+
+def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
+    """The tuner's start point: the algorithm's preset, with the values of ``path`` (a
+    parameter YAML, or a tuner ``log.json`` whose best values are taken) laid over it.
+
+    Stage switches in ``path`` must match the algorithm: a start point from another
+    algorithm would silently search a different pipeline."""
+    from ttimpact_ros.core.params import SCHEMA_BY_NAME, preset, validate
+
+    values = preset(algorithm)
+    if path is None:
+        return values
+    if path.suffix == ".json":
+        try:
+            log = json.loads(path.read_text())
+            loaded = dict(log["best"]["values"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: not a tuner log with a best candidate ({exc})") from None
+        if log.get("config", {}).get("algorithm", algorithm) != algorithm:
+            raise ValueError(f"{path}: a log of algorithm {log['config']['algorithm']}, "
+                             f"not {algorithm}")
+    else:
+        from ttimpact_ros.nodes.frames import read_parameter_file
+
+        loaded = read_parameter_file(path)
+    pipeline = {k: v for k, v in loaded.items() if k in SCHEMA_BY_NAME}
+    pipeline = validate(pipeline)
+    for name, v in pipeline.items():
+        if name.endswith("_enabled") and v != values[name]:
+            raise ValueError(f"{path}: {name}={v} does not match algorithm {algorithm}")
+    values.update(pipeline)
+    return values
 
 
 def tuned_yaml(algorithm: int, values: Mapping[str, Any], note: str) -> str:
@@ -124,8 +175,14 @@ def run(args: argparse.Namespace) -> int:
               f" ({rec['evaluations']} evaluations, {rec['elapsed_s']:.0f} s)", flush=True)
 
     try:
-        tuner = Tuner(objective, space, config, out, engine=engine, start=preset(args.algorithm),
-                      progress=progress)
+        start = start_values(args.algorithm, args.start)
+        # values of the start file outside the search space stay fixed at the file's values
+        base = preset(args.algorithm)
+        fixed = {k: v for k, v in start.items() if k not in space.names and v != base[k]}
+        tuner = Tuner(objective, space, config, out, engine=engine, start=start, fixed=fixed,
+                      progress=progress, meta={"grid": args.grid, "engine": args.engine,
+                                               "workers": args.workers,
+                                               "command": command_line(args)})
         result = tuner.run(resume=args.resume)
     finally:
         engine.close()

@@ -106,8 +106,10 @@ class Tuner:
                  space: SearchSpace, config: TuneConfig, out_dir: str | os.PathLike[str], *,
                  engine: Engine | None = None, start: Mapping[str, Any] | None = None,
                  fixed: Mapping[str, Any] | None = None,
-                 progress: Callable[[dict[str, Any]], None] | None = None) -> None:
+                 progress: Callable[[dict[str, Any]], None] | None = None,
+                 meta: Mapping[str, Any] | None = None) -> None:
         self.space, self.config = space, config
+        self.meta = dict(meta or {})  # how the run was made (grid, command): goes in the log
         self.out_dir = Path(out_dir)
         self.engine = engine or LocalEngine(1)
         self.evaluate = _Evaluate(objective, space, fixed or {})
@@ -147,7 +149,7 @@ class Tuner:
 
     def write_log(self) -> None:
         best = self.best()
-        log = {"config": asdict(self.config), "parameters": self.space.names,
+        log = {"config": asdict(self.config), "run": self.meta, "parameters": self.space.names,
                "start_fitness": self.start_fitness,
                "generations": self.generations, "evaluations": len(self.archive),
                "elapsed_s": round(self._elapsed, 3),
@@ -183,7 +185,9 @@ class Tuner:
     def _evaluate_start(self) -> None:
         """Evaluate the start point (the defaults) first: the archive then always holds it, so
         the result is never worse than what the user started from."""
+        t0 = time.perf_counter()
         metrics = self.engine.map(self.evaluate, [self.x0])[0]
+        self._elapsed += time.perf_counter() - t0
         values = dict(self.evaluate.fixed)
         values.update(self.space.from_unit(self.x0))
         self.archive.append({"generation": -1, "values": values, "metrics": metrics})

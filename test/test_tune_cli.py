@@ -175,3 +175,30 @@ def test_reproduce_records_which_preset_each_algorithm_ran(
     over = _preset_origin("2", {"emd_tau_s": 0.05, "lmc_gain": 3.0})
     assert over["overridden"] == ["lmc_gain"] and over["tuned"] == prov
     assert _preset_origin("dis", None) is None
+
+
+def test_contrast_constraint_skips_the_grid_for_candidates_that_lose_invariance(
+        tiny_manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from ttimpact_ros.tools import tune as tune_mod
+    from ttimpact_ros.tuning.tuner import pareto_front
+
+    objective = tune_mod.GridObjective(4, str(tiny_manifest), str(tmp_path / "cache"),
+                                       contrast_limit=1.6)
+    # a 0.8 s photoreceptor low-pass and a far too high contrast-adaptation operating point:
+    # blind to slow drift, so the response no longer rises with speed
+    bad = {"pr_tau_s": 0.8, "ca_semisat": 0.5, "nl_semisat": 1e-2}
+    called = []
+    monkeypatch.setattr(tune_mod, "_evaluation", lambda *a: called.append(a) or None)
+    m = objective(bad)
+    assert m["infeasible"] and m["gadj"] is None and not called
+    assert m["fitness"] < tune_mod.INFEASIBLE_FITNESS
+    assert m["speed_ratio"] < 3.0 or m["contrast_ratio"] > 1.6
+    monkeypatch.undo()
+    good = objective({})    # the schema defaults of #4 keep the property
+    assert not good.get("infeasible") and good["contrast_ratio"] < 1.6
+    assert good["speed_ratio"] > 3.0 and good["fitness"] == good["gadj"]
+    assert good["fitness"] > m["fitness"]
+    front = pareto_front([{"metrics": m}, {"metrics": good}])
+    assert front == [{"metrics": good}]
+    with pytest.raises(ValueError, match=">= 1"):
+        tune_mod.GridObjective(4, "quick", contrast_limit=0.5)

@@ -156,6 +156,9 @@ def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[s
         values, metrics = dict(best["values"]), dict(best["metrics"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{path}: not a finished tuner log ({exc})") from None
+    if metrics.get("infeasible"):
+        raise ValueError(f"{path}: the best candidate breaks the run's constraint; nothing to "
+                         "adopt")
     run_meta = log.get("run") or {}
     grid = run_meta.get("grid", grid)
     if grid is None:
@@ -174,6 +177,9 @@ def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[s
         "spearman_mean": metrics.get("spearman_mean"),
         "separation": metrics.get("separation"),
         "overlap_free": metrics.get("overlap_free"),
+        "contrast_limit": run_meta.get("contrast_limit"),
+        "contrast_ratio": metrics.get("contrast_ratio"),
+        "speed_ratio": metrics.get("speed_ratio"),
     }
     return algorithm, {"values": values, "provenance": provenance}
 

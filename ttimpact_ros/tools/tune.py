@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import sys
 from pathlib import Path
@@ -50,19 +51,51 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start point: a parameter YAML (e.g. an earlier run's "
                              "algorithm<N>_tuned.yaml) or an earlier run's log.json (its best "
                              "values); default: the algorithm's preset")
+    parser.add_argument("--contrast-limit", type=float, default=None, metavar="RATIO",
+                        help="constraint: a candidate's steady response to drifting natural "
+                             "textures may vary at most this max/min ratio over 9x the "
+                             "contrast, and must rise with speed (e.g. 1.6; candidates that "
+                             "fail skip the grid)")
     parser.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
     parser.add_argument("--plot", action="store_true", help="draw fitness vs generation")
 
 
+#: Fitness of a candidate that breaks the contrast constraint: below every feasible Gadj
+#: (and the tuner's failed-evaluation value), lower the larger the violation.
+INFEASIBLE_FITNESS: float = -1e12
+
+
 class GridObjective:
     """Gadj of ``algorithm`` over a recording grid; picklable (only the grid spec travels):
-    each worker process builds and caches its own :class:`GridEvaluation` on first use."""
+    each worker process builds and caches its own :class:`GridEvaluation` on first use.
 
-    def __init__(self, algorithm: int, grid: str, cache: str | None = None) -> None:
+    With ``contrast_limit`` a candidate must first pass the drifting-texture check of
+    :mod:`ttimpact_ros.evaluate.invariance`: max/min response over 9x the contrast at most
+    ``contrast_limit`` on every texture, and a response that still rises with speed (at least
+    3x from 0.05 to 0.5 px/frame). One that fails is not evaluated on the grid (seconds
+    instead of minutes) and ranks below every feasible candidate, ordered by how far it
+    misses (log-ratio units), so the search is pulled back towards feasibility."""
+
+    def __init__(self, algorithm: int, grid: str, cache: str | None = None,
+                 contrast_limit: float | None = None) -> None:
+        if contrast_limit is not None and not contrast_limit >= 1.0:
+            raise ValueError(f"contrast limit is a max/min ratio, >= 1; got {contrast_limit}")
         self.algorithm, self.grid, self.cache = algorithm, grid, cache
+        self.contrast_limit = contrast_limit
 
     def __call__(self, values: Mapping[str, Any]) -> dict[str, Any]:
-        metrics = dict(_evaluation(self.grid, self.cache).evaluate(self.algorithm, dict(values)))
+        metrics: dict[str, Any] = {}
+        if self.contrast_limit is not None:
+            from ttimpact_ros.evaluate.invariance import property_check, violation
+
+            check = property_check(self.algorithm, dict(values))
+            metrics.update(check)
+            excess = violation(check, self.contrast_limit)
+            if excess > 0:
+                metrics.update(infeasible=True, gadj=None,
+                               fitness=INFEASIBLE_FITNESS - 1e6 * excess)
+                return metrics
+        metrics.update(_evaluation(self.grid, self.cache).evaluate(self.algorithm, dict(values)))
         metrics["fitness"] = metrics["gadj"]
         metrics["abs_spearman"] = abs(metrics["spearman_mean"])
         return metrics
@@ -90,6 +123,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--params", *args.params]
     if args.start:
         parts += ["--start", str(args.start)]
+    if args.contrast_limit is not None:
+        parts += ["--contrast-limit", f"{args.contrast_limit:g}"]
     return shlex.join(parts)
 
 
@@ -166,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
                         sigma0=args.sigma0)
     space = SearchSpace.for_algorithm(args.algorithm, args.params)
     objective = GridObjective(args.algorithm, args.grid,
-                              str(args.cache) if args.cache else None)
+                              str(args.cache) if args.cache else None, args.contrast_limit)
     engine = make_engine(args.engine, args.workers, args.address)
 
     def progress(rec: dict[str, Any]) -> None:
@@ -182,6 +217,7 @@ def run(args: argparse.Namespace) -> int:
         tuner = Tuner(objective, space, config, out, engine=engine, start=start, fixed=fixed,
                       progress=progress, meta={"grid": args.grid, "engine": args.engine,
                                                "workers": args.workers,
+                                               "contrast_limit": args.contrast_limit,
                                                "command": command_line(args)})
         result = tuner.run(resume=args.resume)
     finally:

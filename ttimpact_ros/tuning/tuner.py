@@ -29,7 +29,8 @@ CHECKPOINT = "checkpoint.pkl"
 LOG = "log.json"
 
 #: Secondary objectives and their sense (+1 maximise, -1 minimise) for the Pareto front.
-SECONDARY: dict[str, int] = {"fitness": 1, "abs_spearman": -1, "separation": 1}
+SECONDARY: dict[str, int] = {"fitness": 1, "abs_spearman": -1, "separation": 1,
+                             "contrast_ratio": -1}
 
 
 @dataclass
@@ -86,7 +87,9 @@ class _Evaluate:
 def pareto_front(archive: Sequence[Mapping[str, Any]],
                  objectives: Mapping[str, int] = SECONDARY) -> list[dict[str, Any]]:
     """Non-dominated entries of ``archive`` (each with ``metrics``) over the objectives
-    present in every entry's metrics."""
+    present in every entry's metrics; candidates marked ``infeasible`` (a broken constraint)
+    are not on the front."""
+    archive = [a for a in archive if not a["metrics"].get("infeasible")]
     keys = [k for k in objectives if archive and all(k in a["metrics"] for a in archive)]
     if not keys:
         return []

@@ -70,7 +70,7 @@ processor_node:
     # MLI nonlinearity adjustment (3.2.4); bool
     nonlinearity_enabled: false
     # --- pipeline: photoreceptor ---
-    # time constant of the phototransduction low-pass; [0.0001, 1] s (log)
+    # time constant of the phototransduction low-pass; [0.001, 0.1] s (log)
     pr_tau_s: 0.01
     # time constant of the luminance adaptation state (semi-saturation follows it); [0.01, 20] s (log)
     pr_adapt_tau_s: 0.5
@@ -92,7 +92,7 @@ processor_node:
     # linear output gain before clipping to [-1, 1]; [0.01, 1000] (log)
     lmc_gain: 4.0
     # --- pipeline: emd ---
-    # time constant of the EMD delay-arm low-pass; [0.001, 5] s (log)
+    # time constant of the EMD delay-arm low-pass; [0.005, 1] s (log)
     emd_tau_s: 0.03
     # FWHM of the Gaussian whose subtraction forms the ideal (zero-DC) spatial high-pass; [0.5, 30] px (log)
     emd_hp_fwhm_px: 3.0
@@ -128,5 +128,5 @@ processor_node:
     # --- pipeline: lptc ---
     # FWHM of the LPTC spatial pooling Gaussian; [0.5, 60] px (log)
     lptc_fwhm_px: 2.0
-    # cut-off of the LPTC temporal low-pass; [0.01, 50] Hz (log)
+    # cut-off of the LPTC temporal low-pass; [0.5, 50] Hz (log)
     lptc_cutoff_hz: 5.0

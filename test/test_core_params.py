@@ -19,7 +19,7 @@ def test_every_default_validates_and_has_documentation() -> None:
 
 def test_out_of_range_errors_name_the_parameter_and_its_range() -> None:
     p = P.SCHEMA_BY_NAME["emd_tau_s"]
-    with pytest.raises(ValueError, match=r"'emd_tau_s' = 9.0 is out of range \[0.001, 5.0\] s"):
+    with pytest.raises(ValueError, match=r"'emd_tau_s' = 9.0 is out of range \[0.005, 1.0\] s"):
         p.validate(9.0)
     with pytest.raises(ValueError, match="must be a number"):
         p.validate("fast")

@@ -184,9 +184,9 @@ def test_contrast_constraint_skips_the_grid_for_candidates_that_lose_invariance(
 
     objective = tune_mod.GridObjective(4, str(tiny_manifest), str(tmp_path / "cache"),
                                        contrast_limit=1.6)
-    # a 0.8 s photoreceptor low-pass and a far too high contrast-adaptation operating point:
+    # the slowest photoreceptor low-pass and a far too high contrast-adaptation operating point:
     # blind to slow drift, so the response no longer rises with speed
-    bad = {"pr_tau_s": 0.8, "ca_semisat": 0.5, "nl_semisat": 1e-2}
+    bad = {"pr_tau_s": 0.1, "ca_semisat": 0.5, "nl_semisat": 1e-2}
     called = []
     monkeypatch.setattr(tune_mod, "_evaluation", lambda *a: called.append(a) or None)
     m = objective(bad)

@@ -129,9 +129,10 @@ SCHEMA: tuple[Param, ...] = (
     _b("motion_adaptation_enabled", True, "pipeline", "MLI motion adaptation (3.2.4)"),
     _b("nonlinearity_enabled", True, "pipeline", "MLI nonlinearity adjustment (3.2.4)"),
     # --- photoreceptor (3.2.1; Brinkworth & O'Carroll 2009) ------------------------------
-    _f("pr_tau_s", 0.010, 1e-4, 1.0, "s", "photoreceptor",
+    _f("pr_tau_s", 0.010, 1e-3, 0.1, "s", "photoreceptor",
        "time constant of the phototransduction low-pass", log=True,
-       source="literature: fly photoreceptor corner ~16 Hz at 100 fps sampling"),
+       source="literature: fly photoreceptor corner ~16 Hz at 100 fps sampling; range kept "
+              "within the paper's ~60 ms photoreceptor lag (section 4.6)"),
     _f("pr_adapt_tau_s", 0.5, 0.01, 20.0, "s", "photoreceptor",
        "time constant of the luminance adaptation state (semi-saturation follows it)", log=True),
     _f("pr_exponent", 0.7, 0.1, 4.0, "", "photoreceptor",
@@ -152,9 +153,11 @@ SCHEMA: tuple[Param, ...] = (
     _f("lmc_gain", 4.0, 0.01, 1000.0, "", "lamina",
        "linear output gain before clipping to [-1, 1]", log=True),
     # --- elementary motion detector (3.2.3) ----------------------------------------------
-    _f("emd_tau_s", 0.03, 1e-3, 5.0, "s", "emd",
+    _f("emd_tau_s", 0.03, 5e-3, 1.0, "s", "emd",
        "time constant of the EMD delay-arm low-pass", log=True,
-       source="literature range 30-50 ms (fly EMD delay); 30 ms keeps the response rising to 0.5 px/frame"),
+       source="literature range 30-50 ms (fly EMD delay); 30 ms keeps the response rising to "
+              "0.5 px/frame; range from half a 100 fps frame (below it the delay arm is a "
+              "bare one-frame delay) to 1 s"),
     _f("emd_hp_fwhm_px", 3.0, 0.5, 30.0, "px", "emd",
        "FWHM of the Gaussian whose subtraction forms the ideal (zero-DC) spatial high-pass",
        log=True),
@@ -196,8 +199,10 @@ SCHEMA: tuple[Param, ...] = (
     # --- lobula plate tangential cells (3.2.5) -------------------------------------------
     _f("lptc_fwhm_px", 2.0, 0.5, 60.0, "px", "lptc",
        "FWHM of the LPTC spatial pooling Gaussian", log=True),
-    _f("lptc_cutoff_hz", 5.0, 0.01, 50.0, "Hz", "lptc",
-       "cut-off of the LPTC temporal low-pass", log=True),
+    _f("lptc_cutoff_hz", 5.0, 0.5, 50.0, "Hz", "lptc",
+       "cut-off of the LPTC temporal low-pass", log=True,
+       source="design, to be tuned; range: at least 0.5 Hz (time constant <= 0.32 s), so "
+              "the estimate lags a 1.56 s time-to-impact by a fraction of it, not seconds"),
 )
 
 SCHEMA_BY_NAME: dict[str, Param] = {p.name: p for p in SCHEMA}

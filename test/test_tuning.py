@@ -119,3 +119,29 @@ def test_ray_engine_agrees_with_the_local_engine(tmp_path: Path) -> None:
         engine.close()
     assert remote.best_values == local.best_values
     assert [g["best_fitness"] for g in remote.generations] == [g["best_fitness"] for g in local.generations]
+
+
+class _SlowSphere(SphereObjective):
+    def __call__(self, values):  # type: ignore[no-untyped-def]
+        import time
+
+        time.sleep(0.02)
+        return super().__call__(values)
+
+
+@pytest.mark.parametrize("optimizer", ["cma", "de"])
+def test_a_time_budget_stops_the_run_at_a_generation_boundary(tmp_path: Path,
+                                                              optimizer: str) -> None:
+    sp = SearchSpace.for_algorithm(2, ["emd_tau_s", "lmc_gain"])
+    obj = _SlowSphere(sp, sp.from_unit(np.array([0.3, 0.7])))
+    cfg = TuneConfig(algorithm=2, optimizer=optimizer, generations=50, popsize=5,
+                     max_seconds=0.3)
+    res = Tuner(obj, sp, cfg, tmp_path).run()
+    # each generation takes >= 5 x 20 ms: the budget ends the run long before 50 generations
+    assert 1 <= len(res.generations) < 10
+    assert res.evaluations == 1 + 5 * len(res.generations)   # only whole generations
+    assert res.elapsed_s >= 0.3
+    log = json.loads((tmp_path / "log.json").read_text())
+    assert len(log["generations"]) == len(res.generations)
+    with pytest.raises(ValueError, match="max_seconds"):
+        TuneConfig(max_seconds=0)

@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--optimizer", default="cma", choices=("cma", "de"))
     parser.add_argument("--generations", type=int, default=20)
     parser.add_argument("--popsize", type=int, default=10)
+    parser.add_argument("--max-minutes", type=float, default=None,
+                        help="stop after the generation in which the run's evaluation time "
+                             "passes this budget (resume counts the time already spent)")
     parser.add_argument("--sigma0", type=float, default=0.15,
                         help="CMA-ES initial step size in unit-cube coordinates")
     parser.add_argument("--seed", type=int, default=1)
@@ -125,6 +128,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--start", str(args.start)]
     if args.contrast_limit is not None:
         parts += ["--contrast-limit", f"{args.contrast_limit:g}"]
+    if args.max_minutes is not None:
+        parts += ["--max-minutes", f"{args.max_minutes:g}"]
     return shlex.join(parts)
 
 
@@ -198,7 +203,8 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     config = TuneConfig(algorithm=args.algorithm, optimizer=args.optimizer,
                         generations=args.generations, popsize=args.popsize, seed=args.seed,
-                        sigma0=args.sigma0)
+                        sigma0=args.sigma0,
+                        max_seconds=args.max_minutes * 60 if args.max_minutes else None)
     space = SearchSpace.for_algorithm(args.algorithm, args.params)
     objective = GridObjective(args.algorithm, args.grid,
                               str(args.cache) if args.cache else None, args.contrast_limit)

@@ -41,8 +41,13 @@ class TuneConfig:
     popsize: int = 8
     seed: int = 1
     sigma0: float = 0.2
+    #: Stop after the generation in which the run's evaluation time passes this (None: run
+    #: all ``generations``); a resumed run counts the time already spent.
+    max_seconds: float | None = None
 
     def __post_init__(self) -> None:
+        if self.max_seconds is not None and not self.max_seconds > 0:
+            raise ValueError(f"max_seconds must be > 0, got {self.max_seconds}")
         if self.optimizer not in ("cma", "de"):
             raise ValueError(f"optimizer must be 'cma' or 'de', got {self.optimizer!r}")
         if self.generations < 1 or self.popsize < 2:
@@ -223,7 +228,7 @@ class Tuner:
                 {"bounds": [0.0, 1.0], "popsize": self.config.popsize,
                  "seed": self.config.seed + 1,  # cma treats seed 0 as "random"
                  "verbose": -9, "tolfun": 0, "tolx": 0, "tolfunhist": 0, "tolstagnation": 1e9})
-        while len(self.generations) < self.config.generations:
+        while len(self.generations) < self.config.generations and not self._out_of_time():
             pop = np.array(es.ask())
             metrics = self._evaluate_generation(pop)
             es.tell(list(pop), [-m["fitness"] for m in metrics])  # cma minimises
@@ -254,16 +259,28 @@ class Tuner:
             init[0] = self.x0
 
         def mapper(func: Any, population: Any) -> list[float]:
+            if self._out_of_time():
+                raise _OutOfTime
             pop = np.asarray(list(population), dtype=float)
             metrics = self._evaluate_generation(pop)
             self._state = {"population": pop}
             self._checkpoint()
             return [-m["fitness"] for m in metrics]  # SciPy minimises
 
-        differential_evolution(
-            _unused_objective, [(0.0, 1.0)] * d, workers=mapper, updating="deferred",
-            init=init, maxiter=max(remaining - 1, 0), popsize=n, polish=False, tol=0.0,
-            atol=0.0, rng=self.config.seed, mutation=(0.5, 1.0), recombination=0.9)
+        try:
+            differential_evolution(
+                _unused_objective, [(0.0, 1.0)] * d, workers=mapper, updating="deferred",
+                init=init, maxiter=max(remaining - 1, 0), popsize=n, polish=False, tol=0.0,
+                atol=0.0, rng=self.config.seed, mutation=(0.5, 1.0), recombination=0.9)
+        except _OutOfTime:
+            pass  # every finished generation is already checkpointed
+
+    def _out_of_time(self) -> bool:
+        return self.config.max_seconds is not None and self._elapsed >= self.config.max_seconds
+
+
+class _OutOfTime(Exception):
+    """Raised inside SciPy's DE loop to stop it at a generation boundary."""
 
 
 def _unused_objective(u: np.ndarray) -> float:  # pragma: no cover - evaluation goes via mapper

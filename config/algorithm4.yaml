@@ -4,7 +4,7 @@
 #   ttimpact params --yaml --algorithm 4
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
 # Use: processor_node --ros-args --params-file config/algorithm4.yaml
-# Values: schema defaults (not tuned yet).
+# Values: tuned on the paper grid by `ttimpact tune --algorithm 4 --grid paper --optimizer cma --generations 100 --popsize 8 --sigma0 0.05 --seed 1 --contrast-limit 1.6 --max-minutes 35` (6 generations, 49 evaluations, 36 min): Gadj -15.06 -> 2.191.
 processor_node:
   ros__parameters:
     # --- node ---
@@ -71,31 +71,31 @@ processor_node:
     nonlinearity_enabled: true
     # --- pipeline: photoreceptor ---
     # time constant of the phototransduction low-pass; [0.001, 0.1] s (log)
-    pr_tau_s: 0.01
+    pr_tau_s: 0.007968733870863044
     # time constant of the luminance adaptation state (semi-saturation follows it); [0.01, 20] s (log)
-    pr_adapt_tau_s: 0.5
+    pr_adapt_tau_s: 0.5331263150992583
     # Naka-Rushton exponent of the compression (dynamic gamma); [0.1, 4]
-    pr_exponent: 0.7
+    pr_exponent: 0.9115648305312725
     # semi-saturation as a multiple of the adaptation state; [0.05, 20] (log)
-    pr_semisat_scale: 1.0
+    pr_semisat_scale: 0.5357003287818735
     # dark-noise floor added to the adaptation state (high gain in the dark); [1e-06, 0.5] intensity (log)
-    pr_dark_level: 0.001
+    pr_dark_level: 0.0017226897365858343
     # --- pipeline: lamina ---
     # time constant of the relaxed temporal high-pass; [0.001, 10] s (log)
-    lmc_tau_s: 0.1
+    lmc_tau_s: 0.16724994540682336
     # DC fraction the relaxed temporal high-pass lets through (1 - g); [0, 1]
-    lmc_temporal_residual: 0.1
+    lmc_temporal_residual: 0.18275334688773343
     # FWHM of the spatial surround of the centre-surround high-pass; [0.5, 30] px (log)
-    lmc_surround_fwhm_px: 3.0
+    lmc_surround_fwhm_px: 4.237134823413709
     # weight of the surround subtracted from the centre; [0, 1]
-    lmc_surround_weight: 0.9
+    lmc_surround_weight: 0.9657798875618294
     # linear output gain before clipping to [-1, 1]; [0.01, 1000] (log)
-    lmc_gain: 4.0
+    lmc_gain: 2.637986865532735
     # --- pipeline: emd ---
     # time constant of the EMD delay-arm low-pass; [0.005, 1] s (log)
-    emd_tau_s: 0.03
+    emd_tau_s: 0.04127258571936966
     # FWHM of the Gaussian whose subtraction forms the ideal (zero-DC) spatial high-pass; [0.5, 30] px (log)
-    emd_hp_fwhm_px: 3.0
+    emd_hp_fwhm_px: 2.759741928873835
     # the undelayed arm also sees the high-passed signal (false: it sees the LMC output); bool
     emd_hp_undelayed: true
     # --- pipeline: mli ---
@@ -106,27 +106,27 @@ processor_node:
     # divisor of eq. 12: 'source' mean |I| of the source image (eq. 12 as printed), 'luminance' mean PR adaptation state (global luminance), 'none' (sources 2-4 already carry the PR's luminance normalisation); one of source, luminance, none
     ca_normaliser: "none"
     # FWHM sigma_G of the contrast map's spatial Gaussian; [0.5, 60] px (log)
-    ca_fwhm_px: 5.0
+    ca_fwhm_px: 3.499571297818436
     # cut-off f_c of the contrast map's temporal low-pass; [0.01, 50] Hz (log)
-    ca_cutoff_hz: 2.0
+    ca_cutoff_hz: 1.6485207121064385
     # Naka-Rushton semi-saturation of the contrast gain (contrast above it is attenuated); [1e-06, 1000] (log)
-    ca_semisat: 0.002
+    ca_semisat: 0.001312776012484844
     # Naka-Rushton exponent of the contrast gain (2 cancels the EMD's contrast squaring); [0.1, 6]
-    ca_exponent: 2.0
+    ca_exponent: 1.9312464780492389
     # FWHM of the motion-adaptation map's spatial Gaussian; [0.5, 90] px (log)
-    ma_fwhm_px: 9.0
+    ma_fwhm_px: 6.221282403106871
     # cut-off of the motion-adaptation map's temporal low-pass; [0.01, 50] Hz (log)
-    ma_cutoff_hz: 0.5
+    ma_cutoff_hz: 0.7619561557226501
     # Naka-Rushton semi-saturation of the motion gain (motion above it is attenuated); [1e-09, 1000] (log)
-    ma_semisat: 3.0e-05
+    ma_semisat: 0.00015168851065299282
     # Naka-Rushton exponent of the motion gain; [0.1, 6]
-    ma_exponent: 0.5
+    ma_exponent: 0.43662597101831646
     # exponent k of the nonlinearity adjustment (k > 1 per Skelton et al. 2019); [0.1, 6]
-    nl_exponent: 1.5
+    nl_exponent: 0.7625887568775414
     # operating point (semi-saturation) of the nonlinearity adjustment; [1e-09, 1000] (log)
-    nl_semisat: 3.0e-05
+    nl_semisat: 0.0002656235460297237
     # --- pipeline: lptc ---
     # FWHM of the LPTC spatial pooling Gaussian; [0.5, 60] px (log)
-    lptc_fwhm_px: 2.0
+    lptc_fwhm_px: 1.7009166910079512
     # cut-off of the LPTC temporal low-pass; [0.5, 50] Hz (log)
-    lptc_cutoff_hz: 5.0
+    lptc_cutoff_hz: 4.823322955569277

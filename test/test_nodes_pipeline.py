@@ -20,6 +20,7 @@ from sensor_msgs.msg import Image  # noqa: E402
 from std_msgs.msg import UInt64  # noqa: E402
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray  # noqa: E402
+from ttimpact_ros.core.params import preset  # noqa: E402
 from ttimpact_ros.nodes import qos  # noqa: E402
 from ttimpact_ros.nodes.harness import (MovingTexture, NodeProcess, Probe,  # noqa: E402
                                         latched_outputs, stamp_s)
@@ -43,6 +44,9 @@ DEEP_REPLAY = {"qos_overrides./camera/image_raw.publisher.depth": 1000,
 TEST_CALIBRATION = {"calibration.A": 0.0, "calibration.K": 1.0, "calibration.B": -1.5,
                     "calibration.C": 1.0, "calibration.Q": 0.4, "calibration.V": 1.0,
                     "calibration.max_tti_s": 20.0, "warmup_s": 0.5}
+#: ... and the pipeline values whose energies it was matched to: the schema defaults of #4
+#: (the tuned preset responds on another scale; this test is about the node, not the tuning)
+UNTUNED_4 = {k: v for k, v in preset(4, tuned=False).items() if v != preset(4)[k]}
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +70,7 @@ def test_every_frame_estimated_with_stamps_and_falling_tti(approach, probe):
     est = probe.subscribe(TimeToImpactArray, "tti/estimate", qos.latched_qos(1000))
     lptc = probe.subscribe(Image, "tti/lptc", qos.latched_qos(1000))
     eof = probe.subscribe(UInt64, "replay/end_of_file", qos.latched_qos())
-    params = {**RELIABLE_INPUT, **TEST_CALIBRATION}
+    params = {**RELIABLE_INPUT, **TEST_CALIBRATION, **UNTUNED_4}
     with NodeProcess("processor", params) as proc:
         _wait_graph(probe, proc, est, lptc)
         with NodeProcess("replay", {"source": str(approach), "pace": "lockstep",

@@ -182,10 +182,18 @@ def plot_log(log_path: Path, png: Path) -> None:
     log = json.loads(log_path.read_text())
     gens = log["generations"]
     g = [r["generation"] for r in gens]
+
+    def shown(key: str) -> list[float]:   # constraint-breaking values would flatten the axes
+        return [r[key] if r[key] > INFEASIBLE_FITNESS / 10 else float("nan") for r in gens]
+
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(g, [r["best_fitness"] for r in gens], label="best so far")
-    ax.plot(g, [r["generation_best"] for r in gens], ".", label="generation best")
-    ax.plot(g, [r["median_fitness"] for r in gens], "--", label="generation median")
+    ax.plot(g, shown("best_fitness"), label="best so far")
+    ax.plot(g, shown("generation_best"), ".", label="generation best")
+    ax.plot(g, shown("median_fitness"), "--", label="generation median")
+    if any(r["generation_best"] <= INFEASIBLE_FITNESS / 10 or
+           r["median_fitness"] <= INFEASIBLE_FITNESS / 10 for r in gens):
+        ax.text(0.01, 0.01, "gaps: generation best / median broke the constraint",
+                transform=ax.transAxes, fontsize=7, va="bottom")
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness (Gadj)")
     ax.set_title(f"ttimpact tune: algorithm #{log['config']['algorithm']}")

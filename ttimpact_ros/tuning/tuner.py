@@ -183,6 +183,7 @@ class Tuner:
         self._elapsed += time.perf_counter() - t0
         record = {"generation": g, "best_fitness": float(best["metrics"]["fitness"]),
                   "generation_best": float(fit.max()), "median_fitness": float(np.median(fit)),
+                  "infeasible": sum(bool(m.get("infeasible")) for m in metrics),
                   "best_values": best["values"], "evaluations": len(self.archive),
                   "elapsed_s": round(self._elapsed, 3)}
         self.generations.append(record)

@@ -4,7 +4,7 @@
 #   ttimpact params --yaml --algorithm 1
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
 # Use: processor_node --ros-args --params-file config/algorithm1.yaml
-# Values: schema defaults (not tuned yet).
+# Values: tuned on the paper grid by `ttimpact tune --algorithm 1 --grid paper --optimizer cma --generations 100 --popsize 6 --sigma0 0.15 --seed 1 --max-minutes 9` (6 generations, 37 evaluations, 11 min): Gadj -2.268e+09 -> -0.4663.
 processor_node:
   ros__parameters:
     # --- node ---
@@ -93,7 +93,7 @@ processor_node:
     lmc_gain: 4.0
     # --- pipeline: emd ---
     # time constant of the EMD delay-arm low-pass; [0.005, 1] s (log)
-    emd_tau_s: 0.03
+    emd_tau_s: 0.9290057041867279
     # FWHM of the Gaussian whose subtraction forms the ideal (zero-DC) spatial high-pass; [0.5, 30] px (log)
     emd_hp_fwhm_px: 3.0
     # the undelayed arm also sees the high-passed signal (false: it sees the LMC output); bool
@@ -127,6 +127,6 @@ processor_node:
     nl_semisat: 3.0e-05
     # --- pipeline: lptc ---
     # FWHM of the LPTC spatial pooling Gaussian; [0.5, 60] px (log)
-    lptc_fwhm_px: 2.0
+    lptc_fwhm_px: 3.9985827455873206
     # cut-off of the LPTC temporal low-pass; [0.5, 50] Hz (log)
-    lptc_cutoff_hz: 5.0
+    lptc_cutoff_hz: 1.205265366083615

@@ -4,7 +4,7 @@
 #   ttimpact params --yaml --algorithm 2
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
 # Use: processor_node --ros-args --params-file config/algorithm2.yaml
-# Values: schema defaults (not tuned yet).
+# Values: tuned on the paper grid by `ttimpact tune --algorithm 2 --grid paper --optimizer cma --generations 100 --popsize 8 --sigma0 0.15 --seed 1 --max-minutes 12` (2 generations, 17 evaluations, 12 min): Gadj -59.62 -> 0.316.
 processor_node:
   ros__parameters:
     # --- node ---
@@ -71,31 +71,31 @@ processor_node:
     nonlinearity_enabled: false
     # --- pipeline: photoreceptor ---
     # time constant of the phototransduction low-pass; [0.001, 0.1] s (log)
-    pr_tau_s: 0.01
+    pr_tau_s: 0.0072442909299632215
     # time constant of the luminance adaptation state (semi-saturation follows it); [0.01, 20] s (log)
-    pr_adapt_tau_s: 0.5
+    pr_adapt_tau_s: 0.8749815846473806
     # Naka-Rushton exponent of the compression (dynamic gamma); [0.1, 4]
-    pr_exponent: 0.7
+    pr_exponent: 1.3695343402451918
     # semi-saturation as a multiple of the adaptation state; [0.05, 20] (log)
-    pr_semisat_scale: 1.0
+    pr_semisat_scale: 0.7563851670460653
     # dark-noise floor added to the adaptation state (high gain in the dark); [1e-06, 0.5] intensity (log)
-    pr_dark_level: 0.001
+    pr_dark_level: 0.000413006956693131
     # --- pipeline: lamina ---
     # time constant of the relaxed temporal high-pass; [0.001, 10] s (log)
-    lmc_tau_s: 0.1
+    lmc_tau_s: 0.009743055608433276
     # DC fraction the relaxed temporal high-pass lets through (1 - g); [0, 1]
-    lmc_temporal_residual: 0.1
+    lmc_temporal_residual: 0.0002670597179158696
     # FWHM of the spatial surround of the centre-surround high-pass; [0.5, 30] px (log)
-    lmc_surround_fwhm_px: 3.0
+    lmc_surround_fwhm_px: 5.573461619265433
     # weight of the surround subtracted from the centre; [0, 1]
-    lmc_surround_weight: 0.9
+    lmc_surround_weight: 0.5697082204820716
     # linear output gain before clipping to [-1, 1]; [0.01, 1000] (log)
-    lmc_gain: 4.0
+    lmc_gain: 48.99131473167043
     # --- pipeline: emd ---
     # time constant of the EMD delay-arm low-pass; [0.005, 1] s (log)
-    emd_tau_s: 0.03
+    emd_tau_s: 0.0293099509607566
     # FWHM of the Gaussian whose subtraction forms the ideal (zero-DC) spatial high-pass; [0.5, 30] px (log)
-    emd_hp_fwhm_px: 3.0
+    emd_hp_fwhm_px: 1.738541875654055
     # the undelayed arm also sees the high-passed signal (false: it sees the LMC output); bool
     emd_hp_undelayed: true
     # --- pipeline: mli ---
@@ -127,6 +127,6 @@ processor_node:
     nl_semisat: 3.0e-05
     # --- pipeline: lptc ---
     # FWHM of the LPTC spatial pooling Gaussian; [0.5, 60] px (log)
-    lptc_fwhm_px: 2.0
+    lptc_fwhm_px: 2.9777314078566763
     # cut-off of the LPTC temporal low-pass; [0.5, 50] Hz (log)
-    lptc_cutoff_hz: 5.0
+    lptc_cutoff_hz: 24.258176219345017

@@ -4,7 +4,7 @@
 #   ttimpact params --yaml --algorithm 3
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
 # Use: processor_node --ros-args --params-file config/algorithm3.yaml
-# Values: schema defaults (not tuned yet).
+# Values: tuned on the paper grid by `ttimpact tune --algorithm 3 --grid paper --optimizer cma --generations 100 --popsize 8 --sigma0 0.15 --seed 1 --max-minutes 12` (2 generations, 17 evaluations, 22 min): Gadj -0.8038 -> 0.6825.
 processor_node:
   ros__parameters:
     # --- node ---
@@ -71,31 +71,31 @@ processor_node:
     nonlinearity_enabled: true
     # --- pipeline: photoreceptor ---
     # time constant of the phototransduction low-pass; [0.001, 0.1] s (log)
-    pr_tau_s: 0.01
+    pr_tau_s: 0.0023647294595685025
     # time constant of the luminance adaptation state (semi-saturation follows it); [0.01, 20] s (log)
-    pr_adapt_tau_s: 0.5
+    pr_adapt_tau_s: 0.23093062747160453
     # Naka-Rushton exponent of the compression (dynamic gamma); [0.1, 4]
-    pr_exponent: 0.7
+    pr_exponent: 0.8330769290416971
     # semi-saturation as a multiple of the adaptation state; [0.05, 20] (log)
-    pr_semisat_scale: 1.0
+    pr_semisat_scale: 2.1712214565702728
     # dark-noise floor added to the adaptation state (high gain in the dark); [1e-06, 0.5] intensity (log)
-    pr_dark_level: 0.001
+    pr_dark_level: 4.761913743225093e-06
     # --- pipeline: lamina ---
     # time constant of the relaxed temporal high-pass; [0.001, 10] s (log)
-    lmc_tau_s: 0.1
+    lmc_tau_s: 0.19587105804007293
     # DC fraction the relaxed temporal high-pass lets through (1 - g); [0, 1]
-    lmc_temporal_residual: 0.1
+    lmc_temporal_residual: 0.11012211881619875
     # FWHM of the spatial surround of the centre-surround high-pass; [0.5, 30] px (log)
-    lmc_surround_fwhm_px: 3.0
+    lmc_surround_fwhm_px: 1.0034945027866882
     # weight of the surround subtracted from the centre; [0, 1]
-    lmc_surround_weight: 0.9
+    lmc_surround_weight: 0.9035412535183777
     # linear output gain before clipping to [-1, 1]; [0.01, 1000] (log)
-    lmc_gain: 4.0
+    lmc_gain: 5.209271067614649
     # --- pipeline: emd ---
     # time constant of the EMD delay-arm low-pass; [0.005, 1] s (log)
-    emd_tau_s: 0.03
+    emd_tau_s: 0.043376816610016314
     # FWHM of the Gaussian whose subtraction forms the ideal (zero-DC) spatial high-pass; [0.5, 30] px (log)
-    emd_hp_fwhm_px: 3.0
+    emd_hp_fwhm_px: 13.02768952356035
     # the undelayed arm also sees the high-passed signal (false: it sees the LMC output); bool
     emd_hp_undelayed: true
     # --- pipeline: mli ---
@@ -114,19 +114,19 @@ processor_node:
     # Naka-Rushton exponent of the contrast gain (2 cancels the EMD's contrast squaring); [0.1, 6]
     ca_exponent: 2.0
     # FWHM of the motion-adaptation map's spatial Gaussian; [0.5, 90] px (log)
-    ma_fwhm_px: 9.0
+    ma_fwhm_px: 6.043031353491863
     # cut-off of the motion-adaptation map's temporal low-pass; [0.01, 50] Hz (log)
-    ma_cutoff_hz: 0.5
+    ma_cutoff_hz: 0.11198424743451714
     # Naka-Rushton semi-saturation of the motion gain (motion above it is attenuated); [1e-09, 1000] (log)
-    ma_semisat: 3.0e-05
+    ma_semisat: 3.741277094129221e-05
     # Naka-Rushton exponent of the motion gain; [0.1, 6]
-    ma_exponent: 0.5
+    ma_exponent: 1.6159560372272976
     # exponent k of the nonlinearity adjustment (k > 1 per Skelton et al. 2019); [0.1, 6]
-    nl_exponent: 1.5
+    nl_exponent: 0.17470371459821388
     # operating point (semi-saturation) of the nonlinearity adjustment; [1e-09, 1000] (log)
-    nl_semisat: 3.0e-05
+    nl_semisat: 0.44687642391486765
     # --- pipeline: lptc ---
     # FWHM of the LPTC spatial pooling Gaussian; [0.5, 60] px (log)
-    lptc_fwhm_px: 2.0
+    lptc_fwhm_px: 1.5336782074895339
     # cut-off of the LPTC temporal low-pass; [0.5, 50] Hz (log)
-    lptc_cutoff_hz: 5.0
+    lptc_cutoff_hz: 3.5490557152307276

@@ -137,9 +137,16 @@ def test_evaluate_reports_the_core_statistics(ev_short) -> None:
 
 def test_algorithm_1_and_2_contrast_dependence_signs(ev_short) -> None:
     """The paper's qualitative contrast dependence (Fig. 8): the raw EMD ranks the targets
-    by background brightness (rho +1 on black vs white), PR + LMC invert it (rho -1)."""
+    by background brightness (rho +1 on black vs white), PR + LMC invert it (rho -1).
+
+    A property of the stage design, so it is checked on the schema defaults: the tuned #2
+    (tuned on Gadj alone) keeps a negative rho on the paper grid (-0.42) but not on this
+    two-background grid."""
+    from ttimpact_ros.core.params import preset
+
     assert ev_short.evaluate(1)["spearman_mean"] == pytest.approx(1.0)
-    assert ev_short.evaluate(2)["spearman_mean"] == pytest.approx(-1.0)
+    assert ev_short.evaluate(1, preset(1, tuned=False))["spearman_mean"] == pytest.approx(1.0)
+    assert ev_short.evaluate(2, preset(2, tuned=False))["spearman_mean"] == pytest.approx(-1.0)
 
 
 def test_dis_reference_and_bad_input(ev_short, tiny_manifest, tmp_path) -> None:

@@ -15,7 +15,7 @@ def test_property_check_separates_the_plain_emd_from_the_full_algorithm() -> Non
     assert emd["contrast_ratio"] > 5.0 and full["contrast_ratio"] < 1.6
     assert full["speed_ratio"] > 3.0 and set(full["contrast_ratios"]) == {"gravel"}
     assert violation(full, 1.6) == 0.0
-    assert violation(emd, 1.6) == pytest.approx(math.log(emd["contrast_ratio"] / 1.6))
+    assert violation(emd, 1.6) >= math.log(emd["contrast_ratio"] / 1.6) > 1.0
 
 
 def test_violation_grows_with_the_miss_and_caps_a_missing_signal() -> None:

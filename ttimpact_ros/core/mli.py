@@ -245,8 +245,14 @@ class MLI(Stage):
 
         if params["nonlinearity_enabled"]:
             n = params["nl_exponent"]
-            _kernels.naka_rushton(flat, DTYPE(abs(params["nl_semisat"]) ** n),
-                                  _kernels.pow_code(n), DTYPE(n))
+            code = _kernels.pow_code(n)
+            if code == _kernels.POW_GENERAL:
+                # a general exponent needs a transcendental pow: numpy's float32 pow is SIMD,
+                # numba's scalar powf several times slower (tuned exponents land here)
+                flat[:] = naka_rushton(flat, params["nl_semisat"], n)
+            else:
+                _kernels.naka_rushton(flat, DTYPE(abs(params["nl_semisat"]) ** n), code,
+                                      DTYPE(n))
         return r.reshape(shape)
 
     @staticmethod
@@ -254,10 +260,17 @@ class MLI(Stage):
                semisat: float, exponent: float) -> np.ndarray:
         """Advance an adaptation low-pass by ``m``, return its gain ``1 - NR`` and apply it
         to the flat magnitude ``r`` in place."""
+        code = _kernels.pow_code(exponent)
+        if code == _kernels.POW_GENERAL:
+            # the low-pass stays fused; the pow goes to numpy's SIMD float32 pow (see above)
+            state = lp.step(m, dt, tau_from_cutoff(cutoff_hz))
+            gain = naka_rushton_gain(state, semisat, exponent)
+            r *= gain.reshape(-1)
+            return gain
         s, a, init = lp.fused_state(m.shape, dt, tau_from_cutoff(cutoff_hz))
         gain = np.empty_like(m)
         _kernels.adapt_gain(m.reshape(-1), s.reshape(-1), a, init, DTYPE(semisat ** exponent),
-                            _kernels.pow_code(exponent), DTYPE(exponent), r, gain.reshape(-1))
+                            code, DTYPE(exponent), r, gain.reshape(-1))
         return gain
 
 

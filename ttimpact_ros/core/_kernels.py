@@ -15,7 +15,8 @@ on the development machine bit for bit (``test/test_core_fast.py`` checks rtol 1
 * numba is optional: without it (or with ``TTIMPACT_NUMBA=0`` in the environment) ``ENABLED``
   is false and every stage runs its numpy path.
 * Transcendental ``pow`` stays in numpy (its float32 ``pow`` is SIMD; numba's scalar ``powf``
-  is ~10x slower); the exponents the presets use (1, 2, 0.5, 1.5) are special-cased here.
+  is ~10x slower); the exponents 1, 2, 0.5 and 1.5 (the schema defaults) are special-cased
+  here, and for any other exponent (the tuned presets') the MLI hands the pow to numpy.
 * Kernels are compiled lazily on first call and cached on disk (``cache=True``), so importing
   the package costs nothing and later processes skip compilation.
 * ``error_model="numpy"``: a float division by zero gives inf/nan as in numpy instead of

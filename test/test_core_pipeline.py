@@ -9,33 +9,26 @@ from ttimpact_ros.core import Pipeline, ReceptiveField, paper_receptive_field
 from ttimpact_ros.core.params import ParamSet, preset
 from ttimpact_ros.core.pipeline import STAGE_NAMES
 from ttimpact_ros.core.stimuli import drift, natural_texture
+from ttimpact_ros.evaluate.invariance import steady_responses
 
 DT = 0.01
 CONTRASTS = (0.05, 0.15, 0.45)
 SPEEDS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5)
-PERPENDICULARS = [ReceptiveField("left", 90, 0, 2, 8), ReceptiveField("right", -90, 0, 2, 8)]
 
 
-def _steady_response(algorithm: int, texture: np.ndarray, *, contrasts: tuple[float, ...],
-                     speeds: tuple[float, ...], n: int = 400, tail: int = 200) -> np.ndarray:
-    """Mean receptive-field response over the last ``tail`` frames, one value per
-    (contrast, speed) stream, all streams run as one batch."""
-    combos = [(c, v) for c in contrasts for v in speeds]
-    streams = [drift(texture, v, n, contrast=c) for c, v in combos]
-    p = Pipeline(algorithm, receptive_fields=PERPENDICULARS)
-    acc = np.zeros(len(combos))
-    for i in range(n):
-        out = p.step(np.stack([next(s) for s in streams]), DT)
-        if i >= n - tail:
-            acc += (out.receptive_fields["left"] + out.receptive_fields["right"]) / 2
-    return (acc / tail).reshape(len(contrasts), len(speeds))
+def _steady_response(algorithm: int, texture_name: str, *, contrasts: tuple[float, ...],
+                     speeds: tuple[float, ...]) -> np.ndarray:
+    """Mean receptive-field response over the last 200 of 400 frames, one value per
+    (contrast, speed) stream (the tuner's drifting-texture check runs the same streams)."""
+    streams = [(texture_name, c, v) for c in contrasts for v in speeds]
+    return steady_responses(algorithm, None, streams, n_frames=400, tail=200, dt=DT).reshape(
+        len(contrasts), len(speeds))
 
 
 @pytest.mark.parametrize("texture_name", ["gravel", "grass", "brick"])
 def test_contrast_invariance_of_algorithm_4_versus_the_plain_emd(texture_name: str) -> None:
-    tex = natural_texture(texture_name)
-    r1 = _steady_response(1, tex, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
-    r4 = _steady_response(4, tex, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
+    r1 = _steady_response(1, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
+    r4 = _steady_response(4, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
     ratio1 = r1.max() / r1.min()
     ratio4 = r4.max() / r4.min()
     print(f"\n{texture_name}: contrast {CONTRASTS} -> #1 {np.round(r1, 5)} (max/min {ratio1:.2f}),"
@@ -50,7 +43,7 @@ def test_contrast_invariance_of_algorithm_4_versus_the_plain_emd(texture_name: s
 
 @pytest.mark.parametrize("texture_name", ["gravel", "grass", "brick"])
 def test_algorithm_4_still_tells_speeds_apart(texture_name: str) -> None:
-    r4 = _steady_response(4, natural_texture(texture_name), contrasts=(0.15,), speeds=SPEEDS)[0]
+    r4 = _steady_response(4, texture_name, contrasts=(0.15,), speeds=SPEEDS)[0]
     print(f"\n{texture_name}: speed {SPEEDS} px/frame -> #4 {np.round(r4, 4)}")
     # monotonic in speed up to 0.5 px/frame; a constant-output pipeline fails here
     assert np.all(np.diff(r4) > 0)

@@ -134,6 +134,9 @@ def test_a_run_of_the_wrong_shape_is_not_adopted(tuned: Path, tmp_path: Path,
     with pytest.raises(ValueError, match="stage switches"):
         adopt([bad], module=module, config_dir=tmp_path, docs=tmp_path / "p.md")
     assert not module.exists() and tuned_mod.TUNED == {}
+    with pytest.raises(ValueError, match="stage switches"):
+        adoption_entry(bad)   # refused when read, whoever reads it
+    del log["best"]["values"]["lamina_enabled"]
     del log["run"]
     bad.write_text(json.dumps(log))
     with pytest.raises(ValueError, match="give --grid"):

@@ -241,15 +241,19 @@ def tuned_values(algorithm: int) -> dict[str, Any]:
     from .tuned import TUNED
 
     entry = TUNED.get(_validate_algorithm(algorithm))
-    if not entry:
-        return {}
-    values = validate(entry["values"])
-    switches = _PRESET_SWITCHES[int(algorithm)]
-    clash = {k for k in values if k in switches and values[k] != switches[k]}
-    if clash:  # a tuned file must not turn algorithm N into another algorithm
+    return check_tuned(algorithm, entry["values"]) if entry else {}
+
+
+def check_tuned(algorithm: int, values: Mapping[str, Any]) -> dict[str, Any]:
+    """``values`` validated as tuned values of ``algorithm``: in the schema's ranges, and not
+    changing the algorithm's stage switches (that would turn it into another algorithm)."""
+    out = validate(values)
+    switches = _PRESET_SWITCHES[_validate_algorithm(algorithm)]
+    clash = {k for k in out if k in switches and out[k] != switches[k]}
+    if clash:
         raise ValueError(f"tuned values of algorithm {algorithm} change its stage switches "
                          f"{sorted(clash)}")
-    return values
+    return out
 
 
 def tuned_provenance(algorithm: int) -> dict[str, Any] | None:

@@ -143,10 +143,11 @@ def tuned_markdown() -> str:
 
 
 def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[str, Any]]:
-    """``(algorithm, {"values", "provenance"})`` of a tuner log's best candidate."""
+    """``(algorithm, {"values", "provenance"})`` of a tuner log's best candidate, its values
+    checked as tuned values of that algorithm."""
     import json
 
-    from ttimpact_ros.core.params import SCHEMA_BY_NAME, validate
+    from ttimpact_ros.core.params import SCHEMA_BY_NAME, check_tuned
 
     path = log_path / "log.json" if log_path.is_dir() else log_path
     try:
@@ -163,7 +164,7 @@ def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[s
     grid = run_meta.get("grid", grid)
     if grid is None:
         raise ValueError(f"{path}: the log does not record its grid; give --grid")
-    values = validate({k: v for k, v in values.items() if k in SCHEMA_BY_NAME})
+    values = check_tuned(algorithm, {k: v for k, v in values.items() if k in SCHEMA_BY_NAME})
     gens = log.get("generations", [])
     provenance = {
         "command": run_meta.get("command", f"ttimpact tune --algorithm {algorithm} "
@@ -209,26 +210,16 @@ def adopt(run_dirs: list[Path], grid: str | None = None, *, module: Path = TUNED
 
     tuned = {k: dict(v) for k, v in tuned_mod.TUNED.items()}
     for d in run_dirs:
-        algorithm, entry = adoption_entry(d, grid)
+        algorithm, entry = adoption_entry(d, grid)   # checked before anything is written
         tuned[algorithm] = entry
     text = tuned_module_text(tuned)
     namespace: dict[str, Any] = {}
     exec(compile(text, str(module), "exec"), namespace)  # never write a module that won't load
     if namespace["TUNED"] != tuned:
         raise AssertionError("tuned module text does not round-trip")  # pragma: no cover
-    old = dict(tuned_mod.TUNED)
-    tuned_mod.TUNED.clear()
-    tuned_mod.TUNED.update(tuned)
-    try:
-        from ttimpact_ros.core.params import preset
-
-        for n in tuned:
-            preset(n)  # validates the values and that the stage switches are untouched
-    except ValueError:
-        tuned_mod.TUNED.clear()
-        tuned_mod.TUNED.update(old)
-        raise
     module.write_text(text)
+    tuned_mod.TUNED.clear()   # the presets of this process follow the file just written
+    tuned_mod.TUNED.update(tuned)
     return [module, *write_generated(config_dir=config_dir, docs=docs)]
 
 

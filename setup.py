@@ -31,9 +31,9 @@ setup(
     entry_points={
         "console_scripts": [
             "ttimpact = ttimpact_ros.tools.cli:main",
-            "camera_node = ttimpact_ros.nodes.camera:main",
-            "replay_node = ttimpact_ros.nodes.replay:main",
-            "processor_node = ttimpact_ros.nodes.processor:main",
+            "camera_node = ttimpact_ros.nodes.camera_node:main",
+            "replay_node = ttimpact_ros.nodes.replay_node:main",
+            "processor_node = ttimpact_ros.nodes.processor_node:main",
             "ttimpact_composed = ttimpact_ros.nodes.composed:main",
         ],
     },

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import pytest
 
-from ttimpact_ros.core import params as P
+from ttimpact_ros.core import schema as P
 
 
 def test_every_default_validates_and_has_documentation() -> None:

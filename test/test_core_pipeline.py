@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core import Pipeline, ReceptiveField, paper_receptive_field
-from ttimpact_ros.core.params import ParamSet, preset
+from ttimpact_ros.core.schema import ParamSet, preset
 from ttimpact_ros.core.pipeline import STAGE_NAMES
 from ttimpact_ros.core.stimuli import drift, natural_texture
 from ttimpact_ros.evaluate.invariance import steady_responses

@@ -13,7 +13,7 @@ from ttimpact_ros.core.lamina import Lamina
 from ttimpact_ros.core.lptc import LPTC
 from ttimpact_ros.core.mli import (MLI, local_contrast_factor, neighbour_counts,
                                    optical_scaling)
-from ttimpact_ros.core.params import preset
+from ttimpact_ros.core.schema import preset
 from ttimpact_ros.core.photoreceptor import Photoreceptor
 from ttimpact_ros.core.stimuli import drift, natural_texture
 

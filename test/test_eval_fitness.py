@@ -142,7 +142,7 @@ def test_algorithm_1_and_2_contrast_dependence_signs(ev_short) -> None:
     A property of the stage design, so it is checked on the schema defaults: the tuned #2
     (tuned on Gadj alone) keeps a negative rho on the paper grid (-0.42) but not on this
     two-background grid."""
-    from ttimpact_ros.core.params import preset
+    from ttimpact_ros.core.schema import preset
 
     assert ev_short.evaluate(1)["spearman_mean"] == pytest.approx(1.0)
     assert ev_short.evaluate(1, preset(1, tuned=False))["spearman_mean"] == pytest.approx(1.0)

@@ -72,7 +72,7 @@ def _run_cli(*argv: str) -> int:
 def _bag_messages(bag: Path) -> tuple[list, list]:
     from rosbags.highlevel import AnyReader
 
-    from ttimpact_ros.nodes.typestore import typestore
+    from ttimpact_ros.io.typestore import typestore
 
     est, lptc = [], []
     with AnyReader([bag], default_typestore=typestore()) as r:
@@ -95,7 +95,7 @@ def _live_node(recording: Path, params: Path) -> tuple[list, list]:
     from ttimpact_ros.io.sources import open_source
     from ttimpact_ros.nodes import qos
     from ttimpact_ros.nodes.harness import image
-    from ttimpact_ros.nodes.processor import ProcessorNode
+    from ttimpact_ros.nodes.processor_node import ProcessorNode
 
     ctx = Context()
     rclpy.init(context=ctx, args=["--ros-args", "--params-file", str(params)],
@@ -182,7 +182,7 @@ def test_process_bag_equals_live_node(recording, tmp_path) -> None:
 
 def test_process_bag_never_leaves_a_partial_bag(recording, tmp_path) -> None:
     """A failing run leaves nothing at OUT (and no visible partial directory)."""
-    from ttimpact_ros.evaluate.offline import OfflineProcessor, process_source
+    from ttimpact_ros.processing.offline import OfflineProcessor, process_source
 
     rec, _ = recording
 
@@ -200,7 +200,7 @@ def test_process_bag_never_leaves_a_partial_bag(recording, tmp_path) -> None:
         process_source(frames(), out, processor=OfflineProcessor(), csv_path=tmp_path / "x.csv")
     assert list(tmp_path.iterdir()) == []
     # sqlite3 storage; an existing output is refused and kept, or replaced with overwrite
-    from ttimpact_ros.evaluate.offline import iter_estimates
+    from ttimpact_ros.processing.offline import iter_estimates
     from ttimpact_ros.io.sources import open_source
 
     with open_source(str(rec)) as src:
@@ -217,7 +217,7 @@ def test_process_bag_never_leaves_a_partial_bag(recording, tmp_path) -> None:
 
 
 def test_parameter_file_and_cli_errors(recording, tmp_path, capsys) -> None:
-    from ttimpact_ros.evaluate.offline import processor_values, read_parameter_file
+    from ttimpact_ros.processing.offline import processor_values, read_parameter_file
 
     _, params = recording
     v = read_parameter_file(params)

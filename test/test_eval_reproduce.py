@@ -61,7 +61,7 @@ def test_reproduce_cli(tiny_manifest, tmp_path, capsys) -> None:
     assert list(doc["algorithms"]) == ["2"] and doc["figures"] == []
     assert "| #2 |" in capsys.readouterr().out
     # the preset is the tuned one unless --untuned; the report says which
-    from ttimpact_ros.core.params import preset
+    from ttimpact_ros.core.schema import preset
     from ttimpact_ros.evaluate.report import _preset_origin
 
     assert doc["algorithms"]["2"]["preset"] == json.loads(json.dumps(_preset_origin("2", None)))
@@ -84,7 +84,7 @@ def test_reproduce_cli(tiny_manifest, tmp_path, capsys) -> None:
 
 def test_calibrate_from_report_writes_a_file_the_processor_uses(report, tmp_path) -> None:
     from ttimpact_ros.core.calibration import load_calibrations
-    from ttimpact_ros.evaluate.offline import OfflineProcessor
+    from ttimpact_ros.processing.offline import OfflineProcessor
 
     out, rep = report
     cal_path = tmp_path / "cal.yaml"

@@ -47,7 +47,7 @@ def test_fields_and_types():
 
 
 def test_level_constants_match_estimator():
-    from ttimpact_ros.nodes import estimate
+    from ttimpact_ros.processing import estimation as estimate
 
     T = msg_mod.TimeToImpact
     assert (T.LEVEL_UNKNOWN, T.LEVEL_CLEAR, T.LEVEL_MONITOR, T.LEVEL_WARNING, T.LEVEL_ALERT) \
@@ -64,14 +64,14 @@ def test_inf_and_nan_survive_float32_fields():
 
 @pytest.mark.parametrize("name", MSGS)
 def test_rosbags_typestore_hash_equals_rosidl(name):
-    from ttimpact_ros.nodes.typestore import typestore
+    from ttimpact_ros.io.typestore import typestore
 
     ts = typestore()
     assert ts.hash_rihs01(f"ttimpact_msgs/msg/{name}") == _generated_hash(name)
 
 
 def test_typestore_reads_the_source_msg_files():
-    from ttimpact_ros.nodes.typestore import msg_dir
+    from ttimpact_ros.io.typestore import msg_dir
 
     d = msg_dir()
     for name in MSGS:
@@ -83,7 +83,7 @@ def test_cdr_roundtrip_rclpy_to_rosbags():
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Header
 
-    from ttimpact_ros.nodes.typestore import typestore
+    from ttimpact_ros.io.typestore import typestore
 
     T, A = msg_mod.TimeToImpact, msg_mod.TimeToImpactArray
     msg = A(header=Header(frame_id="cam"), estimates=[
@@ -114,7 +114,7 @@ def test_live_topic_type_hash_equals_rosbags():
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
 
-    from ttimpact_ros.nodes.typestore import typestore
+    from ttimpact_ros.io.typestore import typestore
 
     ctx = Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import yaml
 
-from ttimpact_ros.core.params import SCHEMA, preset
-from ttimpact_ros.nodes.node_params import (PROCESSOR_SCHEMA, check_processor_consistency,
+from ttimpact_ros.core.schema import SCHEMA, preset
+from ttimpact_ros.processing.processor_schema import (PROCESSOR_SCHEMA, check_processor_consistency,
                                             processor_defaults, yaml_value)
 from ttimpact_ros.tools.params import processor_yaml
 

@@ -20,7 +20,7 @@ from sensor_msgs.msg import Image  # noqa: E402
 from std_msgs.msg import UInt64  # noqa: E402
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray  # noqa: E402
-from ttimpact_ros.core.params import preset  # noqa: E402
+from ttimpact_ros.core.schema import preset  # noqa: E402
 from ttimpact_ros.nodes import qos  # noqa: E402
 from ttimpact_ros.nodes.harness import (MovingTexture, NodeProcess, Probe,  # noqa: E402
                                         latched_outputs, stamp_s)

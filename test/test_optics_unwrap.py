@@ -184,7 +184,7 @@ def test_front_end_dispatch():
 @pytest.fixture(scope="module")
 def sim():
     camera = pytest.importorskip("ttimpact_ros.sim.camera")
-    scenes = pytest.importorskip("ttimpact_ros.sim.scenes")
+    scenes = pytest.importorskip("ttimpact_ros.sim.worlds")
     motion = pytest.importorskip("ttimpact_ros.sim.motion")
     lens = LensCalibration.default()
     return camera, scenes, motion, lens, camera.AnnularCamera(lens)

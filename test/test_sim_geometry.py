@@ -9,7 +9,7 @@ import pytest
 from ttimpact_ros.core import geometry
 from ttimpact_ros.sim import (BACKGROUNDS, TABLE3, PanoramicCamera, Pose2D, RailRecording,
                               background_by_name, paper_scene)
-from ttimpact_ros.sim.scenes import PAPER_GEOMETRY
+from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 
 RF_ROWS = slice(21, 29)          # 8 rows around the horizon (row 25.09)
 LEFT = geometry.CARDINAL_COLUMNS["LEFT"]

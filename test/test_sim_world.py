@@ -9,7 +9,7 @@ import pytest
 
 from ttimpact_ros.sim import (PanoramicCamera, Pose2D, RailProfile, SimCamera, StadiumLoop,
                               WaypointTrajectory, paper_scene, posts_trajectory, posts_world)
-from ttimpact_ros.sim.scenes import POSTS_LOOP, _distance_to_loop
+from ttimpact_ros.sim.worlds import POSTS_LOOP, _distance_to_loop
 from ttimpact_ros.sim.textures import (BARK_PRINT_MM, PHOTOS, bark_skin, fabric_albedo, photo)
 
 
@@ -158,7 +158,7 @@ def test_annular_raw_render_unwraps_to_the_panorama():
 
 
 def test_bench_smoke():
-    from ttimpact_ros.sim.bench import render_fps
+    from ttimpact_ros.sim.render_bench import render_fps
 
     out = render_fps(seconds=0.01, repeats=1, batch=2)
     assert out["render_fps"] > 0 and out["render_batch_fps"] > 0

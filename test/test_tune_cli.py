@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ttimpact_ros.core.params import preset
+from ttimpact_ros.core.schema import preset
 from ttimpact_ros.tools.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -38,7 +38,7 @@ def test_short_tuning_run_keeps_or_improves_fitness_and_writes_its_outputs(tuned
 
 
 def test_tuned_yaml_is_a_valid_processor_parameter_file(tuned: Path) -> None:
-    from ttimpact_ros.nodes.node_params import check_processor_consistency, processor_defaults
+    from ttimpact_ros.processing.processor_schema import check_processor_consistency, processor_defaults
     from ttimpact_ros.nodes.param_load import live_changes, read_parameter_file
 
     text = (tuned / "algorithm4_tuned.yaml").read_text()

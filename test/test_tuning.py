@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttimpact_ros.core.params import SCHEMA_BY_NAME, preset
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME, preset
 from ttimpact_ros.tuning import SearchSpace, TuneConfig, Tuner, pareto_front, relevant_parameters
 from ttimpact_ros.tuning.engines import LocalEngine, make_engine
 from ttimpact_ros.tuning.objectives import SphereObjective

@@ -10,7 +10,7 @@ Public API::
 """
 from .geometry import (N_COLS, N_ROWS, azimuth_of_column, column_of_azimuth,
                        elevation_of_row, row_of_elevation)
-from .params import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, ParamSet, preset
+from .schema import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, ParamSet, preset
 
 __all__ = [
     "ALGORITHMS", "N_COLS", "N_ROWS", "Param", "ParamSet", "SCHEMA", "SCHEMA_BY_NAME",

@@ -15,7 +15,7 @@ from .filters import DTYPE
 from .lamina import Lamina
 from .lptc import LPTC
 from .mli import MLI
-from .params import ParamSet, _validate_algorithm
+from .schema import ParamSet, _validate_algorithm
 from .photoreceptor import Photoreceptor
 from .receptive_field import ReceptiveField, paper_receptive_field
 
@@ -61,7 +61,7 @@ class Pipeline:
     Parameters
     ----------
     algorithm : 1-4, the paper's algorithm whose preset supplies the defaults.
-    params : overrides of schema parameters (validated; see :mod:`.params`), or a complete
+    params : overrides of schema parameters (validated; see :mod:`.schema`), or a complete
         :class:`ParamSet`.
     receptive_fields : the receptive fields to read; default the paper's left window.
     record_stages : return intermediate stage outputs from every step.

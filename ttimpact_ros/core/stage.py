@@ -4,7 +4,7 @@ A stage is a small explicit state object: ``step(...)`` advances it by one frame
 seconds and returns its output with the input's shape (``(rows, cols)`` or
 ``(B, rows, cols)``); ``reset()`` restores the initial (empty) state; the first step after a
 reset initialises all temporal state to the steady state of its input. Parameters are passed
-per step (a :class:`~ttimpact_ros.core.params.ParamSet`), so a live parameter change takes
+per step (a :class:`~ttimpact_ros.core.schema.ParamSet`), so a live parameter change takes
 effect at the next frame boundary without rebuilding state.
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 ``ttimpact params --adopt RUN_DIR`` from ``ttimpact tune`` runs -- do not edit by hand.
 
 ``TUNED[algorithm] = {"values": {...}, "provenance": {...}}``; read through
-:func:`ttimpact_ros.core.params.preset` / :func:`~ttimpact_ros.core.params.tuned_values`.
+:func:`ttimpact_ros.core.schema.preset` / :func:`~ttimpact_ros.core.schema.tuned_values`.
 """
 from __future__ import annotations
 

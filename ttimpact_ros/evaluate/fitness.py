@@ -247,7 +247,7 @@ class GridEvaluation:
                segments: Sequence[str] = SEGMENTS, indices: Sequence[int] | None = None,
                ) -> dict[tuple[int, str], np.ndarray]:
         """Receptive-field traces ``(T, n_rf)`` per (plan index, segment), batched."""
-        from ttimpact_ros.core.params import ParamSet
+        from ttimpact_ros.core.schema import ParamSet
         from ttimpact_ros.core.pipeline import Pipeline
 
         pset = ParamSet.for_algorithm(algorithm, params)   # validate once, up front

@@ -36,7 +36,7 @@ def steady_responses(algorithm: int, params: Mapping[str, Any] | None,
     of ``n_frames`` frames for each ``(texture, contrast, speed)`` stream; all streams run in
     one batch through one :class:`~ttimpact_ros.core.Pipeline`."""
     from ttimpact_ros.core import Pipeline, ReceptiveField
-    from ttimpact_ros.core.params import ParamSet
+    from ttimpact_ros.core.schema import ParamSet
     from ttimpact_ros.core.stimuli import drift, natural_texture
 
     if not 0 < tail <= n_frames:

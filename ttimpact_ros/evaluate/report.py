@@ -82,7 +82,7 @@ def stage_traces(ev: GridEvaluation, params: Mapping[str, Any] | None = None, *,
     """Receptive-field mean of every stage over the target segment (the clip) of the plans
     ``indices`` (default all) of ``ev`` (Fig. 11): ``{"frames": [[...] per plan], "entry":
     [...], "backgrounds": [...], "stages": {stage: [[...] per plan]}}``."""
-    from ttimpact_ros.core.params import ParamSet
+    from ttimpact_ros.core.schema import ParamSet
     from ttimpact_ros.core.pipeline import Pipeline
 
     from .frames import SCALE_12BIT
@@ -266,7 +266,7 @@ def _preset_origin(algorithm: str, params: Mapping[str, Any] | None) -> dict[str
     the untuned schema defaults, or the preset under user overrides."""
     if algorithm == DIS:
         return None
-    from ttimpact_ros.core.params import preset, tuned_provenance
+    from ttimpact_ros.core.schema import preset, tuned_provenance
 
     n = int(algorithm)
     prov = tuned_provenance(n)

@@ -41,7 +41,7 @@ def main(args: Sequence[str] | None = None) -> int:
     nodes = []
     executor = SingleThreadedExecutor()
     try:
-        from .processor import ProcessorNode
+        from .processor_node import ProcessorNode
 
         # Frames go from the source to the processor directly (no serialisation, no copy:
         # ProcessorNode.submit, processed on the shared executor); camera/image_raw is still
@@ -49,11 +49,11 @@ def main(args: Sequence[str] | None = None) -> int:
         processor = ProcessorNode(subscribe=False)
         nodes.append(processor)
         if opts.replay:
-            from .replay import ReplayNode
+            from .replay_node import ReplayNode
 
             nodes.append(ReplayNode(sink=processor.submit))
         else:
-            from .camera import CameraNode
+            from .camera_node import CameraNode
 
             nodes.append(CameraNode(sink=processor.submit))
         for n in nodes:

@@ -22,13 +22,13 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .node_params import yaml_value
+from ttimpact_ros.processing.processor_schema import yaml_value
 
 REPO = Path(__file__).resolve().parents[2]
 MODULES = {
-    "processor": "ttimpact_ros.nodes.processor",
-    "replay": "ttimpact_ros.nodes.replay",
-    "camera": "ttimpact_ros.nodes.camera",
+    "processor": "ttimpact_ros.nodes.processor_node",
+    "replay": "ttimpact_ros.nodes.replay_node",
+    "camera": "ttimpact_ros.nodes.camera_node",
     "composed": "ttimpact_ros.nodes.composed",
 }
 

@@ -1,6 +1,6 @@
 """ROS parameters from the schema: declaration with descriptors, validation, deferred apply.
 
-One ROS parameter per schema entry (:class:`ttimpact_ros.core.params.Param` or
+One ROS parameter per schema entry (:class:`ttimpact_ros.core.schema.Param` or
 :class:`.node_params.NodeParam`), with the description, unit, range (``floating_point_range``
 with ``step = 0``, ``integer_range``), choices and ``read_only`` in its descriptor. Live
 changes through the SetParameters service are validated in the on-set callback (coercion and
@@ -19,7 +19,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ttimpact_ros.core.params import Param
+from ttimpact_ros.core.schema import Param
 
 _ROS_TYPE = {
     "float": ParameterType.PARAMETER_DOUBLE,

@@ -12,10 +12,10 @@ from __future__ import annotations
 import threading
 from typing import Any, Mapping
 
-from ttimpact_ros.core.params import SCHEMA
+from ttimpact_ros.core.schema import SCHEMA
 
-from .frames import read_parameter_file  # noqa: F401 - re-exported for the tool
-from .node_params import PROCESSOR_PARAMS
+from ttimpact_ros.processing.processor_schema import read_parameter_file  # noqa: F401 - re-exported for the tool
+from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS
 
 
 def live_changes(values: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:

@@ -15,11 +15,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfil
                        ReliabilityPolicy, qos_profile_sensor_data)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-IMAGE_TOPIC = "camera/image_raw"
-ESTIMATE_TOPIC = "tti/estimate"
-LPTC_TOPIC = "tti/lptc"
-STAGES_TOPIC = "tti/stages"
-DIAGNOSTICS_TOPIC = "/diagnostics"
+from ttimpact_ros.io.topics import (  # noqa: F401 - the nodes' topic names, re-exported
+    DIAGNOSTICS_TOPIC, ESTIMATE_TOPIC, IMAGE_TOPIC, LPTC_TOPIC, STAGES_TOPIC)
 
 
 def sensor_qos(depth: int = 5) -> QoSProfile:

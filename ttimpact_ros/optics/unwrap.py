@@ -23,7 +23,7 @@ Against an exact reference (the Gaussian integrated over every raw pixel of the 
 weighted by its solid angle) the default plan errs by ~1 % of the image's standard deviation
 on a textured scene and halves the aliasing of pixel-scale noise compared with a single
 full-resolution remap; it takes ~1.5 ms per 1936 x 1216 uint16 frame on one core
-(:func:`ttimpact_ros.optics.bench.unwrap_ms`).
+(:func:`ttimpact_ros.optics.unwrap_bench.unwrap_ms`).
 
 Acceptance angle: an isotropic Gaussian of ``acceptance_fwhm_deg`` (lens YAML; 2 deg by
 default, the 2 deg column pitch, i.e. acceptance angle = interommatidial angle) in

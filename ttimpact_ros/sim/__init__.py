@@ -20,9 +20,9 @@ Public API::
     camera = sim.SimCamera(world)                       # closed loop: capture(pose, t, k)
     sim.perpendicular_tti(world, loop, t)               # ground truth L / v at LEFT
 
-Modules: :mod:`.textures`, :mod:`.scene` (primitives, lighting), :mod:`.scenes` (ready-made
+Modules: :mod:`.textures`, :mod:`.scene` (primitives, lighting), :mod:`.worlds` (ready-made
 worlds), :mod:`.camera` (renderers), :mod:`.sensor`, :mod:`.motion`, :mod:`.simulation`
-(streaming), :mod:`.experiment` (Tables 1-3, grids), :mod:`.bench`.
+(streaming), :mod:`.experiment` (Tables 1-3, grids), :mod:`.render_bench`.
 """
 from .camera import AnnularCamera, PanoramicCamera
 from .experiment import (BACKGROUNDS, DATASET_FPS, TABLE3, TTI_VALUES, Background, GridEntry,
@@ -30,7 +30,7 @@ from .experiment import (BACKGROUNDS, DATASET_FPS, TABLE3, TTI_VALUES, Backgroun
                          rail_velocity)
 from .motion import Pose2D, RailProfile, StadiumLoop, Trajectory, WaypointTrajectory
 from .scene import AreaLight, Cylinder, Panel, Room, Scene
-from .scenes import paper_scene, posts_trajectory, posts_world
+from .worlds import paper_scene, posts_trajectory, posts_world
 from .sensor import SensorModel, frame_rng, to_linear
 from .simulation import SimCamera, SimFrame, Simulation, perpendicular_tti
 

@@ -63,7 +63,7 @@ from ttimpact_ros.core.responses import BACKGROUND_WINDOW, NO_MOTION_FRAMES
 
 from .camera import PanoramicCamera
 from .motion import RailProfile
-from .scenes import PAPER_GEOMETRY, paper_scene
+from .worlds import PAPER_GEOMETRY, paper_scene
 from .sensor import SensorModel
 from .simulation import Simulation
 
@@ -438,7 +438,7 @@ class RailRecording:
 
     # ------------------------------------------------------------------ rendering
     def scene(self, **kw):
-        """The lit scene (:func:`ttimpact_ros.sim.scenes.paper_scene`, cached)."""
+        """The lit scene (:func:`ttimpact_ros.sim.worlds.paper_scene`, cached)."""
         return paper_scene(self.background.intensity, seed=self.seed,
                            target_x_mm=self.target_x_mm, **kw)
 

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     fixed = _fixed(args.fix)
     values: dict[str, Any] = {}
     if args.params:
-        from ttimpact_ros.evaluate.offline import read_parameter_file
+        from ttimpact_ros.processing.offline import read_parameter_file
 
         values = read_parameter_file(args.params)
     algorithm = args.algorithm or int(values.get("algorithm", 4))
@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
             data = {n: data[n] for n in names}
         meta["source"] = str(args.responses)
     else:
-        from ttimpact_ros.evaluate.offline import pipeline_parameters
+        from ttimpact_ros.processing.offline import pipeline_parameters
         from ttimpact_ros.tools.reproduce import build_evaluation
 
         if args.grid is None and args.manifest is None:

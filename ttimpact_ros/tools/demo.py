@@ -47,12 +47,12 @@ def _fmt_tti(t: float) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.rate <= 0 or args.print_hz <= 0 or args.duration < 0:
         raise ValueError("--rate and --print-hz must be positive, --duration >= 0")
-    from ttimpact_ros.nodes.bench import require_loopback
+    from ttimpact_ros.nodes.node_bench import require_loopback
 
     require_loopback()
     from ttimpact_msgs.msg import TimeToImpactArray
     from ttimpact_ros.nodes import qos
-    from ttimpact_ros.nodes.estimate import LEVEL_NAMES
+    from ttimpact_ros.processing.estimation import LEVEL_NAMES
     from ttimpact_ros.nodes.harness import NodeProcess, Probe
 
     params = {"receptive_fields": RECEPTIVE_FIELDS, "rate_hz": float(args.rate)}

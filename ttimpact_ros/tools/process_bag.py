@@ -2,7 +2,7 @@
 
 IN is any frame source ``ttimpact info`` reads (a bag's image topic, a ``.ttrec`` recording,
 a raw dump, a video, ``sim:...``). Every frame goes through exactly the per-frame logic of
-``processor_node`` (:class:`ttimpact_ros.evaluate.offline.OfflineProcessor`: same parameters,
+``processor_node`` (:class:`ttimpact_ros.processing.offline.OfflineProcessor`: same parameters,
 input conversion, restart rules, calibration and estimate rules; a test compares it with the
 real node), and OUT -- a new rosbag2 bag, ``NAME.mcap`` / ``NAME.db3`` or a directory with
 ``--storage`` -- receives ``/tti/estimate`` (``ttimpact_msgs/msg/TimeToImpactArray``) and
@@ -72,7 +72,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def processor_from_args(args: argparse.Namespace) -> Any:
-    from ttimpact_ros.evaluate.offline import OfflineProcessor, read_parameter_file
+    from ttimpact_ros.processing.offline import OfflineProcessor, read_parameter_file
 
     values: dict[str, Any] = {}
     if args.params_file:
@@ -89,7 +89,7 @@ def processor_from_args(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ttimpact_ros.evaluate.offline import process_source
+    from ttimpact_ros.processing.offline import process_source
     from ttimpact_ros.tools.cli import CliError
 
     if args.max_frames is not None and args.max_frames < 1:

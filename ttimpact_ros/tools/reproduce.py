@@ -80,7 +80,7 @@ def build_evaluation(args: argparse.Namespace, receptive_fields: Any = None) -> 
 
 
 def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
-    from ttimpact_ros.evaluate.offline import pipeline_parameters, read_parameter_file
+    from ttimpact_ros.processing.offline import pipeline_parameters, read_parameter_file
 
     out: dict[str, dict[str, Any]] = {}
     for item in items:
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
                          f"{', '.join(ALGORITHMS)}")
     params = parse_params(args.params)
     if args.untuned:
-        from ttimpact_ros.core.params import preset
+        from ttimpact_ros.core.schema import preset
 
         for a in algos:
             if a != "dis":  # the untuned values as explicit overrides of the tuned preset

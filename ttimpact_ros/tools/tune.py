@@ -139,7 +139,7 @@ def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
 
     Stage switches in ``path`` must match the algorithm: a start point from another
     algorithm would silently search a different pipeline."""
-    from ttimpact_ros.core.params import SCHEMA_BY_NAME, preset, validate
+    from ttimpact_ros.core.schema import SCHEMA_BY_NAME, preset, validate
 
     values = preset(algorithm)
     if path is None:
@@ -154,7 +154,7 @@ def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
             raise ValueError(f"{path}: a log of algorithm {log['config']['algorithm']}, "
                              f"not {algorithm}")
     else:
-        from ttimpact_ros.nodes.frames import read_parameter_file
+        from ttimpact_ros.processing.processor_schema import read_parameter_file
 
         loaded = read_parameter_file(path)
     pipeline = {k: v for k, v in loaded.items() if k in SCHEMA_BY_NAME}
@@ -204,7 +204,7 @@ def plot_log(log_path: Path, png: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ttimpact_ros.core.params import preset
+    from ttimpact_ros.core.schema import preset
     from ttimpact_ros.tuning import SearchSpace, TuneConfig, Tuner
     from ttimpact_ros.tuning.engines import make_engine
 

@@ -7,7 +7,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ttimpact_ros.core.params import SCHEMA, Param, preset
+from ttimpact_ros.core.schema import SCHEMA, Param, preset
 
 #: Which stage switch makes a parameter matter (parameters of a switched-off stage are not
 #: searched: they cannot change the fitness).

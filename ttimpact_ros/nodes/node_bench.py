@@ -16,7 +16,7 @@ small-message hop. The first ``WARMUP_S`` (0.5 s) of each run is left out (stead
 Frames come from a short recording played in a loop (``max_frames``
 limits the run). Environment (DDS loopback, domain) is the caller's.
 
-``python -m ttimpact_ros.nodes.bench [--duration S] [--cases small,full-composed,...]``
+``python -m ttimpact_ros.nodes.node_bench [--duration S] [--cases small,full-composed,...]``
 prints the figures; :func:`node_latency_bench` returns them.
 """
 from __future__ import annotations
@@ -172,7 +172,7 @@ def node_latency_bench(duration_s: float = 10.0, rate_hz: float = 100.0,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m ttimpact_ros.nodes.bench",
+    p = argparse.ArgumentParser(prog="python -m ttimpact_ros.nodes.node_bench",
                                 description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=10.0, help="seconds per case")
     p.add_argument("--rate", type=float, default=100.0, help="frame rate (Hz)")

@@ -1,14 +1,14 @@
 """Offline processing: recorded frames -> the processor node's estimates, without ROS.
 
 :class:`OfflineProcessor` is the per-frame logic of ``processor_node``
-(:mod:`ttimpact_ros.nodes.processor`) as a plain object: the same parameters (the node's
+(:mod:`ttimpact_ros.nodes.processor_node`) as a plain object: the same parameters (the node's
 defaults per algorithm, overridden from the same ROS parameter file), the same input
 conversion (mono8 / mono16 with ``mono16_bits`` / 32FC1; 36 x 180 working images, panoramas
 resampled, annular frames unwrapped with the lens calibration), the same frame-interval
 rules (first frame after a (re)start at ``nominal_rate_hz``; a repeated stamp or a small step
 back rejects the frame; a jump beyond ``max_frame_gap_s`` restarts the pipeline), the same
-calibration and estimate rules (:mod:`ttimpact_ros.nodes.estimate`) -- it *is* the node's
-code (:mod:`ttimpact_ros.nodes.frames`). A test runs the real node on the same frames and
+calibration and estimate rules (:mod:`ttimpact_ros.processing.estimation`) -- it *is* the node's
+code (:mod:`ttimpact_ros.processing.frame_processor`). A test runs the real node on the same frames and
 requires identical messages.
 
 :func:`process_source` runs a frame source through it and writes ``/tti/estimate``
@@ -29,15 +29,20 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from ttimpact_ros.nodes.frames import (FrameProcessor, FrameRejected, FrameResult,
-                                       processor_values, read_parameter_file)
+from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage, stamp_of_seconds
+from ttimpact_ros.io.topics import ESTIMATE_TOPIC, LPTC_TOPIC, absolute
+from ttimpact_ros.io.typestore import typestore
+from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
+from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
+                                                      read_parameter_file)
 
-__all__ = ["ESTIMATE_TOPIC", "LPTC_TOPIC", "FrameResult", "OfflineProcessor", "ProcessSummary",
+__all__ = ["BAG_ESTIMATE_TOPIC", "BAG_LPTC_TOPIC", "FrameResult", "OfflineProcessor", "ProcessSummary",
            "Rejected", "pipeline_parameters", "process_source", "processor_values",
            "read_parameter_file"]
 
-ESTIMATE_TOPIC = "/tti/estimate"
-LPTC_TOPIC = "/tti/lptc"
+#: The bag topics: the processor node's outputs under the root namespace.
+BAG_ESTIMATE_TOPIC = absolute(ESTIMATE_TOPIC)
+BAG_LPTC_TOPIC = absolute(LPTC_TOPIC)
 ESTIMATE_TYPE = "ttimpact_msgs/msg/TimeToImpactArray"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 #: frame_id of the outputs when the source does not carry one (the replay node's default).
@@ -45,7 +50,7 @@ DEFAULT_FRAME_ID = "ttimpact_camera"
 
 
 class OfflineProcessor(FrameProcessor):
-    """The processor node's frame -> estimate logic (:class:`~ttimpact_ros.nodes.frames.
+    """The processor node's frame -> estimate logic (:class:`~ttimpact_ros.processing.frame_processor.
     FrameProcessor`, the very code the node runs) with the node's bookkeeping: a rejected
     frame is returned as :class:`Rejected` and counted instead of raised.
 
@@ -110,8 +115,6 @@ class ProcessSummary:
 
 
 def _estimate_msg(types: Any, stamp_s: float, frame_id: str, res: FrameResult) -> Any:
-    from ttimpact_ros.io.bag import stamp_of_seconds
-
     Header, Time = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
     TTI = types["ttimpact_msgs/msg/TimeToImpact"]
     Arr = types[ESTIMATE_TYPE]
@@ -159,9 +162,6 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
     overwrite : bool
         Replace an existing ``out`` (only once the new bag is complete).
     """
-    from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage
-    from ttimpact_ros.nodes.typestore import typestore
-
     proc = processor if processor is not None else OfflineProcessor()
     target, storage = bag_path_and_storage(out, storage)
     if target.exists() and not overwrite:
@@ -176,9 +176,9 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
     try:
         writer = BagWriter(work / target.name, storage=storage, typestore=typestore())
         types = writer.typestore.types
-        writer.add_topic(ESTIMATE_TOPIC, ESTIMATE_TYPE)
+        writer.add_topic(BAG_ESTIMATE_TOPIC, ESTIMATE_TYPE)
         if lptc:
-            writer.add_topic(LPTC_TOPIC, IMAGE_TYPE)
+            writer.add_topic(BAG_LPTC_TOPIC, IMAGE_TYPE)
         rows = None
         if csv_target is not None:
             csv_file = open(work / "estimates.csv", "w", newline="")
@@ -195,12 +195,12 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
                 if isinstance(res, Rejected):
                     continue
                 ns = _ns(res.stamp_s)
-                writer.write(ESTIMATE_TOPIC, _estimate_msg(types, res.stamp_s, frame_id, res),
+                writer.write(BAG_ESTIMATE_TOPIC, _estimate_msg(types, res.stamp_s, frame_id, res),
                              ns)
                 if lptc:
                     msg = writer.image_msg(res.stamp_s, res.lptc, encoding="32FC1",
                                            frame_id=frame_id)
-                    writer.write(LPTC_TOPIC, msg, ns)
+                    writer.write(BAG_LPTC_TOPIC, msg, ns)
                 if rows is not None:
                     for e in res.estimates:
                         rows.writerow([repr(res.stamp_s), e["receptive_field"],
@@ -228,37 +228,16 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
 
 
 def _ns(stamp_s: float) -> int:
-    from ttimpact_ros.io.bag import stamp_of_seconds
-
     sec, nsec = stamp_of_seconds(stamp_s)
     return sec * 1_000_000_000 + nsec
 
 
 def iter_estimates(bag: str | os.PathLike[str]) -> Iterable[tuple[int, Any]]:
     """``(bag time ns, TimeToImpactArray)`` of a bag written by :func:`process_source`."""
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader  # lazy: rosbags' reader stack, only for reading back
 
-    from ttimpact_ros.nodes.typestore import typestore
 
     with AnyReader([Path(bag)], default_typestore=typestore()) as reader:
-        conns = [c for c in reader.connections if c.topic == ESTIMATE_TOPIC]
+        conns = [c for c in reader.connections if c.topic == BAG_ESTIMATE_TOPIC]
         for conn, t, raw in reader.messages(connections=conns):
             yield t, reader.deserialize(raw, conn.msgtype)
-
-
-def pipeline_parameters(values: Mapping[str, Any], *, algorithm: int | None = None
-                        ) -> dict[str, Any]:
-    """The pipeline (core schema) entries of a processor parameter mapping, validated; the
-    node's own parameters are dropped, unknown names raise ``ValueError``, and an
-    ``algorithm`` entry must agree with ``algorithm``."""
-    from ttimpact_ros.core.params import SCHEMA_BY_NAME, validate
-    from ttimpact_ros.nodes.node_params import PROCESSOR_PARAMS
-
-    node = {p.name for p in PROCESSOR_PARAMS}
-    algo = values.get("algorithm")
-    if algo is not None and algorithm is not None and int(algo) != int(algorithm):
-        raise ValueError(f"the parameters are for algorithm {algo}, not {algorithm}")
-    unknown = sorted(k for k in values if k not in SCHEMA_BY_NAME and k not in node)
-    if unknown:
-        raise ValueError(f"unknown parameter(s): {', '.join(unknown)}")
-    return validate({k: v for k, v in values.items() if k in SCHEMA_BY_NAME})

@@ -31,7 +31,7 @@ from std_msgs.msg import Header
 from . import qos
 from .node_params import CAMERA_PARAMS
 from .param_bridge import ParamBridge
-from .replay import publish_image, to_stamp
+from .replay_node import publish_image, to_stamp
 from .spin import run_node
 
 
@@ -94,7 +94,7 @@ class SimDevice:
     """The simulator as a camera, paced at ``rate_hz``.
 
     ``spec`` ``"posts"``: the robot driving its endless loop past textured posts
-    (:func:`ttimpact_ros.sim.scenes.posts_world`), rendered frame by frame; any other spec is
+    (:func:`ttimpact_ros.sim.worlds.posts_world`), rendered frame by frame; any other spec is
     a ``sim`` frame source (:func:`ttimpact_ros.io.sources.open_source`, e.g. ``sim:rail``),
     restarted at its end. Frame ``k`` is acquired at simulated time ``k / rate_hz`` and
     stamped ``start + k / rate_hz`` (wall clock at the first frame): the world moves
@@ -114,7 +114,7 @@ class SimDevice:
     def _frames(self) -> Iterator[np.ndarray]:
         if self.spec in ("", "posts", "sim:posts"):
             from ttimpact_ros.sim.camera import AnnularCamera, PanoramicCamera
-            from ttimpact_ros.sim.scenes import posts_trajectory, posts_world
+            from ttimpact_ros.sim.worlds import posts_trajectory, posts_world
             from ttimpact_ros.sim.simulation import Simulation
 
             cam = AnnularCamera() if self.output == "annular" else PanoramicCamera()

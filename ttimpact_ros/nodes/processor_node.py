@@ -35,12 +35,12 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray
-from ttimpact_ros.core.params import SCHEMA_BY_NAME
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 
 from . import qos
-from .estimate import LEVEL_NAMES
-from .frames import FrameProcessor, FrameRejected, FrameResult
-from .node_params import PROCESSOR_PARAMS, check_processor_consistency, processor_defaults
+from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
+from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, check_processor_consistency,
+                                                      processor_defaults)
 from .param_bridge import ParamBridge
 from .spin import run_node
 
@@ -63,15 +63,6 @@ class InProcessImage:
         self.header, self.encoding, self.array = header, encoding, array
         self.height, self.width = (int(array.shape[0]), int(array.shape[1])) \
             if array.ndim == 2 else (0, 0)
-
-
-class Reject(Exception):
-    """A frame that is not processed; ``reason`` is the diagnostics counter key."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(detail)
-        self.reason = reason
-        self.detail = detail
 
 
 def _stamp_s(stamp: Any) -> float:
@@ -176,23 +167,23 @@ class ProcessorNode(Node):
 
     # -- input -----------------------------------------------------------------------------
     def _decode(self, msg: Image) -> np.ndarray:
-        """The native array of ``msg`` (or of an in-process frame), or :class:`Reject`."""
+        """The native array of ``msg`` (or of an in-process frame), or :class:`FrameRejected`."""
         from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
 
         if isinstance(msg, InProcessImage):
             arr = msg.array
         else:
             if msg.height == 0 or msg.width == 0 or len(msg.data) == 0:
-                raise Reject("empty", f"zero-sized image {msg.width} x {msg.height} "
+                raise FrameRejected("empty", f"zero-sized image {msg.width} x {msg.height} "
                              f"({len(msg.data)} bytes)")
             try:
                 arr = image_to_array(msg, topic=self._topic)
             except UnsupportedEncoding:
-                raise Reject("unsupported_encoding",
+                raise FrameRejected("unsupported_encoding",
                              f"Raw image topic '{self._topic}' has unsupported encoding "
                              f"'{msg.encoding}' (accepted: mono8, mono16, 32FC1)") from None
             except ValueError as exc:
-                raise Reject("malformed", f"malformed image: {exc}") from None
+                raise FrameRejected("malformed", f"malformed image: {exc}") from None
         if arr.ndim == 2:
             self._last_encoding, self._last_size = msg.encoding, f"{arr.shape[1]}x{arr.shape[0]}"
         return arr
@@ -234,12 +225,10 @@ class ProcessorNode(Node):
             try:
                 res = self.frames.process(_stamp_s(msg.header.stamp), arr,
                                           stages=self.params["publish_stages"])
-            except FrameRejected as r:
-                raise Reject(r.reason, r.detail) from None
             finally:
                 self._log_events()
             self._publish(msg, res)
-        except Reject as r:
+        except FrameRejected as r:
             st.count("rejected")
             st.rejected[r.reason] += 1
             st.last_rejection = f"{r.reason}: {r.detail}"
@@ -366,10 +355,6 @@ class ProcessorNode(Node):
         self._pub_diag.publish(arr)
         self._stats.window.clear()
         self._stats.window_start = time.monotonic()
-
-
-def level_name(level: int) -> str:
-    return LEVEL_NAMES.get(int(level), str(level))
 
 
 def main(args: Sequence[str] | None = None) -> int:

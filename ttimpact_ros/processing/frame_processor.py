@@ -1,6 +1,6 @@
 """The processor's frame -> estimate logic as a plain object (no rclpy), shared by
-``processor_node`` (:mod:`.processor`) and offline processing (``ttimpact process-bag``,
-:mod:`ttimpact_ros.evaluate.offline`), so the two cannot drift apart.
+``processor_node`` (:mod:`ttimpact_ros.nodes.processor_node`) and offline processing (``ttimpact process-bag``,
+:mod:`ttimpact_ros.processing.offline`), so the two cannot drift apart.
 
 Per frame: the native image (mono8 / mono16 with ``mono16_bits`` significant bits / 32FC1)
 becomes the 36 x 180 working image (36 x 180 passes, panoramas are resampled, annular frames
@@ -8,34 +8,27 @@ unwrapped with the lens calibration); the frame interval follows the stamps (the
 after a (re)start uses ``nominal_rate_hz``; a repeated stamp or a small step back rejects the
 frame; a jump beyond ``max_frame_gap_s`` either way restarts the pipeline); the pipeline steps;
 each receptive field's energy becomes seconds, confidence and level
-(:mod:`.estimate`). A rejected frame raises :class:`FrameRejected` with the diagnostics
+(:mod:`.estimation`). A rejected frame raises :class:`FrameRejected` with the diagnostics
 reason and leaves the stream state unchanged.
 """
 from __future__ import annotations
 
 import math
-import os
 from collections import Counter
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
-from ttimpact_ros.core.params import SCHEMA_BY_NAME
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
-
-from .estimate import estimators_for
-from .node_params import (PROCESSOR_SCHEMA, check_processor_consistency,
-                          parse_receptive_fields, processor_defaults)
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME
+from ttimpact_ros.processing.estimation import estimators_for
+from ttimpact_ros.processing.processor_schema import parse_receptive_fields
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
 MAX_INPUT_SHAPES = 4
-#: Parameter-file keys that configure ROS itself, not the processor (ignored offline).
-_ROS_ONLY_PREFIXES = ("qos_overrides.", "use_sim_time", "start_type_description_service")
-
 
 class FrameRejected(Exception):
     """A frame that is not processed; ``reason`` is the diagnostics counter key."""
@@ -59,73 +52,6 @@ class FrameResult:
     lptc: np.ndarray
     stages: dict[str, np.ndarray] = field(default_factory=dict)
     restarted: bool = False
-
-
-# -- parameters ------------------------------------------------------------------------------
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
-def read_parameter_file(path: str | os.PathLike[str], node: str = "processor_node"
-                        ) -> dict[str, Any]:
-    """Parameters from a ROS 2 parameter file (``node: ros__parameters: ...``, also ``/**``
-    and namespaced keys; nested mappings become dotted names) or a flat YAML mapping of
-    parameter names. ROS-level keys (``qos_overrides.*``, ``use_sim_time``) are dropped."""
-    import yaml
-
-    p = Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    if doc is None:
-        return {}
-    if not isinstance(doc, Mapping):
-        raise ValueError(f"{p}: expected a mapping of parameters, got {type(doc).__name__}")
-    sections = {k: v for k, v in doc.items()
-                if isinstance(v, Mapping) and "ros__parameters" in v}
-    if sections:
-        values: dict[str, Any] = {}
-        wanted = [k for k in sections if str(k).strip("/").split("/")[-1] in ("**", node)]
-        if not wanted:
-            raise ValueError(f"{p}: no parameters for node {node!r} (sections: "
-                             f"{', '.join(map(str, sections))})")
-        for k in wanted:      # "/**" first, the node's own section wins
-            values.update(_flatten(sections[k]["ros__parameters"]))
-    else:
-        values = _flatten(doc)
-    return {k: v for k, v in values.items() if not k.startswith(_ROS_ONLY_PREFIXES)}
-
-
-def processor_values(overrides: Mapping[str, Any] | None = None, *,
-                     algorithm: int | None = None) -> dict[str, Any]:
-    """Every processor parameter: the node's defaults for the algorithm, then ``overrides``
-    (validated by the schema; unknown names raise ``ValueError``), then its consistency
-    rules (:func:`.node_params.check_processor_consistency`)."""
-    schema = {p.name: p for p in PROCESSOR_SCHEMA}
-    ov = dict(overrides or {})
-    algo = ov.pop("algorithm", None)
-    if algorithm is not None:
-        if algo is not None and int(algo) != int(algorithm):
-            raise ValueError(f"the parameters say algorithm {algo}, but {algorithm} was asked "
-                             "for")
-        algo = algorithm
-    algo = schema["algorithm"].validate(4 if algo is None else algo)
-    values = processor_defaults(algo)
-    unknown = sorted(set(ov) - set(schema))
-    if unknown:
-        raise ValueError(f"unknown processor parameter(s): {', '.join(unknown)}")
-    for k, v in ov.items():
-        values[k] = schema[k].validate(v)
-    check_processor_consistency(values)
-    return values
 
 
 # -- the frame processor ---------------------------------------------------------------------

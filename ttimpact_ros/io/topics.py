@@ -1,0 +1,20 @@
+"""The topic names of the ttimpact interface: one definition for the nodes (relative names,
+so a node's namespace applies), offline bags and the conversion tools (absolute names, as a
+bag recorded from a node in the root namespace holds them)."""
+from __future__ import annotations
+
+#: Images in: the camera driver's or the replay node's output, the processor's input.
+IMAGE_TOPIC = "camera/image_raw"
+#: Per-receptive-field estimates (``ttimpact_msgs/TimeToImpactArray``).
+ESTIMATE_TOPIC = "tti/estimate"
+#: The LPTC map (``sensor_msgs/Image`` 32FC1).
+LPTC_TOPIC = "tti/lptc"
+#: Prefix of the per-stage debug images (``tti/stages/<stage>``).
+STAGES_TOPIC = "tti/stages"
+#: ``diagnostic_msgs/DiagnosticArray`` (absolute by ROS convention).
+DIAGNOSTICS_TOPIC = "/diagnostics"
+
+
+def absolute(topic: str) -> str:
+    """``topic`` resolved in the root namespace (``tti/estimate`` -> ``/tti/estimate``)."""
+    return topic if topic.startswith("/") else "/" + topic

@@ -1,0 +1,284 @@
+"""The processor's parameter schema (no rclpy import): the core schema plus what the
+processor adds (input handling, calibration, alert levels), its defaults per algorithm, its
+cross-parameter rules and the reading of ROS parameter files.
+
+The pipeline parameters are the core schema (:data:`ttimpact_ros.core.schema.SCHEMA`); the
+entries here are what the processor adds. Both go through
+:mod:`ttimpact_ros.nodes.param_bridge` into ROS parameter descriptors, and through
+``ttimpact params --yaml`` into ``config/algorithm{1..4}.yaml``, so there is one definition of
+every parameter's name, default, range and description. The camera and replay nodes' own
+entries (:mod:`ttimpact_ros.nodes.node_params`) are built with the same :class:`NodeParam`.
+
+:class:`NodeParam` adds the kinds ``"string"`` and ``"string_array"`` to the schema's
+``float | int | bool | choice``.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from ttimpact_ros.core.receptive_field import ReceptiveField
+from ttimpact_ros.core.schema import SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
+from ttimpact_ros.processing.estimation import estimators_for
+
+
+@dataclass(frozen=True)
+class NodeParam(Param):
+    """A node parameter: :class:`Param` plus the kinds ``string`` and ``string_array``."""
+
+    def validate(self, value: Any) -> Any:
+        if self.kind == "string":
+            if not isinstance(value, str):
+                raise ValueError(f"parameter '{self.name}' must be a string, got {value!r}")
+            return value
+        if self.kind == "string_array":
+            if isinstance(value, str) or not all(isinstance(v, str) for v in value):
+                raise ValueError(
+                    f"parameter '{self.name}' must be a list of strings, got {value!r}")
+            return list(value)
+        return super().validate(value)
+
+
+def float_param(name: str, default: float, low: float, high: float, unit: str, description: str, *,
+       read_only: bool = False, log: bool = False) -> NodeParam:
+    return NodeParam(name, float(default), "float", "node", unit, description, low=low,
+                     high=high, log=log, tunable=False, read_only=read_only, source="design")
+
+
+def int_param(name: str, default: int, low: int, high: int, unit: str, description: str, *,
+       read_only: bool = False) -> NodeParam:
+    return NodeParam(name, int(default), "int", "node", unit, description, low=low, high=high,
+                     tunable=False, read_only=read_only, source="design")
+
+
+def bool_param(name: str, default: bool, description: str, *, read_only: bool = False) -> NodeParam:
+    return NodeParam(name, default, "bool", "node", "", description, tunable=False,
+                     read_only=read_only, source="design")
+
+
+def choice_param(name: str, default: Any, choices: tuple[Any, ...], description: str, *,
+       read_only: bool = False) -> NodeParam:
+    return NodeParam(name, default, "choice", "node", "", description, choices=choices,
+                     tunable=False, read_only=read_only, source="design")
+
+
+def string_param(name: str, default: str, description: str, *, read_only: bool = False) -> NodeParam:
+    return NodeParam(name, default, "string", "node", "", description, tunable=False,
+                     read_only=read_only, source="design")
+
+
+def string_array_param(name: str, default: list[str], description: str, *,
+        read_only: bool = False) -> NodeParam:
+    return NodeParam(name, tuple(default), "string_array", "node", "", description,
+                     tunable=False, read_only=read_only, source="design")
+
+
+#: Calibration curve parameters (ALGORITHM.md section 4, eq. 18/19):
+#: ``E = A + (K - A) / (C + Q * t^-B)^(1/V)``. The defaults are a placeholder curve (energy
+#: falling with time to impact, mid-curve at 3 s) until ``calibration_file`` or fitted values
+#: are given; they are *not* a fit of any algorithm.
+CALIBRATION_KEYS: tuple[str, ...] = ("A", "K", "B", "C", "Q", "V")
+
+PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
+    choice_param("algorithm", 4, (1, 2, 3, 4),
+       "the paper's algorithm whose preset supplies the pipeline defaults (ALGORITHM.md 3)",
+       read_only=True),
+    string_array_param("receptive_fields", ["left:90:0:2:8"],
+        "receptive fields 'name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 "
+        "azimuth, 36 x 180 working-image pixels); one estimate each"),
+    choice_param("input_mode", "auto", ("auto", "panoramic", "annular"),
+       "input image kind: 'annular' full sensor frames are unwrapped with the lens "
+       "calibration; 'panoramic' frames are resampled to 36 x 180; 'auto' picks annular when "
+       "the size matches the lens calibration"),
+    string_param("lens_file", "", "lens calibration YAML for annular input ('' = config/lens.yaml)",
+       read_only=True),
+    int_param("mono16_bits", 12, 8, 16, "bit",
+       "significant bits of mono16 input (12: data in 0..4095, as the paper's sensor)"),
+    float_param("nominal_rate_hz", 100.0, 1.0, 10000.0, "Hz",
+       "frame rate assumed for the first frame after a (re)start, when no interval is known"),
+    float_param("max_frame_gap_s", 0.5, 0.01, 10.0, "s",
+       "a stamp jump forward longer than this (or backwards by more than this) restarts the "
+       "pipeline; a smaller backwards step or a repeated stamp rejects the frame"),
+    float_param("warmup_s", 2.0, 0.0, 600.0, "s",
+       "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
+    float_param("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),
+    float_param("level_warning_s", 2.0, 0.0, 1000.0, "s",
+       "time to impact at or below which level = WARNING (>= level_alert_s)"),
+    float_param("level_monitor_s", 5.0, 0.0, 1000.0, "s",
+       "time to impact at or below which level = MONITOR (>= level_warning_s)"),
+    string_param("calibration_file", "",
+       "calibration YAML (core.calibration.LogisticCalibration); '' = the calibration.* "
+       "parameters"),
+    float_param("calibration.A", 0.0, -1e6, 1e6, "energy", "eq. 18 lower asymptote A"),
+    float_param("calibration.K", 1.0, -1e6, 1e6, "energy", "eq. 18 upper asymptote K"),
+    float_param("calibration.B", -1.5, -100.0, 100.0, "", "eq. 18 growth rate B (negative: energy falls "
+       "with time to impact)"),
+    float_param("calibration.C", 1.0, 0.0, 1e6, "", "eq. 18 constant C (>= 0)"),
+    float_param("calibration.Q", 0.19245, 1e-12, 1e12, "", "eq. 18 scale Q", log=True),
+    float_param("calibration.V", 1.0, 1e-6, 1e3, "", "eq. 18 asymmetry V", log=True),
+    float_param("calibration.max_tti_s", 10.0, 0.01, 1e4, "s",
+       "longest calibrated time to impact: longer estimates, and energies below the curve "
+       "there, are reported as +inf (nothing approaching)"),
+    bool_param("publish_lptc", True, "publish the LPTC map on tti/lptc (32FC1)"),
+    bool_param("publish_stages", False,
+       "publish every pipeline stage on tti/stages/<stage> (32FC1, debugging)"),
+    float_param("diagnostics_period_s", 1.0, 0.1, 60.0, "s", "period of /diagnostics", read_only=True),
+)
+
+def param_defaults(params: tuple[Param, ...]) -> dict[str, Any]:
+    return {p.name: (list(p.default) if p.kind == "string_array" else p.default) for p in params}
+
+
+def processor_defaults(algorithm: int = 4) -> dict[str, Any]:
+    """Every processor parameter (pipeline schema + node) at its default for ``algorithm``."""
+    values = param_defaults(PROCESSOR_PARAMS)
+    values["algorithm"] = int(algorithm)
+    values.update(preset(algorithm))
+    return values
+
+
+def check_processor_consistency(values: Mapping[str, Any]) -> None:
+    """Cross-parameter rules of the processor; raise ``ValueError`` naming the rule.
+
+    Also parses the receptive fields and builds the calibration (file or parameters), so a
+    value that would fail when applied is rejected when set.
+    """
+    a, w, m = values["level_alert_s"], values["level_warning_s"], values["level_monitor_s"]
+    if not (a <= w <= m):
+        raise ValueError(f"level thresholds must satisfy level_alert_s <= level_warning_s <= "
+                         f"level_monitor_s, got {a:g}, {w:g}, {m:g}")
+    rfs = parse_receptive_fields(values["receptive_fields"])
+    estimators_for(values, [rf.name for rf in rfs])
+
+
+def parse_receptive_fields(specs: Any) -> list[Any]:
+    """``receptive_fields`` parameter -> ReceptiveField list (``ValueError`` if bad)."""
+    if not specs:
+        raise ValueError("receptive_fields must name at least one receptive field")
+    rfs = [ReceptiveField.parse(s) for s in specs]
+    names = [rf.name for rf in rfs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"receptive field names must be unique, got {names}")
+    return rfs
+
+
+#: Every processor parameter, node entries (``algorithm`` first) then the pipeline schema.
+PROCESSOR_SCHEMA: tuple[Param, ...] = tuple(PROCESSOR_PARAMS) + tuple(SCHEMA)
+
+
+#: Parameter-file keys that configure ROS itself, not the processor (ignored offline).
+_ROS_ONLY_PREFIXES = ("qos_overrides.", "use_sim_time", "start_type_description_service")
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def read_parameter_file(path: str | os.PathLike[str], node: str = "processor_node"
+                        ) -> dict[str, Any]:
+    """Parameters from a ROS 2 parameter file (``node: ros__parameters: ...``, also ``/**``
+    and namespaced keys; nested mappings become dotted names) or a flat YAML mapping of
+    parameter names. ROS-level keys (``qos_overrides.*``, ``use_sim_time``) are dropped."""
+    p = Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{p}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if doc is None:
+        return {}
+    if not isinstance(doc, Mapping):
+        raise ValueError(f"{p}: expected a mapping of parameters, got {type(doc).__name__}")
+    sections = {k: v for k, v in doc.items()
+                if isinstance(v, Mapping) and "ros__parameters" in v}
+    if sections:
+        values: dict[str, Any] = {}
+        wanted = [k for k in sections if str(k).strip("/").split("/")[-1] in ("**", node)]
+        if not wanted:
+            raise ValueError(f"{p}: no parameters for node {node!r} (sections: "
+                             f"{', '.join(map(str, sections))})")
+        for k in wanted:      # "/**" first, the node's own section wins
+            values.update(_flatten(sections[k]["ros__parameters"]))
+    else:
+        values = _flatten(doc)
+    return {k: v for k, v in values.items() if not k.startswith(_ROS_ONLY_PREFIXES)}
+
+
+def check_algorithm_agrees(in_values: Any, asked: int | None) -> None:
+    """A parameter file's ``algorithm`` entry must agree with the algorithm asked for (on the
+    command line); ``None`` on either side agrees with anything."""
+    if in_values is not None and asked is not None and int(in_values) != int(asked):
+        raise ValueError(f"the parameters are for algorithm {in_values}, but {asked} was "
+                         "asked for")
+
+
+def processor_values(overrides: Mapping[str, Any] | None = None, *,
+                     algorithm: int | None = None) -> dict[str, Any]:
+    """Every processor parameter: the node's defaults for the algorithm, then ``overrides``
+    (validated by the schema; unknown names raise ``ValueError``), then its consistency
+    rules (:func:`check_processor_consistency`)."""
+    schema = {p.name: p for p in PROCESSOR_SCHEMA}
+    ov = dict(overrides or {})
+    algo = ov.pop("algorithm", None)
+    check_algorithm_agrees(algo, algorithm)
+    if algorithm is not None:
+        algo = algorithm
+    algo = schema["algorithm"].validate(4 if algo is None else algo)
+    values = processor_defaults(algo)
+    unknown = sorted(set(ov) - set(schema))
+    if unknown:
+        raise ValueError(f"unknown processor parameter(s): {', '.join(unknown)}")
+    for k, v in ov.items():
+        values[k] = schema[k].validate(v)
+    check_processor_consistency(values)
+    return values
+
+
+def pipeline_parameters(values: Mapping[str, Any], *, algorithm: int | None = None
+                        ) -> dict[str, Any]:
+    """The pipeline (core schema) entries of a processor parameter mapping, validated; the
+    node's own parameters are dropped, unknown names raise ``ValueError``, and an
+    ``algorithm`` entry must agree with ``algorithm``."""
+    node = {p.name for p in PROCESSOR_PARAMS}
+    check_algorithm_agrees(values.get("algorithm"), algorithm)
+    unknown = sorted(k for k in values if k not in SCHEMA_BY_NAME and k not in node)
+    if unknown:
+        raise ValueError(f"unknown parameter(s): {', '.join(unknown)}")
+    return validate({k: v for k, v in values.items() if k in SCHEMA_BY_NAME})
+
+
+def yaml_value(value: Any) -> str:
+    """A YAML scalar that PyYAML and ROS (``-p name:=value``, ``--params-file``) read back
+    with its type: floats always carry a '.', strings are quoted, lists are flow lists."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"non-finite parameter value {value!r}")
+        text = repr(value)
+        if "e" in text:
+            mant, exp = text.split("e")
+            if "." not in mant:
+                mant += ".0"
+            if exp[0] not in "+-":
+                exp = "+" + exp
+            text = f"{mant}e{exp}"
+        return text
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(yaml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as a parameter value")

@@ -1,6 +1,6 @@
 # Processor parameters of the paper's algorithm #3 (Skelton, Finn &
 # Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema
-# (ttimpact_ros/core/schema.py, ttimpact_ros/nodes/node_params.py) by
+# (ttimpact_ros/core/schema.py, ttimpact_ros/processing/processor_schema.py) by
 #   ttimpact params --yaml --algorithm 3
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
 # Use: processor_node --ros-args --params-file config/algorithm3.yaml

@@ -1,4 +1,5 @@
-"""The fused numba kernels (core/_kernels.py) against the numpy/OpenCV reference path."""
+"""The fused numba backend (core/fused.py, core/_kernels.py) against the numpy/OpenCV
+reference, and how a pipeline chooses its backend (core/backend.py)."""
 from __future__ import annotations
 
 import os
@@ -9,7 +10,11 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core import Pipeline, _kernels
-from ttimpact_ros.core.filters import gaussian_fused, spatial_gaussian
+from ttimpact_ros.core import pipeline as pipeline_mod
+from ttimpact_ros.core.backend import BACKENDS, ENV_NUMBA, resolve_backend
+from ttimpact_ros.core.filters import spatial_gaussian
+from ttimpact_ros.core.fused import gaussian_fused
+from ttimpact_ros.core.pipeline_bench import pipeline_fps
 from ttimpact_ros.core.stimuli import drift, natural_texture
 
 DT = 0.01
@@ -21,21 +26,20 @@ def frames() -> list[np.ndarray]:
     return list(drift(natural_texture("gravel"), 0.25, 12, contrast=0.3))
 
 
-def _run(enabled: bool, algorithm: int, params: dict, frames: list[np.ndarray],
+def _run(backend: str, algorithm: int, params: dict, frames: list[np.ndarray],
          batch: bool) -> list:
-    old = _kernels.ENABLED
-    _kernels.ENABLED = enabled
-    try:
-        p = Pipeline(algorithm, params, record_stages=True)
-        outs = []
-        for f in frames:
-            x = np.stack([f, f[::-1], f * 0.5]) if batch else f
-            outs.append(p.step(x, DT))
-        return outs
-    finally:
-        _kernels.ENABLED = old
+    p = Pipeline(algorithm, params, record_stages=True, backend=backend)
+    assert p.backend == backend
+    outs = []
+    for f in frames:
+        x = np.stack([f, f[::-1], f * 0.5]) if batch else f
+        outs.append(p.step(x, DT))
+    return outs
 
 
+#: Each algorithm's tuned preset (what ``Pipeline(n)`` runs), and variants that take the
+#: other branches of the fused kernels (no wrap, other intensity sources and normalisers,
+#: special-cased and general Naka-Rushton exponents, no high-pass or optical scaling).
 VARIANTS = [
     (1, {}), (2, {}), (3, {}), (4, {}),
     (4, {"wrap_columns": False}),
@@ -50,8 +54,8 @@ VARIANTS = [
 @pytest.mark.parametrize("algorithm,params", VARIANTS)
 def test_fused_path_matches_numpy_reference(algorithm: int, params: dict, batch: bool,
                                             frames: list[np.ndarray]) -> None:
-    fast = _run(True, algorithm, params, frames, batch)
-    ref = _run(False, algorithm, params, frames, batch)
+    fast = _run("numba", algorithm, params, frames, batch)
+    ref = _run("numpy", algorithm, params, frames, batch)
     for a, b in zip(fast, ref):
         assert a.stages.keys() == b.stages.keys()
         for key in b.stages:
@@ -81,31 +85,79 @@ def test_gaussian_fused_is_bit_identical_to_spatial_gaussian(fwhm: float, wrap: 
 
 @needs_numba
 def test_fused_batch_equals_loop_of_singles(frames: list[np.ndarray]) -> None:
-    batched = _run(True, 4, {}, frames, True)
-    singles = [_run(True, 4, {}, [g(f) for f in frames], False)
+    batched = _run("numba", 4, {}, frames, True)
+    singles = [_run("numba", 4, {}, [g(f) for f in frames], False)
                for g in (lambda f: f, lambda f: f[::-1], lambda f: f * 0.5)]
     for t, out in enumerate(batched):
         for b in range(3):
             np.testing.assert_allclose(out.lptc[b], singles[b][t].lptc, rtol=1e-5, atol=1e-9)
 
 
+# -- choosing the backend ------------------------------------------------------------------
+def test_backend_is_chosen_when_the_pipeline_is_built(monkeypatch: pytest.MonkeyPatch) -> None:
+    # "auto" / None: numba when installed, unless the environment (read now) says no
+    monkeypatch.delenv(ENV_NUMBA, raising=False)
+    auto = "numba" if _kernels.AVAILABLE else "numpy"
+    assert Pipeline().backend == Pipeline(backend="auto").backend == auto
+    for off in ("0", "false", "no"):
+        monkeypatch.setenv(ENV_NUMBA, off)
+        assert Pipeline().backend == "numpy" and resolve_backend() == "numpy"
+    built_while_off = Pipeline(4)
+    monkeypatch.setenv(ENV_NUMBA, "1")
+    assert Pipeline().backend == auto
+    assert built_while_off.backend == "numpy"   # the environment is not read again
+    assert Pipeline(backend="numpy").backend == "numpy"
+    with pytest.raises(ValueError, match="backend must be one of"):
+        Pipeline(backend="cuda")
+
+
+@needs_numba
+def test_backend_survives_reset_and_reaches_chunked_children(
+        monkeypatch: pytest.MonkeyPatch, frames: list[np.ndarray]) -> None:
+    monkeypatch.setattr(pipeline_mod, "BATCH_CHUNK", 2)
+    for backend in BACKENDS:
+        p = Pipeline(4, backend=backend)
+        p.step(np.stack([frames[0]] * 5), DT)
+        assert len(p._chunks) == 3
+        assert all(c.backend == backend for c in p._chunks)
+        assert all(type(s) is BACKENDS[backend].stages[s.name]
+                   for c in p._chunks for s in c.stages)
+        p.reset()
+        assert p.backend == backend
+        assert [type(s) for s in p.stages] == list(BACKENDS[backend].stages.values())
+
+
+def test_bench_reports_its_backend() -> None:
+    report = pipeline_fps(algorithms=(1,), batches=(1,), seconds=0.03, backend="numpy")
+    assert report["backend"] == "numpy" and report["algorithms"]["1"]["single"] > 0
+
+
 def test_numpy_fallback_without_numba() -> None:
-    # numba absent (import blocked) or disabled by the environment: the numpy path runs
+    # numba absent (import blocked): "auto" runs numpy, "numba" says why it cannot
     code = ("import sys; sys.modules['numba'] = None\n"
             "import numpy as np\n"
             "from ttimpact_ros.core import Pipeline, _kernels\n"
-            "assert not _kernels.AVAILABLE and not _kernels.ENABLED\n"
+            "assert not _kernels.AVAILABLE\n"
             "p = Pipeline(4)\n"
+            "assert p.backend == 'numpy', p.backend\n"
             "x = np.random.default_rng(0).random((2, 36, 180)).astype(np.float32)\n"
             "for _ in range(3): out = p.step(x, 0.01)\n"
             "assert np.all(np.isfinite(out.lptc))\n"
+            "try:\n"
+            "    Pipeline(4, backend='numba')\n"
+            "except ValueError as exc:\n"
+            "    assert 'numba is not installed' in str(exc), exc\n"
+            "else:\n"
+            "    raise AssertionError('backend numba without numba')\n"
             "print('ok')\n")
     env = dict(os.environ)
+    env.pop(ENV_NUMBA, None)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          timeout=120)
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr
-    env["TTIMPACT_NUMBA"] = "0"
-    code2 = "from ttimpact_ros.core import _kernels; print(_kernels.ENABLED)"
+    # numba disabled by the environment of a fresh process
+    env[ENV_NUMBA] = "0"
+    code2 = "from ttimpact_ros.core import Pipeline; print(Pipeline().backend)"
     res = subprocess.run([sys.executable, "-c", code2], capture_output=True, text=True,
                          env=env, timeout=120)
-    assert res.returncode == 0 and res.stdout.strip() == "False", res.stderr
+    assert res.returncode == 0 and res.stdout.strip() == "numpy", res.stderr

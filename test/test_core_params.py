@@ -1,9 +1,17 @@
-"""The one parameter schema."""
+"""The one parameter schema and the algorithm presets."""
 from __future__ import annotations
+
+from pathlib import Path
 
 import pytest
 
+from ttimpact_ros.core import ALGORITHMS as CORE_ALGORITHMS
 from ttimpact_ros.core import schema as P
+from ttimpact_ros.core import tuned as tuned_mod
+from ttimpact_ros.core.backend import STAGE_ORDER
+from ttimpact_ros.core.mli import CONTRAST_SOURCES
+from ttimpact_ros.core.presets import PRESETS, PRESETS_BY_NUMBER, AlgorithmPreset
+from ttimpact_ros.tools.params import parameters_markdown
 
 
 def test_every_default_validates_and_has_documentation() -> None:
@@ -46,10 +54,43 @@ def test_presets_and_tunables() -> None:
 
 
 def test_parameter_docs_are_generated_from_the_schema() -> None:
-    from pathlib import Path
-
-    from ttimpact_ros.tools.params import parameters_markdown
-
     doc = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
     assert doc.read_text() == parameters_markdown(), \
         "docs/parameters.md is stale: run `ttimpact params -o docs/parameters.md`"
+
+
+def test_parameter_groups_are_the_stage_order() -> None:
+    assert P.STAGES == ("pipeline", "photoreceptor", "lamina", "emd", "mli", "lptc")
+    assert P.STAGES[1:] == STAGE_ORDER
+
+
+def test_contrast_source_choices_come_from_the_table() -> None:
+    p = P.SCHEMA_BY_NAME["ca_source"]
+    assert p.choices == tuple(CONTRAST_SOURCES) == (1, 2, 3, 4)
+    assert p.description == ("contrast-adaptation intensity source: 1 PR adaptation state, "
+                             "2 PR output, 3 LMC output, 4 EMD delay arm")
+
+
+def test_algorithms_come_from_the_preset_table() -> None:
+    assert P.ALGORITHMS == CORE_ALGORITHMS == (1, 2, 3, 4)
+    assert [p.number for p in PRESETS] == list(P.ALGORITHMS)
+    switches = {q.name for q in P.SCHEMA if q.name.endswith("_enabled")}
+    for entry in PRESETS:
+        assert entry.name and entry.description
+        assert set(entry.switches) <= switches
+        values = P.preset(entry.number, tuned=False)
+        assert all(values[k] is v for k, v in entry.switches.items())
+    with pytest.raises(TypeError):
+        PRESETS[0].switches["lamina_enabled"] = True  # type: ignore[index]
+
+
+def test_a_fifth_preset_is_one_table_entry(monkeypatch: pytest.MonkeyPatch) -> None:
+    fifth = AlgorithmPreset(5, "no_lamina", "#4 without the lamina",
+                            dict(PRESETS_BY_NUMBER[4].switches, lamina_enabled=False))
+    monkeypatch.setattr(P, "PRESETS_BY_NUMBER", {**PRESETS_BY_NUMBER, 5: fifth})
+    monkeypatch.setattr(P, "ALGORITHMS", (1, 2, 3, 4, 5))
+    monkeypatch.setattr(tuned_mod, "TUNED", {5: {"values": {"emd_tau_s": 0.05},
+                                                 "provenance": {}}})
+    assert P.preset(5)["lamina_enabled"] is False and P.preset(5)["emd_tau_s"] == 0.05
+    with pytest.raises(ValueError, match="change its stage switches"):
+        P.check_tuned(5, {"lamina_enabled": True})

@@ -2,12 +2,20 @@
 discrimination), presets, batch = single stream, reset, bad input, receptive fields."""
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 import pytest
 
 from ttimpact_ros.core import Pipeline, ReceptiveField, paper_receptive_field
-from ttimpact_ros.core.schema import ParamSet, preset
+from ttimpact_ros.core import pipeline as pipeline_mod
+from ttimpact_ros.core.backend import STAGE_CLASSES
+from ttimpact_ros.core.geometry import column_of_azimuth
+from ttimpact_ros.core.mli import CONTRAST_SOURCES
 from ttimpact_ros.core.pipeline import STAGE_NAMES
+from ttimpact_ros.core.receptive_field import (RECEPTIVE_FIELD_KINDS, BaseReceptiveField,
+                                               parse_receptive_field, parse_receptive_fields)
+from ttimpact_ros.core.schema import ALGORITHMS, ParamSet, preset
 from ttimpact_ros.core.stimuli import drift, natural_texture
 from ttimpact_ros.evaluate.invariance import steady_responses
 
@@ -53,7 +61,7 @@ def test_algorithm_4_still_tells_speeds_apart(texture_name: str) -> None:
 def test_presets_switch_stages_off_in_one_pipeline() -> None:
     frame = np.full((36, 180), 0.5, np.float32)
     present = {}
-    for alg in (1, 2, 3, 4):
+    for alg in ALGORITHMS:
         out = Pipeline(alg, record_stages=True).step(frame, DT)
         present[alg] = set(out.stages)
         assert set(out.stages) <= set(STAGE_NAMES)
@@ -177,8 +185,6 @@ def test_paper_receptive_field_window() -> None:
 
 
 def test_large_batches_run_in_chunks_with_the_same_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
-    from ttimpact_ros.core import pipeline as pipeline_mod
-
     monkeypatch.setattr(pipeline_mod, "BATCH_CHUNK", 2)
     streams = [_frames(12, s) for s in range(5)]
     singles = [Pipeline(4).run(s, DT)["left"] for s in streams]
@@ -201,3 +207,82 @@ def test_large_batches_run_in_chunks_with_the_same_numbers(monkeypatch: pytest.M
     assert not np.allclose(np.array(expected_changed), np.array(singles))
     batch.reset()
     assert batch.frames == 0
+
+
+def test_recorded_stage_names_come_from_the_stage_classes() -> None:
+    assert STAGE_NAMES == (
+        "photoreceptor", "pr_adaptation", "lamina", "emd_h", "emd_v", "emd_delay",
+        "contrast_gain", "motion_gain", "mli_magnitude", "lptc",
+    )
+    assert STAGE_NAMES == tuple(n for cls in STAGE_CLASSES for n in cls.outputs)
+
+
+@pytest.mark.parametrize("choice", sorted(CONTRAST_SOURCES))
+def test_each_contrast_source_reads_the_signal_its_table_entry_names(choice: int) -> None:
+    # the intensity source of eq. 10-12 is the recorded output the table names: feeding
+    # that recorded image to a fresh MLI reproduces the pipeline's contrast gain
+    frames = _frames(3)
+    p = Pipeline(4, {"ca_source": choice}, record_stages=True, backend="numpy")
+    probe = Pipeline(4, {"ca_source": choice}, backend="numpy").mli
+    for f in frames:
+        out = p.step(f, DT)
+        probe.step(out.stages["emd_h"], out.stages["emd_v"], dt=DT, params=p.params,
+                   contrast_source=out.stages[CONTRAST_SOURCES[choice].signal])
+        np.testing.assert_array_equal(probe.last["contrast_gain"], out.stages["contrast_gain"])
+    assert CONTRAST_SOURCES[choice].signal in STAGE_NAMES
+
+
+def test_receptive_field_kinds_and_spec_forms() -> None:
+    assert RECEPTIVE_FIELD_KINDS["window"] is ReceptiveField
+    rf = ReceptiveField("left", 90.0, 0.0, 2, 8)
+    # today's form is the default kind; the explicit "kind/" prefix gives the same field
+    assert parse_receptive_field("left:90:0:2:8") == rf
+    assert parse_receptive_field(" window / left : 90:0:2:8") == rf
+    assert parse_receptive_field("left:90") == rf
+    assert rf.spec() == "left:90:0:2:8" and ReceptiveField.parse(rf.spec()) == rf
+    assert isinstance(rf, BaseReceptiveField)
+    with pytest.raises(ValueError, match="unknown kind 'disc'"):
+        parse_receptive_field("disc/left:90")
+    with pytest.raises(ValueError, match="must be 'name:azimuth_deg"):
+        parse_receptive_field("left")
+    # the list: at least one, unique names, ready-made fields pass through
+    assert parse_receptive_fields(["front:0", rf])[1] is rf
+    with pytest.raises(ValueError, match="at least one"):
+        parse_receptive_fields([])
+    with pytest.raises(ValueError, match="unique"):
+        parse_receptive_fields(["a:0", "window/a:10"])
+    with pytest.raises(ValueError, match="list of specs"):
+        parse_receptive_fields("left:90")
+    with pytest.raises(ValueError, match="at least one"):
+        Pipeline(4, receptive_fields=[])
+    assert Pipeline(4, receptive_fields=["front:0:10:4:6"]).receptive_fields[0].width_px == 4
+
+
+def test_a_new_receptive_field_kind_is_a_class_and_a_table_entry(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    class Column(BaseReceptiveField):
+        """Every row of one column (a test kind)."""
+
+        kind = "column"
+
+        def __init__(self, name: str, azimuth_deg: float) -> None:
+            self.name, self.azimuth_deg, self.elevation_deg = name, azimuth_deg, 0.0
+
+        @classmethod
+        def from_spec(cls, parts: Sequence[str], spec: str) -> "Column":
+            return cls(parts[0], float(parts[1]))
+
+        def spec_fields(self) -> tuple[str, ...]:
+            return (f"{self.azimuth_deg:g}",)
+
+        def mean(self, lptc: np.ndarray) -> float | np.ndarray:
+            col = round(column_of_azimuth(self.azimuth_deg, lptc.shape[-1])) % lptc.shape[-1]
+            value = lptc[..., col].mean(axis=-1, dtype=np.float64)
+            return float(value) if lptc.ndim == 2 else value
+
+    monkeypatch.setitem(RECEPTIVE_FIELD_KINDS, "column", Column)
+    col = parse_receptive_field("column/c0:-90")
+    assert isinstance(col, Column) and col.spec() == "column/c0:-90"
+    out = Pipeline(4, receptive_fields=[col, "left:90"]).step(np.full((36, 180), 0.5,
+                                                                      np.float32), DT)
+    assert set(out.receptive_fields) == {"c0", "left"}

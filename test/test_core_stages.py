@@ -1,5 +1,6 @@
 """Each biological stage alone, against analytic or physical expectations, plus the stage
-contract (shape in = shape out, reset restores, batch = loop) checked over every stage."""
+contract (shape in = shape out, reset restores, batch = loop) checked over every entry of the
+backend table (every backend's class of every stage)."""
 from __future__ import annotations
 
 import math
@@ -8,13 +9,13 @@ from typing import Any, Callable
 import numpy as np
 import pytest
 
+from ttimpact_ros.core.backend import BACKENDS, STAGE_CLASSES, STAGE_ORDER
 from ttimpact_ros.core.emd import EMD, correlate, ideal_highpass
 from ttimpact_ros.core.lamina import Lamina
-from ttimpact_ros.core.lptc import LPTC
-from ttimpact_ros.core.mli import (MLI, local_contrast_factor, neighbour_counts,
-                                   optical_scaling)
-from ttimpact_ros.core.schema import preset
+from ttimpact_ros.core.mli import local_contrast_factor, neighbour_counts, optical_scaling
 from ttimpact_ros.core.photoreceptor import Photoreceptor
+from ttimpact_ros.core.schema import preset
+from ttimpact_ros.core.stage import Stage
 from ttimpact_ros.core.stimuli import drift, natural_texture
 
 P4 = preset(4)
@@ -25,33 +26,37 @@ def _pr_lmc_like(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray
     return rng.random(shape).astype(np.float32)
 
 
-# -- the stage contract, parametrised over every stage -------------------------------------
-def _run_photoreceptor(stage: Photoreceptor, x: np.ndarray) -> np.ndarray:
+# -- the stage contract, parametrised over every (backend, stage) of the table --------------
+def _run_photoreceptor(stage: Stage, x: np.ndarray) -> np.ndarray:
     return stage.step(x, dt=DT, params=P4)
 
 
-def _run_lamina(stage: Lamina, x: np.ndarray) -> np.ndarray:
+def _run_lamina(stage: Stage, x: np.ndarray) -> np.ndarray:
     return stage.step(x, dt=DT, params=P4)
 
 
-def _run_emd(stage: EMD, x: np.ndarray) -> np.ndarray:
+def _run_emd(stage: Stage, x: np.ndarray) -> np.ndarray:
     e_h, e_v = stage.step(x, dt=DT, params=P4)
     return np.stack([e_h, e_v])
 
 
-def _run_mli(stage: MLI, x: np.ndarray) -> np.ndarray:
+def _run_mli(stage: Stage, x: np.ndarray) -> np.ndarray:
     return stage.step(x - 0.5, 0.5 - np.swapaxes(x, -1, -2), dt=DT, params=P4,
                       contrast_source=x, luminance=None)
 
 
-def _run_lptc(stage: LPTC, x: np.ndarray) -> np.ndarray:
+def _run_lptc(stage: Stage, x: np.ndarray) -> np.ndarray:
     return stage.step(x, dt=DT, params=P4)
 
 
-STAGES: list[tuple[Callable[[], Any], Callable[[Any, np.ndarray], np.ndarray]]] = [
-    (Photoreceptor, _run_photoreceptor), (Lamina, _run_lamina), (EMD, _run_emd),
-    (MLI, _run_mli), (LPTC, _run_lptc),
-]
+#: stage name -> how to drive one step of it (the stages' inputs differ)
+RUNNERS: dict[str, Callable[[Any, np.ndarray], np.ndarray]] = {
+    "photoreceptor": _run_photoreceptor, "lamina": _run_lamina, "emd": _run_emd,
+    "mli": _run_mli, "lptc": _run_lptc,
+}
+ENTRIES = [pytest.param(backend, name, id=f"{backend}-{name}",
+                        marks=pytest.mark.skipif(not entry.available, reason=entry.missing))
+           for backend, entry in BACKENDS.items() for name in entry.stages]
 
 
 def _sequence(shape: tuple[int, ...], n: int = 6) -> list[np.ndarray]:
@@ -59,13 +64,27 @@ def _sequence(shape: tuple[int, ...], n: int = 6) -> list[np.ndarray]:
     return [_pr_lmc_like(rng, shape) for _ in range(n)]
 
 
-@pytest.mark.parametrize("make,run", STAGES, ids=[s[0].__name__ for s in STAGES])
-def test_stage_contract(make: Callable[[], Any], run: Callable[[Any, np.ndarray], np.ndarray]) -> None:
-    shape = (36, 36) if make is MLI else (36, 180)  # the MLI test input transposes
+def test_backend_table_covers_every_stage_in_order() -> None:
+    assert STAGE_ORDER == ("photoreceptor", "lamina", "emd", "mli", "lptc")
+    assert set(RUNNERS) == set(STAGE_ORDER)
+    for entry in BACKENDS.values():
+        assert tuple(entry.stages) == STAGE_ORDER
+        for (name, cls), ref in zip(entry.stages.items(), STAGE_CLASSES):
+            assert issubclass(cls, ref) and cls.name == name and cls.outputs == ref.outputs
+
+
+@pytest.mark.parametrize("backend,name", ENTRIES)
+def test_stage_contract(backend: str, name: str) -> None:
+    make = BACKENDS[backend].stages[name]
+    run = RUNNERS[name]
+    vector = name == "emd"   # (E_h, E_v) stacked on a leading axis
+    shape = (36, 36) if name == "mli" else (36, 180)  # the MLI test input transposes
     frames = _sequence(shape)
     stage = make()
+    assert isinstance(stage, Stage)
     outs = [np.array(run(stage, f), copy=True) for f in frames]
-    assert outs[0].shape[-2:] == shape
+    # shape in = shape out, single and batch
+    assert all(o.shape == ((2,) if vector else ()) + shape for o in outs)
     assert all(np.all(np.isfinite(o)) for o in outs)
     # reset restores the initial state: the same sequence gives the same outputs
     stage.reset()
@@ -76,12 +95,13 @@ def test_stage_contract(make: Callable[[], Any], run: Callable[[Any, np.ndarray]
     batch_stage = make()
     batched = [np.array(run(batch_stage, np.stack([f, f[::-1], f * 0.5])), copy=True)
                for f in frames]
+    assert all(o.shape == ((2,) if vector else ()) + (3,) + shape for o in batched)
     for i, f in enumerate(frames):
         for b, g in enumerate((f, f[::-1], f * 0.5)):
             single = make()
             res = [np.array(run(single, h), copy=True) for h in
                    [(fr, fr[::-1], fr * 0.5)[b] for fr in frames[:i + 1]]][-1]
-            got = batched[i][:, b] if make is EMD else batched[i][b]
+            got = batched[i][:, b] if vector else batched[i][b]
             np.testing.assert_allclose(got, res, rtol=1e-5, atol=1e-7)
 
 

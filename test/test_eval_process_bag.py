@@ -217,7 +217,7 @@ def test_process_bag_never_leaves_a_partial_bag(recording, tmp_path) -> None:
 
 
 def test_parameter_file_and_cli_errors(recording, tmp_path, capsys) -> None:
-    from ttimpact_ros.processing.offline import processor_values, read_parameter_file
+    from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 
     _, params = recording
     v = read_parameter_file(params)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core.responses import (background_response, no_motion_response,
-                                         sample_responses, target_response)
+                                         sample_responses, segment_response, target_response)
 
 
 def _trace(n: int = 1000) -> np.ndarray:
@@ -59,3 +59,19 @@ def test_errors() -> None:
         target_response(np.zeros(10), window=(5, 5))
     with pytest.raises(ValueError, match="no frames"):
         target_response(np.zeros(0))
+
+
+def test_segment_response_is_the_section_4_2_sampling_per_segment() -> None:
+    """The grid evaluation's per-segment reduction: the same numbers as the whole-recording
+    functions when the segments are cut from one trace."""
+    x = _trace()
+    s = sample_responses(x, x[100:])
+    assert segment_response(x, "background", (200, 300)) == s.background
+    assert segment_response(x[100:], "target", (0, 900)) == s.target
+    assert segment_response(x[-80:], "no_motion", (30, 80)) == s.no_motion
+    batch = np.stack([x, 2 * x], axis=1)
+    assert segment_response(batch, "target", (100, 1000)).tolist() == [s.target, 2 * s.target]
+    with pytest.raises(ValueError, match="unknown segment 'clip'"):
+        segment_response(x, "clip", (0, 10))
+    with pytest.raises(ValueError, match="needs 300"):
+        segment_response(x[:250], "background", (200, 300))

@@ -271,3 +271,22 @@ def test_fuzz_whole_file_never_crashes(tmp_path_factory, body):
     assert len(r) == min(2, len(body) // (16 + 32))
     for t, f in r:
         assert f.shape == (4, 4)
+
+
+def test_write_simulation_keeps_the_simulators_frames_and_times(tmp_path):
+    """The io layer writes simulations (the simulator itself imports no io)."""
+    from ttimpact_ros import sim
+    from ttimpact_ros.io.recording import write_simulation
+
+    s = sim.RailRecording(200.0, 127.98, sim.BACKGROUNDS[-1], True,
+                          decimated_timestamps="capture").simulation(noise=False)
+    calls = []
+    n = write_simulation(s, tmp_path / "clip.ttrec", start=3, stop=9, progress=calls.append)
+    assert n == 6 and calls == [1] * 6
+    with RecordingReader(tmp_path / "clip.ttrec") as r:
+        assert (r.header.width, r.header.height) == (180, 36)
+        assert r.header.bit_depth == s.sensor.bit_depth and r.header.fps == s.recording_fps
+        got = list(r)
+    assert [t for t, _ in got] == [s.timestamp(k) for k in range(3, 9)]   # original times
+    for k, (_, f) in zip(range(3, 9), got):
+        np.testing.assert_array_equal(f, s.frame(k))

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttimpact_ros.io.bag import BagError, BagSource, BagWriter
+from ttimpact_ros.io.bag import BagError, BagWriter
 from ttimpact_ros.io.image_codec import UnsupportedEncoding
 from ttimpact_ros.io.recording import RecordingWriter
-from ttimpact_ros.io.sources import (FrameSource, detect_kind, intensity_scale, open_source,
-                                     to_float01)
+from ttimpact_ros.io.sources import (BagSource, FrameSource, detect_kind, intensity_scale,
+                                     open_source, to_float01)
 
 REPO = Path(__file__).resolve().parents[1]
 W, H = 24, 16
@@ -51,6 +51,45 @@ def test_intensity_scale_and_to_float01():
     assert to_float01(x) is x
     with pytest.raises(ValueError, match="bit_depth"):
         intensity_scale(np.uint8, 12)
+
+
+def test_one_scaling_rule_is_bit_identical_everywhere():
+    """io, the evaluation and the processor's rule all give ``float32(raw) * float32(1 /
+    (2**bits - 1))``: a calibration fitted offline applies to the live node exactly."""
+    from ttimpact_ros.core import intensity
+    from ttimpact_ros.evaluate.frames import SCALE_12BIT
+
+    assert to_float01 is intensity.to_float01 and intensity_scale is intensity.intensity_scale
+    raw = np.arange(4096, dtype=np.uint16)
+    ref = raw * np.float32(1.0 / 4095.0)            # uint16 * float32 -> float32 product
+    assert SCALE_12BIT.dtype == np.float32 and SCALE_12BIT == np.float32(1.0 / 4095.0)
+    assert to_float01(raw).tobytes() == ref.tobytes()
+    assert to_float01(raw.astype(">u2")).tobytes() == ref.tobytes()
+    assert (raw * SCALE_12BIT).tobytes() == ref.tobytes()
+    # The processor node's factor (mono8 / mono16 with N bits / 32FC1), as a float64.
+    for bits in range(8, 17):
+        assert intensity_scale(np.uint16, mono16_bits=bits) == 1.0 / float((1 << bits) - 1)
+        assert intensity_scale(np.uint8, mono16_bits=bits) == 1.0 / 255.0
+        assert intensity_scale(np.float32, mono16_bits=bits) == 1.0
+    # Rounding the float64 product instead differs in the last bit: the order matters.
+    assert (raw / 4095.0).astype(np.float32).tobytes() != ref.tobytes()
+
+
+def test_scaling_keeps_invalid_values_visible_unless_clipped():
+    over = np.array([0, 4095, 8190], np.uint16)        # 8190: 13-bit data read as 12-bit
+    assert to_float01(over).tolist() == [0.0, 1.0, np.float32(8190 * np.float32(1 / 4095))]
+    assert to_float01(over, clip=True).tolist() == [0.0, 1.0, 1.0]
+    x = np.array([-0.5, 0.5, 2.0], np.float32)
+    assert to_float01(x) is x and to_float01(x, clip=True).tolist() == [0.0, 0.5, 1.0]
+    out = np.empty(3, np.float32)
+    assert to_float01(over, 13, out=out) is out
+    np.testing.assert_array_equal(out, over * np.float32(1 / 8191))
+    got = to_float01(np.array([50, 100, 4095], np.uint16), black_level=100, clip=True)
+    np.testing.assert_allclose(got, [0.0, 0.0, 1.0], rtol=1e-6)    # 3995 * f32(1/3995)
+    with pytest.raises(ValueError, match="black_level"):
+        intensity_scale(np.uint16, 12, black_level=4095)
+    with pytest.raises(ValueError, match="dtype"):
+        intensity_scale(np.int16)
 
 
 # ----------------------------------------------------------------------------- raw

@@ -95,6 +95,26 @@ def test_to_linear():
                                [0.0, 0.0, 1.0])
     with pytest.raises(ValueError):
         to_linear(np.zeros(3, np.float32))
+
+
+@pytest.mark.parametrize("black", [0, 100])
+def test_to_linear_is_the_one_scaling_rule_bit_for_bit(black):
+    """``to_linear`` is core.intensity.to_float01 with the clip on, and gives exactly what its
+    own arithmetic gave before (float32 subtract, float32 factor, clip)."""
+    from ttimpact_ros.core.intensity import to_float01
+
+    raw = np.arange(4096, dtype=np.uint16)
+    ref = np.empty(raw.shape, np.float32)
+    np.subtract(raw, black, out=ref, dtype=np.float32, casting="unsafe")
+    ref *= np.float32(1.0 / float(4095 - black))
+    np.clip(ref, 0.0, 1.0, out=ref)
+    got = to_linear(raw, black_level_dn=black)
+    assert got.dtype == np.float32 and got.tobytes() == ref.tobytes()
+    assert to_float01(raw, 12, black_level=black, clip=True).tobytes() == ref.tobytes()
+    assert SensorModel(black_level_dn=black).to_linear(raw).tobytes() == ref.tobytes()
+    out = np.empty(raw.shape, np.float32)
+    assert to_linear(raw, black_level_dn=black, out=out) is out
+    assert out.tobytes() == ref.tobytes()
     # Round trip of the mean response.
     sm = SensorModel()
     raw = sm.expose(_uniform(0.25), None)

@@ -39,7 +39,8 @@ def test_short_tuning_run_keeps_or_improves_fitness_and_writes_its_outputs(tuned
 
 def test_tuned_yaml_is_a_valid_processor_parameter_file(tuned: Path) -> None:
     from ttimpact_ros.processing.processor_schema import check_processor_consistency, processor_defaults
-    from ttimpact_ros.nodes.param_load import live_changes, read_parameter_file
+    from ttimpact_ros.nodes.param_load import live_changes
+    from ttimpact_ros.processing.processor_schema import read_parameter_file
 
     text = (tuned / "algorithm4_tuned.yaml").read_text()
     values = read_parameter_file(tuned / "algorithm4_tuned.yaml")
@@ -110,7 +111,7 @@ def test_a_run_is_adopted_as_the_tuned_preset(tuned: Path, tmp_path: Path,
     cfg = (tmp_path / "config" / "algorithm4.yaml").read_text()
     assert "# Values: tuned on the " in cfg and "9 evaluations" in cfg
     assert "not tuned yet" in (tmp_path / "config" / "algorithm1.yaml").read_text()
-    from ttimpact_ros.nodes.param_load import read_parameter_file
+    from ttimpact_ros.processing.processor_schema import read_parameter_file
 
     assert read_parameter_file(tmp_path / "config" / "algorithm4.yaml")["emd_tau_s"] == \
         pytest.approx(preset(4)["emd_tau_s"])
@@ -182,7 +183,7 @@ def test_reproduce_records_which_preset_each_algorithm_ran(
 
 def test_contrast_constraint_skips_the_grid_for_candidates_that_lose_invariance(
         tiny_manifest: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from ttimpact_ros.tools import tune as tune_mod
+    from ttimpact_ros.tuning import objectives as tune_mod
     from ttimpact_ros.tuning.tuner import pareto_front
 
     objective = tune_mod.GridObjective(4, str(tiny_manifest), str(tmp_path / "cache"),

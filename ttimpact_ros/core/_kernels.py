@@ -1,4 +1,5 @@
-"""Optional fused per-pixel kernels (numba) for the pipeline's hot path.
+"""Optional fused per-pixel kernels (numba) for the pipeline's hot path: the kernels alone;
+the stages that call them are the fused backend, :mod:`.fused`.
 
 The stages are written in numpy/OpenCV (the reference); a step of algorithm #4 is ~100 array
 passes, each bound by memory traffic and call overhead rather than arithmetic. These kernels
@@ -7,16 +8,17 @@ float32, C-contiguous) and compute the same expressions in the same order (no fa
 FMA contraction or reassociation), so they agree with the numpy path to float32 rounding --
 on the development machine bit for bit (``test/test_core_fast.py`` checks rtol 1e-5).
 
-* Spatial Gaussians stay in OpenCV (``filters.gaussian_fused``): the pipeline's cascaded
+* Spatial Gaussians stay in OpenCV (``fused.gaussian_fused``): the pipeline's cascaded
   high-passes (``x - g LPF(x)``, ``y - w G(y)``, ``x - G(x)``) cancel most of their input, so a
   blur that differs from OpenCV's only by rounding still moves the LPTC output by up to ~5e-4
   (relative) in the first frames; the kernels here are exact copies instead.
 
-* numba is optional: without it (or with ``TTIMPACT_NUMBA=0`` in the environment) ``ENABLED``
-  is false and every stage runs its numpy path.
+* numba is optional: :data:`AVAILABLE` says whether it is installed. Which backend a
+  pipeline runs is chosen once, when it is built (:func:`ttimpact_ros.core.backend.resolve_backend`:
+  numba when available unless ``TTIMPACT_NUMBA=0``); nothing here switches at run time.
 * Transcendental ``pow`` stays in numpy (its float32 ``pow`` is SIMD; numba's scalar ``powf``
   is ~10x slower); the exponents 1, 2, 0.5 and 1.5 (the schema defaults) are special-cased
-  here, and for any other exponent (the tuned presets') the MLI hands the pow to numpy.
+  here, and for any other exponent (the tuned presets') the fused MLI hands the pow to numpy.
 * Kernels are compiled lazily on first call and cached on disk (``cache=True``), so importing
   the package costs nothing and later processes skip compilation.
 * ``error_model="numpy"``: a float division by zero gives inf/nan as in numpy instead of
@@ -25,7 +27,6 @@ on the development machine bit for bit (``test/test_core_fast.py`` checks rtol 1
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
@@ -34,10 +35,9 @@ try:  # pragma: no cover - exercised implicitly by whichever environment runs th
 except ImportError:  # pragma: no cover
     numba = None
 
-#: True when the fused kernels are used (numba importable and not disabled by the environment).
-#: Tests flip it to compare both paths.
+#: numba is importable, so the kernels compile (an import-time fact; the backend choice is
+#: :func:`ttimpact_ros.core.backend.resolve_backend`'s).
 AVAILABLE: bool = numba is not None
-ENABLED: bool = AVAILABLE and os.environ.get("TTIMPACT_NUMBA", "1") not in ("0", "false", "no")
 
 #: Exponent codes for ``_abs_pow``: the presets' exponents without a transcendental pow.
 POW_GENERAL, POW_1, POW_2, POW_HALF, POW_1_5 = 0, 1, 2, 3, 4

@@ -56,6 +56,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+import yaml
 from numpy.typing import ArrayLike, NDArray
 
 from .statistics import group_by_tti
@@ -342,8 +343,6 @@ def save_calibrations(path: str | PathLike[str], calibrations: Mapping[str, Logi
                       *, metadata: Mapping[str, Any] | None = None) -> Path:
     """Write a calibration file (layout in the module docstring) holding every entry of
     ``calibrations`` (receptive-field name -> calibration). Returns the path."""
-    import yaml
-
     if not calibrations:
         raise ValueError("no calibrations to save")
     doc: dict[str, Any] = {
@@ -368,8 +367,6 @@ def load_calibrations(path: str | PathLike[str]) -> dict[str, LogisticCalibratio
     Raises ``OSError`` when the file cannot be read and ``ValueError`` (naming the file and
     the offending entry) when its content is not a valid calibration.
     """
-    import yaml
-
     p = Path(path)
     text = p.read_text()
     try:
@@ -544,8 +541,6 @@ def fit_logistic(tti: ArrayLike, responses: ArrayLike, sigma: ArrayLike | None =
     logistic slope matched to the least-squares slope of mean vs ln t, ``t0`` the geometric
     mid-range; several starts (V and B scaled) are tried and the lowest weighted cost kept.
     """
-    from scipy.optimize import OptimizeWarning, curve_fit
-
     fixed = dict({"C": 1.0} if fixed is None else fixed)
     unknown = sorted(set(fixed) - set(PARAM_NAMES))
     if unknown:
@@ -612,6 +607,10 @@ def fit_logistic(tti: ArrayLike, responses: ArrayLike, sigma: ArrayLike | None =
             starts.append([z0[p] for p in free])
     lb = [bounds_all[p][0] for p in free]
     ub = [bounds_all[p][1] for p in free]
+    # lazy: start-up time -- scipy.optimize costs ~0.4 s, and only fitting needs it (the live
+    # node evaluates the curve with numpy)
+    from scipy.optimize import OptimizeWarning, curve_fit
+
     best: tuple[float, NDArray[np.float64]] | None = None
     last_err: Exception | None = None
     for z0 in starts:

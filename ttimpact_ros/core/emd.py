@@ -27,8 +27,7 @@ from typing import Any, Mapping
 import cv2
 import numpy as np
 
-from . import _kernels
-from .filters import DTYPE, LowPass, gaussian_fused, pad_neighbours, shifted, spatial_gaussian
+from .filters import DTYPE, LowPass, pad_neighbours, shifted, spatial_gaussian
 from .stage import Stage
 
 CARDINAL_WEIGHT: float = 1.0
@@ -125,9 +124,10 @@ class EMD(Stage):
     """EMD stage state: the delay-arm low-pass of every pixel."""
 
     name = "emd"
+    outputs = ("emd_h", "emd_v", "emd_delay")
 
     def __init__(self) -> None:
-        self.delay = LowPass()
+        self.delay: LowPass = self.lowpass_class()
         #: delay-arm output of the last step (contrast-adaptation intensity source 4)
         self.delay_arm: np.ndarray | None = None
 
@@ -137,9 +137,8 @@ class EMD(Stage):
 
     def step(self, x: np.ndarray, *, dt: float,
              params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+        """Horizontal and vertical energies ``(E_h, E_v)`` of the LMC output ``x``."""
         wrap = params["wrap_columns"]
-        if _kernels.ENABLED:
-            return self._step_fused(x, dt, params)
         if params["emd_highpass_enabled"]:
             h = ideal_highpass(x, params["emd_hp_fwhm_px"], wrap=wrap)
             undelayed = h if params["emd_hp_undelayed"] else x
@@ -148,22 +147,3 @@ class EMD(Stage):
         delayed = self.delay.step(h, dt, params["emd_tau_s"])
         self.delay_arm = delayed
         return correlate(delayed, undelayed, wrap=wrap)
-
-    def _step_fused(self, x: np.ndarray, dt: float,
-                    params: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`step` in three passes: the high-pass blur, high-pass + delay low-pass, and
-        all eight correlators at once (no padded copies, no per-image filter calls)."""
-        wrap = bool(params["wrap_columns"])
-        x3 = _kernels.as3d(x)
-        highpass = bool(params["emd_highpass_enabled"])
-        blurred = gaussian_fused(x3, params["emd_hp_fwhm_px"], wrap) if highpass else x3
-        s, a, init = self.delay.fused_state(x3.shape, dt, params["emd_tau_s"])
-        h = np.empty_like(x3)
-        _kernels.emd_delay(x3.reshape(-1), blurred.reshape(-1), s.reshape(-1), a, init,
-                           h.reshape(-1), highpass)
-        undelayed = h if (highpass and params["emd_hp_undelayed"]) else x3
-        self.delay_arm = s.reshape(np.shape(x))
-        e_h = np.empty_like(x3)
-        e_v = np.empty_like(x3)
-        _kernels.correlate(s, undelayed, KERNEL_X, KERNEL_Y, wrap, e_h, e_v)
-        return e_h.reshape(np.shape(x)), e_v.reshape(np.shape(x))

@@ -6,10 +6,10 @@ axes and is exactly a loop over the batch (tests check this), so a batch and sin
 give identical numbers. Arrays are float32: the pipeline runs at >= 2000 frames/s and float64
 buys nothing at 12-bit input precision.
 
-When numba is available (:mod:`._kernels`) the stages run fused kernels instead of chains of
-these numpy passes; :class:`LowPass` gains :meth:`LowPass.fused_state` for that, and
-:func:`gaussian_fused` blurs a whole batch with as few OpenCV calls as possible. The functions
-here stay the reference the fused path is tested against.
+These are the reference (numpy/OpenCV) primitives. The fused backend (:mod:`.fused`, chosen
+per :class:`~ttimpact_ros.core.pipeline.Pipeline`) has its own low-pass
+(:class:`~ttimpact_ros.core.fused.FusedLowPass`) and batch blur
+(:func:`~ttimpact_ros.core.fused.gaussian_fused`), tested against these.
 """
 from __future__ import annotations
 
@@ -19,9 +19,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from . import _kernels
-
 DTYPE = np.float32
+#: sigma = FWHM / (2 sqrt(2 ln 2)) for a Gaussian (the one definition; optics and sim use it).
 FWHM_TO_SIGMA: float = 1.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))
 #: Gaussian kernels are truncated at this many sigmas (<0.3 % of the mass is dropped).
 TRUNCATE_SIGMAS: float = 3.0
@@ -63,28 +62,15 @@ class LowPass:
         if self.state is None or self.state.shape != x.shape:
             self.state = np.array(x, dtype=DTYPE, copy=True)
             return self.state
-        a = DTYPE(lowpass_coefficient(dt, tau))
-        s = self.state
-        if _kernels.ENABLED:
-            # one fused pass instead of three (subtract, scale, accumulate)
-            _kernels.lowpass(np.ascontiguousarray(x, dtype=DTYPE).reshape(-1), s.reshape(-1),
-                             a, False)
-            return s
-        # y += a * (x - y), in place: no allocation on the 100 fps hot path.
+        self._advance(x, self.state, DTYPE(lowpass_coefficient(dt, tau)))
+        return self.state
+
+    def _advance(self, x: np.ndarray, s: np.ndarray, a: np.float32) -> None:
+        """``s += a * (x - s)`` in place (a backend may override how)."""
+        # in place: no allocation on the 100 fps hot path.
         tmp = np.subtract(x, s, dtype=DTYPE)
         tmp *= a
         s += tmp
-        return s
-
-    def fused_state(self, shape: tuple[int, ...], dt: float, tau: float) -> tuple[np.ndarray, DTYPE, bool]:
-        """``(state, a, init)`` for a fused kernel that advances this low-pass itself: the
-        state array (allocated, uninitialised, when ``init``), the coefficient and whether the
-        kernel must set the state to its input (the first sample, as :meth:`step` does)."""
-        a = DTYPE(lowpass_coefficient(dt, tau))
-        if self.state is None or self.state.shape != shape:
-            self.state = np.empty(shape, dtype=DTYPE)
-            return self.state, a, True
-        return self.state, a, False
 
 
 @lru_cache(maxsize=64)
@@ -143,42 +129,6 @@ def spatial_gaussian(x: np.ndarray, fwhm_px: float, *, wrap: bool = True) -> np.
         out[b] = cv2.sepFilter2D(src[b], cv2.CV_32F, k, k,
                                  borderType=cv2.BORDER_REPLICATE)[:, lo:lo + n_cols]
     return out
-
-
-#: Largest kernel radius blurred as one stacked image (below): the row padding costs
-#: ``2 radius / rows`` extra work, which beats the per-image call overhead only for small radii.
-STACK_MAX_RADIUS: int = 4
-
-
-def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
-    """:func:`spatial_gaussian` of a C-contiguous float32 ``(B, rows, cols)`` batch, returned
-    C-contiguous, bit-identical to it.
-
-    For small kernels the batch becomes one tall image in a single ``cv2.sepFilter2D`` call:
-    each image is padded by ``radius`` wrapped columns and ``radius`` replicated rows above and
-    below, so every output pixel sees exactly the values (and OpenCV the same row/column
-    arithmetic) that a per-image call with ``BORDER_REPLICATE`` gives, and nothing leaks between
-    images. Larger kernels keep the per-image loop.
-    """
-    k = gaussian_kernel(float(fwhm_px))
-    radius = (k.shape[0] - 1) // 2
-    n, rows, cols = x3.shape
-    lo = radius if wrap else 0
-    width = cols + 2 * lo
-    if n == 1 or radius > STACK_MAX_RADIUS:
-        p = np.empty((n, rows, width), dtype=DTYPE)
-        _kernels.pad_for_blur(x3, 0, bool(wrap), p)
-        out = np.empty_like(x3)
-        for b in range(n):
-            out[b] = cv2.sepFilter2D(p[b], cv2.CV_32F, k, k,
-                                     borderType=cv2.BORDER_REPLICATE)[:, lo:lo + cols]
-        return out
-    p = np.empty((n, rows + 2 * radius, width), dtype=DTYPE)
-    _kernels.pad_for_blur(x3, radius, bool(wrap), p)
-    out = cv2.sepFilter2D(p.reshape(n * (rows + 2 * radius), width), cv2.CV_32F, k, k,
-                          borderType=cv2.BORDER_REPLICATE)
-    return np.ascontiguousarray(
-        out.reshape(n, rows + 2 * radius, width)[:, radius:radius + rows, lo:lo + cols])
 
 
 def pad_neighbours(x: np.ndarray, *, wrap: bool = True, out: np.ndarray | None = None) -> np.ndarray:

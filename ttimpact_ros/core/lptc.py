@@ -8,21 +8,20 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import _kernels
-from .filters import LowPass, gaussian_fused, spatial_gaussian, tau_from_cutoff
+from .filters import LowPass, spatial_gaussian, tau_from_cutoff
 from .stage import Stage
 
 
 class LPTC(Stage):
+    """LPTC state: the temporal low-pass of the pooled map."""
+
     name = "lptc"
+    outputs = ("lptc",)
 
     def __init__(self) -> None:
-        self.temporal = LowPass()
+        self.temporal: LowPass = self.lowpass_class()
 
     def step(self, r: np.ndarray, *, dt: float, params: Mapping[str, Any]) -> np.ndarray:
-        if _kernels.ENABLED:
-            pooled = gaussian_fused(_kernels.as3d(r), params["lptc_fwhm_px"],
-                                    params["wrap_columns"]).reshape(np.shape(r))
-        else:
-            pooled = spatial_gaussian(r, params["lptc_fwhm_px"], wrap=params["wrap_columns"])
+        """Pool the MLI magnitude ``r``: spatial Gaussian, then temporal low-pass."""
+        pooled = spatial_gaussian(r, params["lptc_fwhm_px"], wrap=params["wrap_columns"])
         return self.temporal.step(pooled, dt, tau_from_cutoff(params["lptc_cutoff_hz"]))

@@ -5,20 +5,43 @@ nonlinearity adjustment, in that order.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, Mapping
 
 import numpy as np
 
-from . import _kernels
-from .filters import (DTYPE, LowPass, gaussian_fused, naka_rushton, naka_rushton_gain,
-                      pad_neighbours, spatial_gaussian, tau_from_cutoff)
+from .filters import (DTYPE, LowPass, naka_rushton, naka_rushton_gain, pad_neighbours,
+                      spatial_gaussian, tau_from_cutoff)
 from .geometry import ELEVATION_BOTTOM_DEG, ELEVATION_TOP_DEG
 from .stage import Stage
 
 N_QUADRANTS: int = 4
 LCF_CARDINAL_WEIGHT: float = 1.0              # a in eq. 12
 LCF_ORDINAL_WEIGHT: float = 1.0 / math.sqrt(2.0)  # b in eq. 12
+
+
+@dataclass(frozen=True)
+class ContrastSource:
+    """One choice of the contrast adaptation's intensity source (parameter ``ca_source``).
+
+    ``signal`` is the recorded pipeline output the local contrast factor is computed from (a
+    name in :data:`ttimpact_ros.core.pipeline.STAGE_NAMES`); ``description`` is its name in
+    the paper.
+    """
+
+    signal: str
+    description: str
+
+
+#: ``ca_source`` choice -> the intensity image of the local contrast factor (eq. 10-12): the
+#: paper's four candidate sources (section 3.2.4, numbered as there; option 4 won, section 4.1).
+CONTRAST_SOURCES: dict[int, ContrastSource] = {
+    1: ContrastSource("pr_adaptation", "PR adaptation state"),
+    2: ContrastSource("photoreceptor", "PR output"),
+    3: ContrastSource("lamina", "LMC output"),
+    4: ContrastSource("emd_delay", "EMD delay arm"),
+}
 
 
 def quadrant_angle(n_cols: int) -> np.ndarray:
@@ -143,10 +166,11 @@ class MLI(Stage):
     """MLI state: the temporal low-passes of the contrast and motion adaptation maps."""
 
     name = "mli"
+    outputs = ("contrast_gain", "motion_gain", "mli_magnitude")
 
     def __init__(self) -> None:
-        self.contrast_lp = LowPass()
-        self.motion_lp = LowPass()
+        self.contrast_lp: LowPass = self.lowpass_class()
+        self.motion_lp: LowPass = self.lowpass_class()
         #: diagnostics of the last step (for debug topics and figures)
         self.last: dict[str, np.ndarray] = {}
 
@@ -159,14 +183,12 @@ class MLI(Stage):
              luminance: np.ndarray | float | None = None) -> np.ndarray:
         """MLI magnitude from the EMD energies.
 
-        ``contrast_source`` is the intensity source image chosen by ``ca_source`` and
-        ``luminance`` the global luminance (for ``ca_normaliser = 'luminance'``); both are
-        supplied by the pipeline.
+        ``contrast_source`` is the intensity source image chosen by ``ca_source`` (see
+        :data:`CONTRAST_SOURCES`) and ``luminance`` the global luminance (for
+        ``ca_normaliser = 'luminance'``); both are supplied by the pipeline.
         """
         wrap = params["wrap_columns"]
         self.last = {}
-        if _kernels.ENABLED:
-            return self._step_fused(e_h, e_v, dt, params, contrast_source, luminance)
         if params["optical_scaling_enabled"]:
             alpha, beta = optical_scaling(e_h.shape[-2], e_h.shape[-1], params["os_offset"])
             # Division, as the paper implements it (its discussion notes the cost).
@@ -199,80 +221,3 @@ class MLI(Stage):
             # "more nonlinear", Skelton et al. 2019); output in [0, 1).
             r = naka_rushton(r, params["nl_semisat"], params["nl_exponent"])
         return r
-
-    def _step_fused(self, e_h: np.ndarray, e_v: np.ndarray, dt: float,
-                    params: Mapping[str, Any], contrast_source: np.ndarray | None,
-                    luminance: np.ndarray | float | None) -> np.ndarray:
-        """:meth:`step` by the fused kernels: scaling + magnitude in one pass, eq. 10-12 in one
-        pass, and each adaptation's low-pass + Naka-Rushton gain + product in one pass."""
-        wrap = bool(params["wrap_columns"])
-        shape = np.shape(e_h)
-        eh3, ev3 = _kernels.as3d(e_h), _kernels.as3d(e_v)
-        n_rows, n_cols = eh3.shape[-2:]
-        scaled = bool(params["optical_scaling_enabled"])
-        if scaled:
-            alpha, beta = optical_scaling(n_rows, n_cols, params["os_offset"])
-        else:
-            alpha = beta = _ONE_BY_ONE
-        r = np.empty_like(eh3)
-        _kernels.magnitude(eh3, ev3, alpha, beta, scaled, r)
-        flat = r.reshape(-1)
-
-        if params["contrast_adaptation_enabled"]:
-            if contrast_source is None:
-                raise ValueError("contrast adaptation needs its intensity source image")
-            src = _kernels.as3d(contrast_source)
-            mode = params["ca_normaliser"]
-            norm = None if mode == "source" else (1.0 if mode == "none" else luminance)
-            if norm is None:
-                norm = np.mean(np.abs(src), axis=(-2, -1))
-            norm = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(norm, dtype=DTYPE).reshape(-1), (src.shape[0],)))
-            lcf = np.empty_like(src)
-            _kernels.local_contrast(src, neighbour_counts(n_rows, n_cols, wrap), norm, wrap,
-                                    DTYPE(LCF_ORDINAL_WEIGHT), lcf)
-            lcf = gaussian_fused(lcf, params["ca_fwhm_px"], wrap)
-            gain = self._adapt(self.contrast_lp, lcf, flat, dt, params["ca_cutoff_hz"],
-                               params["ca_semisat"], params["ca_exponent"])
-            self.last["contrast_map"] = self.contrast_lp.state.reshape(shape)
-            self.last["contrast_gain"] = gain.reshape(shape)
-
-        if params["motion_adaptation_enabled"]:
-            m = gaussian_fused(r, params["ma_fwhm_px"], wrap)
-            gain = self._adapt(self.motion_lp, m, flat, dt, params["ma_cutoff_hz"],
-                               params["ma_semisat"], params["ma_exponent"])
-            self.last["motion_gain"] = gain.reshape(shape)
-
-        if params["nonlinearity_enabled"]:
-            n = params["nl_exponent"]
-            code = _kernels.pow_code(n)
-            if code == _kernels.POW_GENERAL:
-                # a general exponent needs a transcendental pow: numpy's float32 pow is SIMD,
-                # numba's scalar powf several times slower (tuned exponents land here)
-                flat[:] = naka_rushton(flat, params["nl_semisat"], n)
-            else:
-                _kernels.naka_rushton(flat, DTYPE(abs(params["nl_semisat"]) ** n), code,
-                                      DTYPE(n))
-        return r.reshape(shape)
-
-    @staticmethod
-    def _adapt(lp: LowPass, m: np.ndarray, r: np.ndarray, dt: float, cutoff_hz: float,
-               semisat: float, exponent: float) -> np.ndarray:
-        """Advance an adaptation low-pass by ``m``, return its gain ``1 - NR`` and apply it
-        to the flat magnitude ``r`` in place."""
-        code = _kernels.pow_code(exponent)
-        if code == _kernels.POW_GENERAL:
-            # the low-pass stays fused; the pow goes to numpy's SIMD float32 pow (see above)
-            state = lp.step(m, dt, tau_from_cutoff(cutoff_hz))
-            gain = naka_rushton_gain(state, semisat, exponent)
-            r *= gain.reshape(-1)
-            return gain
-        s, a, init = lp.fused_state(m.shape, dt, tau_from_cutoff(cutoff_hz))
-        gain = np.empty_like(m)
-        _kernels.adapt_gain(m.reshape(-1), s.reshape(-1), a, init, DTYPE(semisat ** exponent),
-                            code, DTYPE(exponent), r, gain.reshape(-1))
-        return gain
-
-
-#: Placeholder scaling maps when optical scaling is off (the kernel does not read them).
-_ONE_BY_ONE = np.ones((1, 1), dtype=DTYPE)

@@ -1,6 +1,9 @@
 """The complete pipeline (paper Fig. 3): photoreceptor -> lamina -> EMD -> MLI -> LPTC ->
 receptive fields. The paper's four algorithms (ALGORITHM.md section 3) are presets of this one
 pipeline: stages are switched off by parameters, never replaced by other code paths.
+
+The implementation of the stages (the backend: numpy reference or fused numba kernels) is
+chosen once, when a pipeline is built, from the table :data:`~ttimpact_ros.core.backend.BACKENDS`.
 """
 from __future__ import annotations
 
@@ -10,14 +13,17 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from .backend import STAGE_CLASSES, STAGE_ORDER, resolve_backend, stage_class
 from .emd import EMD
 from .filters import DTYPE
 from .lamina import Lamina
 from .lptc import LPTC
-from .mli import MLI
-from .schema import ParamSet, _validate_algorithm
+from .mli import CONTRAST_SOURCES, MLI
 from .photoreceptor import Photoreceptor
-from .receptive_field import ReceptiveField, paper_receptive_field
+from .receptive_field import (BaseReceptiveField, paper_receptive_field,
+                              parse_receptive_fields)
+from .schema import ParamSet, _validate_algorithm
+from .stage import Stage
 
 #: Largest frame interval accepted (s). Longer gaps mean the stream stopped; the caller should
 #: ``reset()`` rather than integrate across them.
@@ -31,10 +37,8 @@ BATCH_CHUNK: int = 24
 #: Smallest working image (rows, cols): the EMD and eq. 10-12 need 3 x 3 neighbourhoods.
 MIN_SHAPE: tuple[int, int] = (3, 8)
 
-STAGE_NAMES: tuple[str, ...] = (
-    "photoreceptor", "pr_adaptation", "lamina", "emd_h", "emd_v", "emd_delay",
-    "contrast_gain", "motion_gain", "mli_magnitude", "lptc",
-)
+#: Names of the recorded stage outputs, in processing order: each stage's ``outputs``.
+STAGE_NAMES: tuple[str, ...] = tuple(name for cls in STAGE_CLASSES for name in cls.outputs)
 
 
 @dataclass
@@ -60,34 +64,40 @@ class Pipeline:
 
     Parameters
     ----------
-    algorithm : 1-4, the paper's algorithm whose preset supplies the defaults.
+    algorithm : the algorithm (one of :data:`~ttimpact_ros.core.schema.ALGORITHMS`, the paper's
+        #1-#4) whose preset supplies the defaults.
     params : overrides of schema parameters (validated; see :mod:`.schema`), or a complete
         :class:`ParamSet`.
-    receptive_fields : the receptive fields to read; default the paper's left window.
+    receptive_fields : the receptive fields to read (any kind, or their specs; see
+        :func:`~ttimpact_ros.core.receptive_field.parse_receptive_fields`); default the
+        paper's left window.
     record_stages : return intermediate stage outputs from every step.
+    backend : the stage implementations (:data:`~ttimpact_ros.core.backend.BACKENDS`):
+        ``"numpy"`` (reference), ``"numba"`` (fused kernels; ``ValueError`` when numba is not
+        installed) or ``None`` / ``"auto"``: numba when it is installed and the environment
+        does not say ``TTIMPACT_NUMBA=0`` (read now, not at import), else numpy. Chosen once;
+        :attr:`backend` reports it, :meth:`reset` keeps it.
     """
 
     def __init__(self, algorithm: int = 4, params: Mapping[str, Any] | ParamSet | None = None,
-                 receptive_fields: Iterable[ReceptiveField] | None = None, *,
-                 record_stages: bool = False) -> None:
+                 receptive_fields: Iterable[BaseReceptiveField | str] | None = None, *,
+                 record_stages: bool = False, backend: str | None = None) -> None:
         self.algorithm = _validate_algorithm(algorithm)
+        self._backend = resolve_backend(backend)
         if isinstance(params, ParamSet):
             self._params = ParamSet(dict(params.values))
         else:
             self._params = ParamSet.for_algorithm(self.algorithm, params)
-        rfs = list(receptive_fields) if receptive_fields is not None else [paper_receptive_field()]
-        names = [rf.name for rf in rfs]
-        if len(set(names)) != len(names):
-            raise ValueError(f"receptive field names must be unique, got {names}")
-        if not rfs:
-            raise ValueError("at least one receptive field is needed")
-        self.receptive_fields: tuple[ReceptiveField, ...] = tuple(rfs)
+        rfs = (parse_receptive_fields(receptive_fields) if receptive_fields is not None
+               else [paper_receptive_field()])
+        self.receptive_fields: tuple[BaseReceptiveField, ...] = tuple(rfs)
         self.record_stages = bool(record_stages)
-        self.photoreceptor = Photoreceptor()
-        self.lamina = Lamina()
-        self.emd = EMD()
-        self.mli = MLI()
-        self.lptc = LPTC()
+        # each stage's class in the chosen backend (a subclass of the reference class)
+        self.photoreceptor = stage_class(self._backend, Photoreceptor)()
+        self.lamina = stage_class(self._backend, Lamina)()
+        self.emd = stage_class(self._backend, EMD)()
+        self.mli = stage_class(self._backend, MLI)()
+        self.lptc = stage_class(self._backend, LPTC)()
         self._shape: tuple[int, ...] | None = None
         self._chunks: list[Pipeline] = []
         self.frames = 0
@@ -102,11 +112,19 @@ class Pipeline:
         self._params = self._params.replace(**values)
 
     @property
-    def stages(self) -> tuple[Any, ...]:
-        return (self.photoreceptor, self.lamina, self.emd, self.mli, self.lptc)
+    def backend(self) -> str:
+        """The backend this pipeline runs (a key of :data:`~ttimpact_ros.core.backend.BACKENDS`),
+        fixed when it was built."""
+        return self._backend
+
+    @property
+    def stages(self) -> tuple[Stage, ...]:
+        """The stage objects, in processing order."""
+        return tuple(getattr(self, name) for name in STAGE_ORDER)
 
     def reset(self) -> None:
-        """Forget all temporal state and the frame shape (the next frame starts afresh)."""
+        """Forget all temporal state and the frame shape (the next frame starts afresh); the
+        parameters, receptive fields and backend stay."""
         for stage in self.stages:
             stage.reset()
         self._chunks = []
@@ -159,8 +177,8 @@ class Pipeline:
                       record: bool) -> PipelineOutput:
         starts = range(0, x.shape[0], BATCH_CHUNK)
         if not self._chunks:
-            self._chunks = [Pipeline(self.algorithm, self._params, self.receptive_fields)
-                            for _ in starts]
+            self._chunks = [Pipeline(self.algorithm, self._params, self.receptive_fields,
+                                     backend=self._backend) for _ in starts]
         outs = []
         for child, s in zip(self._chunks, starts):
             child._params = self._params  # live parameter changes reach every chunk
@@ -197,7 +215,11 @@ class Pipeline:
 
         source = luminance = None
         if p["contrast_adaptation_enabled"]:
-            source = {1: adaptation, 2: pr, 3: lmc, 4: self.emd.delay_arm}[p["ca_source"]]
+            # the candidate intensity sources of eq. 10-12, by their recorded-output names
+            # (a switched-off stage passes its input on, as above)
+            signals = {"pr_adaptation": adaptation, "photoreceptor": pr, "lamina": lmc,
+                       "emd_delay": self.emd.delay_arm}
+            source = signals[CONTRAST_SOURCES[p["ca_source"]].signal]
             if p["ca_normaliser"] == "luminance":
                 luminance = np.mean(adaptation, axis=(-2, -1))
         r = self.mli.step(e_h, e_v, dt=dt, params=p, contrast_source=source,

@@ -2,7 +2,9 @@
 
 Targets (issue 2), one core of the 2-core development machine: algorithm #4 single stream
 >= 2000 frames/s; batches >= 5000 frames/s aggregate. OpenCV's DIS optical flow (ultrafast
-preset) on the same frames is the conventional-vision reference.
+preset) on the same frames is the conventional-vision reference. The figures are those of one
+backend (:data:`ttimpact_ros.core.backend.BACKENDS`; default as ``Pipeline()`` chooses), which
+the report names.
 """
 from __future__ import annotations
 
@@ -11,9 +13,12 @@ import os
 import time
 from typing import Any, Iterator, Sequence
 
+import cv2
 import numpy as np
 
+from .backend import resolve_backend
 from .pipeline import Pipeline
+from .schema import ALGORITHMS
 from .stimuli import drift, natural_texture
 
 SINGLE_STREAM_TARGET_FPS: float = 2000.0
@@ -24,8 +29,6 @@ BATCH_TARGET_FPS: float = 5000.0
 def one_core() -> Iterator[int | None]:
     """Run the body on one CPU core: process affinity narrowed to one core and OpenCV's thread
     pool set to 1 (so library threads cannot borrow the other core); restored afterwards."""
-    import cv2
-
     old_aff = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     old_threads = cv2.getNumThreads()
     core = max(old_aff) if old_aff else None
@@ -63,17 +66,19 @@ def bench_frames(n: int = 32, contrast: float = 0.3, speed: float = 0.25) -> lis
     return list(drift(natural_texture("gravel"), speed, n, contrast=contrast))
 
 
-def pipeline_fps(algorithms: Sequence[int] = (1, 2, 3, 4), batches: Sequence[int] = (1, 32, 360),
-                 seconds: float = 1.5) -> dict[str, Any]:
-    """Frames per second (aggregate over the batch) per algorithm and batch size, one core."""
+def pipeline_fps(algorithms: Sequence[int] = ALGORITHMS, batches: Sequence[int] = (1, 32, 360),
+                 seconds: float = 1.5, backend: str | None = None) -> dict[str, Any]:
+    """Frames per second (aggregate over the batch) per algorithm and batch size, one core,
+    with the stage implementations of ``backend`` (``Pipeline``'s choice when ``None``)."""
     frames = bench_frames()
     results: dict[str, Any] = {}
+    chosen = resolve_backend(backend)
     with one_core() as core:
         for alg in algorithms:
             row: dict[str, float] = {}
             for b in batches:
                 items = frames if b == 1 else [np.stack([f] * b) for f in frames[:8]]
-                p = Pipeline(alg)
+                p = Pipeline(alg, backend=chosen)
                 p.step(items[0], 0.01)
                 row["single" if b == 1 else f"batch{b}"] = round(
                     _rate(lambda f: p.step(f, 0.01), items, b, seconds), 1)
@@ -83,6 +88,7 @@ def pipeline_fps(algorithms: Sequence[int] = (1, 2, 3, 4), batches: Sequence[int
     batch4 = [v for k, v in results.get("4", {}).items() if k.startswith("batch")]
     return {
         "unit": "frames/s (CPU time, one core)", "core": core, "frame_shape": [36, 180],
+        "backend": chosen,
         "algorithms": {k: v for k, v in results.items() if k != "dis_optical_flow"},
         "dis_optical_flow_ultrafast": results["dis_optical_flow"],
         "targets": {"single_stream_alg4": SINGLE_STREAM_TARGET_FPS,
@@ -98,8 +104,6 @@ def pipeline_fps(algorithms: Sequence[int] = (1, 2, 3, 4), batches: Sequence[int
 
 def dis_fps(frames: Sequence[np.ndarray], seconds: float = 1.5) -> float:
     """Frames per second of OpenCV DIS optical flow (ultrafast preset) on 8-bit copies."""
-    import cv2
-
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
     u8 = [np.clip(f * 255.0, 0, 255).astype(np.uint8) for f in frames]
     pairs = list(zip(u8[:-1], u8[1:]))

@@ -1,27 +1,97 @@
-"""Receptive fields: named windows of the LPTC map whose mean is one motion-energy value.
+"""Receptive fields: named regions of the LPTC map whose mean is one motion-energy value.
 
 The paper's receptive field (3.2.5) is "the mean of a window 2 pixels wide and 8 pixels high
 centred around the horizon and the left extreme": azimuth +90 deg (LEFT, between columns
 89|90), elevation 0 deg (row 25.09), 2 x 8 pixels -> columns 89-90, rows 22-29.
+
+Kinds: every shape is one subclass of :class:`BaseReceptiveField` plus one entry of
+:data:`RECEPTIVE_FIELD_KINDS`; :func:`parse_receptive_field` dispatches on the kind. Specs (the
+form of the ROS parameter ``receptive_fields``):
+
+* ``"name:azimuth_deg[:elevation_deg[:width_px[:height_px]]]"``, e.g. ``"left:90:0:2:8"``:
+  the default kind, ``window`` (:class:`ReceptiveField`);
+* ``"kind/name:fields..."``: an explicit kind, e.g. ``"window/left:90:0:2:8"`` (the same
+  window). The fields after the name are the kind's own. A ``/`` cannot occur in a name, so
+  the two forms never overlap.
 """
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import ClassVar, Iterable, Sequence
 
 import numpy as np
 
 from .geometry import N_COLS, N_ROWS, column_of_azimuth, row_of_elevation
 
+#: The kind of a spec without an explicit ``kind/`` prefix.
+DEFAULT_KIND: str = "window"
+#: Separates an explicit kind from the name in a spec (``"kind/name:..."``).
+KIND_SEPARATOR: str = "/"
+
+
+def check_name(name: str) -> None:
+    """Raise ``ValueError`` unless ``name`` is a valid receptive-field name (alphanumeric with
+    ``_`` or ``-``: it becomes part of topic names, file keys and CSV columns)."""
+    if not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"receptive field name must be alphanumeric (with _ or -), "
+                         f"got {name!r}")
+
+
+class BaseReceptiveField(ABC):
+    """Base of the receptive-field kinds (one subclass per shape).
+
+    Subclasses must provide
+
+    * ``kind`` (class attribute): the kind's name, its key in :data:`RECEPTIVE_FIELD_KINDS`
+      and the prefix of its specs;
+    * ``name``, ``azimuth_deg``, ``elevation_deg``: the field's name and the direction it is
+      centred on (REP-103 azimuth: 0 heading, +90 left; elevation above the horizon) -- the
+      fields an estimate message carries;
+    * :meth:`from_spec` (classmethod): build one from a spec's ``:``-separated fields,
+      the name first, raising ``ValueError`` that quotes the spec when they do not fit;
+    * :meth:`spec_fields`: the fields after the name, so that
+      ``parse_receptive_field(rf.spec()) == rf``;
+    * :meth:`mean`: the field's motion energy of an LPTC map (``float``) or of a batch of
+      maps (``(B,)`` array).
+    """
+
+    kind: ClassVar[str]
+    name: str
+    azimuth_deg: float
+    elevation_deg: float
+
+    @classmethod
+    @abstractmethod
+    def from_spec(cls, parts: Sequence[str], spec: str) -> "BaseReceptiveField":
+        """Build from the stripped fields ``parts`` (name first) of the spec ``spec``."""
+
+    @abstractmethod
+    def spec_fields(self) -> tuple[str, ...]:
+        """The spec's fields after the name."""
+
+    @abstractmethod
+    def mean(self, lptc: np.ndarray) -> float | np.ndarray:
+        """Motion energy of an LPTC map (float) or a batch of maps (``(B,)`` array)."""
+
+    def spec(self) -> str:
+        """The spec this field parses from (no kind prefix for the default kind)."""
+        body = ":".join((self.name, *self.spec_fields()))
+        return body if self.kind == DEFAULT_KIND else f"{self.kind}{KIND_SEPARATOR}{body}"
+
 
 @dataclass(frozen=True)
-class ReceptiveField:
-    """A window of ``width_px`` x ``height_px`` pixels centred on a direction.
+class ReceptiveField(BaseReceptiveField):
+    """Kind ``window``: a window of ``width_px`` x ``height_px`` pixels centred on a direction.
 
     ``azimuth_deg`` follows REP-103 (0 heading, +90 left); ``elevation_deg`` is above the
-    horizon. Windows wrap around the 360 deg seam.
+    horizon. Windows wrap around the 360 deg seam. Sizes are in pixels of the 36 x 180
+    working image and scale with other image sizes.
     """
+
+    kind: ClassVar[str] = "window"
 
     name: str
     azimuth_deg: float
@@ -30,9 +100,7 @@ class ReceptiveField:
     height_px: int = 8
 
     def __post_init__(self) -> None:
-        if not self.name or not self.name.replace("_", "").replace("-", "").isalnum():
-            raise ValueError(f"receptive field name must be alphanumeric (with _ or -), "
-                             f"got {self.name!r}")
+        check_name(self.name)
         for field_name in ("azimuth_deg", "elevation_deg"):
             if not math.isfinite(getattr(self, field_name)):
                 raise ValueError(f"receptive field '{self.name}': {field_name} must be finite")
@@ -44,10 +112,9 @@ class ReceptiveField:
                              f"[1, {N_ROWS}], got {self.height_px!r}")
 
     @classmethod
-    def parse(cls, spec: str) -> "ReceptiveField":
-        """Parse ``"name:azimuth_deg:elevation_deg:width_px:height_px"`` (the last three
-        optional), e.g. ``"left:90:0:2:8"`` -- the form used by the ROS parameter."""
-        parts = [p.strip() for p in str(spec).split(":")]
+    def from_spec(cls, parts: Sequence[str], spec: str) -> "ReceptiveField":
+        """``name:azimuth_deg[:elevation_deg[:width_px[:height_px]]]``, e.g.
+        ``"left:90:0:2:8"``."""
         if not 2 <= len(parts) <= 5:
             raise ValueError(f"receptive field spec {spec!r} must be "
                              "'name:azimuth_deg[:elevation_deg[:width_px[:height_px]]]'")
@@ -57,9 +124,14 @@ class ReceptiveField:
             raise ValueError(f"receptive field spec {spec!r} has a non-numeric field") from None
         return cls(parts[0], *nums)
 
-    def spec(self) -> str:
-        return (f"{self.name}:{self.azimuth_deg:g}:{self.elevation_deg:g}:"
-                f"{self.width_px}:{self.height_px}")
+    @staticmethod
+    def parse(spec: str) -> BaseReceptiveField:
+        """Alias of :func:`parse_receptive_field` (kept for existing callers)."""
+        return parse_receptive_field(spec)
+
+    def spec_fields(self) -> tuple[str, ...]:
+        return (f"{self.azimuth_deg:g}", f"{self.elevation_deg:g}", f"{self.width_px}",
+                f"{self.height_px}")
 
     def window(self, n_rows: int = N_ROWS, n_cols: int = N_COLS) -> tuple[slice, np.ndarray]:
         """Row slice and (wrapped) column indices of the window in an image of this shape."""
@@ -91,3 +163,39 @@ def _window(rf: ReceptiveField, n_rows: int, n_cols: int) -> tuple[slice, np.nda
 def paper_receptive_field() -> ReceptiveField:
     """The paper's 2 x 8 window at the left perpendicular on the horizon (section 3.2.5)."""
     return ReceptiveField("left", 90.0, 0.0, 2, 8)
+
+
+#: kind name -> class: every receptive-field shape (a new one is a class plus an entry here).
+RECEPTIVE_FIELD_KINDS: dict[str, type[BaseReceptiveField]] = {
+    ReceptiveField.kind: ReceptiveField,
+}
+
+
+def parse_receptive_field(spec: str) -> BaseReceptiveField:
+    """A receptive field from its spec (module docstring): ``"kind/name:fields..."``, or
+    without ``kind/`` the default kind ``window``. Raises ``ValueError`` quoting the spec."""
+    text = str(spec)
+    parts = [p.strip() for p in text.split(":")]
+    kind = DEFAULT_KIND
+    if KIND_SEPARATOR in parts[0]:
+        kind, parts[0] = (p.strip() for p in parts[0].split(KIND_SEPARATOR, 1))
+    cls = RECEPTIVE_FIELD_KINDS.get(kind)
+    if cls is None:
+        raise ValueError(f"receptive field spec {text!r} has an unknown kind {kind!r} "
+                         f"(known: {sorted(RECEPTIVE_FIELD_KINDS)})")
+    return cls.from_spec(parts, text)
+
+
+def parse_receptive_fields(
+        specs: Iterable[str | BaseReceptiveField]) -> list[BaseReceptiveField]:
+    """A list of receptive fields from specs (or ready-made fields, passed through): at least
+    one, with unique names. Raises ``ValueError`` naming the problem."""
+    if isinstance(specs, (str, BaseReceptiveField)):
+        raise ValueError(f"receptive fields must be a list of specs, got one: {specs!r}")
+    rfs = [s if isinstance(s, BaseReceptiveField) else parse_receptive_field(s) for s in specs]
+    if not rfs:
+        raise ValueError("receptive_fields must name at least one receptive field")
+    names = [rf.name for rf in rfs]
+    if len(set(names)) != len(names):
+        raise ValueError(f"receptive field names must be unique, got {names}")
+    return rfs

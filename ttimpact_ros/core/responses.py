@@ -24,14 +24,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 __all__ = [
-    "BACKGROUND_WINDOW", "NO_MOTION_FRAMES", "ResponseSample", "background_response",
-    "no_motion_response", "sample_responses", "target_response",
+    "BACKGROUND_WINDOW", "NO_MOTION_FRAMES", "SEGMENTS", "ResponseSample",
+    "background_response", "no_motion_response", "sample_responses", "segment_response",
+    "target_response",
 ]
 
 #: Frames averaged at the end of the full recording for the no-motion response.
 NO_MOTION_FRAMES: int = 50
 #: Half-open frame range of the background response.
 BACKGROUND_WINDOW: tuple[int, int] = (200, 300)
+#: The three responses of a recording, in the order the paper lists them.
+SEGMENTS: tuple[str, ...] = ("background", "target", "no_motion")
 
 
 def _trace(x: ArrayLike, what: str) -> np.ndarray:
@@ -127,3 +130,16 @@ def sample_responses(full_trace: ArrayLike, clipped_trace: ArrayLike | None = No
         background=background_response(full_trace, window=background_window),
         target=target_response(clipped, window=target_window),
     )
+
+
+def segment_response(trace: ArrayLike, segment: str, window: tuple[int, int]) -> Any:
+    """The response of one segment from a trace of that segment's frames and its half-open
+    ``window``: the peak for ``"target"``, the mean for ``"background"`` and ``"no_motion"``
+    (the window then holds the recording's last :data:`NO_MOTION_FRAMES` frames). This is
+    what the grid evaluation (:mod:`ttimpact_ros.evaluate.fitness`) computes per recording."""
+    if segment == "target":
+        return target_response(trace, window=window)
+    if segment not in SEGMENTS:
+        raise ValueError(f"unknown segment {segment!r} (one of {', '.join(SEGMENTS)})")
+    a = _trace(trace, "trace")
+    return _result(_in_window(a, window, segment.replace("_", "-"), "segment").mean(axis=0))

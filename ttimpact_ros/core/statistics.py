@@ -47,7 +47,6 @@ from typing import Any, Hashable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 __all__ = [
     "D_CAP", "DEFAULT_KNEE", "GeometricScore", "MeanCI", "SpearmanSummary",
@@ -65,6 +64,14 @@ D_CAP: float = 1e12
 # --------------------------------------------------------------------------------------------
 # grouping
 # --------------------------------------------------------------------------------------------
+
+def _scipy_stats() -> Any:
+    """``scipy.stats``, imported on first use: it costs ~0.5 s, which every processor node
+    and every ``ttimpact`` command would otherwise pay at start-up for nothing."""
+    from scipy import stats  # lazy: start-up time (see above)
+
+    return stats
+
 def group_by_tti(tti: ArrayLike, values: ArrayLike, *, rtol: float = 0.005
                  ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
     """Group per-recording values by ground-truth TTI.
@@ -268,7 +275,8 @@ def geometric_score(groups: Sequence[ArrayLike], tti: ArrayLike, *,
     with np.errstate(over="ignore"):
         g_raw = float(np.exp(m))
         if n >= 2:
-            half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1) * np.std(y, ddof=1)
+            half = float(_scipy_stats().t.ppf(0.5 + confidence / 2.0, n - 1)
+                         * np.std(y, ddof=1)
                          / math.sqrt(n))
             g_upper = float(np.exp(m + half))
             g_lower = float(np.exp(m - half))
@@ -356,7 +364,7 @@ def spearman_by_configuration(configuration: Sequence[Hashable], background_rank
             continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            out[c] = float(stats.spearmanr(r[ks], y[ks]).statistic)
+            out[c] = float(_scipy_stats().spearmanr(r[ks], y[ks]).statistic)
     return out
 
 
@@ -401,12 +409,14 @@ def mean_confidence_interval(x: ArrayLike, *, confidence: float = 0.95, method: 
     if np.ptp(v) == 0:
         return MeanCI(mean, mean, mean, 0.0, n, confidence, method)
     if method == "t":
-        half = float(stats.t.ppf(0.5 + confidence / 2.0, n - 1) * np.std(v, ddof=1)
+        half = float(_scipy_stats().t.ppf(0.5 + confidence / 2.0, n - 1)
+                     * np.std(v, ddof=1)
                      / math.sqrt(n))
         low, high = mean - half, mean + half
     else:
-        res = stats.bootstrap((v,), np.mean, confidence_level=confidence, n_resamples=9999,
-                              method="BCa", rng=np.random.default_rng(seed))
+        res = _scipy_stats().bootstrap((v,), np.mean, confidence_level=confidence,
+                                       n_resamples=9999,
+                                       method="BCa", rng=np.random.default_rng(seed))
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     return MeanCI(mean, low, high, (high - low) / 2.0, n, confidence, method)
 

@@ -69,7 +69,7 @@ def drift(texture: np.ndarray, speed_px_per_frame: float, n_frames: int, *,
 def natural_texture(name: str = "gravel", shape: tuple[int, int] = (N_ROWS, N_COLS)) -> np.ndarray:
     """A periodic texture from one of scikit-image's bundled photographs (``gravel``,
     ``grass``, ``brick``, ...). Imports scikit-image lazily: it is optional for the core."""
-    import skimage.data
+    import skimage.data  # lazy: optional dependency (the core itself needs only numpy/OpenCV)
 
     loader = getattr(skimage.data, name, None)
     if loader is None:

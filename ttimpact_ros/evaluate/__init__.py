@@ -2,8 +2,9 @@
 frames each response needs (:mod:`.frames`), batched response sampling and statistics
 (:mod:`.fitness`), the DIS optical-flow reference (:mod:`.dis`), small grids for tests
 (:mod:`.grids`), the reproduction report and figures (:mod:`.report`, :mod:`.figures`) and
-offline processing of recorded frames with the processor node's exact per-frame logic
-(:mod:`.offline`). No rclpy import; see docs/evaluation.md.
+the drifting-texture contrast-invariance check (:mod:`.invariance`). No rclpy import; see
+docs/evaluation.md. (Offline processing of recorded frames with the processor node's exact
+per-frame logic is :mod:`ttimpact_ros.processing.offline`.)
 """
 from .fitness import GridEvaluation, Responses, separation, statistics
 from .frames import NO_MOTION_WARMUP_S, TARGET_LAG_S, FrameStore, RecordingPlan

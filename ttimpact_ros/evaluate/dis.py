@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, Mapping
 
+import cv2
 import numpy as np
 
-from .frames import SEGMENTS
+from .frames import SCALE_12BIT, SEGMENTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .fitness import GridEvaluation
@@ -25,8 +26,6 @@ DIS_PRESETS: tuple[str, ...] = ("ultrafast", "fast", "medium")
 
 
 def _make(preset: str) -> Any:
-    import cv2
-
     try:
         code = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
                 "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
@@ -62,10 +61,6 @@ def dis_stream(frames: np.ndarray, windows: list[tuple[slice, np.ndarray]], *,
 def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
                ) -> dict[tuple[int, str], np.ndarray]:
     """DIS traces per (plan index, segment) of a grid evaluation; ``options``: ``preset``."""
-    import cv2
-
-    from .frames import SCALE_12BIT
-
     opts = dict(options or {})
     preset = str(opts.pop("preset", "medium"))
     if opts:

@@ -21,17 +21,28 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ttimpact_ros.core.calibration import generalised_logistic
+from ttimpact_ros.core.statistics import group_by_tti
+from ttimpact_ros.sim.experiment import BACKGROUNDS
+
 __all__ = ["write_all"]
 
 COLORS = {"no_motion": "#f28e2b", "background": "#ffffff", "target": "#7b3294"}
 LABELS = {"no_motion": "no motion", "background": "background", "target": "target"}
 
 
+#: Fig. 11's rows: stage output (a ``Pipeline`` stage name, or the optical input) and label.
+FIG11_STAGES: tuple[tuple[str, str], ...] = (
+    ("input", "optical input"), ("photoreceptor", "PR"), ("lamina", "LMC"),
+    ("emd_h", "EMD horizontal"), ("emd_v", "EMD vertical"), ("mli_magnitude", "MLI"),
+    ("lptc", "LPTC"))
+
+
 def _plt():
-    import matplotlib
+    import matplotlib  # lazy: start-up time (matplotlib is only needed for figures)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: start-up time, and after choosing the backend
 
     return plt
 
@@ -41,8 +52,6 @@ def _name(a: str) -> str:
 
 
 def _groups(tti: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
-    from ttimpact_ros.core.statistics import group_by_tti
-
     return group_by_tti(tti, values)
 
 
@@ -128,8 +137,6 @@ def fig8(report: Mapping[str, Any], path: Path) -> None:
 
 
 def fig9(report: Mapping[str, Any], path: Path) -> None:
-    from ttimpact_ros.core.calibration import generalised_logistic
-
     plt = _plt()
     algos = list(report["algorithms"])
     recs = report["recordings"]
@@ -149,7 +156,8 @@ def fig9(report: Mapping[str, Any], path: Path) -> None:
             tt = np.geomspace(t_g.min() * 0.9, t_g.max() * 1.1, 200)
             ax.plot(tt, generalised_logistic(tt, **fit["params"]), "-", color="k",
                     label="eq. 18 fit")
-        from matplotlib.ticker import FixedLocator, FormatStrFormatter, LogLocator, NullFormatter
+        from matplotlib.ticker import (FixedLocator,  # lazy: start-up time, see _plt
+                                       FormatStrFormatter, LogLocator, NullFormatter)
 
         ax.set_xscale("log")
         if np.all(np.concatenate([p5, mean]) > 0):
@@ -207,7 +215,6 @@ def fig10(report: Mapping[str, Any], path: Path, algorithm: str = "4") -> None:
         ax.set_title(f"({chr(97 + k)}) t_I = {t:.3f} s", fontsize=9)
         ax.set_xlabel("distance (mm; × decimated)", fontsize=8)
     ax = flat[len(t_g)]
-    from ttimpact_ros.sim.experiment import BACKGROUNDS
 
     ax.bar(range(len(BACKGROUNDS)), [b.intensity for b in BACKGROUNDS],
            color=[cmap(b.intensity) for b in BACKGROUNDS], edgecolor="k")
@@ -224,8 +231,6 @@ def fig10(report: Mapping[str, Any], path: Path, algorithm: str = "4") -> None:
 
 
 def fig11(stages: Mapping[str, Any], path: Path) -> None:
-    from .report import FIG11_STAGES
-
     plt = _plt()
     style = {"black": ("o", "black"), "orange": ("D", "#f28e2b"), "white": ("s", "#999999")}
     fig, axes = plt.subplots(len(FIG11_STAGES), 1, figsize=(8, 1.7 * len(FIG11_STAGES)),

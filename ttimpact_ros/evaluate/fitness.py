@@ -47,10 +47,17 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from ttimpact_ros.core import statistics as st
+from ttimpact_ros.core.calibration import fit_logistic
+from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import ReceptiveField, paper_receptive_field
+from ttimpact_ros.core.responses import segment_response
+from ttimpact_ros.core.schema import ParamSet
+from ttimpact_ros.sim.experiment import grid
 
+from .dis import dis_traces
 from .frames import (NO_MOTION_WARMUP_S, SCALE_12BIT, SEGMENTS, TARGET_LAG_S, FrameStore,
                      RecordingPlan, plans_from_manifest, plans_from_recordings)
 
@@ -71,17 +78,7 @@ class Responses:
     target: np.ndarray
 
     def to_dict(self) -> dict[str, list[float]]:
-        return {k: [float(v) for v in getattr(self, k)] for k in SEGMENT_RESPONSE}
-
-
-#: Segment -> response attribute.
-SEGMENT_RESPONSE: dict[str, str] = {"background": "background", "target": "target",
-                                    "no_motion": "no_motion"}
-
-
-def _reduce(trace: np.ndarray, segment: str, window: tuple[int, int]) -> np.ndarray:
-    part = trace[window[0]:window[1]]
-    return part.max(axis=0) if segment == "target" else part.mean(axis=0)
+        return {k: [float(v) for v in getattr(self, k)] for k in SEGMENTS}
 
 
 def separation(background: np.ndarray, target_weakest: np.ndarray) -> float:
@@ -204,8 +201,6 @@ class GridEvaluation:
         n = 0
         missing = self.store.missing(self.plans)
         if missing:
-            from tqdm import tqdm
-
             total = sum(p.frames_needed for p in missing)
             with tqdm(total=total, unit="frame", desc="render", disable=not self.progress,
                       leave=False) as bar:
@@ -247,9 +242,6 @@ class GridEvaluation:
                segments: Sequence[str] = SEGMENTS, indices: Sequence[int] | None = None,
                ) -> dict[tuple[int, str], np.ndarray]:
         """Receptive-field traces ``(T, n_rf)`` per (plan index, segment), batched."""
-        from ttimpact_ros.core.schema import ParamSet
-        from ttimpact_ros.core.pipeline import Pipeline
-
         pset = ParamSet.for_algorithm(algorithm, params)   # validate once, up front
         keys = [(i, s) for i in (indices if indices is not None else range(len(self.plans)))
                 for s in segments]
@@ -260,8 +252,6 @@ class GridEvaluation:
         names = [rf.name for rf in self.receptive_fields]
         bar = None
         if self.progress:
-            from tqdm import tqdm
-
             bar = tqdm(total=sum(self.frames(*k).shape[0] for k in keys), unit="frame",
                        desc=f"algorithm {algorithm}", leave=False)
         for dt, ks in groups.items():
@@ -293,8 +283,6 @@ class GridEvaluation:
                   ) -> dict[str, Responses]:
         """Per-recording responses per receptive field (``algorithm`` 1-4 or ``"dis"``)."""
         if algorithm == DIS:
-            from .dis import dis_traces
-
             tr = dis_traces(self, params)
         else:
             tr = self.traces(int(algorithm), params)
@@ -303,7 +291,7 @@ class GridEvaluation:
             vals: dict[str, list[float]] = {s: [] for s in SEGMENTS}
             for i, p in enumerate(self.plans):
                 for s in SEGMENTS:
-                    vals[s].append(float(_reduce(tr[(i, s)][:, j], s, p.windows[s])))
+                    vals[s].append(float(segment_response(tr[(i, s)][:, j], s, p.windows[s])))
             out[rf.name] = Responses(no_motion=np.array(vals["no_motion"]),
                                      background=np.array(vals["background"]),
                                      target=np.array(vals["target"]))
@@ -360,8 +348,6 @@ class GridEvaluation:
 
 def fit_report(plans: Sequence[RecordingPlan], target: np.ndarray) -> dict[str, Any]:
     """eq. 18 fit of target peaks vs TTI: ``fit`` (parameters, residuals) and ``table4``."""
-    from ttimpact_ros.core.calibration import fit_logistic
-
     tti = [p.tti_s for p in plans]
     n_groups = len(st.group_by_tti(tti, np.zeros(len(tti)))[0])
     fixed = fixed_for_groups(n_groups)
@@ -402,8 +388,6 @@ def _source_name(source: Any) -> str:
 def _plans(source: Any, warmup_s: float, lag_s: float,
            grid_kw: Mapping[str, Any] | None) -> list[RecordingPlan]:
     if isinstance(source, str) and source in ("quick", "paper"):
-        from ttimpact_ros.sim.experiment import grid
-
         return plans_from_recordings(grid(source, **dict(grid_kw or {})), warmup_s=warmup_s,
                                      lag_s=lag_s)
     if isinstance(source, (str, os.PathLike)):

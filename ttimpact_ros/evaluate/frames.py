@@ -55,9 +55,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+import cv2
 import numpy as np
 
-from ttimpact_ros.core.responses import BACKGROUND_WINDOW, NO_MOTION_FRAMES
+import ttimpact_ros.sim as sim_pkg
+from ttimpact_ros.core.intensity import intensity_scale
+from ttimpact_ros.core.responses import BACKGROUND_WINDOW, NO_MOTION_FRAMES, SEGMENTS
+from ttimpact_ros.io.recording import RecordingReader
 
 __all__ = [
     "CACHE_ENV", "NO_MOTION_WARMUP_S", "SEGMENTS", "TARGET_LAG_S", "FrameStore",
@@ -71,12 +75,11 @@ NO_MOTION_WARMUP_S: float = 5.0
 #: (the adaptive stages delay the response; the paper reports peaks up to ~25-30 frames
 #: apart between backgrounds, section 4.6).
 TARGET_LAG_S: float = 0.3
-#: Segment names, in processing order.
-SEGMENTS: tuple[str, ...] = ("background", "target", "no_motion")
 #: Environment variable naming the default cache directory.
 CACHE_ENV = "TTIMPACT_CACHE"
-#: Native value -> [0, 1] for the simulator's 12-bit frames (as the processor node scales).
-SCALE_12BIT = np.float32(1.0 / 4095.0)
+#: Native value -> [0, 1] for the simulator's 12-bit frames: the one scaling rule
+#: (:func:`ttimpact_ros.core.intensity.intensity_scale`, as float32, as the processor node).
+SCALE_12BIT = np.float32(intensity_scale(np.uint16, 12))
 
 
 def default_cache_dir() -> Path:
@@ -92,8 +95,6 @@ def sim_digest() -> str:
     """SHA-256 (16 hex digits) of the simulator's source files: part of every cache key."""
     global _SIM_DIGEST
     if _SIM_DIGEST is None:
-        import ttimpact_ros.sim as sim_pkg
-
         h = hashlib.sha256()
         for p in sorted(Path(sim_pkg.__file__).parent.glob("*.py")):
             h.update(p.name.encode())
@@ -308,12 +309,7 @@ def render_plan(plan: RecordingPlan, root: Path) -> int:
 
 def _render_job(job: tuple[list[RecordingPlan], str]) -> int:
     plans, root = job
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except ImportError:  # pragma: no cover
-        pass
+    cv2.setNumThreads(1)  # one process per job: OpenCV threads would oversubscribe
     return sum(render_plan(p, Path(root)) for p in plans)
 
 
@@ -376,8 +372,6 @@ class FrameStore:
         """Frames of segment ``name`` of ``plan`` (native ``uint16``), ``(T, rows, cols)``."""
         a, b = plan.segments[name]
         if plan.file is not None:
-            from ttimpact_ros.io.recording import RecordingReader
-
             reader = RecordingReader(plan.file)
             if len(reader) < b:
                 raise ValueError(f"{plan.file}: {len(reader)} frames, the {name} segment "

@@ -13,6 +13,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Sequence
 
+from ttimpact_ros.io.recording import write_simulation
+from ttimpact_ros.sim.experiment import RailRecording, background_by_name, rail_velocity
+
 __all__ = ["TINY_BACKGROUNDS", "TINY_SPEEDS", "tiny_grid", "write_manifest"]
 
 TINY_BACKGROUNDS: tuple[str, ...] = ("black", "white")
@@ -23,8 +26,6 @@ TINY_SPEEDS: tuple[tuple[float, float], ...] = ((127.98, 1.563), (106.65, 1.875)
 
 def tiny_grid(*, seed: int = 0, backgrounds: Sequence[str] = TINY_BACKGROUNDS) -> list[Any]:
     """Six short rail recordings (module docstring)."""
-    from ttimpact_ros.sim.experiment import RailRecording, background_by_name, rail_velocity
-
     return [RailRecording(200.0, rail_velocity(v), background_by_name(b), False, tti,
                           travel_mm=550.0, target_x_mm=350.0, adaptation_s=1.0, post_s=0.3,
                           seed=seed)
@@ -34,7 +35,7 @@ def tiny_grid(*, seed: int = 0, backgrounds: Sequence[str] = TINY_BACKGROUNDS) -
 def _write_one(job: tuple[Any, str]) -> str:
     rec, path = job
     tmp = path + ".tmp"
-    rec.simulation().write(tmp)
+    write_simulation(rec.simulation(), tmp)
     os.replace(tmp, path)
     return path
 

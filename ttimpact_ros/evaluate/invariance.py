@@ -18,6 +18,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ttimpact_ros.core import Pipeline, ReceptiveField
+from ttimpact_ros.core.schema import ParamSet
+from ttimpact_ros.core.stimuli import drift, natural_texture
+
 TEXTURES: tuple[str, ...] = ("gravel", "grass", "brick")
 CONTRASTS: tuple[float, ...] = (0.05, 0.15, 0.45)
 SPEED_PX_PER_FRAME: float = 0.25
@@ -35,10 +39,6 @@ def steady_responses(algorithm: int, params: Mapping[str, Any] | None,
     """Mean response of the left/right perpendicular receptive fields over the last ``tail``
     of ``n_frames`` frames for each ``(texture, contrast, speed)`` stream; all streams run in
     one batch through one :class:`~ttimpact_ros.core.Pipeline`."""
-    from ttimpact_ros.core import Pipeline, ReceptiveField
-    from ttimpact_ros.core.schema import ParamSet
-    from ttimpact_ros.core.stimuli import drift, natural_texture
-
     if not 0 < tail <= n_frames:
         raise ValueError(f"need 0 < tail <= n_frames, got tail={tail}, n_frames={n_frames}")
     fields = [ReceptiveField("left", 90, 0, 2, 8), ReceptiveField("right", -90, 0, 2, 8)]

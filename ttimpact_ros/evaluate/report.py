@@ -23,14 +23,24 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+import cv2
 import numpy as np
 
-from .fitness import DIS, GridEvaluation
+from ttimpact_ros.core.pipeline import Pipeline
+from ttimpact_ros.core.schema import ALGORITHMS, ParamSet, preset, tuned_provenance
+from ttimpact_ros.sim.experiment import TABLE3, RailRecording, background_by_name
 
-__all__ = ["ALGORITHMS", "PAPER", "PAPER_TABLE4", "markdown_report", "reproduce",
+from . import figures as figs
+from .figures import FIG11_STAGES
+from .fitness import DIS, GridEvaluation
+from .frames import SCALE_12BIT
+
+__all__ = ["METHODS", "PAPER", "PAPER_TABLE4", "markdown_report", "reproduce",
            "stage_traces"]
 
-ALGORITHMS: tuple[str, ...] = ("1", "2", "3", "4", DIS)
+#: What a report can compare: the pipeline's algorithm presets (by number) and the DIS
+#: optical-flow reference.
+METHODS: tuple[str, ...] = tuple(str(a) for a in ALGORITHMS) + (DIS,)
 
 #: The paper's headline numbers (section 4.2, 4.3; Fig. 7, 8).
 PAPER: dict[str, dict[str, float]] = {
@@ -59,20 +69,11 @@ PAPER_TABLE4: dict[float, dict[str, tuple[float, float, float]]] = {
 }
 #: Fig. 11: Table 3's first configuration (200 mm, 127.98 mm/s, 1.563 s) on three backgrounds.
 FIG11_BACKGROUNDS: tuple[str, ...] = ("black", "orange", "white")
-FIG11_STAGES: tuple[tuple[str, str], ...] = (
-    ("input", "optical input"), ("photoreceptor", "PR"), ("lamina", "LMC"),
-    ("emd_h", "EMD horizontal"), ("emd_v", "EMD vertical"), ("mli_magnitude", "MLI"),
-    ("lptc", "LPTC"))
 
 
 def _evaluate_one(job: tuple[GridEvaluation, str, Mapping[str, Any] | None]) -> dict[str, Any]:
     ev, algo, params = job
-    try:
-        import cv2
-
-        cv2.setNumThreads(1)
-    except ImportError:  # pragma: no cover
-        pass
+    cv2.setNumThreads(1)  # one process per evaluation: OpenCV threads would oversubscribe
     a: int | str = algo if algo == DIS else int(algo)
     return ev.evaluate(a, params, details=True, fit=True)
 
@@ -82,11 +83,6 @@ def stage_traces(ev: GridEvaluation, params: Mapping[str, Any] | None = None, *,
     """Receptive-field mean of every stage over the target segment (the clip) of the plans
     ``indices`` (default all) of ``ev`` (Fig. 11): ``{"frames": [[...] per plan], "entry":
     [...], "backgrounds": [...], "stages": {stage: [[...] per plan]}}``."""
-    from ttimpact_ros.core.schema import ParamSet
-    from ttimpact_ros.core.pipeline import Pipeline
-
-    from .frames import SCALE_12BIT
-
     rf = ev.receptive_fields[0]
     idx = list(range(len(ev.plans))) if indices is None else list(indices)
     plans = [ev.plans[i] for i in idx]
@@ -122,8 +118,6 @@ def fig11_selection(ev: GridEvaluation, grid_kw: Mapping[str, Any] | None = None
     them); otherwise the shortest-TTI configuration of ``ev`` on its darkest, a middle and its
     brightest background."""
     if ev.source_name in ("quick", "paper"):
-        from ttimpact_ros.sim.experiment import TABLE3, RailRecording, background_by_name
-
         recs = [RailRecording.from_entry(TABLE3[0], background_by_name(b),
                                          **dict(grid_kw or {})) for b in FIG11_BACKGROUNDS]
         names = {r.name for r in recs}
@@ -144,7 +138,7 @@ def fig11_selection(ev: GridEvaluation, grid_kw: Mapping[str, Any] | None = None
 
 
 def reproduce(ev: GridEvaluation, out_dir: str | os.PathLike[str], *,
-              algorithms: Sequence[str] = ALGORITHMS,
+              algorithms: Sequence[str] = METHODS,
               params: Mapping[str, Mapping[str, Any]] | None = None, jobs: int = 1,
               figures: bool = True, grid_kw: Mapping[str, Any] | None = None,
               render_s: float = 0.0, log: Any = None) -> dict[str, Any]:
@@ -153,9 +147,9 @@ def reproduce(ev: GridEvaluation, out_dir: str | os.PathLike[str], *,
     t_start = time.perf_counter()
     params = dict(params or {})
     algos = [str(a) for a in algorithms]
-    unknown = sorted(set(algos) - set(ALGORITHMS))
+    unknown = sorted(set(algos) - set(METHODS))
     if unknown:
-        raise ValueError(f"unknown algorithm(s) {unknown}; choose from {', '.join(ALGORITHMS)}")
+        raise ValueError(f"unknown algorithm(s) {unknown}; choose from {', '.join(METHODS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # slowest first, so two workers finish together
@@ -201,8 +195,6 @@ def reproduce(ev: GridEvaluation, out_dir: str | os.PathLike[str], *,
     t_fig = time.perf_counter()
     fig_files: list[str] = []
     if figures and recordings:
-        from . import figures as figs
-
         stages = None
         if "4" in algos:
             ev11, idx = fig11_selection(ev, grid_kw)
@@ -266,7 +258,6 @@ def _preset_origin(algorithm: str, params: Mapping[str, Any] | None) -> dict[str
     the untuned schema defaults, or the preset under user overrides."""
     if algorithm == DIS:
         return None
-    from ttimpact_ros.core.schema import preset, tuned_provenance
 
     n = int(algorithm)
     prov = tuned_provenance(n)

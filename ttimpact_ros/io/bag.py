@@ -1,13 +1,10 @@
-"""rosbag2 bags (sqlite3 and MCAP) through the ``rosbags`` library: image source and a
-writer that is generic over message types.
+"""rosbag2 bags (sqlite3 and MCAP) through the ``rosbags`` library: opening and describing a
+bag, and a writer that is generic over message types.
 
-Reading: :class:`BagSource` yields the frames of one ``sensor_msgs/msg/Image`` topic
-(mono8, mono16, 32FC1; ``step`` and ``is_bigendian`` honoured by
-:mod:`ttimpact_ros.io.image_codec`). The timestamp of a frame is its ``header.stamp`` (when
-the light hit the sensor), or the bag's receive time when the stamp is zero. A message in
-another encoding, or of another size than the first, is skipped and reported in
-``skipped`` (the first message decides: an unsupported encoding there raises
-:class:`~ttimpact_ros.io.image_codec.UnsupportedEncoding` naming topic and encoding).
+Reading: :func:`open_bag_reader` opens a bag (one-line :class:`BagError` when it cannot),
+:func:`bag_topics` lists its topics, :func:`is_bag_directory` recognises one. The frame
+source over one ``sensor_msgs/msg/Image`` topic is
+:class:`ttimpact_ros.io.sources.BagSource` (``kind='bag'``).
 
 Writing: :class:`BagWriter` writes any message type of its typestore (ROS 2 Jazzy by
 default); extra ``.msg`` definitions (e.g. ``ttimpact_msgs/msg/TimeToImpact``) are
@@ -19,13 +16,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
-from ttimpact_ros.io.image_codec import UnsupportedEncoding, array_to_image_fields, \
-    encoding_dtype, image_to_array
-from ttimpact_ros.io.sources import DEFAULT_MONO16_BITS, FrameSource, SourceInfo
+from ttimpact_ros.io.image_codec import array_to_image_fields
 
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 STORAGES: tuple[str, ...] = ("sqlite3", "mcap")
@@ -35,7 +30,8 @@ class BagError(ValueError):
     """A bag cannot be read or written as asked (one-line message)."""
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """The first line of an exception's message (rosbags' can span many)."""
     text = " ".join(str(a) for a in exc.args) if exc.args else type(exc).__name__
     return text.splitlines()[0] if text else type(exc).__name__
 
@@ -52,18 +48,19 @@ def stamp_of_seconds(t: float) -> tuple[int, int]:
 
 
 def seconds_of_stamp(stamp: Any) -> float:
+    """Seconds of a ``builtin_interfaces/Time`` (``sec``, ``nanosec``)."""
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
 
 
 def _default_typestore() -> Any:
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # lazy: start-up time (rosbags)
 
     return get_typestore(Stores.ROS2_JAZZY)
 
 
 def register_msg_definitions(typestore: Any, definitions: Mapping[str, str]) -> Any:
     """Register ``{'pkg/msg/Name': '<.msg text>'}`` in a rosbags typestore; returns it."""
-    from rosbags.typesys import get_types_from_msg
+    from rosbags.typesys import get_types_from_msg  # lazy: start-up time (rosbags)
 
     types: dict[str, Any] = {}
     for name, text in definitions.items():
@@ -115,6 +112,7 @@ class BagWriter:
     def __init__(self, path: str | Path, *, storage: str | None = None,
                  typestore: Any = None, msg_definitions: Mapping[str, str] | None = None
                  ) -> None:
+        # lazy: start-up time (rosbags' writer stack, ~0.3 s, only when a bag is written)
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.errors import WriterError
 
@@ -128,7 +126,7 @@ class BagWriter:
                                   storage_plugin=plugin)
             self._writer.open()
         except (WriterError, OSError) as exc:
-            raise BagError(f"{self.path}: cannot create bag: {_one_line(exc)}") from None
+            raise BagError(f"{self.path}: cannot create bag: {one_line(exc)}") from None
         self._conns: dict[str, tuple[Any, str]] = {}
         self.counts: dict[str, int] = {}
 
@@ -203,7 +201,24 @@ class BagWriter:
         self.close()
 
 
-def _open_reader(path: str | Path) -> Any:
+def is_bag_directory(path: str | Path) -> bool:
+    """True for a directory holding a rosbag2 bag (``metadata.yaml``, or its storage files)."""
+    p = Path(path)
+    return p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.db3"))
+                           or any(p.glob("*.mcap")))
+
+
+def open_bag_reader(path: str | Path) -> Any:
+    """An open rosbags ``AnyReader`` of a bag (directory, ``.db3`` or ``.mcap``).
+
+    Raises
+    ------
+    FileNotFoundError
+        No such path.
+    BagError
+        Not a readable bag (one-line message, whatever rosbags' storage layer raised).
+    """
+    # lazy: start-up time (rosbags' reader stack, ~0.3 s, only when a bag is read)
     from rosbags.highlevel import AnyReader
     from rosbags.highlevel.anyreader import AnyReaderError
 
@@ -214,10 +229,10 @@ def _open_reader(path: str | Path) -> Any:
         reader = AnyReader([p], default_typestore=_default_typestore())
         reader.open()
     except (AnyReaderError, OSError, KeyError, ValueError) as exc:
-        raise BagError(f"{path}: not a readable rosbag2 bag: {_one_line(exc)}") from None
+        raise BagError(f"{path}: not a readable rosbag2 bag: {one_line(exc)}") from None
     except Exception as exc:  # rosbags' storage layers raise assorted types on corrupt files
         raise BagError(f"{path}: not a readable rosbag2 bag: {type(exc).__name__}: "
-                       f"{_one_line(exc)}") from None
+                       f"{one_line(exc)}") from None
     return reader
 
 
@@ -228,118 +243,3 @@ def bag_topics(reader: Any) -> dict[str, dict[str, Any]]:
         d = out.setdefault(c.topic, {"type": c.msgtype, "count": 0})
         d["count"] += int(c.msgcount)
     return dict(sorted(out.items()))
-
-
-class BagSource(FrameSource):
-    """Frames of one image topic of a rosbag2 bag (directory, ``.db3`` or ``.mcap``).
-
-    Parameters
-    ----------
-    path : str or Path
-    topic : str, optional
-        The image topic; required when the bag has several.
-    bit_depth : int, optional
-        Significant bits of mono16 data (default 12, the project's sensor; ROS images do
-        not carry it).
-
-    Notes
-    -----
-    ``frames`` is the topic's message count; ``fps`` and ``duration_s`` are estimated from
-    the bag's time span (``(frames - 1) / span``) without reading the images.
-    """
-
-    def __init__(self, path: str | Path, *, topic: str | None = None,
-                 bit_depth: int | None = None) -> None:
-        super().__init__()
-        self.path = str(path)
-        self._reader = _open_reader(path)
-        try:
-            self._setup(topic, bit_depth)
-        except BaseException:
-            self._reader.close()
-            raise
-
-    def _setup(self, topic: str | None, bit_depth: int | None) -> None:
-        reader = self._reader
-        topics = bag_topics(reader)
-        images = [t for t, d in topics.items() if d["type"] == IMAGE_TYPE]
-        if topic is None:
-            if not images:
-                raise BagError(f"{self.path}: no {IMAGE_TYPE} topic (topics: "
-                               f"{', '.join(topics) or 'none'})")
-            if len(images) > 1:
-                raise BagError(f"{self.path}: {len(images)} image topics "
-                               f"({', '.join(images)}); choose one with --topic")
-            topic = images[0]
-        elif topic not in topics:
-            raise BagError(f"{self.path}: no topic '{topic}' (topics: "
-                           f"{', '.join(topics) or 'none'})")
-        elif topics[topic]["type"] != IMAGE_TYPE:
-            raise BagError(f"{self.path}: topic '{topic}' is {topics[topic]['type']}, not "
-                           f"{IMAGE_TYPE}")
-        self.topic = topic
-        self._conns = [c for c in reader.connections if c.topic == topic]
-        n = topics[topic]["count"]
-        if n == 0:
-            raise BagError(f"{self.path}: topic '{topic}' holds no messages")
-        first = self._first_message()
-        dtype = encoding_dtype(first.encoding, topic)        # UnsupportedEncoding if not
-        arr = image_to_array(first, topic=topic)
-        if dtype.kind == "f":
-            bits = 32
-        elif bit_depth is not None:
-            bits = int(bit_depth)
-        else:
-            bits = DEFAULT_MONO16_BITS if dtype.itemsize == 2 else 8
-        span_s = (reader.end_time - reader.start_time) / 1e9 if n > 1 else 0.0
-        fps = (n - 1) / span_s if span_s > 0 else None
-        self._shape = arr.shape
-        self._encoding = first.encoding
-        self._info = SourceInfo(
-            kind="bag", path=self.path, width=int(arr.shape[1]), height=int(arr.shape[0]),
-            encoding=first.encoding, bit_depth=bits, fps=fps, frames=int(n),
-            duration_s=span_s, topic=topic, topics=topics)
-
-    def _decode(self, conn: Any, raw: bytes) -> Any:
-        try:
-            return self._reader.deserialize(raw, conn.msgtype)
-        except Exception as exc:
-            raise BagError(f"{self.path}: topic '{conn.topic}': cannot deserialise a "
-                           f"message: {_one_line(exc)}") from None
-
-    def _first_message(self) -> Any:
-        for conn, _t, raw in self._reader.messages(connections=self._conns):
-            return self._decode(conn, raw)
-        raise BagError(f"{self.path}: topic '{self.topic}' holds no messages")
-
-    def _iter(self) -> Iterator[tuple[float, np.ndarray]]:
-        for conn, t_ns, raw in self._reader.messages(connections=self._conns):
-            try:
-                msg = self._decode(conn, raw)
-            except BagError as exc:
-                self.skipped.append(str(exc))
-                continue
-            if msg.encoding != self._encoding:
-                self.skipped.append(str(UnsupportedEncoding(msg.encoding, self.topic))
-                                    if msg.encoding not in ("mono8", "mono16", "32FC1") else
-                                    f"topic '{self.topic}': message at {t_ns} ns in "
-                                    f"{msg.encoding}, stream is {self._encoding}; skipped")
-                continue
-            try:
-                arr = image_to_array(msg, topic=self.topic)
-            except ValueError as exc:
-                self.skipped.append(f"{exc}; skipped")
-                continue
-            if arr.shape != self._shape:
-                self.skipped.append(f"topic '{self.topic}': {arr.shape[1]} x {arr.shape[0]} "
-                                    f"image in a {self._shape[1]} x {self._shape[0]} stream; "
-                                    f"skipped")
-                continue
-            st = msg.header.stamp
-            t = seconds_of_stamp(st) if (st.sec or st.nanosec) else t_ns / 1e9
-            yield t, arr
-
-    def close(self) -> None:
-        r, self._reader = getattr(self, "_reader", None), None
-        if r is not None:
-            r.close()

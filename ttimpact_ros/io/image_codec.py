@@ -16,12 +16,9 @@ from typing import Any
 
 import numpy as np
 
-#: encoding -> numpy dtype (native byte order).
-ENCODING_DTYPES: dict[str, np.dtype] = {
-    "mono8": np.dtype(np.uint8),
-    "mono16": np.dtype(np.uint16),
-    "32FC1": np.dtype(np.float32),
-}
+# encoding -> numpy dtype (native byte order): one table, shared with the intensity scaling.
+from ttimpact_ros.core.intensity import ENCODING_DTYPES
+
 #: numpy dtype -> encoding, for arrays written without an explicit encoding.
 DTYPE_ENCODINGS: dict[np.dtype, str] = {v: k for k, v in ENCODING_DTYPES.items()}
 

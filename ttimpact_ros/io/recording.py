@@ -22,6 +22,9 @@ Layout (all little-endian)::
 The writer flushes every record and writes ``frame_count`` only when closed, so a recording
 that was interrupted (crash, ``kill -9``, full disk) still opens: the reader then counts the
 complete records from the file size and reports the partial one it ignores.
+
+:func:`write_simulation` renders a :class:`ttimpact_ros.sim.Simulation` into a recording (the
+simulator itself writes no files: sim is below io).
 """
 from __future__ import annotations
 
@@ -30,9 +33,14 @@ import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Callable, Iterator
 
 import numpy as np
+
+from ttimpact_ros.core.intensity import default_bit_depth
+
+if TYPE_CHECKING:     # the annotation only: importing the simulator costs ~0.5 s
+    from ttimpact_ros.sim.simulation import Simulation
 
 MAGIC: bytes = b"TTIMPREC"
 VERSION: int = 1
@@ -187,7 +195,7 @@ class RecordingWriter:
             raise ValueError(f"pixel_format {pixel_format!r} is not one of "
                              f"{', '.join(_FORMAT_CODES)}")
         if bit_depth is None:
-            bit_depth = {"mono16": 12, "mono8": 8, "32FC1": 32}[pixel_format]
+            bit_depth = default_bit_depth(pixel_format)
         header = RecordingHeader(VERSION, HEADER_SIZE, int(width), int(height), int(bit_depth),
                                  pixel_format, float(fps), None)
         parse_header(header.pack(), source=str(path))      # the same validation as reading
@@ -380,3 +388,44 @@ def is_recording(path: str | Path) -> bool:
             return f.read(len(MAGIC)) == MAGIC
     except OSError:
         return False
+
+
+def write_simulation(simulation: "Simulation", path: str | Path, *, start: int = 0,
+                     stop: int | None = None, progress: Callable[[int], object] | None = None
+                     ) -> int:
+    """Render frames ``start..stop-1`` of a simulation into a recording file (``.ttrec``).
+
+    Frames keep their own timestamps (a clipped recording keeps its original times); the
+    header takes the sensor's bit depth and the recording's timestamp rate
+    (``simulation.recording_fps``). ``progress(1)`` is called per written frame.
+
+    Parameters
+    ----------
+    simulation : ttimpact_ros.sim.Simulation
+        Anything with ``shape``, ``sensor.bit_depth``, ``recording_fps`` and
+        ``frames(start, stop)`` yielding objects with ``raw`` (uint16) and ``t_s``.
+    path : str or Path
+        Output file (created or truncated).
+    start, stop : int
+        Half-open frame range (default: the whole recording).
+    progress : callable, optional
+        Called with 1 after each frame.
+
+    Returns
+    -------
+    int
+        Frames written.
+    """
+    h, w = simulation.shape
+    n = 0
+    # Flush in blocks of 256: a simulated recording can simply be rendered again, so the
+    # per-frame flush that protects a camera's recording would only cost time here.
+    with RecordingWriter(path, w, h, pixel_format="mono16",
+                         bit_depth=int(simulation.sensor.bit_depth),
+                         fps=simulation.recording_fps, flush_every=256) as rec:
+        for f in simulation.frames(start, stop):
+            rec.write(f.raw, f.t_s)
+            n += 1
+            if progress is not None:
+                progress(1)
+    return n

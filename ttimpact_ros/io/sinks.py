@@ -9,7 +9,9 @@ from typing import Any
 
 import numpy as np
 
+from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage
 from ttimpact_ros.io.image_codec import DTYPE_ENCODINGS
+from ttimpact_ros.io.recording import RecordingWriter
 
 SINK_KINDS: tuple[str, ...] = ("binary", "raw", "bag")
 DEFAULT_IMAGE_TOPIC = "/camera/image_raw"
@@ -65,8 +67,6 @@ class FrameSink:
         self.frames = 0
         self._impl: Any
         if self.kind == "bag":
-            from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage
-
             target, _ = bag_path_and_storage(path, storage)
             if target.exists():
                 raise FileExistsError(f"{target}: exists already; not overwriting")
@@ -76,8 +76,6 @@ class FrameSink:
             if self.path.exists():
                 raise FileExistsError(f"{self.path}: exists already; not overwriting")
             if self.kind == "binary":
-                from ttimpact_ros.io.recording import RecordingWriter
-
                 self._impl = RecordingWriter(self.path, width, height, pixel_format=encoding,
                                              bit_depth=bit_depth, fps=fps or 100.0)
             else:

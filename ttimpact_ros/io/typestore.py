@@ -31,7 +31,7 @@ def msg_dir() -> Path:
 
 def msg_types() -> dict[str, Any]:
     """``{'ttimpact_msgs/msg/Name': definition}`` parsed by rosbags from the .msg files."""
-    from rosbags.typesys import get_types_from_msg
+    from rosbags.typesys import get_types_from_msg  # lazy: start-up time (rosbags)
 
     types: dict[str, Any] = {}
     d = msg_dir()
@@ -49,6 +49,6 @@ def register(typestore: Any) -> Any:
 
 def typestore(store: str = "ROS2_JAZZY") -> Any:
     """A rosbags typestore of the given distribution with ttimpact_msgs registered."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # lazy: start-up time (rosbags)
 
     return register(get_typestore(getattr(Stores, store)))

@@ -1,16 +1,21 @@
-"""ROS 2 nodes: thin rclpy wrappers around the pure-numpy layers.
+"""ROS 2 nodes: thin rclpy wrappers around the ROS-free layers; only this package (and the CLI
+in :mod:`ttimpact_ros.tools`) imports rclpy.
 
-- :mod:`.processor` -- ``processor_node``: ``camera/image_raw`` -> pipeline -> ``tti/estimate``
-- :mod:`.camera` -- ``camera_node``: OpenCV/V4L2 device or the simulator -> ``camera/image_raw``
-- :mod:`.replay` -- ``replay_node``: any frame source (recording, bag, video) ->
+- :mod:`.processor_node` -- ``processor_node``: ``camera/image_raw`` ->
+  :class:`ttimpact_ros.processing.FrameProcessor` -> ``tti/estimate``, ``tti/lptc``,
+  ``/diagnostics`` (decoding, timing, rejections and estimates all live in the processor)
+- :mod:`.camera_node` -- ``camera_node``: OpenCV/V4L2 device or the simulator ->
+  ``camera/image_raw``
+- :mod:`.replay_node` -- ``replay_node``: any frame source (recording, bag, video) ->
   ``camera/image_raw``
 - :mod:`.composed` -- ``ttimpact_composed``: camera (or replay) + processor in one process
-- :mod:`.node_params` / :mod:`.param_bridge` -- ROS parameters from the one schema
-- :mod:`.estimate` -- motion energy -> seconds, level, confidence (no rclpy)
-- :mod:`.typestore` -- the ttimpact_msgs types for rosbags (no rclpy)
-
-Only this package imports rclpy; :mod:`.node_params`, :mod:`.estimate` and :mod:`.typestore`
-import none, so tools and tests can use them without ROS.
+- :mod:`.node_params` -- the camera and replay nodes' parameters (the processor's are
+  :mod:`ttimpact_ros.processing.processor_schema`); :mod:`.param_bridge` turns a schema into
+  ROS parameters; :mod:`.param_load` sets a parameter file on a running node
+- :mod:`.qos` -- the QoS profiles (topic names: :mod:`ttimpact_ros.io.topics`); :mod:`.spin`
+  -- the one ``main`` of every node
+- :mod:`.harness` -- nodes as child processes and an in-process probe, for the tests, the
+  demo and :mod:`.node_bench` (the latency benchmark)
 """
 
 import os as _os

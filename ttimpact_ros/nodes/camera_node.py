@@ -22,11 +22,14 @@ import threading
 import time
 from typing import Any, Iterator, Sequence
 
+import cv2
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
+
+from ttimpact_ros.io.sources import open_source
 
 from . import qos
 from .node_params import CAMERA_PARAMS
@@ -44,8 +47,6 @@ class OpenCVDevice:
 
     def __init__(self, device: str, *, width: int = 0, height: int = 0, fps: float = 0.0,
                  bits: int = 12) -> None:
-        import cv2
-
         self._cv2 = cv2
         self.device = device
         self.bits = bits
@@ -113,9 +114,10 @@ class SimDevice:
 
     def _frames(self) -> Iterator[np.ndarray]:
         if self.spec in ("", "posts", "sim:posts"):
+            # lazy: start-up time -- a camera driver with a device never needs the simulator
             from ttimpact_ros.sim.camera import AnnularCamera, PanoramicCamera
-            from ttimpact_ros.sim.worlds import posts_trajectory, posts_world
             from ttimpact_ros.sim.simulation import Simulation
+            from ttimpact_ros.sim.worlds import posts_trajectory, posts_world
 
             cam = AnnularCamera() if self.output == "annular" else PanoramicCamera()
             sim = Simulation(posts_world(0), posts_trajectory(), n_frames=1 << 40,
@@ -123,8 +125,6 @@ class SimDevice:
             for f in sim.frames():
                 yield f.raw
             return
-        from ttimpact_ros.io.sources import open_source
-
         opts: dict[str, Any] = {"fps": self.rate_hz}
         if self.output == "annular":
             opts["raw"] = True

@@ -26,6 +26,10 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.utilities import remove_ros_args
 
+from .camera_node import CameraNode
+from .processor_node import ProcessorNode
+from .replay_node import ReplayNode
+
 
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="ttimpact_composed", description=__doc__.split("\n")[0])
@@ -41,20 +45,14 @@ def main(args: Sequence[str] | None = None) -> int:
     nodes = []
     executor = SingleThreadedExecutor()
     try:
-        from .processor_node import ProcessorNode
-
         # Frames go from the source to the processor directly (no serialisation, no copy:
         # ProcessorNode.submit, processed on the shared executor); camera/image_raw is still
         # published when something else subscribes to it.
         processor = ProcessorNode(subscribe=False)
         nodes.append(processor)
         if opts.replay:
-            from .replay_node import ReplayNode
-
             nodes.append(ReplayNode(sink=processor.submit))
         else:
-            from .camera_node import CameraNode
-
             nodes.append(CameraNode(sink=processor.submit))
         for n in nodes:
             executor.add_node(n)

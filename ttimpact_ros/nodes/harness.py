@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import array
+import ctypes
 import os
 import signal
 import subprocess
@@ -21,7 +22,17 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.signals import SignalHandlerOptions
+from scipy.ndimage import gaussian_filter1d, map_coordinates
+from sensor_msgs.msg import Image
 
+from ttimpact_ros.io.recording import RecordingWriter
 from ttimpact_ros.processing.processor_schema import yaml_value
 
 REPO = Path(__file__).resolve().parents[2]
@@ -55,8 +66,6 @@ def _die_with_parent() -> None:
     """In the child before exec: SIGKILL it when the parent dies (a test run killed with
     SIGKILL cannot tear its fixtures down; this leaves no orphan nodes behind)."""
     try:
-        import ctypes
-
         PR_SET_PDEATHSIG = 1
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):  # pragma: no cover - not Linux
@@ -192,11 +201,6 @@ class Probe:
 
     def __init__(self, name: str = "ttimpact_probe", *, args: Sequence[str] | None = None
                  ) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.signals import SignalHandlerOptions
-
         self.context = Context()
         rclpy.init(context=self.context, args=args,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -207,8 +211,6 @@ class Probe:
         self._thread.start()
 
     def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
-
         try:
             self.executor.spin()
         except (ExternalShutdownException, Exception):  # noqa: BLE001 - shutdown races
@@ -269,18 +271,12 @@ class Probe:
     def set_parameters(self, node: str, values: Mapping[str, Any], timeout: float = 5.0
                        ) -> list[Any]:
         """SetParameters on ``node``; returns the ``SetParametersResult`` list."""
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter
-
         req = SetParameters.Request()
         req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         return list(self._call(SetParameters, f"{node}/set_parameters", req, timeout).results)
 
     def get_parameters(self, node: str, names: Iterable[str], timeout: float = 5.0
                        ) -> dict[str, Any]:
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
-
         names = list(names)
         req = GetParameters.Request(names=names)
         res = self._call(GetParameters, f"{node}/get_parameters", req, timeout)
@@ -288,15 +284,11 @@ class Probe:
 
     def describe_parameters(self, node: str, names: Iterable[str], timeout: float = 5.0
                             ) -> list[Any]:
-        from rcl_interfaces.srv import DescribeParameters
-
         req = DescribeParameters.Request(names=list(names))
         return list(self._call(DescribeParameters, f"{node}/describe_parameters", req,
                                timeout).descriptors)
 
     def close(self) -> None:
-        import rclpy
-
         try:
             self.executor.shutdown(timeout_sec=2.0)
         except Exception:  # noqa: BLE001
@@ -317,8 +309,6 @@ class Probe:
 def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "ttimpact_camera"
           ) -> Any:
     """A ``sensor_msgs/Image`` of ``arr`` stamped ``stamp_s`` (little-endian, packed rows)."""
-    from sensor_msgs.msg import Image
-
     arr = np.ascontiguousarray(arr)
     msg = Image()
     msg.header.frame_id = frame_id
@@ -332,8 +322,6 @@ def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "ttimp
 
 
 def stamp_msg(t: float) -> Any:
-    from builtin_interfaces.msg import Time
-
     sec = int(np.floor(t))
     return Time(sec=sec, nanosec=min(999_999_999, int(round((t - sec) * 1e9))))
 
@@ -352,8 +340,6 @@ class MovingTexture:
 
     def __init__(self, n_frames: int = 400, speed0_px: float = 0.05, speed1_px: float = 0.45,
                  seed: int = 1) -> None:
-        from scipy.ndimage import gaussian_filter1d
-
         rng = np.random.default_rng(seed)
         tex = gaussian_filter1d(rng.random((36, 720)), 2.0, axis=1, mode="wrap")
         self.texture = 0.2 + 0.6 * (tex - tex.min()) / (tex.max() - tex.min())
@@ -362,8 +348,6 @@ class MovingTexture:
         self.phase = np.cumsum(speeds)
 
     def frame(self, i: int) -> np.ndarray:
-        from scipy.ndimage import map_coordinates
-
         c = (np.arange(180)[None, :] + self.phase[i % self.n]) * 4.0 % 720.0
         rows = np.broadcast_to(np.arange(36)[:, None], (36, 180))
         return map_coordinates(self.texture, [rows, np.broadcast_to(c, (36, 180))], order=1,
@@ -373,8 +357,6 @@ class MovingTexture:
         return np.round(self.frame(i) * ((1 << bits) - 1)).astype(np.uint16)
 
     def write_recording(self, path: str | Path, t0: float = 100.0, fps: float = 100.0) -> Path:
-        from ttimpact_ros.io.recording import RecordingWriter
-
         with RecordingWriter(path, 180, 36, pixel_format="mono16", fps=fps) as w:
             for i in range(self.n):
                 w.write(self.mono16(i), t0 + i / fps)

@@ -22,6 +22,7 @@ prints the figures; :func:`node_latency_bench` returns them.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -29,6 +30,16 @@ from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
+from scipy.ndimage import map_coordinates
+from std_msgs.msg import UInt64
+
+from ttimpact_msgs.msg import TimeToImpactArray
+from ttimpact_ros.core import geometry
+from ttimpact_ros.io.recording import RecordingWriter
+from ttimpact_ros.optics.lens import LensCalibration
+
+from . import qos
+from .harness import MovingTexture, NodeProcess, Probe, latched_outputs, stamp_s
 
 CASES: dict[str, dict[str, Any]] = {
     "small/processes": {"full": False, "composed": False},
@@ -42,22 +53,12 @@ TARGETS = {"small/processes": "p99 <= 5 ms", "full/composed": ">= 99% processed"
 
 
 def _small_recording(path: Path, n: int = 200) -> Path:
-    from .harness import MovingTexture
-
     return MovingTexture(n, 0.3, 0.3).write_recording(path, t0=1.0)
 
 
 def _full_recording(path: Path, n: int = 16) -> Path:
     """``n`` annular 1936 x 1216 frames of a texture drifting in azimuth, through the lens
     model (so the processor's unwrap sees real motion)."""
-    from scipy.ndimage import map_coordinates
-
-    from ttimpact_ros.core import geometry
-    from ttimpact_ros.io.recording import RecordingWriter
-    from ttimpact_ros.optics.lens import LensCalibration
-
-    from .harness import MovingTexture
-
     lens = LensCalibration.default()
     az, el = lens.pixel_directions(np.float32)
     inside = np.isfinite(az) & np.isfinite(el)
@@ -79,12 +80,6 @@ def _full_recording(path: Path, n: int = 16) -> Path:
 def run_case(name: str, *, duration_s: float = 10.0, rate_hz: float = 100.0,
              workdir: Path | None = None, log: Any = None) -> dict[str, Any]:
     """Run one case; returns a dict of figures."""
-    from ttimpact_msgs.msg import TimeToImpactArray
-    from std_msgs.msg import UInt64
-
-    from . import qos
-    from .harness import NodeProcess, Probe, latched_outputs, stamp_s
-
     spec = CASES[name]
     workdir = Path(workdir or tempfile.mkdtemp(prefix="ttimpact_bench_"))
     rec = workdir / ("full.ttrec" if spec["full"] else "small.ttrec")
@@ -151,8 +146,6 @@ def format_result(r: dict[str, Any]) -> str:
 def require_loopback() -> None:
     """Refuse to start ROS processes unless the caller put DDS on loopback
     (``config/loopback.env``, as ``make bench`` / ``make demo`` / the tests do)."""
-    import os
-
     if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
         raise OSError("DDS is not restricted to loopback: run through `make bench` / "
                            "`make demo`, or `set -a; . config/loopback.env; set +a` first")

@@ -12,16 +12,19 @@ from __future__ import annotations
 import threading
 from typing import Any, Mapping
 
-from ttimpact_ros.core.schema import SCHEMA
+import rclpy
+from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 
-from ttimpact_ros.processing.processor_schema import read_parameter_file  # noqa: F401 - re-exported for the tool
+from ttimpact_ros.core.schema import SCHEMA
 from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS
+
+from .param_bridge import ros_value
 
 
 def live_changes(values: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """Validated, ROS-typed values that may change live, and the read-only names skipped."""
-    from .param_bridge import ros_value
-
     schema = {p.name: p for p in (*PROCESSOR_PARAMS, *SCHEMA)}
     changes: dict[str, Any] = {}
     skipped: list[str] = []
@@ -42,11 +45,6 @@ def set_parameters_atomically(node_name: str, values: Mapping[str, Any], *,
 
     Returns ``(successful, reason)``; raises ``TimeoutError`` when the node does not answer.
     """
-    import rclpy
-    from rcl_interfaces.srv import SetParametersAtomically
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
     own_context = not rclpy.ok()
     if own_context:
         rclpy.init()

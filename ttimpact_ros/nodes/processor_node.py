@@ -36,11 +36,12 @@ from sensor_msgs.msg import Image
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
-
-from . import qos
+from ttimpact_ros.io.image_codec import array_to_image_fields
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, check_processor_consistency,
                                                       processor_defaults)
+
+from . import qos
 from .param_bridge import ParamBridge
 from .spin import run_node
 
@@ -71,8 +72,6 @@ def _stamp_s(stamp: Any) -> float:
 
 def image_msg(arr: np.ndarray, encoding: str, header: Any) -> Image:
     """An Image message of ``arr`` (fast: ``array.array`` data)."""
-    from ttimpact_ros.io.image_codec import array_to_image_fields
-
     msg = Image()
     msg.header = header
     for key, value in array_to_image_fields(arr, encoding, data_type="array").items():
@@ -168,22 +167,8 @@ class ProcessorNode(Node):
     # -- input -----------------------------------------------------------------------------
     def _decode(self, msg: Image) -> np.ndarray:
         """The native array of ``msg`` (or of an in-process frame), or :class:`FrameRejected`."""
-        from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
-
-        if isinstance(msg, InProcessImage):
-            arr = msg.array
-        else:
-            if msg.height == 0 or msg.width == 0 or len(msg.data) == 0:
-                raise FrameRejected("empty", f"zero-sized image {msg.width} x {msg.height} "
-                             f"({len(msg.data)} bytes)")
-            try:
-                arr = image_to_array(msg, topic=self._topic)
-            except UnsupportedEncoding:
-                raise FrameRejected("unsupported_encoding",
-                             f"Raw image topic '{self._topic}' has unsupported encoding "
-                             f"'{msg.encoding}' (accepted: mono8, mono16, 32FC1)") from None
-            except ValueError as exc:
-                raise FrameRejected("malformed", f"malformed image: {exc}") from None
+        arr = msg.array if isinstance(msg, InProcessImage) else \
+            self.frames.decode(msg, topic=self._topic)
         if arr.ndim == 2:
             self._last_encoding, self._last_size = msg.encoding, f"{arr.shape[1]}x{arr.shape[0]}"
         return arr

@@ -29,6 +29,7 @@ import time
 from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
@@ -36,6 +37,7 @@ from std_msgs.msg import Header, UInt64
 
 from ttimpact_msgs.msg import TimeToImpactArray
 from ttimpact_ros.io.image_codec import array_to_image_fields
+from ttimpact_ros.io.sources import open_source
 
 from . import qos
 from .node_params import REPLAY_PARAMS
@@ -49,8 +51,6 @@ EOF_TOPIC = "replay/end_of_file"
 def open_frames(path: str, bag_topic: str = "") -> Callable[[], Iterator[tuple[float, Any]]]:
     """A factory of fresh ``(timestamp_s, frame)`` iterators over ``path`` (for looping);
     the source is opened once now, so a bad path fails at start-up."""
-    from ttimpact_ros.io.sources import open_source
-
     if not path:
         raise ValueError("parameter 'source' is empty: give a recording, bag or video")
     kwargs = {"topic": bag_topic} if bag_topic else {}
@@ -100,8 +100,6 @@ def publish_image(pub: Any, sink: Any, header: Any, frame: np.ndarray, *,
 
 
 def to_stamp(t: float) -> Any:
-    from builtin_interfaces.msg import Time
-
     ns = int(round(t * 1e9))
     ns = max(ns, 0)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)

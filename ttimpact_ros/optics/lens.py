@@ -38,11 +38,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import yaml
 
 #: The project's lens calibration file (``config/lens.yaml`` at the repository root, or the
 #: installed ``share/ttimpact_ros/config/lens.yaml``).
@@ -62,7 +64,6 @@ def default_lens_path() -> Path:
     """
     if _REPO_CONFIG.is_file():
         return _REPO_CONFIG
-    import os
 
     for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
         cand = Path(prefix) / "share" / "ttimpact_ros" / "config" / "lens.yaml"
@@ -242,8 +243,6 @@ class LensCalibration:
         ValueError
             The YAML is malformed or the calibration is invalid (message names the field).
         """
-        import yaml
-
         text = Path(path).read_text()
         try:
             data = yaml.safe_load(text)
@@ -269,8 +268,6 @@ class LensCalibration:
 
     def to_yaml(self, path: str | Path | None = None) -> str:
         """Serialise to YAML (field order as declared); also write it to ``path`` if given."""
-        import yaml
-
         text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
         if path is not None:
             Path(path).write_text(text)

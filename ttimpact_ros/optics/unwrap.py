@@ -50,10 +50,9 @@ import numpy as np
 from scipy.special import ndtr
 
 from ttimpact_ros.core import geometry
+from ttimpact_ros.core.filters import FWHM_TO_SIGMA
 from ttimpact_ros.optics.lens import LensCalibration
 
-#: sigma = FWHM / (2 sqrt(2 ln 2))
-FWHM_TO_SIGMA: float = 1.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))
 #: Gaussian weights beyond this many sigma are dropped (they sum to < 6e-5 of the total).
 TRUNCATE_SIGMA: float = 4.0
 
@@ -63,7 +62,8 @@ def _wrap180(deg: np.ndarray) -> np.ndarray:
 
 
 def gaussian_cell_weights(out_centres: np.ndarray, cell_lo: np.ndarray, cell_hi: np.ndarray,
-                          sigma: float, *, wrap: float | None = None) -> np.ndarray:
+                          sigma: float, *, wrap: float | None = None,
+                          truncate_sigma: float | None = TRUNCATE_SIGMA) -> np.ndarray:
     """Integral of a unit Gaussian centred on each output over each input cell.
 
     Parameters
@@ -76,6 +76,10 @@ def gaussian_cell_weights(out_centres: np.ndarray, cell_lo: np.ndarray, cell_hi:
         Gaussian standard deviation (degrees).
     wrap : float, optional
         Period (degrees) for a circular axis (azimuth: 360).
+    truncate_sigma : float or None
+        Cells whose nearest edge lies further than this many sigma from the output get weight
+        0 (``None``: every cell keeps its integral -- the simulator's renderer truncates by
+        sample centre itself, then renormalises).
 
     Returns
     -------
@@ -92,7 +96,8 @@ def gaussian_cell_weights(out_centres: np.ndarray, cell_lo: np.ndarray, cell_hi:
         d = np.mod(d + 0.5 * wrap, wrap) - 0.5 * wrap
     half = 0.5 * (hi - lo)
     w = ndtr((d + half) / sigma) - ndtr((d - half) / sigma)
-    w[np.abs(d) - half > TRUNCATE_SIGMA * sigma] = 0.0
+    if truncate_sigma is not None:
+        w[np.abs(d) - half > truncate_sigma * sigma] = 0.0
     s = w.sum(axis=1, keepdims=True)
     if np.any(s <= 0):
         raise ValueError("acceptance Gaussian covers no input cell for some output pixel; "

@@ -5,11 +5,16 @@ The requirement (issue 4): a 1936 x 1216 mono16 frame to the 36 x 180 float work
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 from typing import Any
 
+import cv2
 import numpy as np
+
+from ttimpact_ros.optics.lens import LensCalibration
+from ttimpact_ros.optics.unwrap import Unwrapper
 
 #: Per-frame budget of the unwrap (milliseconds, one core).
 UNWRAP_BUDGET_MS: float = 2.0
@@ -38,11 +43,6 @@ def unwrap_ms(n_frames: int = 200, *, lens: Any = None, pin_core: bool = True,
         ``frame_shape``, ``out_shape``, ``intermediate_shape``, ``plan``, ``cores``,
         ``budget_ms`` and ``within_budget`` (median <= budget).
     """
-    import cv2
-
-    from ttimpact_ros.optics.lens import LensCalibration
-    from ttimpact_ros.optics.unwrap import Unwrapper
-
     lens = lens if lens is not None else LensCalibration.default()
     old_aff = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
     old_threads = cv2.getNumThreads()
@@ -89,6 +89,5 @@ def unwrap_ms(n_frames: int = 200, *, lens: Any = None, pin_core: bool = True,
 
 
 if __name__ == "__main__":  # pragma: no cover
-    import json
 
     print(json.dumps(unwrap_ms(), indent=1))

@@ -12,3 +12,12 @@ offline tools alike.
 
 ``ttimpact_ros.nodes`` wraps this layer in rclpy nodes; nothing here imports rclpy.
 """
+from .estimation import LEVEL_NAMES, Estimate, Estimator, estimators_for
+from .frame_processor import FrameProcessor, FrameRejected, FrameResult
+from .offline import OfflineProcessor, process_source
+from .processor_schema import (PROCESSOR_PARAMS, PROCESSOR_SCHEMA, processor_values,
+                               read_parameter_file)
+
+__all__ = ["Estimate", "Estimator", "FrameProcessor", "FrameRejected", "FrameResult",
+           "LEVEL_NAMES", "OfflineProcessor", "PROCESSOR_PARAMS", "PROCESSOR_SCHEMA",
+           "estimators_for", "process_source", "processor_values", "read_parameter_file"]

@@ -32,6 +32,14 @@ LEVEL_NAMES = {LEVEL_UNKNOWN: "UNKNOWN", LEVEL_CLEAR: "CLEAR", LEVEL_MONITOR: "M
                LEVEL_WARNING: "WARNING", LEVEL_ALERT: "ALERT"}
 
 
+def check_level_order(alert_s: float, warning_s: float, monitor_s: float) -> None:
+    """The level thresholds must nest: ``alert <= warning <= monitor`` (s); ``ValueError``
+    naming the parameters otherwise."""
+    if not (alert_s <= warning_s <= monitor_s):
+        raise ValueError(f"level thresholds must satisfy level_alert_s <= level_warning_s <= "
+                         f"level_monitor_s, got {alert_s:g}, {warning_s:g}, {monitor_s:g}")
+
+
 def parameter_calibration(values: Mapping[str, Any]) -> LogisticCalibration:
     """The curve of the ``calibration.{A,K,B,C,Q,V}`` parameters (``ValueError`` if invalid)."""
     coeffs = {k: float(values[f"calibration.{k}"]) for k in ("A", "K", "B", "C", "Q", "V")}
@@ -66,9 +74,7 @@ class Estimator:
     def __init__(self, calibration: LogisticCalibration, *, max_tti_s: float = math.inf,
                  level_alert_s: float = 1.0, level_warning_s: float = 2.0,
                  level_monitor_s: float = 5.0, warmup_s: float = 2.0) -> None:
-        if not (level_alert_s <= level_warning_s <= level_monitor_s):
-            raise ValueError("level thresholds must satisfy alert <= warning <= monitor, got "
-                             f"{level_alert_s}, {level_warning_s}, {level_monitor_s}")
+        check_level_order(level_alert_s, level_warning_s, level_monitor_s)
         self.calibration = calibration
         self.max_tti_s = min(float(max_tti_s), float(calibration.tti_max))
         self.thresholds = (float(level_alert_s), float(level_warning_s), float(level_monitor_s))

@@ -1,6 +1,6 @@
 """The processor's frame -> estimate logic as a plain object (no rclpy), shared by
-``processor_node`` (:mod:`ttimpact_ros.nodes.processor_node`) and offline processing (``ttimpact process-bag``,
-:mod:`ttimpact_ros.processing.offline`), so the two cannot drift apart.
+``processor_node`` (:mod:`ttimpact_ros.nodes.processor_node`) and offline processing
+(``ttimpact process-bag``, :mod:`.offline`), so the two cannot drift apart.
 
 Per frame: the native image (mono8 / mono16 with ``mono16_bits`` significant bits / 32FC1)
 becomes the 36 x 180 working image (36 x 180 passes, panoramas are resampled, annular frames
@@ -21,10 +21,14 @@ from typing import Any, Mapping
 import numpy as np
 
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
+from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
+from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
+from ttimpact_ros.optics.lens import LensCalibration
+from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import estimators_for
-from ttimpact_ros.processing.processor_schema import parse_receptive_fields
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -99,10 +103,25 @@ class FrameProcessor:
             self._frontend = None
 
     # -- input -----------------------------------------------------------------------------
-    def _front_end(self) -> Any:
-        from ttimpact_ros.optics.lens import LensCalibration
-        from ttimpact_ros.optics.unwrap import FrontEnd
+    @staticmethod
+    def decode(msg: Any, *, topic: str = "") -> np.ndarray:
+        """The native array of an Image-like message (``height``, ``width``, ``encoding``,
+        ``step``, ``is_bigendian``, ``data``: a ``sensor_msgs/Image`` or a rosbags one);
+        raises :class:`FrameRejected` (``empty``, ``unsupported_encoding``, ``malformed``).
+        The unsupported-encoding message follows image_pipeline's wording."""
+        if msg.height == 0 or msg.width == 0 or len(msg.data) == 0:
+            raise FrameRejected("empty", f"zero-sized image {msg.width} x {msg.height} "
+                                f"({len(msg.data)} bytes)")
+        try:
+            return image_to_array(msg, topic=topic)
+        except UnsupportedEncoding:
+            raise FrameRejected("unsupported_encoding",
+                                f"Raw image topic '{topic}' has unsupported encoding "
+                                f"'{msg.encoding}' (accepted: mono8, mono16, 32FC1)") from None
+        except ValueError as exc:
+            raise FrameRejected("malformed", f"malformed image: {exc}") from None
 
+    def _front_end(self) -> Any:
         mode = self.values["input_mode"]
         if self._frontend is None or self._frontend_mode != mode:
             if self._lens is None:
@@ -150,12 +169,8 @@ class FrameProcessor:
                     self._frontend = None
                     fe = self._front_end()
                 self._shapes.add(shape)
-        if arr.dtype.kind == "u" and arr.dtype.itemsize == 2:
-            scale = 1.0 / float((1 << self.values["mono16_bits"]) - 1)
-        elif arr.dtype.kind == "u":
-            scale = 1.0 / 255.0
-        else:
-            scale = 1.0
+        scale = intensity_scale(arr.dtype, mono16_bits=self.values["mono16_bits"])
+        if arr.dtype.kind == "f":
             if arr.size <= 4 * N_ROWS * N_COLS or shape == (N_ROWS, N_COLS):
                 if not np.all(np.isfinite(arr)):
                     raise FrameRejected("non_finite", "image contains NaN or inf")

@@ -7,9 +7,9 @@ conversion (mono8 / mono16 with ``mono16_bits`` / 32FC1; 36 x 180 working images
 resampled, annular frames unwrapped with the lens calibration), the same frame-interval
 rules (first frame after a (re)start at ``nominal_rate_hz``; a repeated stamp or a small step
 back rejects the frame; a jump beyond ``max_frame_gap_s`` restarts the pipeline), the same
-calibration and estimate rules (:mod:`ttimpact_ros.processing.estimation`) -- it *is* the node's
-code (:mod:`ttimpact_ros.processing.frame_processor`). A test runs the real node on the same frames and
-requires identical messages.
+calibration and estimate rules (:mod:`.estimation`) -- it *is* the node's code
+(:mod:`.frame_processor`). A test runs the real node on the same frames and requires identical
+messages.
 
 :func:`process_source` runs a frame source through it and writes ``/tti/estimate``
 (``ttimpact_msgs/msg/TimeToImpactArray``) and ``/tti/lptc`` (``sensor_msgs/msg/Image``
@@ -33,12 +33,10 @@ from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage, stamp_of_second
 from ttimpact_ros.io.topics import ESTIMATE_TOPIC, LPTC_TOPIC, absolute
 from ttimpact_ros.io.typestore import typestore
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
-from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
-                                                      read_parameter_file)
+from ttimpact_ros.processing.processor_schema import processor_values
 
-__all__ = ["BAG_ESTIMATE_TOPIC", "BAG_LPTC_TOPIC", "FrameResult", "OfflineProcessor", "ProcessSummary",
-           "Rejected", "pipeline_parameters", "process_source", "processor_values",
-           "read_parameter_file"]
+__all__ = ["BAG_ESTIMATE_TOPIC", "BAG_LPTC_TOPIC", "OfflineProcessor", "ProcessSummary",
+           "Rejected", "iter_estimates", "process_source"]
 
 #: The bag topics: the processor node's outputs under the root namespace.
 BAG_ESTIMATE_TOPIC = absolute(ESTIMATE_TOPIC)
@@ -50,8 +48,8 @@ DEFAULT_FRAME_ID = "ttimpact_camera"
 
 
 class OfflineProcessor(FrameProcessor):
-    """The processor node's frame -> estimate logic (:class:`~ttimpact_ros.processing.frame_processor.
-    FrameProcessor`, the very code the node runs) with the node's bookkeeping: a rejected
+    """The processor node's frame -> estimate logic (:class:`.FrameProcessor`, the very code
+    the node runs) with the node's bookkeeping: a rejected
     frame is returned as :class:`Rejected` and counted instead of raised.
 
     Parameters

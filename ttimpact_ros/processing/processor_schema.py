@@ -22,9 +22,9 @@ from typing import Any, Mapping
 
 import yaml
 
-from ttimpact_ros.core.receptive_field import ReceptiveField
-from ttimpact_ros.core.schema import SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
-from ttimpact_ros.processing.estimation import estimators_for
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
+from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
+from ttimpact_ros.processing.estimation import check_level_order, estimators_for
 
 
 @dataclass(frozen=True)
@@ -44,90 +44,94 @@ class NodeParam(Param):
         return super().validate(value)
 
 
-def float_param(name: str, default: float, low: float, high: float, unit: str, description: str, *,
-       read_only: bool = False, log: bool = False) -> NodeParam:
+def float_param(name: str, default: float, low: float, high: float, unit: str,
+                description: str, *, read_only: bool = False, log: bool = False) -> NodeParam:
     return NodeParam(name, float(default), "float", "node", unit, description, low=low,
                      high=high, log=log, tunable=False, read_only=read_only, source="design")
 
 
 def int_param(name: str, default: int, low: int, high: int, unit: str, description: str, *,
-       read_only: bool = False) -> NodeParam:
+              read_only: bool = False) -> NodeParam:
     return NodeParam(name, int(default), "int", "node", unit, description, low=low, high=high,
                      tunable=False, read_only=read_only, source="design")
 
 
-def bool_param(name: str, default: bool, description: str, *, read_only: bool = False) -> NodeParam:
+def bool_param(name: str, default: bool, description: str, *,
+               read_only: bool = False) -> NodeParam:
     return NodeParam(name, default, "bool", "node", "", description, tunable=False,
                      read_only=read_only, source="design")
 
 
 def choice_param(name: str, default: Any, choices: tuple[Any, ...], description: str, *,
-       read_only: bool = False) -> NodeParam:
+                 read_only: bool = False) -> NodeParam:
     return NodeParam(name, default, "choice", "node", "", description, choices=choices,
                      tunable=False, read_only=read_only, source="design")
 
 
-def string_param(name: str, default: str, description: str, *, read_only: bool = False) -> NodeParam:
+def string_param(name: str, default: str, description: str, *,
+                 read_only: bool = False) -> NodeParam:
     return NodeParam(name, default, "string", "node", "", description, tunable=False,
                      read_only=read_only, source="design")
 
 
 def string_array_param(name: str, default: list[str], description: str, *,
-        read_only: bool = False) -> NodeParam:
+                       read_only: bool = False) -> NodeParam:
     return NodeParam(name, tuple(default), "string_array", "node", "", description,
                      tunable=False, read_only=read_only, source="design")
 
 
-#: Calibration curve parameters (ALGORITHM.md section 4, eq. 18/19):
-#: ``E = A + (K - A) / (C + Q * t^-B)^(1/V)``. The defaults are a placeholder curve (energy
-#: falling with time to impact, mid-curve at 3 s) until ``calibration_file`` or fitted values
-#: are given; they are *not* a fit of any algorithm.
-CALIBRATION_KEYS: tuple[str, ...] = ("A", "K", "B", "C", "Q", "V")
+#: Short names for the tables below (and the camera and replay nodes' tables).
+_f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, string_param,
+                           string_array_param)
 
 PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
-    choice_param("algorithm", 4, (1, 2, 3, 4),
+    _c("algorithm", 4, ALGORITHMS,
        "the paper's algorithm whose preset supplies the pipeline defaults (ALGORITHM.md 3)",
        read_only=True),
-    string_array_param("receptive_fields", ["left:90:0:2:8"],
+    _sa("receptive_fields", ["left:90:0:2:8"],
         "receptive fields 'name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 "
         "azimuth, 36 x 180 working-image pixels); one estimate each"),
-    choice_param("input_mode", "auto", ("auto", "panoramic", "annular"),
+    _c("input_mode", "auto", ("auto", "panoramic", "annular"),
        "input image kind: 'annular' full sensor frames are unwrapped with the lens "
        "calibration; 'panoramic' frames are resampled to 36 x 180; 'auto' picks annular when "
        "the size matches the lens calibration"),
-    string_param("lens_file", "", "lens calibration YAML for annular input ('' = config/lens.yaml)",
+    _s("lens_file", "", "lens calibration YAML for annular input ('' = config/lens.yaml)",
        read_only=True),
-    int_param("mono16_bits", 12, 8, 16, "bit",
+    _i("mono16_bits", 12, 8, 16, "bit",
        "significant bits of mono16 input (12: data in 0..4095, as the paper's sensor)"),
-    float_param("nominal_rate_hz", 100.0, 1.0, 10000.0, "Hz",
+    _f("nominal_rate_hz", 100.0, 1.0, 10000.0, "Hz",
        "frame rate assumed for the first frame after a (re)start, when no interval is known"),
-    float_param("max_frame_gap_s", 0.5, 0.01, 10.0, "s",
+    _f("max_frame_gap_s", 0.5, 0.01, 10.0, "s",
        "a stamp jump forward longer than this (or backwards by more than this) restarts the "
        "pipeline; a smaller backwards step or a repeated stamp rejects the frame"),
-    float_param("warmup_s", 2.0, 0.0, 600.0, "s",
+    _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
-    float_param("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),
-    float_param("level_warning_s", 2.0, 0.0, 1000.0, "s",
+    _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),
+    _f("level_warning_s", 2.0, 0.0, 1000.0, "s",
        "time to impact at or below which level = WARNING (>= level_alert_s)"),
-    float_param("level_monitor_s", 5.0, 0.0, 1000.0, "s",
+    _f("level_monitor_s", 5.0, 0.0, 1000.0, "s",
        "time to impact at or below which level = MONITOR (>= level_warning_s)"),
-    string_param("calibration_file", "",
+    _s("calibration_file", "",
        "calibration YAML (core.calibration.LogisticCalibration); '' = the calibration.* "
        "parameters"),
-    float_param("calibration.A", 0.0, -1e6, 1e6, "energy", "eq. 18 lower asymptote A"),
-    float_param("calibration.K", 1.0, -1e6, 1e6, "energy", "eq. 18 upper asymptote K"),
-    float_param("calibration.B", -1.5, -100.0, 100.0, "", "eq. 18 growth rate B (negative: energy falls "
+    # The calibration curve (ALGORITHM.md section 4, eq. 18/19):
+    # E = A + (K - A) / (C + Q * t^-B)^(1/V). The defaults are a placeholder curve (energy
+    # falling with time to impact, mid-curve at 3 s) until calibration_file or fitted values
+    # are given; they are *not* a fit of any algorithm.
+    _f("calibration.A", 0.0, -1e6, 1e6, "energy", "eq. 18 lower asymptote A"),
+    _f("calibration.K", 1.0, -1e6, 1e6, "energy", "eq. 18 upper asymptote K"),
+    _f("calibration.B", -1.5, -100.0, 100.0, "", "eq. 18 growth rate B (negative: energy falls "
        "with time to impact)"),
-    float_param("calibration.C", 1.0, 0.0, 1e6, "", "eq. 18 constant C (>= 0)"),
-    float_param("calibration.Q", 0.19245, 1e-12, 1e12, "", "eq. 18 scale Q", log=True),
-    float_param("calibration.V", 1.0, 1e-6, 1e3, "", "eq. 18 asymmetry V", log=True),
-    float_param("calibration.max_tti_s", 10.0, 0.01, 1e4, "s",
+    _f("calibration.C", 1.0, 0.0, 1e6, "", "eq. 18 constant C (>= 0)"),
+    _f("calibration.Q", 0.19245, 1e-12, 1e12, "", "eq. 18 scale Q", log=True),
+    _f("calibration.V", 1.0, 1e-6, 1e3, "", "eq. 18 asymmetry V", log=True),
+    _f("calibration.max_tti_s", 10.0, 0.01, 1e4, "s",
        "longest calibrated time to impact: longer estimates, and energies below the curve "
        "there, are reported as +inf (nothing approaching)"),
-    bool_param("publish_lptc", True, "publish the LPTC map on tti/lptc (32FC1)"),
-    bool_param("publish_stages", False,
+    _b("publish_lptc", True, "publish the LPTC map on tti/lptc (32FC1)"),
+    _b("publish_stages", False,
        "publish every pipeline stage on tti/stages/<stage> (32FC1, debugging)"),
-    float_param("diagnostics_period_s", 1.0, 0.1, 60.0, "s", "period of /diagnostics", read_only=True),
+    _f("diagnostics_period_s", 1.0, 0.1, 60.0, "s", "period of /diagnostics", read_only=True),
 )
 
 def param_defaults(params: tuple[Param, ...]) -> dict[str, Any]:
@@ -148,23 +152,10 @@ def check_processor_consistency(values: Mapping[str, Any]) -> None:
     Also parses the receptive fields and builds the calibration (file or parameters), so a
     value that would fail when applied is rejected when set.
     """
-    a, w, m = values["level_alert_s"], values["level_warning_s"], values["level_monitor_s"]
-    if not (a <= w <= m):
-        raise ValueError(f"level thresholds must satisfy level_alert_s <= level_warning_s <= "
-                         f"level_monitor_s, got {a:g}, {w:g}, {m:g}")
+    check_level_order(values["level_alert_s"], values["level_warning_s"],
+                      values["level_monitor_s"])
     rfs = parse_receptive_fields(values["receptive_fields"])
     estimators_for(values, [rf.name for rf in rfs])
-
-
-def parse_receptive_fields(specs: Any) -> list[Any]:
-    """``receptive_fields`` parameter -> ReceptiveField list (``ValueError`` if bad)."""
-    if not specs:
-        raise ValueError("receptive_fields must name at least one receptive field")
-    rfs = [ReceptiveField.parse(s) for s in specs]
-    names = [rf.name for rf in rfs]
-    if len(set(names)) != len(names):
-        raise ValueError(f"receptive field names must be unique, got {names}")
-    return rfs
 
 
 #: Every processor parameter, node entries (``algorithm`` first) then the pipeline schema.

@@ -35,35 +35,19 @@ import numpy as np
 from scipy.special import ndtr
 
 from ttimpact_ros.core import geometry
+from ttimpact_ros.core.filters import FWHM_TO_SIGMA
+from ttimpact_ros.optics.lens import LensCalibration
+from ttimpact_ros.optics.unwrap import gaussian_cell_weights
 
 from .motion import Pose2D
 from .scene import CompiledScene, Scene
 
 __all__ = ["AnnularCamera", "PanoramicCamera", "FWHM_TO_SIGMA"]
 
-#: sigma = FWHM / (2 sqrt(2 ln 2)).
-FWHM_TO_SIGMA: float = 1.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))
-
 _TWO_PI: float = 2.0 * math.pi
 
 #: Smallest cosine of incidence used to widen the texture footprint at grazing angles.
 _MIN_COS_INC: float = 0.1
-
-
-def _cell_weights(centres: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: float,
-                  wrap: float | None = None) -> np.ndarray:
-    """Integral of a unit Gaussian around each centre over each cell ``[lo, hi]``.
-
-    Returns an array (n_centres, n_cells) normalised per centre (row) to sum 1.
-    """
-    d_lo = lo[None, :] - centres[:, None]
-    d_hi = hi[None, :] - centres[:, None]
-    if wrap is not None:
-        shift = np.round((0.5 * (d_lo + d_hi)) / wrap) * wrap
-        d_lo = d_lo - shift
-        d_hi = d_hi - shift
-    w = ndtr(d_hi / sigma) - ndtr(d_lo / sigma)
-    return w / w.sum(axis=1, keepdims=True)
 
 
 @dataclass
@@ -332,7 +316,7 @@ class PanoramicCamera:
         lo = np.clip(el_s - 0.5 * d_el, geometry.ELEVATION_BOTTOM_DEG, None)
         hi = np.clip(el_s + 0.5 * d_el, None, geometry.ELEVATION_TOP_DEG)
         el_out = np.asarray(geometry.elevation_of_row(np.arange(self.n_rows), self.n_rows))
-        w_el = _cell_weights(el_out, lo, hi, sigma)
+        w_el = gaussian_cell_weights(el_out, lo, hi, sigma, truncate_sigma=None)
         w_el[np.abs(el_s[None, :] - el_out[:, None]) > truncate_sigma * sigma] = 0.0
         w_el /= w_el.sum(axis=1, keepdims=True)
         self._w_el_t = np.ascontiguousarray(w_el.T, dtype=np.float32)   # (n_el, n_rows)
@@ -599,8 +583,6 @@ class AnnularCamera:
     """
 
     def __init__(self, lens=None, *, height_mm: float = 350.0, chunk: int = 1 << 16) -> None:
-        from ttimpact_ros.optics.lens import LensCalibration
-
         self.lens = lens if lens is not None else LensCalibration.default()
         self.height_mm = float(height_mm)
         self.chunk = int(chunk)

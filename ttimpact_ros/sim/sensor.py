@@ -30,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ttimpact_ros.core.intensity import to_float01
+
 __all__ = ["SensorModel", "frame_rng", "to_linear"]
 
 
@@ -182,7 +184,10 @@ def to_linear(raw: np.ndarray, *, bit_depth: int = 12, black_level_dn: int = 0,
               out: np.ndarray | None = None) -> np.ndarray:
     """Raw sensor values -> float32 linear intensities in [0, 1], what the pipeline consumes.
 
-    ``(raw - black_level_dn) / (2**bit_depth - 1 - black_level_dn)``, clipped to [0, 1].
+    ``(raw - black_level_dn) / (2**bit_depth - 1 - black_level_dn)``, clipped to [0, 1]: the
+    project's one scaling rule (:func:`ttimpact_ros.core.intensity.to_float01`) with the
+    clip on, since a sensor model's output is in range by construction and the clip only
+    removes the black-level undershoot of noise.
 
     Parameters
     ----------
@@ -194,14 +199,13 @@ def to_linear(raw: np.ndarray, *, bit_depth: int = 12, black_level_dn: int = 0,
         Sensor offset to remove (DN).
     out : ndarray, optional
         float32 buffer of the same shape.
+
+    Raises
+    ------
+    ValueError
+        Non-integer ``raw``, or a bit depth / black level the data's dtype cannot hold.
     """
     raw = np.asarray(raw)
     if raw.dtype.kind not in "ui":
         raise ValueError(f"raw frames must be integers, got {raw.dtype}")
-    full = float((1 << int(bit_depth)) - 1 - black_level_dn)
-    if out is None:
-        out = np.empty(raw.shape, np.float32)
-    np.subtract(raw, black_level_dn, out=out, dtype=np.float32, casting="unsafe")
-    out *= np.float32(1.0 / full)
-    np.clip(out, 0.0, 1.0, out=out)
-    return out
+    return to_float01(raw, int(bit_depth), clip=True, black_level=int(black_level_dn), out=out)

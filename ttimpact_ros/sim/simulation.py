@@ -1,9 +1,9 @@
 """Streaming recordings and closed-loop capture: scene + camera + sensor + motion.
 
 :class:`Simulation` produces a recording frame by frame (a generator: nothing but the current
-batch is held in memory) and can write it to the project's recording format
-(:class:`ttimpact_ros.io.recording.RecordingWriter`). :class:`SimCamera` captures one frame at
-whatever pose a controller reports (closed loop, the camera node).
+batch is held in memory); :func:`ttimpact_ros.io.recording.write_simulation` writes it to the
+project's recording format (files are the io layer's, above this one). :class:`SimCamera`
+captures one frame at whatever pose a controller reports (closed loop, the camera node).
 
 Frame ``k`` of a recording is captured at ``capture_t = k * frame_step / fps`` and stamped
 ``t = k / fps`` (the playback time). With ``frame_step = 2`` this is the paper's decimation:
@@ -17,8 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Callable, Iterator
+from typing import Iterator
 
 import numpy as np
 
@@ -193,29 +192,3 @@ class Simulation:
                 tc = self.capture_time(k)
                 raw = self.sensor.expose(r, self._rng(k), t_s=tc)
                 yield SimFrame(k, self.timestamp(k), tc, pose, raw)
-
-    def write(self, path: str | Path, *, start: int = 0, stop: int | None = None,
-              progress: Callable[[int], None] | None = None) -> int:
-        """Write frames ``start..stop-1`` to a recording file (project format, ``.ttrec``).
-
-        Frames keep their own timestamps (a clipped recording keeps its original times).
-        ``progress(1)`` is called per written frame.
-
-        Returns
-        -------
-        int
-            Frames written.
-        """
-        from ttimpact_ros.io.recording import RecordingWriter
-
-        h, w = self.shape
-        n = 0
-        with RecordingWriter(path, w, h, pixel_format="mono16",
-                             bit_depth=int(self.sensor.bit_depth), fps=self.recording_fps,
-                             flush_every=256) as rec:
-            for f in self.frames(start, stop):
-                rec.write(f.raw, f.t_s)
-                n += 1
-                if progress is not None:
-                    progress(1)
-        return n

@@ -104,7 +104,7 @@ def print_reflectance(grey: np.ndarray, *, white: float = PRINT_WHITE,
 
 
 def _skimage_data_dir() -> Path:
-    import skimage
+    import skimage  # lazy: start-up time (scikit-image's data module)
 
     return Path(skimage.__file__).resolve().parent / "data"
 

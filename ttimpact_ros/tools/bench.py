@@ -19,7 +19,8 @@ HELP = "benchmark the pipeline, optics, simulator and nodes; prints JSON figures
 
 #: suite name -> (module, function, keyword arguments for --quick)
 SUITES: dict[str, tuple[str, str, dict[str, Any]]] = {
-    "core": ("ttimpact_ros.core.pipeline_bench", "pipeline_fps", {"seconds": 0.5, "batches": (1, 32)}),
+    "core": ("ttimpact_ros.core.pipeline_bench", "pipeline_fps",
+             {"seconds": 0.5, "batches": (1, 32)}),
     "optics": ("ttimpact_ros.optics.unwrap_bench", "unwrap_ms", {"n_frames": 50}),
     "sim": ("ttimpact_ros.sim.render_bench", "render_fps", {}),
     "nodes": ("ttimpact_ros.nodes.node_bench", "node_latency_bench", {"duration_s": 3.0}),

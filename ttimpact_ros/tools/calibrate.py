@@ -28,13 +28,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calibrations,
+                                           save_calibrations)
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
+from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.processing.processor_schema import pipeline_parameters, read_parameter_file
+from ttimpact_ros.tools.reproduce import add_evaluation_arguments, build_evaluation
+
 COMMAND = "calibrate"
 HELP = "fit the eq. 18 logistic per receptive field to responses vs ground-truth TTI"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from ttimpact_ros.tools.reproduce import add_evaluation_arguments
-
     src = parser.add_mutually_exclusive_group()
     src.add_argument("--grid", choices=("quick", "paper"), help="simulated grid")
     src.add_argument("--manifest", metavar="DIR", help="recordings of `ttimpact simulate`")
@@ -42,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="precomputed responses: report.json of `ttimpact reproduce`, or CSV")
     parser.add_argument("--out", "-o", required=True, metavar="YAML",
                         help="calibration file to write")
-    parser.add_argument("--algorithm", type=int, choices=(1, 2, 3, 4), default=None,
+    parser.add_argument("--algorithm", type=int, choices=ALGORITHMS, default=None,
                         help="the paper's algorithm (default: the --params file's, else 4)")
     parser.add_argument("--params", metavar="YAML",
                         help="processor parameter file (pipeline parameters, receptive_fields)")
@@ -57,8 +62,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _fixed(items: list[str]) -> dict[str, float]:
-    from ttimpact_ros.core.calibration import PARAM_NAMES
-
     out: dict[str, float] = {}
     for item in items:
         name, eq, value = item.partition("=")
@@ -116,18 +119,13 @@ def _fmt(x: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ttimpact_ros.core.calibration import fit_logistic, load_calibrations, save_calibrations
-    from ttimpact_ros.core.receptive_field import ReceptiveField
-
     fixed = _fixed(args.fix)
     values: dict[str, Any] = {}
     if args.params:
-        from ttimpact_ros.processing.offline import read_parameter_file
-
         values = read_parameter_file(args.params)
     algorithm = args.algorithm or int(values.get("algorithm", 4))
     specs = args.receptive_fields or values.get("receptive_fields")
-    rfs = [ReceptiveField.parse(s) for s in specs] if specs else None
+    rfs = parse_receptive_fields(specs) if specs else None
     meta: dict[str, Any] = {"algorithm": algorithm, "fixed": fixed}
     if args.responses:
         data = responses_from_file(args.responses, args.algorithm)
@@ -140,9 +138,6 @@ def run(args: argparse.Namespace) -> int:
             data = {n: data[n] for n in names}
         meta["source"] = str(args.responses)
     else:
-        from ttimpact_ros.processing.offline import pipeline_parameters
-        from ttimpact_ros.tools.reproduce import build_evaluation
-
         if args.grid is None and args.manifest is None:
             raise ValueError("give --grid, --manifest or --responses")
         pipe = pipeline_parameters(values, algorithm=algorithm)

@@ -12,6 +12,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from tqdm import tqdm
+
+from ttimpact_ros.io.sinks import FrameSink
+from ttimpact_ros.tools.cli import CliError
 from ttimpact_ros.tools.info import add_source_arguments, one_line, open_source_cli
 
 COMMAND = "convert"
@@ -35,11 +39,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from ttimpact_ros.io.sinks import FrameSink
-    from ttimpact_ros.tools.cli import CliError
-
     src = open_source_cli(args)
     with src:
         info = src.info

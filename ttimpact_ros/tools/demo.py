@@ -15,6 +15,10 @@ import sys
 import time
 from pathlib import Path
 
+from ttimpact_ros.core.calibration import load_calibrations
+from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.processing.estimation import LEVEL_NAMES
+
 COMMAND = "demo"
 HELP = "run the simulated camera through the processor and print live time-to-impact estimates"
 
@@ -25,7 +29,7 @@ RECEPTIVE_FIELDS = ["left:90:0:2:8", "right:-90:0:2:8", "front:0:0:4:8", "rear:1
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=20.0,
                         help="seconds to run (0: until interrupted)")
-    parser.add_argument("--algorithm", type=int, default=4, choices=(1, 2, 3, 4),
+    parser.add_argument("--algorithm", type=int, default=4, choices=ALGORITHMS,
                         help="processor parameters from config/algorithmN.yaml")
     parser.add_argument("--rate", type=float, default=100.0, help="camera frame rate (Hz)")
     parser.add_argument("--print-hz", type=float, default=2.0, help="lines printed per second")
@@ -47,13 +51,13 @@ def _fmt_tti(t: float) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.rate <= 0 or args.print_hz <= 0 or args.duration < 0:
         raise ValueError("--rate and --print-hz must be positive, --duration >= 0")
+    # lazy: start-up time (rclpy and the node harness), and ROS only after the loopback check
     from ttimpact_ros.nodes.node_bench import require_loopback
 
     require_loopback()
-    from ttimpact_msgs.msg import TimeToImpactArray
-    from ttimpact_ros.nodes import qos
-    from ttimpact_ros.processing.estimation import LEVEL_NAMES
-    from ttimpact_ros.nodes.harness import NodeProcess, Probe
+    from ttimpact_msgs.msg import TimeToImpactArray  # lazy: see above
+    from ttimpact_ros.nodes import qos  # lazy: see above
+    from ttimpact_ros.nodes.harness import NodeProcess, Probe  # lazy: see above
 
     params = {"receptive_fields": RECEPTIVE_FIELDS, "rate_hz": float(args.rate)}
     shipped = CONFIG_DIR / f"calibration_algorithm{args.algorithm}.yaml"
@@ -61,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
         args.calibration = shipped
     uncalibrated = [spec.split(":")[0] for spec in RECEPTIVE_FIELDS]
     if args.calibration:
-        from ttimpact_ros.core.calibration import load_calibrations
-
         fitted = load_calibrations(args.calibration)
         uncalibrated = [n for n in uncalibrated if n not in fitted]
         params["calibration_file"] = str(args.calibration.resolve())

@@ -12,12 +12,11 @@ import json
 import sys
 from typing import Any
 
+from ttimpact_ros.io.sources import KINDS, FrameSource, open_source
+from ttimpact_ros.tools.cli import CliError
+
 COMMAND = "info"
 HELP = "describe a recording, raw dump, bag or video (--json for machine-readable output)"
-
-#: Source kinds (as ttimpact_ros.io.sources.KINDS; repeated here so that registering the
-#: subcommand imports nothing heavy).
-_KINDS = ("binary", "raw", "bag", "video", "sim")
 
 # -- options shared with `ttimpact convert` ---------------------------------------------------
 
@@ -25,7 +24,7 @@ _KINDS = ("binary", "raw", "bag", "video", "sim")
 def add_source_arguments(parser: argparse.ArgumentParser, *, topic_help: str | None = None
                          ) -> None:
     g = parser.add_argument_group("input options")
-    g.add_argument("--kind", choices=_KINDS,
+    g.add_argument("--kind", choices=KINDS,
                    help="input kind (default: from the file's magic or extension)")
     g.add_argument("--topic", help=topic_help or "image topic of a bag (needed when the bag "
                    "has several)")
@@ -50,13 +49,10 @@ def one_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def open_source_cli(args: argparse.Namespace, path: str | None = None) -> Any:
+def open_source_cli(args: argparse.Namespace, path: str | None = None) -> FrameSource:
     """``open_source`` for a tool's source arguments, every failure as a one-line
     :class:`~ttimpact_ros.tools.cli.CliError` (a reader bug or exotic corruption too: still one
     line, no traceback)."""
-    from ttimpact_ros.io.sources import open_source
-    from ttimpact_ros.tools.cli import CliError
-
     path = args.src if path is None else path
     try:
         return open_source(path, kind=args.kind, **source_options(args))
@@ -78,8 +74,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def describe(path: str, kind: str | None = None, **opts: Any) -> dict[str, Any]:
     """The ``info`` dict of a source (what ``--json`` prints)."""
-    from ttimpact_ros.io.sources import open_source
-
     with open_source(path, kind=kind, **opts) as src:
         return src.info.to_dict()
 

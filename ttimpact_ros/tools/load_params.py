@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ttimpact_ros.processing.processor_schema import read_parameter_file
+
 COMMAND = "load-params"
 HELP = "set a parameter YAML on a running processor node (validated, atomic, live)"
 
@@ -18,8 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ttimpact_ros.nodes.param_load import (live_changes, read_parameter_file,
-                                               set_parameters_atomically)
+    # lazy: start-up time (rclpy)
+    from ttimpact_ros.nodes.param_load import live_changes, set_parameters_atomically
 
     changes, skipped = live_changes(read_parameter_file(args.file, args.key))
     if skipped:

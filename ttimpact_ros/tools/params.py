@@ -13,13 +13,19 @@ and provenance), then ``config/algorithm{1..4}.yaml`` and ``docs/parameters.md``
 from __future__ import annotations
 
 import argparse
+import json
+import pprint
 from pathlib import Path
 from typing import Any, Mapping
 
+from ttimpact_ros.core import tuned as tuned_mod
+from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, STAGES, check_tuned,
+                                      markdown_table, tuned_provenance, tuned_values, validate)
+from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, processor_defaults,
+                                                      yaml_value)
+
 COMMAND = "params"
 HELP = "print the processor's parameters (Markdown table, or ROS YAML per algorithm)"
-
-from ttimpact_ros.processing.processor_schema import yaml_value
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 DOCS_PARAMETERS = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
@@ -29,7 +35,7 @@ TUNED_MODULE = Path(__file__).resolve().parents[1] / "core" / "tuned.py"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--yaml", action="store_true",
                         help="print a ROS 2 parameter file (node: ros__parameters:)")
-    parser.add_argument("--algorithm", type=int, default=4, choices=(1, 2, 3, 4),
+    parser.add_argument("--algorithm", type=int, default=4, choices=ALGORITHMS,
                         help="the paper's algorithm whose preset gives the values (default 4)")
     parser.add_argument("--node", default="processor_node",
                         help="node name key of the YAML file (default processor_node)")
@@ -63,8 +69,6 @@ def processor_yaml(algorithm: int = 4, node: str = "processor_node", *,
     """
     if note is None:
         note = tuned_note(algorithm)
-    from ttimpact_ros.core.schema import SCHEMA, STAGES, validate
-    from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS, processor_defaults
 
     values = processor_defaults(algorithm)
     if overrides:
@@ -72,7 +76,7 @@ def processor_yaml(algorithm: int = 4, node: str = "processor_node", *,
     lines = [
         f"# Processor parameters of the paper's algorithm #{algorithm} (Skelton, Finn &",
         "# Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema",
-        "# (ttimpact_ros/core/schema.py, ttimpact_ros/nodes/node_params.py) by",
+        "# (ttimpact_ros/core/schema.py, ttimpact_ros/processing/processor_schema.py) by",
         f"#   ttimpact params --yaml --algorithm {algorithm}",
         "# Do not edit by hand: change the schema and run `ttimpact params --write-config`.",
         f"# Use: processor_node --ros-args --params-file config/algorithm{algorithm}.yaml",
@@ -96,8 +100,6 @@ def processor_yaml(algorithm: int = 4, node: str = "processor_node", *,
 
 def node_markdown_table() -> str:
     """The processor node's own parameters as a Markdown table."""
-    from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS
-
     rows = ["| name | default | range | description |", "|---|---|---|---|"]
     for p in PROCESSOR_PARAMS:
         ro = " (read-only)" if p.read_only else ""
@@ -108,11 +110,9 @@ def node_markdown_table() -> str:
 
 def parameters_markdown() -> str:
     """``docs/parameters.md``: the processor's own and the pipeline's parameters."""
-    from ttimpact_ros.core.schema import markdown_table
-
     return ("# Parameters\n\n"
             "Generated from the schema (`ttimpact_ros/core/schema.py`, "
-            "`ttimpact_ros/nodes/node_params.py`) and the tuned presets "
+            "`ttimpact_ros/processing/processor_schema.py`) and the tuned presets "
             "(`ttimpact_ros/core/tuned.py`) by `ttimpact params -o docs/parameters.md`; a "
             "test keeps it in sync. Schema defaults marked \"to be tuned\" are engineering "
             "starting points; each algorithm's preset lays its tuned values (below) over them. "
@@ -124,18 +124,17 @@ def parameters_markdown() -> str:
 
 def tuned_markdown() -> str:
     """Per-algorithm tuned values beside the schema defaults, and how each was tuned."""
-    from ttimpact_ros.core.schema import SCHEMA, tuned_values
-
-    tuned = {n: tuned_values(n) for n in (1, 2, 3, 4)}
+    tuned = {n: tuned_values(n) for n in ALGORITHMS}
     lines = []
-    for n in (1, 2, 3, 4):
+    for n in ALGORITHMS:
         lines.append(f"- #{n}: " + tuned_note(n))
     names = [p for p in SCHEMA if any(p.name in t for t in tuned.values())]
     if not names:
         return "\n".join(lines)
-    lines += ["", "| name | schema default | #1 | #2 | #3 | #4 |", "|---|---|---|---|---|---|"]
+    lines += ["", "| name | schema default | " + " | ".join(f"#{n}" for n in ALGORITHMS) + " |",
+              "|---|---|" + "---|" * len(ALGORITHMS)]
     for p in names:
-        cells = [f"{tuned[n][p.name]:.4g}" if p.name in tuned[n] else "" for n in (1, 2, 3, 4)]
+        cells = [f"{tuned[n][p.name]:.4g}" if p.name in tuned[n] else "" for n in ALGORITHMS]
         lines.append(f"| `{p.name}` | {p.default:g} | " + " | ".join(cells) + " |")
     lines += ["", "Empty cells: the parameter does not act in that algorithm, or was not "
               "searched; the schema default applies."]
@@ -145,10 +144,6 @@ def tuned_markdown() -> str:
 def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[str, Any]]:
     """``(algorithm, {"values", "provenance"})`` of a tuner log's best candidate, its values
     checked as tuned values of that algorithm."""
-    import json
-
-    from ttimpact_ros.core.schema import SCHEMA_BY_NAME, check_tuned
-
     path = log_path / "log.json" if log_path.is_dir() else log_path
     try:
         log = json.loads(path.read_text())
@@ -187,8 +182,6 @@ def adoption_entry(log_path: Path, grid: str | None = None) -> tuple[int, dict[s
 
 def tuned_module_text(tuned: Mapping[int, Mapping[str, Any]]) -> str:
     """The source of :mod:`ttimpact_ros.core.tuned` (deterministic)."""
-    import pprint
-
     body = pprint.pformat({int(k): {"values": dict(sorted(v["values"].items())),
                                     "provenance": dict(v["provenance"])}
                            for k, v in sorted(tuned.items())}, width=96, sort_dicts=False)
@@ -206,8 +199,6 @@ def adopt(run_dirs: list[Path], grid: str | None = None, *, module: Path = TUNED
     """Adopt tuner runs as the tuned presets: rewrite ``module`` (the source of
     :mod:`ttimpact_ros.core.tuned`), update the loaded presets, and regenerate the config
     files and the parameter docs from them; returns the files written."""
-    from ttimpact_ros.core import tuned as tuned_mod
-
     tuned = {k: dict(v) for k, v in tuned_mod.TUNED.items()}
     for d in run_dirs:
         algorithm, entry = adoption_entry(d, grid)   # checked before anything is written
@@ -227,7 +218,7 @@ def write_generated(node: str = "processor_node", *, config_dir: Path = CONFIG_D
                     docs: Path = DOCS_PARAMETERS) -> list[Path]:
     """Regenerate ``config/algorithm{1..4}.yaml`` and ``docs/parameters.md``."""
     written = []
-    for n in (1, 2, 3, 4):
+    for n in ALGORITHMS:
         path = config_dir / f"algorithm{n}.yaml"
         path.write_text(processor_yaml(n, node))
         written.append(path)
@@ -237,8 +228,6 @@ def write_generated(node: str = "processor_node", *, config_dir: Path = CONFIG_D
 
 def tuned_note(algorithm: int) -> str:
     """The config file's comment line saying where its values come from."""
-    from ttimpact_ros.core.schema import tuned_provenance
-
     prov = tuned_provenance(algorithm)
     if prov is None:
         return "Values: schema defaults (not tuned yet)."

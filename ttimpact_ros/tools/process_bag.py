@@ -21,6 +21,13 @@ import argparse
 import sys
 from typing import Any
 
+import yaml
+from tqdm import tqdm
+
+from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.processing.offline import OfflineProcessor, process_source
+from ttimpact_ros.processing.processor_schema import read_parameter_file
+from ttimpact_ros.tools.cli import CliError
 from ttimpact_ros.tools.info import add_source_arguments, one_line, open_source_cli
 
 COMMAND = "process-bag"
@@ -38,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="processor parameters (ROS parameter file or flat YAML)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="override one processor parameter (YAML value), repeatable")
-    parser.add_argument("--algorithm", type=int, choices=(1, 2, 3, 4),
+    parser.add_argument("--algorithm", type=int, choices=ALGORITHMS,
                         help="the paper's algorithm (default: the parameter file's, else 4)")
     parser.add_argument("--calibration", metavar="YAML",
                         help="calibration file (the processor's calibration_file)")
@@ -56,8 +63,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
     """``NAME:=VALUE`` (ROS style; ``NAME=VALUE`` also accepted), VALUE parsed as YAML."""
-    import yaml
-
     out: dict[str, Any] = {}
     for item in items:
         sep = ":=" if ":=" in item else "="
@@ -72,8 +77,6 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def processor_from_args(args: argparse.Namespace) -> Any:
-    from ttimpact_ros.processing.offline import OfflineProcessor, read_parameter_file
-
     values: dict[str, Any] = {}
     if args.params_file:
         values.update(read_parameter_file(args.params_file, node=args.node_name))
@@ -87,11 +90,6 @@ def processor_from_args(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from ttimpact_ros.processing.offline import process_source
-    from ttimpact_ros.tools.cli import CliError
-
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames {args.max_frames} must be >= 1")
     proc = processor_from_args(args)

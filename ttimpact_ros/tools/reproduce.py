@@ -24,6 +24,9 @@ import sys
 import time
 from typing import Any
 
+from ttimpact_ros.core.schema import ALGORITHMS, preset
+from ttimpact_ros.processing.processor_schema import pipeline_parameters, read_parameter_file
+
 COMMAND = "reproduce"
 HELP = "evaluate algorithms #1-#4 and DIS on the simulated grid; report.json + paper figures"
 
@@ -36,8 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="recordings of `ttimpact simulate` (full, not --clip)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     add_evaluation_arguments(parser)
-    parser.add_argument("--algorithms", default="1,2,3,4,dis",
-                        help="comma-separated subset of 1,2,3,4,dis (default all)")
+    methods = ",".join([*map(str, ALGORITHMS), "dis"])
+    parser.add_argument("--algorithms", default=methods,
+                        help=f"comma-separated subset of {methods} (default all)")
     parser.add_argument("--params", action="append", default=[], metavar="ALG=YAML",
                         help="parameters for one algorithm (e.g. 4=tuned.yaml), repeatable")
     parser.add_argument("--untuned", action="store_true",
@@ -64,6 +68,8 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def build_evaluation(args: argparse.Namespace, receptive_fields: Any = None) -> Any:
+    # lazy: start-up time -- the CLI imports every subcommand to build its parser, and the
+    # evaluation stack pulls in the simulator
     from ttimpact_ros.evaluate import GridEvaluation
     from ttimpact_ros.evaluate.frames import NO_MOTION_WARMUP_S, TARGET_LAG_S
 
@@ -80,29 +86,26 @@ def build_evaluation(args: argparse.Namespace, receptive_fields: Any = None) -> 
 
 
 def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
-    from ttimpact_ros.processing.offline import pipeline_parameters, read_parameter_file
-
     out: dict[str, dict[str, Any]] = {}
     for item in items:
         algo, eq, path = item.partition("=")
-        if not eq or algo not in ("1", "2", "3", "4"):
-            raise ValueError(f"--params {item!r}: expected ALG=YAML with ALG one of 1-4")
+        if not eq or algo not in {str(a) for a in ALGORITHMS}:
+            raise ValueError(f"--params {item!r}: expected ALG=YAML with ALG one of "
+                             f"{', '.join(map(str, ALGORITHMS))}")
         out[algo] = pipeline_parameters(read_parameter_file(path), algorithm=int(algo))
     return out
 
 
 def run(args: argparse.Namespace) -> int:
-    from ttimpact_ros.evaluate.report import ALGORITHMS, reproduce
+    from ttimpact_ros.evaluate.report import METHODS, reproduce  # lazy: start-up time
 
     algos = [a.strip() for a in args.algorithms.split(",") if a.strip()]
-    bad = [a for a in algos if a not in ALGORITHMS]
+    bad = [a for a in algos if a not in METHODS]
     if bad or not algos:
         raise ValueError(f"--algorithms: {', '.join(bad) or 'empty'} not in "
-                         f"{', '.join(ALGORITHMS)}")
+                         f"{', '.join(METHODS)}")
     params = parse_params(args.params)
     if args.untuned:
-        from ttimpact_ros.core.schema import preset
-
         for a in algos:
             if a != "dis":  # the untuned values as explicit overrides of the tuned preset
                 params[a] = {**preset(int(a), tuned=False), **params.get(a, {})}

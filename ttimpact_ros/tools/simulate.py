@@ -22,9 +22,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
+
+from tqdm import tqdm
+
+from ttimpact_ros.io.recording import write_simulation
+from ttimpact_ros.sim import experiment as ex
+from ttimpact_ros.sim.camera import AnnularCamera
+from ttimpact_ros.sim.sensor import SensorModel
 
 COMMAND = "simulate"
 HELP = "render simulated rail recordings (one, or the paper's grid) to .ttrec files"
@@ -76,8 +84,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _recordings(args: argparse.Namespace) -> list[Any]:
-    from ttimpact_ros.sim import experiment as ex
-
     common = dict(seed=args.seed, adaptation_s=args.adaptation_s,
                   target_x_mm=args.target_x_mm,
                   decimated_timestamps=args.decimated_timestamps)
@@ -150,22 +156,14 @@ class _Job:
 
 def _render_one(job: _Job, progress: Callable[[int], Any] | None = None) -> tuple[int, int]:
     """Write one recording; returns the frame shape."""
-    from ttimpact_ros.sim.sensor import SensorModel
-
-    camera = None
-    if job.raw:
-        from ttimpact_ros.sim.camera import AnnularCamera
-
-        camera = AnnularCamera(height_mm=350.0)
+    camera = AnnularCamera(height_mm=350.0) if job.raw else None
     sim = job.rec.simulation(camera=camera, sensor=SensorModel(flicker_depth=job.flicker),
                              noise=job.noise)
-    sim.write(job.path, start=job.start, stop=job.stop, progress=progress)
+    write_simulation(sim, job.path, start=job.start, stop=job.stop, progress=progress)
     return sim.shape
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     if args.frames is not None and args.frames < 1:
         raise ValueError(f"--frames {args.frames} must be >= 1")
     if args.jobs < 1:
@@ -194,8 +192,6 @@ def run(args: argparse.Namespace) -> int:
         if args.jobs == 1 or len(jobs) == 1:
             shapes = [_render_one(job, bar.update) for job in jobs]
         else:
-            from concurrent.futures import ProcessPoolExecutor
-
             shapes = []
             with ProcessPoolExecutor(max_workers=args.jobs) as pool:
                 for job, shape in zip(jobs, pool.map(_render_one, jobs)):

@@ -18,18 +18,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import shlex
 import sys
 from pathlib import Path
 from typing import Any, Mapping
+
+from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA_BY_NAME, preset, validate
+from ttimpact_ros.processing.processor_schema import read_parameter_file
+from ttimpact_ros.tools.params import processor_yaml
 
 COMMAND = "tune"
 HELP = "tune an algorithm's parameters (CMA-ES / DE, local or Ray) to maximise Gadj"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--algorithm", type=int, default=4, choices=(1, 2, 3, 4))
+    parser.add_argument("--algorithm", type=int, default=4, choices=ALGORITHMS)
     parser.add_argument("--grid", default="quick",
                         help="'quick', 'paper', or a directory with manifest.json")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
@@ -63,59 +66,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plot", action="store_true", help="draw fitness vs generation")
 
 
-#: Fitness of a candidate that breaks the contrast constraint: below every feasible Gadj
-#: (and the tuner's failed-evaluation value), lower the larger the violation.
-INFEASIBLE_FITNESS: float = -1e12
-
-
-class GridObjective:
-    """Gadj of ``algorithm`` over a recording grid; picklable (only the grid spec travels):
-    each worker process builds and caches its own :class:`GridEvaluation` on first use.
-
-    With ``contrast_limit`` a candidate must first pass the drifting-texture check of
-    :mod:`ttimpact_ros.evaluate.invariance`: max/min response over 9x the contrast at most
-    ``contrast_limit`` on every texture, and a response that still rises with speed (at least
-    3x from 0.05 to 0.5 px/frame). One that fails is not evaluated on the grid (seconds
-    instead of minutes) and ranks below every feasible candidate, ordered by how far it
-    misses (log-ratio units), so the search is pulled back towards feasibility."""
-
-    def __init__(self, algorithm: int, grid: str, cache: str | None = None,
-                 contrast_limit: float | None = None) -> None:
-        if contrast_limit is not None and not contrast_limit >= 1.0:
-            raise ValueError(f"contrast limit is a max/min ratio, >= 1; got {contrast_limit}")
-        self.algorithm, self.grid, self.cache = algorithm, grid, cache
-        self.contrast_limit = contrast_limit
-
-    def __call__(self, values: Mapping[str, Any]) -> dict[str, Any]:
-        metrics: dict[str, Any] = {}
-        if self.contrast_limit is not None:
-            from ttimpact_ros.evaluate.invariance import property_check, violation
-
-            check = property_check(self.algorithm, dict(values))
-            metrics.update(check)
-            excess = violation(check, self.contrast_limit)
-            if excess > 0:
-                metrics.update(infeasible=True, gadj=None,
-                               fitness=INFEASIBLE_FITNESS - 1e6 * excess)
-                return metrics
-        metrics.update(_evaluation(self.grid, self.cache).evaluate(self.algorithm, dict(values)))
-        metrics["fitness"] = metrics["gadj"]
-        metrics["abs_spearman"] = abs(metrics["spearman_mean"])
-        return metrics
-
-
-_EVALUATIONS: dict[tuple[str, str | None], Any] = {}
-
-
-def _evaluation(grid: str, cache: str | None) -> Any:
-    key = (grid, cache)
-    if key not in _EVALUATIONS:
-        from ttimpact_ros.evaluate.fitness import GridEvaluation
-
-        _EVALUATIONS[key] = GridEvaluation(grid, cache_dir=cache)
-    return _EVALUATIONS[key]
-
-
 def command_line(args: argparse.Namespace) -> str:
     """The ``ttimpact tune`` command that reproduces this run's search (for the log)."""
     parts = ["ttimpact", "tune", "--algorithm", str(args.algorithm), "--grid", str(args.grid),
@@ -139,8 +89,6 @@ def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
 
     Stage switches in ``path`` must match the algorithm: a start point from another
     algorithm would silently search a different pipeline."""
-    from ttimpact_ros.core.schema import SCHEMA_BY_NAME, preset, validate
-
     values = preset(algorithm)
     if path is None:
         return values
@@ -154,8 +102,6 @@ def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
             raise ValueError(f"{path}: a log of algorithm {log['config']['algorithm']}, "
                              f"not {algorithm}")
     else:
-        from ttimpact_ros.processing.processor_schema import read_parameter_file
-
         loaded = read_parameter_file(path)
     pipeline = {k: v for k, v in loaded.items() if k in SCHEMA_BY_NAME}
     pipeline = validate(pipeline)
@@ -169,16 +115,16 @@ def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
 def tuned_yaml(algorithm: int, values: Mapping[str, Any], note: str) -> str:
     """The processor parameter file of ``algorithm`` with ``values`` in place of the
     defaults (same layout as ``config/algorithm<N>.yaml``)."""
-    from ttimpact_ros.tools.params import processor_yaml
-
     return processor_yaml(algorithm, overrides=values, note=note)
 
 
 def plot_log(log_path: Path, png: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib  # lazy: start-up time (the CLI imports every subcommand)
+    import matplotlib.pyplot as plt  # lazy: start-up time
 
+    from ttimpact_ros.tuning.objectives import INFEASIBLE_FITNESS  # lazy: start-up time
+
+    matplotlib.use("Agg")
     log = json.loads(log_path.read_text())
     gens = log["generations"]
     g = [r["generation"] for r in gens]
@@ -204,9 +150,10 @@ def plot_log(log_path: Path, png: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ttimpact_ros.core.schema import preset
+    # lazy: start-up time -- the tuner pulls in the evaluation stack (simulator, statistics)
     from ttimpact_ros.tuning import SearchSpace, TuneConfig, Tuner
-    from ttimpact_ros.tuning.engines import make_engine
+    from ttimpact_ros.tuning.engines import make_engine  # lazy: start-up time
+    from ttimpact_ros.tuning.objectives import GridObjective  # lazy: start-up time
 
     out: Path = args.out
     config = TuneConfig(algorithm=args.algorithm, optimizer=args.optimizer,

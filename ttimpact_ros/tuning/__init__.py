@@ -3,11 +3,12 @@
 ``space`` maps the schema's tunable parameters to the unit cube (log scale where a range spans
 decades), ``engines`` evaluate candidates in local processes or on a Ray cluster, ``tuner``
 drives CMA-ES (the ``cma`` package) or SciPy's differential evolution with a checkpoint every
-generation, and ``objectives`` holds the fitness functions (Gadj on a recording grid, and a
-cheap known function for tests).
+generation, ``objectives`` holds the fitness functions (``GridObjective``: Gadj on a recording
+grid, with the optional contrast-invariance constraint; ``SphereObjective``: a cheap known
+function for tests), and ``engine_bench`` measures evaluations per hour.
 """
 from .space import SearchSpace, relevant_parameters
-from .tuner import TuneConfig, TuneResult, Tuner, pareto_front
+from .tuner import TuneConfig, Tuner, TuneResult, pareto_front
 
 __all__ = ["SearchSpace", "TuneConfig", "TuneResult", "Tuner", "pareto_front",
            "relevant_parameters"]

@@ -8,20 +8,20 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ttimpact_ros.tuning.engines import available_engines, make_engine
+from ttimpact_ros.tuning.objectives import GridObjective
+from ttimpact_ros.tuning.space import SearchSpace
+from ttimpact_ros.tuning.tuner import CandidateEvaluation
+
 CONFIGS: tuple[tuple[str, int], ...] = (("local", 1), ("local", 2), ("ray", 1), ("ray", 2))
 
 
 def evaluations_per_hour(grid: str = "quick", n: int = 4, algorithm: int = 4,
                          configs: Sequence[tuple[str, int]] = CONFIGS,
                          cache: str | None = None) -> dict[str, Any]:
-    from ttimpact_ros.tools.tune import GridObjective
-    from ttimpact_ros.tuning.engines import available_engines, make_engine
-    from ttimpact_ros.tuning.space import SearchSpace
-    from ttimpact_ros.tuning.tuner import _Evaluate
-
     space = SearchSpace.for_algorithm(algorithm)
     units = list(np.random.default_rng(0).random((n, space.dim)))
-    evaluate = _Evaluate(GridObjective(algorithm, grid, cache), space, {})
+    evaluate = CandidateEvaluation(GridObjective(algorithm, grid, cache), space, {})
     evaluate(units[0])  # render / load the grid's frames once, outside the timing
     have = set(available_engines())
     rows = []

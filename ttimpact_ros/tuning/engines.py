@@ -61,7 +61,7 @@ class RayEngine:
             # (read by ray._private.ray_constants at import, hence before importing ray).
             os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
         try:
-            import ray
+            import ray  # lazy: optional dependency (ray, the 'cluster' extra)
         except ImportError:
             raise ValueError("the Ray engine needs Ray: pip install '.[cluster]'") from None
         self._ray = ray
@@ -102,7 +102,7 @@ def make_engine(name: str, workers: int = 1, address: str | None = None) -> Engi
 def available_engines() -> Iterable[str]:
     yield "local"
     try:
-        import ray  # noqa: F401
+        import ray  # lazy: optional dependency, probed only  # noqa: F401
         yield "ray"
     except ImportError:
         pass

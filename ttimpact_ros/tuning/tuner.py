@@ -18,7 +18,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+import cma
 import numpy as np
+from scipy.optimize import differential_evolution
 
 from .engines import Engine, LocalEngine
 from .space import SearchSpace
@@ -70,7 +72,7 @@ class TuneResult:
     elapsed_s: float = 0.0
 
 
-class _Evaluate:
+class CandidateEvaluation:
     """Picklable unit-vector -> metrics function (runs in worker processes / Ray tasks)."""
 
     def __init__(self, objective: Callable[[dict[str, Any]], Mapping[str, Any]],
@@ -120,7 +122,7 @@ class Tuner:
         self.meta = dict(meta or {})  # how the run was made (grid, command): goes in the log
         self.out_dir = Path(out_dir)
         self.engine = engine or LocalEngine(1)
-        self.evaluate = _Evaluate(objective, space, fixed or {})
+        self.evaluate = CandidateEvaluation(objective, space, fixed or {})
         self.x0 = space.to_unit(start) if start is not None else np.full(space.dim, 0.5)
         self.progress = progress
         self.generations: list[dict[str, Any]] = []
@@ -220,8 +222,6 @@ class Tuner:
                           elapsed_s=self._elapsed)
 
     def _run_cma(self) -> None:
-        import cma
-
         es = self._state
         if es is None:
             es = cma.CMAEvolutionStrategy(
@@ -241,8 +241,6 @@ class Tuner:
         batched, possibly distributed, map). SciPy exposes no solver state between
         generations, so ``resume`` warm-starts a new solver from the best ``popsize``
         candidates evaluated so far (and the remaining generation budget)."""
-        from scipy.optimize import differential_evolution
-
         remaining = self.config.generations - len(self.generations)
         if remaining <= 0:
             return

@@ -19,8 +19,9 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
+from ttimpact_ros.core.intensity import default_bit_depth
 from ttimpact_ros.io.image_codec import DTYPE_ENCODINGS
-from ttimpact_ros.io.sources import FrameSource, SourceInfo
+from ttimpact_ros.io.sources.frame_source import FrameSource, SourceInfo
 
 SCENARIOS: tuple[str, ...] = ("rail",)
 
@@ -56,6 +57,10 @@ class SimSource(FrameSource):
         Rail: base seed.
     fps : float, optional
         Stream: its frame rate (Hz); rail: the camera's (default the dataset's 100.027).
+    frames : int, optional
+        Stream: its length when known.
+    bit_depth : int, optional
+        Stream: significant bits (default 12 for uint16, 8 for uint8).
     """
 
     def __init__(self, spec: str = "", *, simulation: Any = None,
@@ -81,6 +86,7 @@ class SimSource(FrameSource):
             if name not in SCENARIOS:
                 raise ValueError(f"sim: unknown scenario {name!r} (known: "
                                  f"{', '.join(SCENARIOS)})")
+            # lazy: start-up time (the renderer pulls in SciPy and numba, ~0.5 s; only sim needs it)
             from ttimpact_ros import sim
 
             kw: dict[str, Any] = {"seed": int(seed)}
@@ -124,7 +130,7 @@ class SimSource(FrameSource):
         if enc is None or np.ndim(f0) != 2:
             raise ValueError(f"sim: stream frames must be 2-D uint8/uint16/float32, got "
                              f"{np.asarray(f0).dtype} {np.shape(f0)}")
-        bits = bit_depth or {"mono8": 8, "mono16": 12, "32FC1": 32}[enc]
+        bits = bit_depth or default_bit_depth(enc)
 
         def chained() -> Iterator[tuple[float, np.ndarray]]:
             yield float(t0), f0

@@ -1,0 +1,137 @@
+"""One image topic of a rosbag2 bag (``kind='bag'``: directory, ``.db3`` or ``.mcap``) as a
+frame source; reading and writing bags is :mod:`ttimpact_ros.io.bag`.
+
+The timestamp of a frame is its ``header.stamp`` (when the light hit the sensor), or the
+bag's receive time when the stamp is zero. A message in another encoding, or of another size
+than the first, is skipped and reported in ``skipped`` (the first message decides: an
+unsupported encoding there raises :class:`~ttimpact_ros.io.image_codec.UnsupportedEncoding`
+naming topic and encoding).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from ttimpact_ros.core.intensity import default_bit_depth
+from ttimpact_ros.io.bag import (IMAGE_TYPE, BagError, bag_topics, one_line, open_bag_reader,
+                                 seconds_of_stamp)
+from ttimpact_ros.io.image_codec import ENCODING_DTYPES, UnsupportedEncoding, encoding_dtype, \
+    image_to_array
+from ttimpact_ros.io.sources.frame_source import FrameSource, SourceInfo
+
+
+class BagSource(FrameSource):
+    """Frames of one image topic of a rosbag2 bag (directory, ``.db3`` or ``.mcap``).
+
+    Parameters
+    ----------
+    path : str or Path
+    topic : str, optional
+        The image topic; required when the bag has several.
+    bit_depth : int, optional
+        Significant bits of mono16 data (default 12, the project's sensor; ROS images do
+        not carry it).
+
+    Notes
+    -----
+    ``frames`` is the topic's message count; ``fps`` and ``duration_s`` are estimated from
+    the bag's time span (``(frames - 1) / span``) without reading the images.
+    """
+
+    def __init__(self, path: str | Path, *, topic: str | None = None,
+                 bit_depth: int | None = None) -> None:
+        super().__init__()
+        self.path = str(path)
+        self._reader = open_bag_reader(path)
+        try:
+            self._setup(topic, bit_depth)
+        except BaseException:
+            self._reader.close()
+            raise
+
+    def _setup(self, topic: str | None, bit_depth: int | None) -> None:
+        reader = self._reader
+        topics = bag_topics(reader)
+        images = [t for t, d in topics.items() if d["type"] == IMAGE_TYPE]
+        if topic is None:
+            if not images:
+                raise BagError(f"{self.path}: no {IMAGE_TYPE} topic (topics: "
+                               f"{', '.join(topics) or 'none'})")
+            if len(images) > 1:
+                raise BagError(f"{self.path}: {len(images)} image topics "
+                               f"({', '.join(images)}); choose one with --topic")
+            topic = images[0]
+        elif topic not in topics:
+            raise BagError(f"{self.path}: no topic '{topic}' (topics: "
+                           f"{', '.join(topics) or 'none'})")
+        elif topics[topic]["type"] != IMAGE_TYPE:
+            raise BagError(f"{self.path}: topic '{topic}' is {topics[topic]['type']}, not "
+                           f"{IMAGE_TYPE}")
+        self.topic = topic
+        self._conns = [c for c in reader.connections if c.topic == topic]
+        n = topics[topic]["count"]
+        if n == 0:
+            raise BagError(f"{self.path}: topic '{topic}' holds no messages")
+        first = self._first_message()
+        dtype = encoding_dtype(first.encoding, topic)        # UnsupportedEncoding if not
+        arr = image_to_array(first, topic=topic)
+        if dtype.kind == "f":
+            bits = 32
+        elif bit_depth is not None:
+            bits = int(bit_depth)
+        else:
+            bits = default_bit_depth(dtype)
+        span_s = (reader.end_time - reader.start_time) / 1e9 if n > 1 else 0.0
+        fps = (n - 1) / span_s if span_s > 0 else None
+        self._shape = arr.shape
+        self._encoding = first.encoding
+        self._info = SourceInfo(
+            kind="bag", path=self.path, width=int(arr.shape[1]), height=int(arr.shape[0]),
+            encoding=first.encoding, bit_depth=bits, fps=fps, frames=int(n),
+            duration_s=span_s, topic=topic, topics=topics)
+
+    def _decode(self, conn: Any, raw: bytes) -> Any:
+        try:
+            return self._reader.deserialize(raw, conn.msgtype)
+        except Exception as exc:
+            raise BagError(f"{self.path}: topic '{conn.topic}': cannot deserialise a "
+                           f"message: {one_line(exc)}") from None
+
+    def _first_message(self) -> Any:
+        for conn, _t, raw in self._reader.messages(connections=self._conns):
+            return self._decode(conn, raw)
+        raise BagError(f"{self.path}: topic '{self.topic}' holds no messages")
+
+    def _iter(self) -> Iterator[tuple[float, np.ndarray]]:
+        for conn, t_ns, raw in self._reader.messages(connections=self._conns):
+            try:
+                msg = self._decode(conn, raw)
+            except BagError as exc:
+                self.skipped.append(str(exc))
+                continue
+            if msg.encoding != self._encoding:
+                self.skipped.append(str(UnsupportedEncoding(msg.encoding, self.topic))
+                                    if msg.encoding not in ENCODING_DTYPES else
+                                    f"topic '{self.topic}': message at {t_ns} ns in "
+                                    f"{msg.encoding}, stream is {self._encoding}; skipped")
+                continue
+            try:
+                arr = image_to_array(msg, topic=self.topic)
+            except ValueError as exc:
+                self.skipped.append(f"{exc}; skipped")
+                continue
+            if arr.shape != self._shape:
+                self.skipped.append(f"topic '{self.topic}': {arr.shape[1]} x {arr.shape[0]} "
+                                    f"image in a {self._shape[1]} x {self._shape[0]} stream; "
+                                    f"skipped")
+                continue
+            st = msg.header.stamp
+            t = seconds_of_stamp(st) if (st.sec or st.nanosec) else t_ns / 1e9
+            yield t, arr
+
+    def close(self) -> None:
+        r, self._reader = getattr(self, "_reader", None), None
+        if r is not None:
+            r.close()

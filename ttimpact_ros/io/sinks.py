@@ -12,9 +12,10 @@ import numpy as np
 from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage
 from ttimpact_ros.io.image_codec import DTYPE_ENCODINGS
 from ttimpact_ros.io.recording import RecordingWriter
+from ttimpact_ros.io.topics import IMAGE_TOPIC, absolute
 
 SINK_KINDS: tuple[str, ...] = ("binary", "raw", "bag")
-DEFAULT_IMAGE_TOPIC = "/camera/image_raw"
+DEFAULT_IMAGE_TOPIC = absolute(IMAGE_TOPIC)
 
 
 def sink_kind_of(path: str | Path) -> str:

@@ -88,7 +88,7 @@ def run_case(name: str, *, duration_s: float = 10.0, rate_hz: float = 100.0,
     n = int(round(duration_s * rate_hz))
     replay = {"source": str(rec), "pace": "rate", "rate_factor": rate_hz / 100.0,
               "loop": True, "restamp": True, "max_frames": n, "start_delay_s": 1.0}
-    proc_params: dict[str, Any] = {**latched_outputs("tti/estimate", depth=n + 100),
+    proc_params: dict[str, Any] = {**latched_outputs(qos.ESTIMATE_TOPIC, depth=n + 100),
                                    "publish_lptc": False}
     if spec["full"]:
         proc_params.update({
@@ -97,7 +97,7 @@ def run_case(name: str, *, duration_s: float = 10.0, rate_hz: float = 100.0,
     procs: list[NodeProcess] = []
     probe = Probe("ttimpact_bench_probe")
     try:
-        est = probe.subscribe(TimeToImpactArray, "tti/estimate", qos.latched_qos(n + 100))
+        est = probe.subscribe(TimeToImpactArray, qos.ESTIMATE_TOPIC, qos.latched_qos(n + 100))
         eof = probe.subscribe(UInt64, "replay/end_of_file", qos.latched_qos())
         if spec["composed"]:
             procs.append(NodeProcess("composed", {**proc_params, **replay},

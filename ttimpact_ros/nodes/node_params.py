@@ -4,6 +4,7 @@ import). The processor's are :mod:`ttimpact_ros.processing.processor_schema`; al
 """
 from __future__ import annotations
 
+from ttimpact_ros.io.topics import ESTIMATE_TOPIC
 from ttimpact_ros.processing.processor_schema import NodeParam
 from ttimpact_ros.processing.processor_schema import bool_param as _b
 from ttimpact_ros.processing.processor_schema import choice_param as _c
@@ -50,7 +51,7 @@ REPLAY_PARAMS: tuple[NodeParam, ...] = (
        "frame after the processor's estimate for the previous one (as fast as it takes them)"),
     _f("rate_factor", 1.0, 1e-3, 1e3, "", "playback speed relative to the recording (pace "
        "'rate')"),
-    _s("lockstep_topic", "tti/estimate", "estimate topic acknowledged in pace 'lockstep'",
+    _s("lockstep_topic", ESTIMATE_TOPIC, "estimate topic acknowledged in pace 'lockstep'",
        read_only=True),
     _f("lockstep_timeout_s", 1.0, 0.01, 60.0, "s",
        "pace 'lockstep': send the next frame anyway after this long without an estimate"),

@@ -14,7 +14,7 @@ import sys
 
 from tqdm import tqdm
 
-from ttimpact_ros.io.sinks import FrameSink
+from ttimpact_ros.io.sinks import DEFAULT_IMAGE_TOPIC, FrameSink
 from ttimpact_ros.tools.cli import CliError
 from ttimpact_ros.tools.info import add_source_arguments, one_line, open_source_cli
 
@@ -29,8 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output kind (default: from DST's extension)")
     parser.add_argument("--storage", choices=("sqlite3", "mcap"),
                         help="bag storage (default: from DST's extension, else sqlite3)")
-    parser.add_argument("--out-topic", default="/camera/image_raw",
-                        help="bag output: image topic (default /camera/image_raw)")
+    parser.add_argument("--out-topic", default=DEFAULT_IMAGE_TOPIC,
+                        help=f"bag output: image topic (default {DEFAULT_IMAGE_TOPIC})")
     parser.add_argument("--frame-id", default="camera_optical_frame",
                         help="bag output: header.frame_id (default camera_optical_frame)")
     parser.add_argument("--max-frames", type=int, help="stop after this many frames")

@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
               "from the placeholder calibration.* parameters (see `ttimpact calibrate`)",
               flush=True)
     probe = Probe("ttimpact_demo")
-    est = probe.subscribe(TimeToImpactArray, "tti/estimate", qos.reliable_qos(10))
+    est = probe.subscribe(TimeToImpactArray, qos.ESTIMATE_TOPIC, qos.reliable_qos(10))
     for p in procs:
         p.start()
     start = time.monotonic()

@@ -8,7 +8,7 @@
 processor_node:
   ros__parameters:
     # --- node ---
-    # the paper's algorithm whose preset supplies the pipeline defaults (ALGORITHM.md 3); one of 1, 2, 3, 4 (read-only)
+    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (ALGORITHM.md 3) or our #5 (#4 with the opponent readout; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
     algorithm: 2
     # receptive fields 'name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each; string array
     receptive_fields: ["left:90:0:2:8"]
@@ -30,8 +30,8 @@ processor_node:
     level_warning_s: 2.0
     # time to impact at or below which level = MONITOR (>= level_warning_s); [0, 1000] s
     level_monitor_s: 5.0
-    # calibration YAML (core.calibration.LogisticCalibration); '' = the calibration.* parameters; string
-    calibration_file: ""
+    # energy -> time calibration: 'auto' = the fitted file shipped for the algorithm (config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the calibration.* parameters (a placeholder unless set to a fit); receptive fields the file does not name report UNKNOWN; string
+    calibration_file: "auto"
     # eq. 18 lower asymptote A; [-1e+06, 1e+06] energy
     calibration.A: 0.0
     # eq. 18 upper asymptote K; [-1e+06, 1e+06] energy
@@ -121,6 +121,8 @@ processor_node:
     ma_semisat: 3.0e-05
     # Naka-Rushton exponent of the motion gain; [0.1, 6]
     ma_exponent: 0.5
+    # 'magnitude': |(E_h / alpha, E_v / beta)| (eq. 9, the paper); 'opponent' (ours, not the paper's): that magnitude signed by whether the scaled horizontal motion agrees with forward translation (flow towards REAR), so uncorrelated sensor noise averages to zero in the LPTC instead of adding a positive floor, and motion the other way reads as receding; one of magnitude, opponent
+    mli_readout: "magnitude"
     # exponent k of the nonlinearity adjustment (k > 1 per Skelton et al. 2019); [0.1, 6]
     nl_exponent: 1.5
     # operating point (semi-saturation) of the nonlinearity adjustment; [1e-09, 1000] (log)

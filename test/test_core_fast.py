@@ -41,7 +41,7 @@ def _run(backend: str, algorithm: int, params: dict, frames: list[np.ndarray],
 #: other branches of the fused kernels (no wrap, other intensity sources and normalisers,
 #: special-cased and general Naka-Rushton exponents, no high-pass or optical scaling).
 VARIANTS = [
-    (1, {}), (2, {}), (3, {}), (4, {}),
+    (1, {}), (2, {}), (3, {}), (4, {}), (5, {}),
     (4, {"wrap_columns": False}),
     (4, {"emd_hp_undelayed": False, "ca_source": 2, "ca_normaliser": "source"}),
     (4, {"ca_source": 1, "ca_normaliser": "luminance", "ma_exponent": 1.3, "nl_exponent": 2.0}),

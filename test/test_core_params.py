@@ -10,7 +10,8 @@ from ttimpact_ros.core import schema as P
 from ttimpact_ros.core import tuned as tuned_mod
 from ttimpact_ros.core.backend import STAGE_ORDER
 from ttimpact_ros.core.mli import CONTRAST_SOURCES
-from ttimpact_ros.core.presets import PRESETS, PRESETS_BY_NUMBER, AlgorithmPreset
+from ttimpact_ros.core.presets import (DEFAULT_ALGORITHM, PAPER_ALGORITHMS, PRESETS,
+                                       PRESETS_BY_NUMBER, AlgorithmPreset)
 from ttimpact_ros.tools.params import parameters_markdown
 
 
@@ -72,25 +73,48 @@ def test_contrast_source_choices_come_from_the_table() -> None:
 
 
 def test_algorithms_come_from_the_preset_table() -> None:
-    assert P.ALGORITHMS == CORE_ALGORITHMS == (1, 2, 3, 4)
+    assert P.ALGORITHMS == CORE_ALGORITHMS == (1, 2, 3, 4, 5)
     assert [p.number for p in PRESETS] == list(P.ALGORITHMS)
-    switches = {q.name for q in P.SCHEMA if q.name.endswith("_enabled")}
+    assert PAPER_ALGORITHMS == (1, 2, 3, 4) and DEFAULT_ALGORITHM in P.ALGORITHMS
+    # structural settings: the stage switches, and the readout choice of our variant #5
+    structural = {q.name for q in P.SCHEMA if q.name.endswith("_enabled")} | {"mli_readout"}
     for entry in PRESETS:
         assert entry.name and entry.description
-        assert set(entry.switches) <= switches
+        assert set(entry.switches) <= structural
         values = P.preset(entry.number, tuned=False)
         assert all(values[k] is v for k, v in entry.switches.items())
     with pytest.raises(TypeError):
         PRESETS[0].switches["lamina_enabled"] = True  # type: ignore[index]
 
 
-def test_a_fifth_preset_is_one_table_entry(monkeypatch: pytest.MonkeyPatch) -> None:
-    fifth = AlgorithmPreset(5, "no_lamina", "#4 without the lamina",
+def test_a_new_preset_is_one_table_entry(monkeypatch: pytest.MonkeyPatch) -> None:
+    sixth = AlgorithmPreset(6, "no_lamina", "#4 without the lamina",
                             dict(PRESETS_BY_NUMBER[4].switches, lamina_enabled=False))
-    monkeypatch.setattr(P, "PRESETS_BY_NUMBER", {**PRESETS_BY_NUMBER, 5: fifth})
-    monkeypatch.setattr(P, "ALGORITHMS", (1, 2, 3, 4, 5))
-    monkeypatch.setattr(tuned_mod, "TUNED", {5: {"values": {"emd_tau_s": 0.05},
+    monkeypatch.setattr(P, "PRESETS_BY_NUMBER", {**PRESETS_BY_NUMBER, 6: sixth})
+    monkeypatch.setattr(P, "ALGORITHMS", (*P.ALGORITHMS, 6))
+    monkeypatch.setattr(tuned_mod, "TUNED", {6: {"values": {"emd_tau_s": 0.05},
                                                  "provenance": {}}})
-    assert P.preset(5)["lamina_enabled"] is False and P.preset(5)["emd_tau_s"] == 0.05
+    assert P.preset(6)["lamina_enabled"] is False and P.preset(6)["emd_tau_s"] == 0.05
     with pytest.raises(ValueError, match="change its stage switches"):
-        P.check_tuned(5, {"lamina_enabled": True})
+        P.check_tuned(6, {"lamina_enabled": True})
+
+
+def test_variant_5_runs_4s_tuned_values_with_its_readout_and_override(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """#5 is ours: #4's switches and tuned values, the opponent readout, and the one operating
+    point its preset moves -- until it is tuned itself, when its own values win."""
+    five, four = P.preset(5), P.preset(4)
+    assert five["mli_readout"] == "opponent" and four["mli_readout"] == "magnitude"
+    assert not PRESETS_BY_NUMBER[5].paper and PRESETS_BY_NUMBER[5].tuned_from == 4
+    differ = {k for k in five if five[k] != four[k]}
+    assert differ == {"mli_readout", *PRESETS_BY_NUMBER[5].overrides}
+    prov = P.tuned_provenance(5)
+    assert prov["tuned_for_algorithm"] == 4 and prov["overrides"] == {"nl_semisat": 1e-3}
+    with pytest.raises(ValueError, match="change its stage switches"):
+        P.check_tuned(5, {"mli_readout": "magnitude"})      # tuning may not change the readout
+    monkeypatch.setattr(tuned_mod, "TUNED", {**tuned_mod.TUNED,
+                                             5: {"values": {"nl_semisat": 2e-3},
+                                                 "provenance": {"gadj": 1.0}}})
+    assert P.preset(5)["nl_semisat"] == 2e-3 and P.preset(5)["emd_tau_s"] == P.defaults()[
+        "emd_tau_s"]
+    assert "tuned_for_algorithm" not in P.tuned_provenance(5)

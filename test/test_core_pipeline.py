@@ -33,10 +33,13 @@ def _steady_response(algorithm: int, texture_name: str, *, contrasts: tuple[floa
         len(contrasts), len(speeds))
 
 
+@pytest.mark.parametrize("algorithm", [4, 5])
 @pytest.mark.parametrize("texture_name", ["gravel", "grass", "brick"])
-def test_contrast_invariance_of_algorithm_4_versus_the_plain_emd(texture_name: str) -> None:
+def test_contrast_invariance_of_algorithm_4_versus_the_plain_emd(texture_name: str,
+                                                                 algorithm: int) -> None:
+    """#4 (the paper's full algorithm) and our #5 (its opponent readout) both keep it."""
     r1 = _steady_response(1, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
-    r4 = _steady_response(4, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
+    r4 = _steady_response(algorithm, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
     ratio1 = r1.max() / r1.min()
     ratio4 = r4.max() / r4.min()
     print(f"\n{texture_name}: contrast {CONTRASTS} -> #1 {np.round(r1, 5)} (max/min {ratio1:.2f}),"
@@ -49,9 +52,10 @@ def test_contrast_invariance_of_algorithm_4_versus_the_plain_emd(texture_name: s
     assert ratio4 < ratio1 / 4
 
 
+@pytest.mark.parametrize("algorithm", [4, 5])
 @pytest.mark.parametrize("texture_name", ["gravel", "grass", "brick"])
-def test_algorithm_4_still_tells_speeds_apart(texture_name: str) -> None:
-    r4 = _steady_response(4, texture_name, contrasts=(0.15,), speeds=SPEEDS)[0]
+def test_algorithm_4_still_tells_speeds_apart(texture_name: str, algorithm: int) -> None:
+    r4 = _steady_response(algorithm, texture_name, contrasts=(0.15,), speeds=SPEEDS)[0]
     print(f"\n{texture_name}: speed {SPEEDS} px/frame -> #4 {np.round(r4, 4)}")
     # monotonic in speed up to 0.5 px/frame; a constant-output pipeline fails here
     assert np.all(np.diff(r4) > 0)
@@ -68,10 +72,10 @@ def test_presets_switch_stages_off_in_one_pipeline() -> None:
     assert "photoreceptor" not in present[1] and "lamina" not in present[1]
     assert {"photoreceptor", "lamina"} <= present[2] and "motion_gain" not in present[2]
     assert "motion_gain" in present[3] and "contrast_gain" not in present[3]
-    assert {"motion_gain", "contrast_gain"} <= present[4]
+    assert {"motion_gain", "contrast_gain"} <= present[4] and present[5] == present[4]
     assert preset(1)["emd_highpass_enabled"] is False and preset(2)["emd_highpass_enabled"]
     with pytest.raises(ValueError, match="algorithm must be one of"):
-        Pipeline(5)
+        Pipeline(max(ALGORITHMS) + 1)
 
 
 def _frames(n: int, seed: int = 0) -> list[np.ndarray]:

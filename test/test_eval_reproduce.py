@@ -118,6 +118,15 @@ def test_calibrate_csv_recovers_a_known_curve(tmp_path, capsys) -> None:
     for t in (1.563, 3.125, 9.376):
         assert cal.energy_to_tti(generalised_logistic(t, **truth)) == pytest.approx(t, rel=0.03)
     assert _cli("calibrate", "--out", tmp_path / "d.yaml") == 2      # no source
+    # --mirror: the other side takes the fitted field's curve, recorded in the metadata
+    assert _cli("calibrate", "--responses", csv_path, "--out", tmp_path / "m.yaml",
+                "--fix", "C=1", "--mirror", "left=right") == 0
+    both = load_calibrations(tmp_path / "m.yaml")
+    assert set(both) == {"left", "right"}
+    assert both["right"].to_mapping() == both["left"].to_mapping()
+    assert "mirrored: {right: left}" in (tmp_path / "m.yaml").read_text()
+    assert _cli("calibrate", "--responses", csv_path, "--out", tmp_path / "n.yaml",
+                "--mirror", "front=back") == 2                        # front was not fitted
 
 
 def test_calibrate_from_manifest(tiny_manifest, tmp_path) -> None:

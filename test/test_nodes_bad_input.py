@@ -159,7 +159,9 @@ def test_bad_frame_rejected_counted_and_next_frame_processed(rig, case):
     after = rig.diagnostics()
     assert int(after.get(key, 0)) == int(before.get(key, 0)) + 1, (key, after)
     assert after["last_rejection"].startswith(key.split(".")[1]), after["last_rejection"]
-    assert after["_level"] != b"\x02"  # rejections warn, they are not errors
+    # rejections warn, they are not errors (between these sporadic frames the input is
+    # stale, which is an error of its own: the processor is blind then)
+    assert after["_level"] != b"\x02" or after["_message"].startswith("input stale"), after
     if case not in ("duplicate_stamp", "time_backwards"):  # (those stamps were used before)
         assert not rig.estimated(bad_stamp)
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ttimpact_ros.core.schema import SCHEMA, preset
+from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, preset
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_SCHEMA, check_processor_consistency,
                                             processor_defaults, yaml_value)
 from ttimpact_ros.tools.params import processor_yaml
@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 # -- no ROS ---------------------------------------------------------------------------------
-@pytest.mark.parametrize("algorithm", [1, 2, 3, 4])
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_config_yaml_in_sync_with_schema(algorithm):
     path = REPO / "config" / f"algorithm{algorithm}.yaml"
     assert path.read_text() == processor_yaml(algorithm), \
@@ -81,7 +81,8 @@ def live():
     params = {"qos_overrides./camera/image_raw.subscription.reliability": "reliable",
               "qos_overrides./camera/image_raw.subscription.depth": 100,
               **latched_outputs("tti/estimate"),
-              "warmup_s": 0.0}
+              "warmup_s": 0.0,
+              "calibration_file": ""}   # the calibration.* curve, which the test changes live
     probe = Probe("test_params_probe")
     proc = NodeProcess("processor", params,
                        params_file=REPO / "config" / "algorithm3.yaml").start()

@@ -43,7 +43,8 @@ DEEP_REPLAY = {"qos_overrides./camera/image_raw.publisher.depth": 1000,
 #: E = 1 / (1 + 0.4 t^1.5), i.e. 8 s at E = 0.1, 1.5 s at E = 0.58.
 TEST_CALIBRATION = {"calibration.A": 0.0, "calibration.K": 1.0, "calibration.B": -1.5,
                     "calibration.C": 1.0, "calibration.Q": 0.4, "calibration.V": 1.0,
-                    "calibration.max_tti_s": 20.0, "warmup_s": 0.5}
+                    "calibration.max_tti_s": 20.0, "warmup_s": 0.5,
+                    "calibration_file": ""}   # the curve above, not the shipped fit
 #: ... and the pipeline values whose energies it was matched to: the schema defaults of #4
 #: (the tuned preset responds on another scale; this test is about the node, not the tuning)
 UNTUNED_4 = {k: v for k, v in preset(4, tuned=False).items() if v != preset(4)[k]}

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ttimpact_ros.core.schema import preset
+from ttimpact_ros.core.schema import ALGORITHMS, preset
 from ttimpact_ros.tools.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -94,7 +94,7 @@ def test_a_run_is_adopted_as_the_tuned_preset(tuned: Path, tmp_path: Path,
     module = tmp_path / "tuned.py"
     written = adopt([tuned], module=module, config_dir=tmp_path / "config",
                     docs=tmp_path / "parameters.md")
-    assert module in written and len(written) == 6
+    assert module in written and len(written) == 2 + len(ALGORITHMS)  # + configs, docs
     best = log["best"]["values"]
     assert all(preset(4)[k] == pytest.approx(v) for k, v in best.items())
     assert any(preset(4, tuned=False)[k] != v for k, v in best.items())

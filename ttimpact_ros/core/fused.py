@@ -170,9 +170,9 @@ class FusedMLI(MLI):
     contrast_lp: FusedLowPass
     motion_lp: FusedLowPass
 
-    def step(self, e_h: np.ndarray, e_v: np.ndarray, *, dt: float, params: Mapping[str, Any],
-             contrast_source: np.ndarray | None = None,
-             luminance: np.ndarray | float | None = None) -> np.ndarray:
+    def magnitude(self, e_h: np.ndarray, e_v: np.ndarray, *, dt: float,
+                  params: Mapping[str, Any], contrast_source: np.ndarray | None = None,
+                  luminance: np.ndarray | float | None = None) -> np.ndarray:
         self.last = {}
         wrap = bool(params["wrap_columns"])
         shape = np.shape(e_h)

@@ -162,6 +162,32 @@ def local_contrast_factor(image: np.ndarray, *, wrap: bool = True,
     return np.where(norm > 0, lcf / safe, DTYPE(0)).astype(DTYPE, copy=False)
 
 
+@lru_cache(maxsize=16)
+def _translation_sign(n_cols: int) -> np.ndarray:
+    """``-S_h`` as float32: the sign of the horizontal EMD output for forward translation (flow
+    towards REAR: decreasing column on the LEFT half, increasing on the RIGHT half)."""
+    out = (-horizontal_sign(n_cols)).astype(DTYPE)
+    out.setflags(write=False)
+    return out
+
+
+def readout(r: np.ndarray, e_h: np.ndarray, params: Mapping[str, Any]) -> np.ndarray:
+    """The MLI output read out as ``params["mli_readout"]`` says (ours, not the paper's).
+
+    ``"magnitude"``: ``r`` unchanged (the paper). ``"opponent"``: ``r`` times the
+    sign of ``E_h`` relative to forward translation, ``sign(-S_h E_h)`` (0 where ``E_h = 0``):
+    a direction-opponent readout. The magnitude of uncorrelated noise has a positive mean that
+    the LPTC integrates into a floor -- a still camera then reads an obstacle seconds away --
+    while its sign is random, so the signed value averages to zero; coherent flow of a
+    translation keeps one sign. Only the horizontal component decides: on the horizon the
+    translational flow is horizontal, and towards FRONT and REAR, where it vanishes, the sign
+    becomes as uncertain as the estimate itself.
+    """
+    if params["mli_readout"] == "magnitude":
+        return r
+    return r * np.sign(e_h * _translation_sign(e_h.shape[-1]))
+
+
 class MLI(Stage):
     """MLI state: the temporal low-passes of the contrast and motion adaptation maps."""
 
@@ -181,7 +207,17 @@ class MLI(Stage):
     def step(self, e_h: np.ndarray, e_v: np.ndarray, *, dt: float, params: Mapping[str, Any],
              contrast_source: np.ndarray | None = None,
              luminance: np.ndarray | float | None = None) -> np.ndarray:
-        """MLI magnitude from the EMD energies.
+        """MLI output from the EMD energies: the adapted magnitude (:meth:`magnitude`), signed
+        by :func:`readout` when ``mli_readout`` is ``"opponent"``. Arguments as
+        :meth:`magnitude`."""
+        r = self.magnitude(e_h, e_v, dt=dt, params=params, contrast_source=contrast_source,
+                           luminance=luminance)
+        return readout(r, e_h, params)
+
+    def magnitude(self, e_h: np.ndarray, e_v: np.ndarray, *, dt: float,
+                  params: Mapping[str, Any], contrast_source: np.ndarray | None = None,
+                  luminance: np.ndarray | float | None = None) -> np.ndarray:
+        """MLI magnitude from the EMD energies (eq. 6-12 and the adaptations).
 
         ``contrast_source`` is the intensity source image chosen by ``ca_source`` (see
         :data:`CONTRAST_SOURCES`) and ``luminance`` the global luminance (for

@@ -197,6 +197,13 @@ SCHEMA: tuple[Param, ...] = (
        "Naka-Rushton semi-saturation of the motion gain (motion above it is attenuated)",
        log=True),
     _f("ma_exponent", 0.5, 0.1, 6.0, "", "mli", "Naka-Rushton exponent of the motion gain"),
+    _c("mli_readout", "magnitude", ("magnitude", "opponent"), "mli",
+       "'magnitude': |(E_h / alpha, E_v / beta)| (eq. 9, the paper); 'opponent' (ours, not "
+       "the paper's): that magnitude signed by whether the scaled horizontal motion agrees "
+       "with forward translation (flow towards REAR), so uncorrelated sensor noise averages "
+       "to zero in the LPTC instead of adding a positive floor, and motion the other way "
+       "reads as receding",
+       source="ours: the magnitude's noise floor made a still camera read 3-4 s (issue 11)"),
     _f("nl_exponent", 1.5, 0.1, 6.0, "", "mli",
        "exponent k of the nonlinearity adjustment (k > 1 per Skelton et al. 2019)",
        source="literature: k > 1 (Skelton et al. 2019); value to be tuned"),
@@ -228,16 +235,34 @@ def defaults() -> dict[str, Any]:
     return {p.name: p.default for p in SCHEMA}
 
 
-def tuned_values(algorithm: int) -> dict[str, Any]:
-    """The tuned values of algorithm ``algorithm`` (validated; empty if never tuned)."""
+def _tuned_entry(algorithm: int) -> tuple[dict[str, Any] | None, int | None]:
+    """The TUNED entry that applies to ``algorithm`` and the algorithm it belongs to: its own,
+    else (a variant not tuned yet) that of its ``tuned_from`` algorithm."""
     # through the module, so a regenerated (or, in tests, replaced) TUNED is what is read
-    entry = tuned_module.TUNED.get(_validate_algorithm(algorithm))
-    return check_tuned(algorithm, entry["values"]) if entry else {}
+    n = _validate_algorithm(algorithm)
+    entry = tuned_module.TUNED.get(n)
+    if entry is None and PRESETS_BY_NUMBER[n].tuned_from is not None:
+        src = PRESETS_BY_NUMBER[n].tuned_from
+        entry = tuned_module.TUNED.get(src)
+        return (entry, src) if entry else (None, None)
+    return (entry, n) if entry else (None, None)
+
+
+def tuned_values(algorithm: int) -> dict[str, Any]:
+    """The tuned values of algorithm ``algorithm`` (validated; empty if never tuned): its own,
+    or for a variant not tuned yet those of its ``tuned_from`` algorithm with the preset's
+    ``overrides`` on top."""
+    entry, owner = _tuned_entry(algorithm)
+    values = dict(entry["values"]) if entry else {}
+    if owner != int(algorithm):   # not tuned itself: the preset's overrides apply on top
+        values.update(PRESETS_BY_NUMBER[int(algorithm)].overrides)
+    return check_tuned(algorithm, values)
 
 
 def check_tuned(algorithm: int, values: Mapping[str, Any]) -> dict[str, Any]:
     """``values`` validated as tuned values of ``algorithm``: in the schema's ranges, and not
-    changing the algorithm's stage switches (that would turn it into another algorithm)."""
+    changing the algorithm's stage switches or other structural settings (that would turn it
+    into another algorithm)."""
     out = validate(values)
     switches = PRESETS_BY_NUMBER[_validate_algorithm(algorithm)].switches
     clash = {k for k in out if k in switches and out[k] != switches[k]}
@@ -249,9 +274,16 @@ def check_tuned(algorithm: int, values: Mapping[str, Any]) -> dict[str, Any]:
 
 def tuned_provenance(algorithm: int) -> dict[str, Any] | None:
     """How the tuned values of ``algorithm`` were produced (command, grid, generations,
-    evaluations, run time, Gadj before and after), or ``None`` if never tuned."""
-    entry = tuned_module.TUNED.get(_validate_algorithm(algorithm))
-    return dict(entry["provenance"]) if entry else None
+    evaluations, run time, Gadj before and after; ``tuned_for_algorithm`` when they are
+    inherited from another algorithm), or ``None`` if never tuned."""
+    entry, owner = _tuned_entry(algorithm)
+    if entry is None:
+        return None
+    prov = dict(entry["provenance"])
+    if owner != int(algorithm):
+        prov["tuned_for_algorithm"] = owner   # inherited: tuned as that algorithm
+        prov["overrides"] = dict(PRESETS_BY_NUMBER[int(algorithm)].overrides)
+    return prov
 
 
 def preset(algorithm: int, *, tuned: bool = True) -> dict[str, Any]:

@@ -7,6 +7,10 @@ default); the response of a frame is the mean flow magnitude (pixels per frame) 
 receptive field's window, 0 for a segment's first frame. No temporal filtering, no
 adaptation: the reference shows what a standard dense-flow method gives on the same
 recordings.
+
+:class:`DisFlow` is the same computation one frame at a time, for closed-loop runs
+(:mod:`.accuracy`): ``DisFlow().step(frame, scale=...)`` gives the frame's flow-magnitude map,
+whose receptive-field mean is the response ``dis_stream`` reports for that frame.
 """
 from __future__ import annotations
 
@@ -20,7 +24,7 @@ from .frames import SCALE_12BIT, SEGMENTS
 if TYPE_CHECKING:  # pragma: no cover
     from .fitness import GridEvaluation
 
-__all__ = ["DIS_PRESETS", "dis_stream", "dis_traces"]
+__all__ = ["DIS_PRESETS", "DisFlow", "dis_stream", "dis_traces"]
 
 DIS_PRESETS: tuple[str, ...] = ("ultrafast", "fast", "medium")
 
@@ -77,3 +81,38 @@ def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
         return out
     finally:
         cv2.setNumThreads(old)
+
+
+class DisFlow:
+    """Streaming DIS flow magnitude: one frame in, its flow-magnitude map out.
+
+    Each frame is converted to 8 bits exactly as :func:`dis_stream` does
+    (``round(255 * scale * frame)``, clipped) and compared with the previous one; the first
+    frame after construction or :meth:`reset` has no predecessor and gives a zero map (the 0
+    response ``dis_stream`` reports for a segment's first frame).
+
+    Parameters
+    ----------
+    preset : str
+        One of :data:`DIS_PRESETS`.
+    """
+
+    def __init__(self, preset: str = "medium") -> None:
+        self.preset = preset
+        self._dis = _make(preset)
+        self._prev: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous frame (the next one gives a zero map)."""
+        self._prev = None
+
+    def step(self, frame: np.ndarray, *, scale: float) -> np.ndarray:
+        """Flow magnitude (pixels per frame, float32, the frame's shape) from the previous
+        frame to ``frame`` (native values; ``scale`` maps them to [0, 1])."""
+        cur = np.clip(np.rint(np.asarray(frame, np.float32) * (255.0 * scale)), 0,
+                      255).astype(np.uint8)
+        prev, self._prev = self._prev, cur
+        if prev is None or prev.shape != cur.shape:
+            return np.zeros(cur.shape, np.float32)
+        flow = self._dis.calc(prev, cur, None)
+        return np.hypot(flow[..., 0], flow[..., 1])

@@ -36,21 +36,26 @@ DT_S: float = 0.01
 def steady_responses(algorithm: int, params: Mapping[str, Any] | None,
                      streams: Sequence[tuple[str, float, float]], *, n_frames: int = 400,
                      tail: int = 200, dt: float = DT_S) -> np.ndarray:
-    """Mean response of the left/right perpendicular receptive fields over the last ``tail``
-    of ``n_frames`` frames for each ``(texture, contrast, speed)`` stream; all streams run in
-    one batch through one :class:`~ttimpact_ros.core.Pipeline`."""
+    """Mean size of the left/right perpendicular receptive fields' response over the last
+    ``tail`` of ``n_frames`` frames for each ``(texture, contrast, speed)`` stream; all streams
+    run in one batch through one :class:`~ttimpact_ros.core.Pipeline`."""
     if not 0 < tail <= n_frames:
         raise ValueError(f"need 0 < tail <= n_frames, got tail={tail}, n_frames={n_frames}")
     fields = [ReceptiveField("left", 90, 0, 2, 8), ReceptiveField("right", -90, 0, 2, 8)]
     textures = {t: natural_texture(t) for t in {s[0] for s in streams}}
     gens = [drift(textures[t], v, n_frames, contrast=c) for t, c, v in streams]
     pipe = Pipeline(algorithm, ParamSet.for_algorithm(algorithm, params), fields)
-    acc = np.zeros(len(gens))
+    left = np.zeros(len(gens))
+    right = np.zeros(len(gens))
     for i in range(n_frames):
         out = pipe.step(np.stack([next(g) for g in gens]), dt)
         if i >= n_frames - tail:
-            acc += (out.receptive_fields["left"] + out.receptive_fields["right"]) / 2
-    return acc / tail
+            left += out.receptive_fields["left"]
+            right += out.receptive_fields["right"]
+    # Each field's steady response by its size: a drift of the whole panorama is a rotation,
+    # which the direction-opponent readout (mli_readout "opponent") reads as approach on one
+    # side and as receding (negative) on the other; the magnitude readout is positive anyway.
+    return (np.abs(left) + np.abs(right)) / (2 * tail)
 
 
 def _ratio(hi: float, lo: float) -> float:

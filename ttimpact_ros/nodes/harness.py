@@ -5,7 +5,10 @@
   ``ROS_DOMAIN_ID`` come from the caller, never from here), with a hard stop (SIGINT, then
   SIGKILL) that always reaps it.
 - :class:`Probe`: an rclpy node on its own context and executor thread in the calling process,
-  to publish images, collect messages and call parameter services of other processes.
+  to publish images, collect messages and call parameter services of other processes
+  (:class:`ParamClient` keeps its service clients, for calls at a high rate);
+- :class:`ImageStream`: a camera stand-in, publishing frames at a steady rate from a thread,
+  that can pause (a stalled camera) and records what it published when.
 """
 from __future__ import annotations
 
@@ -24,10 +27,12 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+from rcl_interfaces.srv import (DescribeParameters, GetParameters, SetParameters,
+                                SetParametersAtomically)
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import qos_profile_parameters
 from rclpy.signals import SignalHandlerOptions
 from scipy.ndimage import gaussian_filter1d, map_coordinates
 from sensor_msgs.msg import Image
@@ -128,6 +133,18 @@ class NodeProcess:
             pass
         if not self._log.closed:
             self._log.close()
+        return self.proc.returncode
+
+    def kill(self) -> int | None:
+        """SIGKILL the process group at once (a crash: no shutdown, no cleanup) and reap it;
+        returns the rc (``-9``)."""
+        if self.proc is None:
+            return None
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait(5.0)
         return self.proc.returncode
 
     def output(self) -> str:
@@ -275,6 +292,10 @@ class Probe:
         req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         return list(self._call(SetParameters, f"{node}/set_parameters", req, timeout).results)
 
+    def param_client(self, node: str) -> "ParamClient":
+        """Persistent parameter-service clients of ``node`` (no discovery per call)."""
+        return ParamClient(self, node)
+
     def get_parameters(self, node: str, names: Iterable[str], timeout: float = 5.0
                        ) -> dict[str, Any]:
         names = list(names)
@@ -304,6 +325,133 @@ class Probe:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+class ParamClient:
+    """SetParameters / SetParametersAtomically clients of one node, created once (a client
+    per call costs a discovery round, far too slow for a parameter storm), with the parameter
+    services' own QoS (keep-last 1000): rclpy's default client QoS keeps 10 requests, so a
+    client more than 10 unanswered requests ahead silently loses the oldest."""
+
+    def __init__(self, probe: Probe, node: str, timeout: float = 10.0) -> None:
+        self._probe = probe
+        self._set = probe.node.create_client(SetParameters, f"{node}/set_parameters",
+                                             qos_profile=qos_profile_parameters)
+        self._atomic = probe.node.create_client(SetParametersAtomically,
+                                                f"{node}/set_parameters_atomically",
+                                                qos_profile=qos_profile_parameters)
+        for c in (self._set, self._atomic):
+            if not c.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f"parameter services of {node} not available")
+
+    def set_async(self, values: Mapping[str, Any], *, atomic: bool = False) -> Any:
+        """Send the request and return its future at once (a client that does not wait for
+        the answer before the next request); ``results(future)`` reads it."""
+        srv, req = (self._atomic, SetParametersAtomically.Request()) if atomic else \
+            (self._set, SetParameters.Request())
+        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        return srv.call_async(req)
+
+    @staticmethod
+    def results(future: Any, timeout: float = 10.0) -> list[Any]:
+        """The ``SetParametersResult`` list of a :meth:`set_async` future."""
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError("parameter service did not answer")
+            time.sleep(0.005)
+        res = future.result()
+        return [res.result] if hasattr(res, "result") else list(res.results)
+
+    def _call(self, client: Any, values: Mapping[str, Any], req: Any, timeout: float) -> Any:
+        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        fut = client.call_async(req)
+        done = threading.Event()
+        fut.add_done_callback(lambda _f: done.set())
+        if not done.wait(timeout):
+            raise TimeoutError(f"{client.srv_name} did not answer in {timeout} s")
+        return fut.result()
+
+    def set(self, values: Mapping[str, Any], *, atomic: bool = False, timeout: float = 5.0
+            ) -> list[Any]:
+        """The ``SetParametersResult`` list (one per parameter; one for an atomic call)."""
+        if atomic:
+            return [self._call(self._atomic, values, SetParametersAtomically.Request(),
+                               timeout).result]
+        return list(self._call(self._set, values, SetParameters.Request(), timeout).results)
+
+    def close(self) -> None:
+        for c in (self._set, self._atomic):
+            self._probe.node.destroy_client(c)
+
+
+class ImageStream:
+    """A camera stand-in: publishes ``frame(i)`` as ``encoding`` at ``rate_hz`` from a thread,
+    stamped with the wall clock at publication (as a driver stamps acquisition), on an
+    absolute schedule (no drift; no busy-wait: the cores are shared). :meth:`pause` stops
+    publishing (a stalled camera) until :meth:`resume`. ``sent`` lists ``(stamp_key,
+    time.time() at publication)``, ``stamp_key`` being ``(sec, nanosec)`` of the stamp."""
+
+    def __init__(self, pub: Any, frame: Callable[[int], np.ndarray], *, rate_hz: float = 100.0,
+                 encoding: str = "mono16", frame_id: str = "ttimpact_camera") -> None:
+        self._pub, self._frame, self.period = pub, frame, 1.0 / rate_hz
+        self.encoding, self.frame_id = encoding, frame_id
+        self.sent: list[tuple[tuple[int, int], float]] = []
+        self._lock = threading.Lock()
+        self._run = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="image_stream", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        i = 0
+        next_t = None
+        while not self._stop.is_set():
+            if not self._run.wait(0.05):
+                next_t = None
+                continue
+            now = time.perf_counter()
+            if next_t is None:
+                next_t = now
+            if now < next_t:
+                time.sleep(min(next_t - now, 0.05))
+                continue
+            if now - next_t > 0.5:        # fell far behind (the process stalled): restart
+                next_t = now
+            t = time.time()
+            msg = image(self._frame(i), self.encoding, t, self.frame_id)
+            self._pub.publish(msg)
+            with self._lock:
+                self.sent.append(((msg.header.stamp.sec, msg.header.stamp.nanosec), t))
+            i += 1
+            next_t += self.period
+
+    def start(self) -> "ImageStream":
+        self._run.set()
+        return self
+
+    resume = start
+
+    def pause(self) -> float:
+        """Stop publishing; returns ``time.time()`` after the last frame went out."""
+        self._run.clear()
+        time.sleep(self.period * 2)   # let a frame in progress go out
+        with self._lock:
+            return self.sent[-1][1] if self.sent else time.time()
+
+    def snapshot(self) -> list[tuple[tuple[int, int], float]]:
+        with self._lock:
+            return list(self.sent)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._run.set()
+        self._thread.join(5.0)
+
+
+def stamp_key(stamp: Any) -> tuple[int, int]:
+    """``(sec, nanosec)`` of a stamp: an exact key to match estimates to images."""
+    return int(stamp.sec), int(stamp.nanosec)
 
 
 def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "ttimpact_camera"

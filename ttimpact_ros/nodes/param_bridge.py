@@ -8,6 +8,13 @@ range by :meth:`Param.validate`, cross-parameter rules by a node-supplied ``chec
 reason returned on rejection; accepted changes are queued by the post-set callback and taken by
 the node with :meth:`ParamBridge.take_pending` at its next frame boundary -- never half-applied
 inside the validator (STYLE.md).
+
+Atomicity: ``SetParametersAtomically`` hands the validator the whole request, which is checked
+as one prospective value set (so ``level_alert_s``, ``level_warning_s``, ``level_monitor_s``
+can move together past each other) and accepted or rejected as a whole. ``SetParameters``
+validates and sets each parameter of a request on its own, in order (ROS semantics: one result
+per parameter); the node still takes the accepted ones together between two frames, so no
+frame sees part of a request.
 """
 from __future__ import annotations
 
@@ -78,18 +85,24 @@ class ParamBridge:
     ``defaults`` overrides the schema defaults (e.g. an algorithm preset); ROS parameter
     overrides (``-p``, ``--params-file``) win over both. ``check(values)`` raises ``ValueError``
     for cross-parameter violations; it sees the complete prospective value set.
+    ``check_keys``: the names ``check`` reads; a change touching none of them cannot change
+    its verdict on values that passed it, so it is not run again (it may be costly: the
+    processor's builds the calibration, reading its file).
     """
 
     def __init__(self, node: Node, params: Iterable[Param], *,
                  defaults: Mapping[str, Any] | None = None,
                  check: Callable[[Mapping[str, Any]], None] | None = None,
+                 check_keys: Iterable[str] | None = None,
                  on_change: Callable[[dict[str, Any]], None] | None = None) -> None:
         self._node = node
         self.schema: dict[str, Param] = {p.name: p for p in params}
         self._check = check
+        self._check_keys = frozenset(check_keys) if check_keys is not None else None
         self._on_change = on_change
         self._lock = threading.Lock()
         self._pending: dict[str, Any] = {}
+        self._restoring = False
         defaults = dict(defaults or {})
         values: dict[str, Any] = {}
         for p in self.schema.values():
@@ -106,15 +119,22 @@ class ParamBridge:
         node.add_post_set_parameters_callback(self._accepted)
 
     # -- callbacks -------------------------------------------------------------------------
-    def validate(self, changes: Mapping[str, Any]) -> dict[str, Any]:
-        """Validate ``changes`` against the current values; return them coerced or raise."""
+    def coerce(self, changes: Mapping[str, Any]) -> dict[str, Any]:
+        """``changes`` to this bridge's parameters, each checked and coerced by its schema
+        entry (``ValueError``); other names (use_sim_time, qos_overrides.*) are dropped."""
         coerced: dict[str, Any] = {}
         for name, value in changes.items():
             p = self.schema.get(name)
             if p is None:
                 continue  # not ours (use_sim_time, qos_overrides.*): rclpy handles those
             coerced[name] = p.validate(value)
-        if self._check is not None and coerced:
+        return coerced
+
+    def validate(self, changes: Mapping[str, Any]) -> dict[str, Any]:
+        """Validate ``changes`` against the current values; return them coerced or raise."""
+        coerced = self.coerce(changes)
+        if self._check is not None and coerced and (
+                self._check_keys is None or not self._check_keys.isdisjoint(coerced)):
             with self._lock:
                 prospective = {**self.values, **self._pending, **coerced}
             self._check(prospective)
@@ -128,8 +148,10 @@ class ParamBridge:
         return SetParametersResult(successful=True)
 
     def _accepted(self, parameters: list[Parameter]) -> None:
-        try:
-            coerced = self.validate({p.name: p.value for p in parameters})
+        if self._restoring:  # values already in effect (restore): nothing to apply
+            return
+        try:  # the on-set callback validated exactly this set a moment ago: coerce only
+            coerced = self.coerce({p.name: p.value for p in parameters})
         except ValueError:  # pragma: no cover - validated a moment ago
             return
         if not coerced:
@@ -150,6 +172,23 @@ class ParamBridge:
             pending, self._pending = self._pending, {}
             self.values.update(pending)
         return pending
+
+    def restore(self, values: Mapping[str, Any]) -> list[str]:
+        """Set parameters back to ``values`` -- the ones in effect -- after an accepted change
+        could not be applied, so that get_parameters reports what is live. Parameters with a
+        newer change pending keep it (it is tried next). Returns the names restored."""
+        with self._lock:
+            names = [k for k in values if k in self.schema and k not in self._pending]
+            self.values.update({k: values[k] for k in names})
+        if not names:
+            return []
+        self._restoring = True
+        try:
+            self._node.set_parameters([Parameter(k, value=ros_value(self.schema[k], values[k]))
+                                       for k in names])
+        finally:
+            self._restoring = False
+        return names
 
     def __getitem__(self, name: str) -> Any:
         return self.values[name]

@@ -13,12 +13,27 @@ any size (resampled) or 36 x 180 working images, and publishes for every process
   processing time, dropped and rejected frames by reason.
 
 Every pipeline parameter of the schema and the node's own parameters
-(:mod:`.node_params`) are ROS parameters; changes through SetParameters are validated (a bad
-value is rejected with its reason) and applied at the next frame boundary (the executor is
-single-threaded: service calls and frames never interleave). Bad input (unsupported encoding,
-malformed or wrong-size images, NaN/inf, out-of-range data, stamps going backwards, repeated
-or jumping) is rejected or handled, logged (throttled per reason) and counted; it never stops
-the node.
+(:mod:`ttimpact_ros.processing.processor_schema`) are ROS parameters; changes through
+SetParameters / SetParametersAtomically are validated (a bad value is rejected with its
+reason) and applied between frames, a whole request at once (the executor is single-threaded:
+service calls and frames never interleave). Bad input (unsupported encoding, malformed or
+wrong-size images, NaN/inf, out-of-range data, stamps going backwards, repeated or jumping)
+is rejected or handled, logged (throttled per reason) and counted; it never stops the node.
+
+Reliability (issue 14):
+
+- warm start: the pipeline, its kernels and the front end are built and exercised
+  (:meth:`FrameProcessor.warm_up`) before the image subscription exists, so the first frame
+  costs what every frame costs;
+- a parameter change that builds new state (pipeline parameters, ``input_mode``) is prepared
+  and warmed in a worker thread while frames go on with the previous values, then swapped in
+  between two frames; receptive fields, calibration and levels apply at the next frame;
+- the image queue is keep-last :data:`IMAGE_QUEUE_DEPTH` (best effort);
+- a watchdog on the steady clock (independent of ``use_sim_time`` and of time jumps) reports
+  a stale input on /diagnostics as ERROR within about 0.25 s at 100 Hz, and publishes
+  diagnostics at once whenever the health changes. While the input is stale nothing is
+  published on ``tti/estimate``: every estimate is the answer to one image and carries its
+  stamp, never a fresher one.
 """
 from __future__ import annotations
 
@@ -27,17 +42,20 @@ import threading
 import time
 import traceback
 from collections import Counter, deque
-from typing import Any, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 from ttimpact_ros.io.image_codec import array_to_image_fields
-from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
+from ttimpact_ros.processing.frame_processor import (FrameProcessor, FrameRejected, FrameResult,
+                                                     Prepared)
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, check_processor_consistency,
                                                       processor_defaults)
 
@@ -52,6 +70,41 @@ LOG_THROTTLE_S = 5.0
 #: Frames queued by :meth:`ProcessorNode.submit` (in-process sources) before the oldest is
 #: dropped (and counted), like a keep-last subscription of this depth.
 INBOX_DEPTH = 10
+
+#: Depth of the best-effort image subscription (``qos_overrides`` change it). A keep-last
+#: queue of N overflows when one callback holds the executor longer than N frame intervals:
+#: 5 (rclpy's sensor-data default) gave 50 ms at 100 Hz, less than a cached-kernel load after
+#: a parameter change (up to ~30 ms), a garbage collection or a few scheduler slices on shared
+#: cores add up to. 10 frames (100 ms at 100 Hz, as the camera's publisher keeps) cost
+#: latency only while the processor is slower than its camera (then up to 10 x the
+#: processing time: lower it for such a setup) and 10 x 4.7 MB for full-resolution frames.
+IMAGE_QUEUE_DEPTH = 10
+
+#: Period of the stale-input watchdog (s, steady clock).
+WATCHDOG_PERIOD_S = 0.05
+#: The input is stale after this many expected frame intervals without an image ...
+STALE_INTERVALS = 5.0
+#: ... and never sooner than this (s): scheduling hiccups on loaded cores are not a stale
+#: camera. At 100 Hz an image missing for 0.2 s is reported within 0.25 s.
+STALE_MIN_S = 0.2
+#: Recent frame intervals whose median is the expected interval.
+INTERVAL_WINDOW = 50
+#: Intervals needed before the median is trusted (else ``nominal_rate_hz``).
+MIN_INTERVALS = 3
+#: What :func:`check_processor_consistency` reads (levels, receptive fields, calibration,
+#: warm-up; a test keeps this list complete). Changes to nothing else skip the check, which
+#: reads the calibration file: ~8 ms a call with the shipped one, too slow to repeat for every
+#: parameter of every request in a parameter storm.
+CONSISTENCY_INPUTS: frozenset[str] = frozenset(
+    {"algorithm", "receptive_fields", "level_alert_s", "level_warning_s", "level_monitor_s",
+     "warmup_s", "calibration_file"} | {p.name for p in PROCESSOR_PARAMS
+                                         if p.name.startswith("calibration.")})
+
+#: The interpreter's thread switch interval (s) while a rebuild runs in the worker thread.
+#: numba compiles in Python, holding the GIL; the frame callback re-takes the GIL after each
+#: kernel or DDS call and waited up to the default 5 ms each time: frames took up to 17 ms
+#: during a compile, 5 ms with 0.5 ms (measured on 2 cores). Restored when the rebuild ends.
+REBUILD_SWITCH_INTERVAL_S = 0.0005
 
 
 class InProcessImage:
@@ -88,9 +141,13 @@ class _Stats:
         self.rejected: Counter[str] = Counter()
         self.handled: Counter[str] = Counter()
         self.proc_ms: deque[float] = deque(maxlen=2000)
+        self.intervals: deque[float] = deque(maxlen=INTERVAL_WINDOW)
         self.window_start = time.monotonic()
+        self.first_input = 0.0
         self.last_input = 0.0
+        self.last_processed = 0.0
         self.last_rejection = ""
+        self.last_parameter_error = ""
 
     def count(self, key: str, n: int = 1) -> None:
         self.total[key] += n
@@ -115,11 +172,22 @@ class ProcessorNode(Node):
         defaults = processor_defaults(algorithm)
         self.params = ParamBridge(self, schema, defaults=defaults,
                                   check=lambda v: check_processor_consistency(
-                                      {**v, "algorithm": algorithm}))
+                                      {**v, "algorithm": algorithm}),
+                                  check_keys=CONSISTENCY_INPUTS,
+                                  on_change=self._on_params_accepted)
         v = self.params.values
         # The frame -> estimate logic is shared with offline processing (process-bag).
         self.frames = FrameProcessor({**v, "algorithm": algorithm})
         rfs = self.frames.receptive_fields
+        # Everything the first frame would build, built now: before the subscription exists
+        # nothing can queue up behind it.
+        self.warm_up_s = self.frames.warm_up()
+        self._rebuild: Future[Prepared] | None = None
+        self._rebuild_changes: dict[str, Any] = {}
+        self._pool: ThreadPoolExecutor | None = None
+        self._switch_interval = sys.getswitchinterval()
+        self.last_rebuild_ms = 0.0
+        self._health = "waiting"
         self._last_seq: int | None = None
         self._log_times: dict[str, float] = {}
         self._log_suppressed: Counter[str] = Counter()
@@ -141,24 +209,83 @@ class ProcessorNode(Node):
         self._inbox_lock = threading.Lock()
         self._inbox_dropped = 0
         self._guard = self.create_guard_condition(self._drain_inbox)
+        self._param_guard = self.create_guard_condition(self._update_params)
         self._sub = None
         if subscribe:
             self._sub = self.create_subscription(Image, qos.IMAGE_TOPIC, self._on_image,
-                                                 qos.sensor_qos(5),
+                                                 qos.sensor_qos(IMAGE_QUEUE_DEPTH),
                                                  qos_overriding_options=qos.overridable())
         self._topic = self._sub.topic_name if self._sub is not None else "(in-process)"
-        self._diag_timer = self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics)
+        # Health runs on the steady clock: under use_sim_time a ROS-time timer stops with
+        # /clock (exactly when the input is stale) and jumps back when a bag loops.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics,
+                                             clock=steady)
+        self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._check_health, clock=steady)
         log.info(f"algorithm {algorithm}, receptive fields "
-                 f"{[rf.spec() for rf in rfs]}, input '{self._topic}'")
+                 f"{[rf.spec() for rf in rfs]}, input '{self._topic}'; warmed up in "
+                 f"{self.warm_up_s:.2f} s (backend {self.pipeline.backend})")
+        calibration = self.frames.calibration
+        # seconds a robot should not trust are said once, loudly, at start-up
+        (log.info if calibration.source == "file" and not calibration.uncalibrated
+         else log.warning)(f"calibration: {calibration.describe()}")
 
     # -- parameters ------------------------------------------------------------------------
-    def _apply_pending(self) -> None:
-        """Apply accepted parameter changes (called at a frame boundary)."""
+    def _on_params_accepted(self, _changes: dict[str, Any]) -> None:
+        """Post-set callback (once per parameter of a SetParameters request): the request is
+        still being served, so only wake :meth:`_update_params`, which then sees all of it."""
+        self._param_guard.trigger()
+
+    def _update_params(self) -> None:
+        """Between frames (guard condition, and before each frame): commit a finished
+        rebuild, then take the accepted changes -- cheap ones are applied now, ones that build
+        state (:meth:`FrameProcessor.needs_warm_up`) are prepared and warmed in a worker
+        thread while frames go on with the current values. One rebuild at a time; changes
+        accepted meanwhile wait and are applied together after it, in order."""
+        fut = self._rebuild
+        if fut is not None:
+            if not fut.done():
+                return
+            self._rebuild = None
+            sys.setswitchinterval(self._switch_interval)
+            try:
+                self._commit(fut.result())
+            except Exception as exc:  # noqa: BLE001 - a failed change must not stop the node
+                self._parameter_failed(self._rebuild_changes, exc)
         changes = self.params.take_pending()
         if not changes:
             return
-        self.frames.apply(changes)
-        self.get_logger().info(f"parameters applied: {changes}")
+        if FrameProcessor.needs_warm_up(changes):
+            if self._pool is None:
+                self._pool = ThreadPoolExecutor(1, thread_name_prefix="ttimpact_rebuild")
+            self._rebuild_changes = changes
+            self._switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._switch_interval, REBUILD_SWITCH_INTERVAL_S))
+            self._rebuild = self._pool.submit(self.frames.prepare, changes)
+            self._rebuild.add_done_callback(lambda _f: self._param_guard.trigger())
+            return
+        try:
+            self._commit(self.frames.prepare(changes, warm=False))
+        except Exception as exc:  # noqa: BLE001
+            self._parameter_failed(changes, exc)
+
+    def _commit(self, prep: Prepared) -> None:
+        self.frames.commit(prep)
+        self._stats.count("parameter_changes")
+        if prep.warm_s:
+            self.last_rebuild_ms = prep.warm_s * 1e3
+        self.get_logger().info(f"parameters applied: {prep.changes}" + (
+            f" (prepared in {prep.warm_s * 1e3:.1f} ms)" if prep.warm_s else ""))
+
+    def _parameter_failed(self, changes: Mapping[str, Any], exc: BaseException) -> None:
+        """An accepted change that could not be built (e.g. its calibration file vanished
+        after validation): nothing of it is live; the ROS parameters are set back to the
+        values in effect so that get_parameters tells the truth."""
+        st = self._stats
+        st.count("parameter_errors")
+        st.last_parameter_error = f"{sorted(changes)}: {exc!r}"
+        self.get_logger().error(f"parameter change {dict(changes)} not applied: {exc!r}")
+        self.params.restore({k: self.frames.values[k] for k in changes})
 
     @property
     def pipeline(self) -> Any:
@@ -198,18 +325,31 @@ class ProcessorNode(Node):
             self._on_image(img, None)
 
     def _on_image(self, msg: Image, info: Any) -> None:  # (msg, info): rclpy passes info
-        t0 = time.perf_counter()
         st = self._stats
         st.count("received")
-        st.last_input = time.monotonic()
+        now = time.monotonic()
+        if not st.first_input:
+            st.first_input = now
+        if st.last_input and self._health not in ("input_stale", "waiting"):
+            st.intervals.append(now - st.last_input)  # a gap while stale is no frame interval
+        st.last_input = now
         self._track_sequence(info)
         self._last_frame_id = msg.header.frame_id
         try:
-            self._apply_pending()
+            self._on_frame(msg)
+        finally:
+            if self._health != "ok":
+                self._check_health()  # recovered: say so at once
+
+    def _on_frame(self, msg: Image) -> None:
+        t0 = time.perf_counter()
+        st = self._stats
+        self._update_params()
+        try:
             arr = self._decode(msg)
             try:
                 res = self.frames.process(_stamp_s(msg.header.stamp), arr,
-                                          stages=self.params["publish_stages"])
+                                          stages=self.frames.values["publish_stages"])
             finally:
                 self._log_events()
             self._publish(msg, res)
@@ -227,6 +367,7 @@ class ProcessorNode(Node):
                                 + traceback.format_exc(limit=4), error=True)
             return
         st.count("processed")
+        st.last_processed = time.monotonic()
         st.proc_ms.append((time.perf_counter() - t0) * 1e3)
 
     def _log_events(self) -> None:
@@ -246,9 +387,9 @@ class ProcessorNode(Node):
         arr.header = msg.header
         arr.estimates = [TimeToImpact(**e) for e in res.estimates]
         self._pub_est.publish(arr)
-        if self.params["publish_lptc"]:
+        if self.frames.values["publish_lptc"]:
             self._pub_lptc.publish(image_msg(res.lptc, "32FC1", msg.header))
-        if self.params["publish_stages"]:
+        if self.frames.values["publish_stages"]:
             for name, data in res.stages.items():
                 pub = self._pub_stages.get(name)
                 if pub is None:
@@ -286,7 +427,56 @@ class ProcessorNode(Node):
         more = self._log_suppressed.pop(key, 0)
         if more:
             text += f" (and {more} more in the last {now - last:.0f} s)"
-        (self.get_logger().error if error else self.get_logger().warning)(text)
+        # one call site per severity: rclpy raises when one call site changes severity
+        if error:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().warning(text)
+
+    # -- health ------------------------------------------------------------------------
+    def expected_interval_s(self) -> float:
+        """The frame interval expected from the input (median of the recent ones; before
+        there are enough, ``1 / nominal_rate_hz``)."""
+        iv = self._stats.intervals
+        if len(iv) >= MIN_INTERVALS:
+            return float(np.median(np.fromiter(iv, float, len(iv))))
+        return 1.0 / self.frames.values["nominal_rate_hz"]
+
+    def stale_after_s(self) -> float:
+        """Seconds without an image (or without a processed frame) after which the input
+        counts as stale: :data:`STALE_INTERVALS` expected intervals, at least
+        :data:`STALE_MIN_S`."""
+        return max(STALE_MIN_S, STALE_INTERVALS * self.expected_interval_s())
+
+    def health(self) -> str:
+        """``waiting`` (no image yet), ``input_stale`` (images stopped), ``output_stale``
+        (images arrive, none was processed for as long: all rejected) or ``ok``."""
+        st = self._stats
+        if not st.last_input:
+            return "waiting"
+        now = time.monotonic()
+        limit = self.stale_after_s()
+        if now - st.last_input > limit:
+            return "input_stale"
+        if now - (st.last_processed or st.first_input) > limit:
+            return "output_stale"
+        return "ok"
+
+    def _check_health(self) -> None:
+        """Watchdog (steady-clock timer, and after a frame while unhealthy): on a change of
+        :meth:`health`, log it and publish /diagnostics now rather than at the next period."""
+        h = self.health()
+        if h == self._health:
+            return
+        old, self._health = self._health, h
+        status = self.diagnostics()
+        # (one logger call per severity: rclpy refuses a second severity at one call site)
+        if h in ("input_stale", "output_stale"):
+            self._stats.count("stale_events")
+            self.get_logger().error(status.message)
+        elif old != "waiting":
+            self.get_logger().info(f"{status.message} again (was: {old.replace('_', ' ')})")
+        self._publish_diagnostics(new_window=False, status=status)
 
     def diagnostics(self) -> DiagnosticStatus:
         """The current diagnostics status (also published on /diagnostics)."""
@@ -298,6 +488,8 @@ class ProcessorNode(Node):
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: time-to-impact pipeline"
         status.hardware_id = self._last_frame_id
+        age = now - st.last_input if st.last_input else float("nan")
+        calibration = self.frames.calibration
         values = {
             "input_rate_hz": f"{w['received'] / period:.2f}",
             "processed_rate_hz": f"{w['processed'] / period:.2f}",
@@ -313,33 +505,68 @@ class ProcessorNode(Node):
             "last_rejection": st.last_rejection,
             "input_encoding": self._last_encoding,
             "input_size": self._last_size,
+            "input_age_s": f"{age:.3f}",
+            "input_interval_ms": f"{self.expected_interval_s() * 1e3:.2f}",
+            "stale_after_s": f"{self.stale_after_s():.3f}",
+            "stale_events": str(st.total["stale_events"]),
+            "warm_up_s": f"{self.warm_up_s:.3f}",
+            "parameter_changes": str(st.total["parameter_changes"]),
+            "parameter_errors": str(st.total["parameter_errors"]),
+            "last_parameter_error": st.last_parameter_error,
+            "last_rebuild_ms": f"{self.last_rebuild_ms:.1f}",
             "algorithm": str(self.pipeline.algorithm),
             "receptive_fields": ",".join(rf.name for rf in self.frames.receptive_fields),
+            "calibration": calibration.describe(),
+            "calibration_source": calibration.source,
+            "uncalibrated_receptive_fields": ",".join(calibration.uncalibrated),
         }
         for reason, n in sorted(st.rejected.items()):
             values[f"rejected.{reason}"] = str(n)
         for reason, n in sorted(st.handled.items()):
             values[f"handled.{reason}"] = str(n)
         status.values = [KeyValue(key=k, value=val) for k, val in values.items()]
+        health = self.health()
         if st.rejected.get("internal_error") and w["rejected"]:
             status.level, status.message = DiagnosticStatus.ERROR, "frames failing"
-        elif st.last_input == 0.0 or now - st.last_input > 3 * self.params[
-                "diagnostics_period_s"]:
-            status.level, status.message = DiagnosticStatus.WARN, "no input images"
+        elif health == "waiting":
+            status.level, status.message = DiagnosticStatus.WARN, "no input images yet"
+        elif health == "input_stale":
+            status.level = DiagnosticStatus.ERROR
+            status.message = (f"input stale: no image for {age:.2f} s (expected every "
+                              f"{self.expected_interval_s() * 1e3:.0f} ms); no estimates")
+        elif health == "output_stale":
+            status.level = DiagnosticStatus.ERROR
+            status.message = (f"no frame processed for {self.stale_after_s():.2f} s; last "
+                              f"rejection: {st.last_rejection}")
         elif w["rejected"] or w["dropped"]:
             status.level = DiagnosticStatus.WARN
             status.message = f"{w['rejected']} rejected, {w['dropped']} dropped frames"
+        elif st.total["parameter_errors"] and st.last_parameter_error and \
+                w["parameter_errors"]:
+            status.level = DiagnosticStatus.WARN
+            status.message = f"parameter change not applied: {st.last_parameter_error}"
         else:
             status.level, status.message = DiagnosticStatus.OK, "processing"
         return status
 
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, new_window: bool = True,
+                             status: DiagnosticStatus | None = None) -> None:
+        """Publish /diagnostics; the periodic call also starts a new rate window (an
+        immediate one on a health change leaves the window running)."""
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [self.diagnostics()]
+        arr.status = [status if status is not None else self.diagnostics()]
         self._pub_diag.publish(arr)
-        self._stats.window.clear()
-        self._stats.window_start = time.monotonic()
+        if new_window:
+            self._stats.window.clear()
+            self._stats.window_start = time.monotonic()
+
+    def destroy_node(self) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+            sys.setswitchinterval(self._switch_interval)
+        super().destroy_node()
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -2,7 +2,8 @@
 
 - Image publishers (camera, replay): reliable, keep-last (the system default), so both
   reliable and best-effort subscribers match.
-- The processor's image subscription: sensor-data QoS (best effort, keep-last 5) by default;
+- The processor's image subscription: sensor-data QoS (best effort, keep-last 10,
+  ``processor_node.IMAGE_QUEUE_DEPTH``) by default;
   overridable per topic at start-up with the standard parameters
   ``qos_overrides./camera/image_raw.subscription.{reliability,depth,history,durability}``
   (:class:`QoSOverridingOptions`; every publisher too). Use reliable with depth >= 10 to

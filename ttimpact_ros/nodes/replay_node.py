@@ -16,10 +16,12 @@ Pacing (``pace``):
 
 ``max_frames`` stops after that many frames. ``loop`` starts again at the end, shifting the
 timestamps so time keeps increasing (a ``use_sim_time`` graph never sees its clock jump
-back). ``publish_clock`` publishes
-``/clock`` (``rosgraph_msgs/Clock``) with each frame's time. At the end of the source the node
-logs it and publishes the number of frames on ``replay/end_of_file`` (``std_msgs/UInt64``,
-transient-local), then idles, or exits with code 0 when ``shutdown_on_end`` is set.
+back; ``ros2 bag play --loop`` does send the clock back, which the processor handles as a
+time reset -- starting the replay again shows it, ``test_nodes_faults``). ``publish_clock``
+publishes ``/clock`` (``rosgraph_msgs/Clock``) with each frame's time. At the end of the
+source the node logs it and publishes the number of frames on ``replay/end_of_file``
+(``std_msgs/UInt64``, transient-local), then idles, or exits with code 0 when
+``shutdown_on_end`` is set.
 """
 from __future__ import annotations
 

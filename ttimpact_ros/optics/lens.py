@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -46,9 +45,10 @@ from typing import Any, Mapping
 import numpy as np
 import yaml
 
+from ttimpact_ros.core.config_files import REPO_CONFIG_DIR, find_config
+
 #: The project's lens calibration file (``config/lens.yaml`` at the repository root, or the
 #: installed ``share/ttimpact_ros/config/lens.yaml``).
-_REPO_CONFIG = Path(__file__).resolve().parents[2] / "config" / "lens.yaml"
 
 RADIAL_MAPPINGS: tuple[str, ...] = ("linear", "polynomial")
 
@@ -57,19 +57,10 @@ MAX_IMAGE_SIDE: int = 1 << 15
 
 
 def default_lens_path() -> Path:
-    """Path of the default calibration file ``config/lens.yaml``.
-
-    Looks in the source tree first (editable install), then in the ament share directory
-    (``$AMENT_PREFIX_PATH/share/ttimpact_ros/config``).
-    """
-    if _REPO_CONFIG.is_file():
-        return _REPO_CONFIG
-
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        cand = Path(prefix) / "share" / "ttimpact_ros" / "config" / "lens.yaml"
-        if prefix and cand.is_file():
-            return cand
-    return _REPO_CONFIG
+    """Path of the default calibration file ``config/lens.yaml``: the source tree first
+    (editable install), then the ament share directories
+    (:func:`ttimpact_ros.core.config_files.find_config`)."""
+    return find_config("lens.yaml") or REPO_CONFIG_DIR / "lens.yaml"
 
 
 def _wrap180(deg: np.ndarray) -> np.ndarray:

@@ -1,9 +1,26 @@
 """Motion energy -> time to impact, alert level and confidence (no rclpy).
 
 The calibration is the generalised logistic of ALGORITHM.md section 4 (eq. 18/19),
-:class:`ttimpact_ros.core.calibration.LogisticCalibration`, one per receptive field: from the
-processor's ``calibration_file`` (keyed by receptive-field name) or, for receptive fields the
-file does not name and when no file is given, from the ``calibration.*`` parameters.
+:class:`ttimpact_ros.core.calibration.LogisticCalibration`, one per receptive field, chosen by
+the processor's ``calibration_file`` (:func:`resolve_calibration`):
+
+- ``"auto"`` (the default): the fitted calibration shipped for the algorithm
+  (``config/calibration_algorithm<N>.yaml``); an algorithm without one has no fitted seconds;
+- a path: that calibration file (keyed by receptive-field name);
+- ``""``: the ``calibration.*`` parameters for every receptive field -- a placeholder curve
+  unless they are set to a fit; only when asked for, and the diagnostics say so.
+
+A receptive field the chosen file does not name is *uncalibrated*: its estimates are ``NaN``
+(``LEVEL_UNKNOWN``, confidence 0), never seconds from a curve fitted for another field.
+
+Geometry: under forward translation the optic flow at azimuth ``phi`` from the heading is
+``v sin(phi) / d`` (d the range along that direction), so the same time ``d / v`` gives less
+flow away from the perpendicular. The optical scaling of eq. 6-9 divides the horizontal EMD
+output by ``C + (1 - C) |cos(quadrant angle)|``, i.e. about ``|sin(phi)|``, which makes the
+energy a function of ``d / v`` alone up to the offset ``C`` (``os_offset``) near the heading
+and the tail. A curve is still fitted per receptive field (the shipped ones at the left
+perpendicular, the paper's field, mirrored for the right), because the EMD's response is not
+linear in image speed and the offset matters towards FRONT and REAR.
 
 Rules (documented in ``TimeToImpact.msg``):
 
@@ -21,10 +38,13 @@ Rules (documented in ``TimeToImpact.msg``):
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Iterable, Mapping
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibrations
+from ttimpact_ros.core.config_files import calibration_file_name, find_config
 
 #: Level constants; equal to ``ttimpact_msgs/msg/TimeToImpact.LEVEL_*`` (tested).
 LEVEL_UNKNOWN, LEVEL_CLEAR, LEVEL_MONITOR, LEVEL_WARNING, LEVEL_ALERT = 0, 1, 2, 3, 4
@@ -47,18 +67,67 @@ def parameter_calibration(values: Mapping[str, Any]) -> LogisticCalibration:
                                tti_max=float(values["calibration.max_tti_s"]))
 
 
-def calibrations_for(values: Mapping[str, Any], names: Iterable[str]
-                     ) -> dict[str, LogisticCalibration]:
-    """Receptive-field name -> calibration for the processor parameters ``values``."""
-    fallback = parameter_calibration(values)
-    path = values.get("calibration_file") or ""
-    from_file: dict[str, LogisticCalibration] = {}
-    if path:
-        try:
-            from_file = load_calibrations(path)
-        except OSError as exc:
-            raise ValueError(f"calibration_file '{path}': {exc.strerror or exc}") from None
-    return {n: from_file.get(n, fallback) for n in names}
+#: ``calibration_file`` value selecting the calibration shipped for the algorithm.
+AUTO_CALIBRATION = "auto"
+
+
+@dataclass(frozen=True)
+class CalibrationChoice:
+    """Which energy -> time curves the processor uses (for estimation and diagnostics).
+
+    ``source``: ``"file"`` (a fitted calibration file: ``path``), ``"parameters"`` (the
+    ``calibration.*`` parameters, asked for with ``calibration_file: ''``) or ``"none"`` (no
+    calibration is shipped for the algorithm); ``curves``: receptive-field name -> curve, or
+    ``None`` for an uncalibrated field."""
+
+    source: str
+    path: str
+    curves: Mapping[str, LogisticCalibration | None]
+
+    @property
+    def uncalibrated(self) -> list[str]:
+        return [n for n, c in self.curves.items() if c is None]
+
+    def describe(self) -> str:
+        """One line for logs and diagnostics."""
+        what = {"file": f"fitted, {self.path}",
+                "parameters": "the calibration.* parameters (placeholder unless set to a fit)",
+                "none": f"none shipped for this algorithm ({self.path} not found)"}[self.source]
+        missing = self.uncalibrated
+        return what + (f"; uncalibrated (UNKNOWN): {', '.join(missing)}" if missing else "")
+
+
+def _load_calibrations_cached(path: str) -> dict[str, LogisticCalibration]:
+    """:func:`load_calibrations`, re-read only when the file changes: every parameter request
+    (and each diagnostics period) resolves the calibration, and a YAML parse costs ~8 ms."""
+    st = os.stat(path)
+    return dict(_load_by_version(path, st.st_mtime_ns, st.st_size))
+
+
+@lru_cache(maxsize=8)
+def _load_by_version(path: str, mtime_ns: int, size: int) -> dict[str, LogisticCalibration]:
+    return load_calibrations(path)
+
+
+def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> CalibrationChoice:
+    """The calibration of each receptive field in ``names`` for the processor parameters
+    ``values`` (module docstring); ``ValueError`` for an unreadable or invalid file."""
+    names = list(names)
+    setting = str(values.get("calibration_file", AUTO_CALIBRATION))
+    if setting == "":
+        curve = parameter_calibration(values)
+        return CalibrationChoice("parameters", "", {n: curve for n in names})
+    if setting == AUTO_CALIBRATION:
+        wanted = calibration_file_name(int(values["algorithm"]))
+        found = find_config(wanted)
+        if found is None:
+            return CalibrationChoice("none", wanted, {n: None for n in names})
+        setting = str(found)
+    try:
+        from_file = _load_calibrations_cached(setting)
+    except OSError as exc:
+        raise ValueError(f"calibration_file '{setting}': {exc.strerror or exc}") from None
+    return CalibrationChoice("file", setting, {n: from_file.get(n) for n in names})
 
 
 @dataclass(frozen=True)
@@ -69,23 +138,27 @@ class Estimate:
 
 
 class Estimator:
-    """Turns one receptive field's motion energy into an :class:`Estimate`."""
+    """Turns one receptive field's motion energy into an :class:`Estimate`; with
+    ``calibration=None`` (an uncalibrated field) every estimate is ``NaN`` / UNKNOWN."""
 
-    def __init__(self, calibration: LogisticCalibration, *, max_tti_s: float = math.inf,
+    def __init__(self, calibration: LogisticCalibration | None, *, max_tti_s: float = math.inf,
                  level_alert_s: float = 1.0, level_warning_s: float = 2.0,
                  level_monitor_s: float = 5.0, warmup_s: float = 2.0) -> None:
         check_level_order(level_alert_s, level_warning_s, level_monitor_s)
         self.calibration = calibration
-        self.max_tti_s = min(float(max_tti_s), float(calibration.tti_max))
         self.thresholds = (float(level_alert_s), float(level_warning_s), float(level_monitor_s))
         self.warmup_s = float(warmup_s)
+        if calibration is None:
+            self.max_tti_s, self._long, self._span = math.nan, math.nan, math.nan
+            return
+        self.max_tti_s = min(float(max_tti_s), float(calibration.tti_max))
         self._long, short = calibration.energy_asymptotes
         self._span = short - self._long
 
     def tti(self, energy: float) -> float:
         """Seconds to impact for ``energy`` (``+inf``/``NaN`` as in the module doc)."""
         e = float(energy)
-        if math.isnan(e):
+        if math.isnan(e) or self.calibration is None:
             return math.nan
         t = float(self.calibration.energy_to_tti(e))
         return math.inf if t > self.max_tti_s else t
@@ -115,11 +188,11 @@ class Estimator:
 
 
 def estimators_for(values: Mapping[str, Any], names: Iterable[str]) -> dict[str, Estimator]:
-    """One :class:`Estimator` per receptive-field name for the processor parameters."""
-    names = list(names)
+    """One :class:`Estimator` per receptive-field name for the processor parameters (the
+    curves of :func:`resolve_calibration`)."""
     return {n: Estimator(c, max_tti_s=values["calibration.max_tti_s"],
                          level_alert_s=values["level_alert_s"],
                          level_warning_s=values["level_warning_s"],
                          level_monitor_s=values["level_monitor_s"],
                          warmup_s=values["warmup_s"])
-            for n, c in calibrations_for(values, names).items()}
+            for n, c in resolve_calibration(values, names).curves.items()}

@@ -10,29 +10,59 @@ frame; a jump beyond ``max_frame_gap_s`` either way restarts the pipeline); the 
 each receptive field's energy becomes seconds, confidence and level
 (:mod:`.estimation`). A rejected frame raises :class:`FrameRejected` with the diagnostics
 reason and leaves the stream state unchanged.
+
+Start-up and rebuilds (issue 14): the first frame used to build the pipeline's state, load or
+compile the numba kernels and build the unwrap tables -- 0.3 s with the kernels in numba's
+disk cache, 3 s without -- while a 100 Hz stream overflowed the subscription queue.
+:meth:`FrameProcessor.warm_up` does all of that before the first frame, on a scratch
+pipeline and synthetic frames, so the live stream state is never touched (the first real frame
+starts exactly as it would without it). A live parameter change is split likewise:
+:meth:`FrameProcessor.prepare` builds and warms everything the change needs without touching
+the live state (it may run in another thread while frames are processed), and
+:meth:`FrameProcessor.commit` swaps it in at a frame boundary, all at once.
 """
 from __future__ import annotations
 
 import math
+import time
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
-from ttimpact_ros.core.receptive_field import parse_receptive_fields
-from ttimpact_ros.core.schema import SCHEMA_BY_NAME
+from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet
 from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
-from ttimpact_ros.processing.estimation import estimators_for
+from ttimpact_ros.processing.estimation import (CalibrationChoice, estimators_for,
+                                                resolve_calibration)
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
 MAX_INPUT_SHAPES = 4
+
+#: Pipeline steps of a warm-up: the first step after a reset initialises the stage states
+#: through other code than the steps after it (measured: with an empty numba cache the second
+#: frame compiled for another 0.1 s), the last one also records the stages
+#: (``publish_stages`` may be switched on live).
+WARMUP_STEPS = 3
+
+#: Native pixel types the processor accepts (mono8, mono16, 32FC1); a warm-up feeds each.
+INPUT_DTYPES: tuple[np.dtype, ...] = (np.dtype(np.uint8), np.dtype(np.uint16),
+                                      np.dtype(np.float32))
+
+#: Parameters whose change builds new state that costs time on the first frame: the pipeline
+#: parameters (a stage switched on, another contrast source or exponent selects other kernels,
+#: which numba loads from its cache -- up to ~30 ms -- or compiles -- about 1 s) and the input
+#: mode (a new front end; the annular unwrap tables take ~0.1 s). Receptive fields,
+#: calibration and levels rebuild only small Python objects.
+WARM_UP_KEYS: frozenset[str] = frozenset(SCHEMA_BY_NAME) | {"input_mode"}
+
 
 class FrameRejected(Exception):
     """A frame that is not processed; ``reason`` is the diagnostics counter key."""
@@ -58,12 +88,36 @@ class FrameResult:
     restarted: bool = False
 
 
+@dataclass
+class Prepared:
+    """A parameter change made ready by :meth:`FrameProcessor.prepare`, not yet live.
+
+    ``values``: the complete parameter values after the change; the other fields hold what
+    the change rebuilt (``None``: unchanged); ``warm_s``: time spent warming up (0 when not
+    asked to).
+    """
+
+    changes: dict[str, Any]
+    values: dict[str, Any]
+    pipeline_params: ParamSet | None = None
+    receptive_fields: list[BaseReceptiveField] | None = None
+    estimators: dict[str, Any] | None = None
+    front_end: Any = None
+    lens: Any = None
+    warm_s: float = 0.0
+
+
 # -- the frame processor ---------------------------------------------------------------------
 class FrameProcessor:
     """Stateful per-frame processing with the processor's (complete, validated) parameter
     values. ``handled`` counts restarts (``time_reset``, ``time_jump``), ``clipped`` the
     integer frames whose data exceeded ``mono16_bits``; :attr:`events` lists what the last
     frame triggered (for the node's log)."""
+
+    @property
+    def calibration(self) -> CalibrationChoice:
+        """Which energy -> time curves the estimators use (for logs and diagnostics)."""
+        return resolve_calibration(self.values, [rf.name for rf in self.receptive_fields])
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)
@@ -83,24 +137,112 @@ class FrameProcessor:
         self.clipped = 0
         self.events: list[tuple[str, str]] = []
 
-    # -- live parameter changes (at a frame boundary) -------------------------------------
-    def apply(self, changes: Mapping[str, Any]) -> None:
-        """Apply accepted parameter changes (already validated against the schema)."""
-        if not changes:
-            return
-        self.values.update(changes)
-        v = self.values
+    # -- warm start and live parameter changes --------------------------------------------
+    @staticmethod
+    def needs_warm_up(changes: Mapping[str, Any]) -> bool:
+        """Whether applying ``changes`` builds state worth warming before the next frame
+        (:data:`WARM_UP_KEYS`)."""
+        return any(k in WARM_UP_KEYS for k in changes)
+
+    def warm_up(self) -> float:
+        """Build and exercise everything the first frame would otherwise build: the lens
+        calibration and the front end of the input mode (the annular unwrap tables for the
+        lens's size in modes ``auto`` / ``annular``, the 36 x 180 path in ``auto`` /
+        ``panoramic``, each fed mono8, mono16 and 32FC1 synthetic frames), and the pipeline's
+        kernels (loaded from numba's cache or compiled) and code paths on a scratch pipeline
+        of the same algorithm, parameters, receptive fields and backend
+        (:data:`WARMUP_STEPS` steps) followed by the estimators.
+
+        The live stream state (pipeline states, last stamp, counters) is not touched, so the
+        next frame is processed exactly as without the warm-up. Returns the seconds spent.
+        Panoramas of other sizes get their resampler on their first frame (their size is not
+        known in advance; building one is fast)."""
+        t0 = time.perf_counter()
+        if self._lens is None:
+            self._lens = self._load_lens()
+        fe = self._front_end()
+        self._warm_front_end(fe, self.values["input_mode"], self._lens)
+        self._warm_pipeline(self.pipeline.params, self.receptive_fields, self.estimators)
+        return time.perf_counter() - t0
+
+    def prepare(self, changes: Mapping[str, Any], *, warm: bool = True) -> Prepared:
+        """Build what accepted parameter ``changes`` (validated against the schema) need,
+        without touching the live state: parsed receptive fields, estimators, the pipeline's
+        new parameter set, a new front end; with ``warm`` also exercise them on synthetic
+        frames (as :meth:`warm_up`). Raises ``ValueError`` (nothing changed) when the
+        changes cannot be applied. Safe to call from another thread while :meth:`process`
+        runs, one call at a time; :meth:`commit` the result before preparing the next."""
+        t0 = time.perf_counter()
+        changes = dict(changes)
+        values = {**self.values, **changes}
+        prep = Prepared(changes=changes, values=values)
         pipe = {k: val for k, val in changes.items() if k in SCHEMA_BY_NAME}
         if pipe:
-            self.pipeline.set_params(**pipe)
+            prep.pipeline_params = self.pipeline.params.replace(**pipe)
         if "receptive_fields" in changes:
-            self.receptive_fields = parse_receptive_fields(v["receptive_fields"])
-            self.pipeline.receptive_fields = tuple(self.receptive_fields)
+            prep.receptive_fields = parse_receptive_fields(values["receptive_fields"])
+        rfs = prep.receptive_fields if prep.receptive_fields is not None else \
+            self.receptive_fields
         if any(k.startswith("calibration") or k.startswith("level_") or k in
                ("warmup_s", "receptive_fields") for k in changes):
-            self.estimators = estimators_for(v, [rf.name for rf in self.receptive_fields])
+            prep.estimators = estimators_for(values, [rf.name for rf in rfs])
+        lens = self._lens
         if "input_mode" in changes:
-            self._frontend = None
+            if lens is None:
+                lens = prep.lens = self._load_lens()
+            prep.front_end = self._new_front_end(values["input_mode"], lens)
+        if warm:
+            if prep.front_end is not None:
+                self._warm_front_end(prep.front_end, values["input_mode"], lens)
+            self._warm_pipeline(prep.pipeline_params or self.pipeline.params, rfs,
+                                prep.estimators or self.estimators)
+            prep.warm_s = time.perf_counter() - t0
+        return prep
+
+    def commit(self, prep: Prepared) -> None:
+        """Make a :meth:`prepare` result live (call between frames; nothing in it can fail
+        any more, so a frame sees all of the change or none of it)."""
+        self.values = prep.values
+        if prep.pipeline_params is not None:
+            self.pipeline.set_params(**{k: v for k, v in prep.changes.items()
+                                        if k in SCHEMA_BY_NAME})
+        if prep.receptive_fields is not None:
+            self.receptive_fields = prep.receptive_fields
+            self.pipeline.receptive_fields = tuple(prep.receptive_fields)
+        if prep.estimators is not None:
+            self.estimators = prep.estimators
+        if prep.lens is not None and self._lens is None:
+            self._lens = prep.lens
+        if prep.front_end is not None:
+            self._frontend = prep.front_end
+            self._frontend_mode = prep.values["input_mode"]
+            self._shapes.clear()
+
+    def apply(self, changes: Mapping[str, Any]) -> None:
+        """Apply accepted parameter changes (already validated against the schema) now, all
+        or nothing: :meth:`prepare` without warming, then :meth:`commit`."""
+        if changes:
+            self.commit(self.prepare(changes, warm=False))
+
+    def _warm_front_end(self, fe: Any, mode: str, lens: Any) -> None:
+        shapes: list[tuple[int, int]] = []
+        if mode in ("auto", "panoramic"):
+            shapes.append((N_ROWS, N_COLS))
+        if mode in ("auto", "annular"):
+            shapes.append(tuple(lens.shape))
+        for shape in shapes:
+            for dtype in INPUT_DTYPES:
+                fe(_synthetic_native(shape, dtype, self.values["mono16_bits"]),
+                   scale=intensity_scale(dtype, mono16_bits=self.values["mono16_bits"]))
+
+    def _warm_pipeline(self, params: ParamSet, rfs: Sequence[BaseReceptiveField],
+                       estimators: Mapping[str, Any]) -> None:
+        scratch = Pipeline(self.algorithm, params, rfs, backend=self.pipeline.backend)
+        dt = 1.0 / self.values["nominal_rate_hz"]
+        for k in range(WARMUP_STEPS):
+            out = scratch.step(_synthetic_working(k), dt, stages=k == WARMUP_STEPS - 1)
+            for rf in rfs:
+                estimators[rf.name](float(out.receptive_fields[rf.name]), k * dt)
 
     # -- input -----------------------------------------------------------------------------
     @staticmethod
@@ -121,15 +263,20 @@ class FrameProcessor:
         except ValueError as exc:
             raise FrameRejected("malformed", f"malformed image: {exc}") from None
 
+    def _load_lens(self) -> Any:
+        path = self.values["lens_file"]
+        return LensCalibration.from_yaml(path) if path else LensCalibration.default()
+
+    @staticmethod
+    def _new_front_end(mode: str, lens: Any) -> Any:
+        return FrontEnd(lens, input_kind={"panoramic": "panorama"}.get(mode, mode))
+
     def _front_end(self) -> Any:
         mode = self.values["input_mode"]
         if self._frontend is None or self._frontend_mode != mode:
             if self._lens is None:
-                path = self.values["lens_file"]
-                self._lens = LensCalibration.from_yaml(path) if path else \
-                    LensCalibration.default()
-            self._frontend = FrontEnd(self._lens, input_kind={"panoramic": "panorama"}.get(
-                mode, mode))
+                self._lens = self._load_lens()
+            self._frontend = self._new_front_end(mode, self._lens)
             self._frontend_mode = mode
             self._shapes.clear()
         return self._frontend
@@ -250,3 +397,22 @@ class FrameProcessor:
                 "confidence": float(est.confidence), "level": int(est.level)})
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
+
+
+# -- synthetic warm-up frames ----------------------------------------------------------------
+def _synthetic_working(k: int) -> np.ndarray:
+    """36 x 180 float32 in [0.2, 0.8]: a fixed random texture shifted ``k`` columns (motion,
+    so every stage computes on non-trivial values)."""
+    rng = np.random.default_rng(14)
+    tex = 0.2 + 0.6 * rng.random((N_ROWS, N_COLS), dtype=np.float32)
+    return np.ascontiguousarray(np.roll(tex, k, axis=1))
+
+
+def _synthetic_native(shape: tuple[int, int], dtype: np.dtype, mono16_bits: int
+                      ) -> np.ndarray:
+    """A native frame of ``shape`` and ``dtype`` with in-range data (a ramp)."""
+    ramp = np.linspace(0.2, 0.8, shape[0] * shape[1], dtype=np.float32).reshape(shape)
+    if dtype.kind == "f":
+        return ramp.astype(dtype)
+    top = 255 if dtype.itemsize == 1 else (1 << int(mono16_bits)) - 1
+    return np.round(ramp * top).astype(dtype)

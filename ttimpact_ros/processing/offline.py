@@ -14,7 +14,9 @@ messages.
 :func:`process_source` runs a frame source through it and writes ``/tti/estimate``
 (``ttimpact_msgs/msg/TimeToImpactArray``) and ``/tti/lptc`` (``sensor_msgs/msg/Image``
 32FC1) into a new rosbag2 bag (sqlite3 or MCAP) and optionally a CSV, built in a hidden
-directory beside the target and renamed into place only when complete.
+directory beside the target and renamed into place only when complete. What the source skipped
+(damaged bag messages, a truncated chunk) is reported in the summary; a source from which no
+frame at all could be read is an error, and nothing is written.
 """
 from __future__ import annotations
 
@@ -108,6 +110,7 @@ class ProcessSummary:
     rejected: dict[str, int] = field(default_factory=dict)
     handled: dict[str, int] = field(default_factory=dict)
     skipped_by_source: int = 0
+    source_reports: list[str] = field(default_factory=list)
     clipped: int = 0
     csv: Path | None = None
 
@@ -159,6 +162,11 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
         Called with 1 per input frame.
     overwrite : bool
         Replace an existing ``out`` (only once the new bag is complete).
+
+    Raises
+    ------
+    ValueError
+        No frame could be read from ``source`` (nothing is written).
     """
     proc = processor if processor is not None else OfflineProcessor()
     target, storage = bag_path_and_storage(out, storage)
@@ -209,6 +217,11 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
             writer.close()
             if csv_file is not None:
                 csv_file.close()
+        if summary.frames_in == 0:
+            reports = list(getattr(source, "skipped", []) or [])
+            raise ValueError("no frame could be read from the source" +
+                             (f" ({len(reports)} skipped, first: {reports[0]})" if reports
+                              else ""))
         # complete: move into place (CSV first, so a visible bag implies a finished CSV)
         if csv_target is not None:
             os.replace(work / "estimates.csv", csv_target)
@@ -221,7 +234,8 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
     summary.rejected = dict(proc.rejected)
     summary.handled = dict(proc.handled)
     summary.clipped = proc.clipped
-    summary.skipped_by_source = len(getattr(source, "skipped", []) or [])
+    summary.source_reports = list(getattr(source, "skipped", []) or [])
+    summary.skipped_by_source = len(summary.source_reports)
     return summary
 
 

@@ -22,9 +22,11 @@ from typing import Any, Mapping
 
 import yaml
 
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
-from ttimpact_ros.processing.estimation import check_level_order, estimators_for
+from ttimpact_ros.processing.estimation import (AUTO_CALIBRATION, check_level_order, estimators_for,
+                                                parameter_calibration)
 
 
 @dataclass(frozen=True)
@@ -85,8 +87,9 @@ _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, str
                            string_array_param)
 
 PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
-    _c("algorithm", 4, ALGORITHMS,
-       "the paper's algorithm whose preset supplies the pipeline defaults (ALGORITHM.md 3)",
+    _c("algorithm", DEFAULT_ALGORITHM, ALGORITHMS,
+       "the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 "
+       "(ALGORITHM.md 3) or our #5 (#4 with the opponent readout; core/presets.py)",
        read_only=True),
     _sa("receptive_fields", ["left:90:0:2:8"],
         "receptive fields 'name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 "
@@ -111,9 +114,11 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "time to impact at or below which level = WARNING (>= level_alert_s)"),
     _f("level_monitor_s", 5.0, 0.0, 1000.0, "s",
        "time to impact at or below which level = MONITOR (>= level_warning_s)"),
-    _s("calibration_file", "",
-       "calibration YAML (core.calibration.LogisticCalibration); '' = the calibration.* "
-       "parameters"),
+    _s("calibration_file", AUTO_CALIBRATION,
+       "energy -> time calibration: 'auto' = the fitted file shipped for the algorithm "
+       "(config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the "
+       "calibration.* parameters (a placeholder unless set to a fit); receptive fields the "
+       "file does not name report UNKNOWN"),
     # The calibration curve (ALGORITHM.md section 4, eq. 18/19):
     # E = A + (K - A) / (C + Q * t^-B)^(1/V). The defaults are a placeholder curve (energy
     # falling with time to impact, mid-curve at 3 s) until calibration_file or fitted values
@@ -138,7 +143,7 @@ def param_defaults(params: tuple[Param, ...]) -> dict[str, Any]:
     return {p.name: (list(p.default) if p.kind == "string_array" else p.default) for p in params}
 
 
-def processor_defaults(algorithm: int = 4) -> dict[str, Any]:
+def processor_defaults(algorithm: int = DEFAULT_ALGORITHM) -> dict[str, Any]:
     """Every processor parameter (pipeline schema + node) at its default for ``algorithm``."""
     values = param_defaults(PROCESSOR_PARAMS)
     values["algorithm"] = int(algorithm)
@@ -154,6 +159,9 @@ def check_processor_consistency(values: Mapping[str, Any]) -> None:
     """
     check_level_order(values["level_alert_s"], values["level_warning_s"],
                       values["level_monitor_s"])
+    # the calibration.* curve is checked even while a file is used: switching to it later
+    # (calibration_file '') must not reach a curve that cannot be inverted
+    parameter_calibration(values)
     rfs = parse_receptive_fields(values["receptive_fields"])
     estimators_for(values, [rf.name for rf in rfs])
 
@@ -225,7 +233,7 @@ def processor_values(overrides: Mapping[str, Any] | None = None, *,
     check_algorithm_agrees(algo, algorithm)
     if algorithm is not None:
         algo = algorithm
-    algo = schema["algorithm"].validate(4 if algo is None else algo)
+    algo = schema["algorithm"].validate(DEFAULT_ALGORITHM if algo is None else algo)
     values = processor_defaults(algo)
     unknown = sorted(set(ov) - set(schema))
     if unknown:

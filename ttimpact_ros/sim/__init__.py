@@ -20,6 +20,9 @@ Public API::
     camera = sim.SimCamera(world)                       # closed loop: capture(pose, t, k)
     sim.perpendicular_tti(world, loop, t)               # ground truth L / v at LEFT
 
+    hall = sim.hall_world(); run = sim.hall_trajectory(250.0)  # still, drive, still
+    sim.perpendicular_tti(hall, run, t, side_deg=-90.0)  # L / v at RIGHT (inf while still)
+
 Modules: :mod:`.textures`, :mod:`.scene` (primitives, lighting), :mod:`.worlds` (ready-made
 worlds), :mod:`.camera` (renderers), :mod:`.sensor`, :mod:`.motion`, :mod:`.simulation`
 (streaming), :mod:`.experiment` (Tables 1-3, grids), :mod:`.render_bench`.
@@ -28,17 +31,19 @@ from .camera import AnnularCamera, PanoramicCamera
 from .experiment import (BACKGROUNDS, DATASET_FPS, TABLE3, TTI_VALUES, Background, GridEntry,
                          RailRecording, background_by_name, grid, paper_grid, quick_grid,
                          rail_velocity)
-from .motion import Pose2D, RailProfile, StadiumLoop, Trajectory, WaypointTrajectory
+from .motion import Pose2D, RailProfile, StadiumLoop, StartStop, Trajectory, WaypointTrajectory
 from .scene import AreaLight, Cylinder, Panel, Room, Scene
-from .worlds import paper_scene, posts_trajectory, posts_world
+from .worlds import (corridor_trajectory, corridor_world, hall_trajectory, hall_world,
+                     paper_scene, posts_trajectory, posts_world)
 from .sensor import SensorModel, frame_rng, to_linear
 from .simulation import SimCamera, SimFrame, Simulation, perpendicular_tti
 
 __all__ = [
     "AnnularCamera", "AreaLight", "BACKGROUNDS", "Background", "Cylinder", "DATASET_FPS",
     "GridEntry", "Panel", "PanoramicCamera", "Pose2D", "RailProfile", "RailRecording", "Room",
-    "Scene", "SensorModel", "SimCamera", "SimFrame", "Simulation", "StadiumLoop", "TABLE3",
-    "TTI_VALUES", "Trajectory", "WaypointTrajectory", "background_by_name", "frame_rng",
-    "grid", "paper_grid", "paper_scene", "perpendicular_tti", "posts_trajectory",
+    "Scene", "SensorModel", "SimCamera", "SimFrame", "Simulation", "StadiumLoop", "StartStop",
+    "TABLE3", "TTI_VALUES", "Trajectory", "WaypointTrajectory", "background_by_name",
+    "corridor_trajectory", "corridor_world", "frame_rng", "grid", "hall_trajectory",
+    "hall_world", "paper_grid", "paper_scene", "perpendicular_tti", "posts_trajectory",
     "posts_world", "quick_grid", "rail_velocity", "to_linear",
 ]

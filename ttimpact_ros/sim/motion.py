@@ -13,7 +13,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Pose2D", "RailProfile", "StadiumLoop", "Trajectory", "WaypointTrajectory"]
+__all__ = ["Pose2D", "RailProfile", "StadiumLoop", "StartStop", "Trajectory",
+           "WaypointTrajectory"]
 
 
 @dataclass(frozen=True)
@@ -225,3 +226,64 @@ class StadiumLoop:
 
     def speed_mm_s(self, t_s: float) -> float:
         return self.velocity_mm_s
+
+
+@dataclass(frozen=True, eq=False)
+class StartStop:
+    """Stand still, drive a stretch of another trajectory, stand still again.
+
+    The camera holds the inner trajectory's pose at ``start_s`` for ``still_s`` seconds, then
+    follows it from ``start_s`` for ``drive_s`` seconds, then holds the pose it reached for
+    ``end_still_s`` seconds. The speed is 0 while still, so ground truth (eq. 15,
+    :func:`ttimpact_ros.sim.simulation.perpendicular_tti`) is ``+inf`` there: the still
+    stretches measure what a processor reports when nothing approaches, and the end gives the
+    last approach time to be detected before the recording stops. Start and stop are
+    instantaneous, like :class:`RailProfile`'s.
+
+    Parameters
+    ----------
+    inner : Trajectory
+        The motion driven (e.g. :class:`StadiumLoop`, a straight :class:`WaypointTrajectory`).
+    still_s : float
+        Seconds standing still before driving (>= 0).
+    drive_s : float
+        Seconds driving (> 0).
+    end_still_s : float
+        Seconds standing still after driving (>= 0).
+    start_s : float
+        Inner-trajectory time where the drive starts (a phase of an endless loop).
+    """
+
+    inner: Trajectory
+    still_s: float
+    drive_s: float
+    end_still_s: float = 0.0
+    start_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (self.still_s >= 0 and self.end_still_s >= 0):
+            raise ValueError(f"still times must be >= 0 s, got {self.still_s}, "
+                             f"{self.end_still_s}")
+        if not (self.drive_s > 0 and math.isfinite(self.drive_s)):
+            raise ValueError(f"drive_s must be finite and > 0, got {self.drive_s}")
+        if self.start_s + self.drive_s > self.inner.duration_s + 1e-9:
+            raise ValueError(f"the drive ({self.start_s} + {self.drive_s} s) runs past the "
+                             f"inner trajectory's {self.inner.duration_s} s")
+
+    @property
+    def duration_s(self) -> float:
+        """Still + drive + still (s)."""
+        return self.still_s + self.drive_s + self.end_still_s
+
+    def moving(self, t_s: float) -> bool:
+        """True while driving: ``still_s <= t_s < still_s + drive_s``."""
+        return self.still_s <= t_s < self.still_s + self.drive_s
+
+    def pose(self, t_s: float) -> Pose2D:
+        driven = min(max(t_s - self.still_s, 0.0), self.drive_s)
+        return self.inner.pose(self.start_s + driven)
+
+    def speed_mm_s(self, t_s: float) -> float:
+        if not self.moving(t_s):
+            return 0.0
+        return float(self.inner.speed_mm_s(self.start_s + t_s - self.still_s))

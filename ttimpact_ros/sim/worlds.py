@@ -10,6 +10,13 @@ lit scene per background serves every distance: the rail runs along ``y = -L``.
 :func:`posts_world` and :func:`posts_trajectory` give the camera node's live demo: a stadium
 loop past posts of various widths at various distances on both sides.
 
+:func:`corridor_world` / :func:`corridor_trajectory` and :func:`hall_world` /
+:func:`hall_trajectory` are the closed-loop accuracy worlds (``ttimpact accuracy``,
+:mod:`ttimpact_ros.evaluate.accuracy`): a long corridor between two textured walls, driven on
+a slight diagonal so the two perpendicular ranges sweep through the seconds that matter, and
+a large hall with a few obstacles far apart beside a loop. Their trajectories stand still
+first and last (:class:`ttimpact_ros.sim.motion.StartStop`).
+
 Background reflectance (Table 2): the relative intensities were measured by the paper's own
 monochrome camera and normalised so black is 0 and white 1. A linear camera sees radiance
 proportional to reflectance under the same light, so the inverse is linear:
@@ -24,13 +31,15 @@ from functools import lru_cache
 
 import numpy as np
 
-from .motion import StadiumLoop
+from .motion import StadiumLoop, StartStop, WaypointTrajectory
 from .scene import AreaLight, Cylinder, Panel, Room, Scene, irradiance
 from .textures import bark_skin, fabric_albedo, photo_albedo, uniform_albedo
 
 __all__ = [
-    "FABRIC_BLACK", "FABRIC_WHITE", "PAPER_GEOMETRY", "background_reflectance", "paper_scene",
-    "posts_trajectory", "posts_world",
+    "CORRIDOR", "FABRIC_BLACK", "FABRIC_WHITE", "HALL_LOOP", "HALL_OBSTACLES", "HALL_SIZE_MM",
+    "PAPER_GEOMETRY",
+    "background_reflectance", "corridor_trajectory", "corridor_world", "hall_trajectory",
+    "hall_world", "paper_scene", "posts_trajectory", "posts_world",
 ]
 
 #: Reflectance of the black and the white fabric (Table 2 intensities 0 and 1).
@@ -224,3 +233,165 @@ def posts_world(seed: int = 0, *, n_posts: int = 14, shadows: bool = True) -> Sc
                  irradiance_scale=1.0 / ref, shadows=shadows,
                  lightmap_mm={"cylinder": 20.0, "panel": 20.0, "wall": 250.0, "floor": 100.0},
                  name=f"posts(seed={seed})")
+
+
+# ====================================================================== corridor
+#: The corridor (mm): the room's two long walls are the corridor's walls, ``y = -width/2``
+#: (RIGHT when driving along ``+x``) and ``y = +width/2`` (LEFT). The drive starts at
+#: ``start_x_mm`` with the camera ``start_y_mm`` off the centre line and runs straight for
+#: ``sweep_mm``, drifting towards the left wall by ``drift_mm`` (4.6 deg): the left range
+#: falls from 1050 to 450 mm and the right one rises from 450 to 1050 mm, so at 250 mm/s the
+#: perpendicular times to impact sweep 4.2 s -> 1.8 s and 1.8 s -> 4.2 s, inside the
+#: [1, 6] s band and across the 2 s warning level.
+CORRIDOR: dict[str, float] = {
+    "length_mm": 30000.0,
+    "width_mm": 1500.0,
+    "height_mm": 2600.0,
+    "start_x_mm": 2000.0,
+    "start_y_mm": -300.0,
+    "sweep_mm": 7500.0,
+    "drift_mm": 600.0,
+}
+
+
+@lru_cache(maxsize=2)
+def corridor_world() -> Scene:
+    """A 30 m long, 1.5 m wide, 2.6 m high corridor with textured walls (cached).
+
+    The long walls carry a brick photograph (left, ``y = +750``) and a gravel photograph
+    (right, ``y = -750``), tiled at about a metre; the end walls are brick and grass, the floor
+    the ``moon`` photograph, all from scikit-image's bundled images. Ceiling fixtures every
+    2.5 m along the centre line; no obstacles, so the ground truth at the LEFT and RIGHT
+    perpendiculars is the wall's range.
+    """
+    c = CORRIDOR
+    x0, x1 = 0.0, c["length_mm"]
+    y0, y1 = -c["width_mm"] / 2.0, c["width_mm"] / 2.0
+    h = c["height_mm"]
+    wx, wy = x1 - x0, y1 - y0
+    walls = (
+        photo_albedo("gravel", size_mm=(wx, h), tile_mm=(900, 900), texel_mm=8.0,
+                     reflectance=(0.06, 0.60)),
+        photo_albedo("brick", size_mm=(wy, h), tile_mm=(1200, 1200), texel_mm=10.0,
+                     reflectance=(0.05, 0.50)),
+        photo_albedo("brick", size_mm=(wx, h), tile_mm=(1000, 1000), texel_mm=8.0,
+                     reflectance=(0.05, 0.55), offset_px=(21, 40)),
+        photo_albedo("grass", size_mm=(wy, h), tile_mm=(1200, 1200), texel_mm=10.0,
+                     reflectance=(0.05, 0.50)),
+    )
+    floor = photo_albedo("moon", size_mm=(wx, wy), tile_mm=(1500, 1500), texel_mm=10.0,
+                         reflectance=(0.04, 0.30))
+    room = Room(x0, x1, y0, y1, h, walls, floor, ceiling_radiance=0.3)
+    lights = tuple(AreaLight(x, 0.0, h - 100.0, size_x_mm=600.0, size_y_mm=300.0,
+                             samples_per_side=2)
+                   for x in np.arange(x0 + 1250.0, x1, 2500.0))
+    ref = irradiance(np.array([[x0 + wx / 2, y1 - 0.01, 350.0]]),
+                     np.array([[0.0, -1.0, 0.0]]), lights)[0]
+    return Scene(room=room, lights=lights, ambient=0.2, irradiance_scale=1.0 / ref,
+                 shadows=False, lightmap_mm={"cylinder": 20.0, "panel": 20.0, "wall": 100.0,
+                                             "floor": 100.0},
+                 name="corridor")
+
+
+def corridor_trajectory(velocity_mm_s: float = 250.0, *, still_s: float = 5.0,
+                        drive_s: float | None = None, end_still_s: float = 2.0) -> StartStop:
+    """Still, then a straight drive down :func:`corridor_world` drifting left, then still.
+
+    The drive follows the line of :data:`CORRIDOR` (``sweep_mm`` long from
+    ``(start_x_mm, start_y_mm)``, ``drift_mm`` to the left over it: pure translation) at
+    ``velocity_mm_s`` for ``drive_s`` seconds (default: the whole line, 30 s at 250 mm/s);
+    ``ValueError`` for a drive longer than the line.
+    """
+    c = CORRIDOR
+    v = float(velocity_mm_s)
+    if not v > 0:
+        raise ValueError(f"corridor velocity must be > 0 mm/s, got {velocity_mm_s}")
+    heading = math.atan2(c["drift_mm"], c["sweep_mm"])
+    line_s = math.hypot(c["sweep_mm"], c["drift_mm"]) / v
+    drive = line_s if drive_s is None else float(drive_s)
+    if drive > line_s + 1e-9:
+        raise ValueError(f"a {drive:g} s corridor drive at {v:g} mm/s is longer than the "
+                         f"corridor's line ({line_s:.1f} s at that speed)")
+    line = WaypointTrajectory([0.0, line_s], [c["start_x_mm"], c["start_x_mm"] + c["sweep_mm"]],
+                              [c["start_y_mm"], c["start_y_mm"] + c["drift_mm"]],
+                              [heading, heading])
+    return StartStop(line, still_s=still_s, drive_s=drive, end_still_s=end_still_s)
+
+
+# ====================================================================== hall
+#: The hall's loop (mm): 6 m straights, 2 m radius, starting 3 m from the south wall of a
+#: 20 m x 14 m hall; anticlockwise, so the inside of the loop is on the camera's LEFT.
+HALL_LOOP = StadiumLoop(straight_mm=6000.0, radius_mm=2000.0, velocity_mm_s=250.0,
+                        x0_mm=5000.0, y0_mm=3000.0)
+#: Obstacles beside the loop, far apart: (arc length along the loop from its start (mm),
+#: side (+1 LEFT, -1 RIGHT), gap from the path to the surface (mm), kind, size (mm): a
+#: cylinder's radius or a partition's length). The partition stands parallel to the path.
+#: At 250 mm/s the two close posts on the LEFT pass at 1.8 s and 1.6 s (below the 2 s
+#: warning level), the others at 2.8-4.8 s; the last is reached only by drives beyond 30 s.
+HALL_OBSTACLES: tuple[tuple[float, int, float, str, float], ...] = (
+    (1200.0, +1, 450.0, "cylinder", 300.0),
+    (3000.0, -1, 700.0, "cylinder", 400.0),
+    (4800.0, +1, 1200.0, "partition", 1500.0),
+    (6900.0, +1, 400.0, "cylinder", 250.0),
+    (9000.0, -1, 900.0, "cylinder", 350.0),
+)
+#: The hall's extent (mm): x, y, height.
+HALL_SIZE_MM: tuple[float, float, float] = (20000.0, 14000.0, 5000.0)
+
+
+@lru_cache(maxsize=2)
+def hall_world(*, shadows: bool = True) -> Scene:
+    """A 20 m x 14 m x 5 m hall with a few obstacles far apart beside :data:`HALL_LOOP` (cached).
+
+    Obstacles (:data:`HALL_OBSTACLES`): four posts (radius 250-400 mm, 2.5 m tall, gravel or
+    grass prints) and one 1.5 m partition (a brick print, 2 m tall), 0.4-1.2 m from the path
+    and about 2 m apart along it; the hall's walls (the lab's photographs) are 3-11 m away
+    from the path, so most of the time nothing is close.
+
+    Parameters
+    ----------
+    shadows : bool
+        Bake the posts' shadows.
+    """
+    loop = HALL_LOOP
+    cylinders: list[Cylinder] = []
+    panels: list[Panel] = []
+    for i, (s, side, gap, kind, size) in enumerate(HALL_OBSTACLES):
+        p = loop.pose(s / loop.velocity_mm_s)
+        nx, ny = -math.sin(p.heading_rad) * side, math.cos(p.heading_rad) * side
+        if kind == "cylinder":
+            d = gap + size
+            name = ("gravel", "grass")[i % 2]
+            skin = bark_skin(circumference_mm=2.0 * math.pi * size, height_mm=2500.0,
+                             texel_mm=2.0, photo_name=name, print_mm=(350.0, 490.0))
+            cylinders.append(Cylinder(p.x_mm + d * nx, p.y_mm + d * ny, size, 2500.0, skin,
+                                      seam_deg=math.degrees(math.atan2(ny, nx)),
+                                      name=f"post{i}"))
+        else:
+            tx, ty = math.cos(p.heading_rad), math.sin(p.heading_rad)
+            cx, cy = p.x_mm + gap * nx, p.y_mm + gap * ny
+            tex = photo_albedo("brick", size_mm=(size, 2000.0), tile_mm=(800, 800),
+                               texel_mm=4.0, reflectance=(0.05, 0.55))
+            panels.append(Panel(cx - tx * size / 2, cy - ty * size / 2, cx + tx * size / 2,
+                                cy + ty * size / 2, 0.0, 2000.0, tex, name=f"partition{i}"))
+    wx, wy, h = HALL_SIZE_MM
+    room = _lab_room(x0=0.0, x1=wx, y0=0.0, y1=wy, height=h)
+    lights = tuple(AreaLight(x, y, 4000.0, samples_per_side=2)
+                   for x in np.arange(2000.0, wx - 1000.0, 3000.0)
+                   for y in np.arange(2000.0, wy - 1000.0, 3000.0))
+    ref = irradiance(np.array([[loop.x0_mm + loop.straight_mm / 2, 0.01, 350.0]]),
+                     np.array([[0.0, 1.0, 0.0]]), lights)[0]
+    return Scene(room=room, cylinders=tuple(cylinders), panels=tuple(panels), lights=lights,
+                 ambient=0.2, irradiance_scale=1.0 / ref, shadows=shadows,
+                 lightmap_mm={"cylinder": 20.0, "panel": 20.0, "wall": 250.0, "floor": 100.0},
+                 name="hall")
+
+
+def hall_trajectory(velocity_mm_s: float = 250.0, *, still_s: float = 5.0,
+                    drive_s: float = 30.0, end_still_s: float = 2.0) -> StartStop:
+    """Still, then :data:`HALL_LOOP` from its start at ``velocity_mm_s`` for ``drive_s``
+    seconds (the first straight, then into the turn), then still."""
+    loop = HALL_LOOP
+    inner = StadiumLoop(loop.straight_mm, loop.radius_mm, float(velocity_mm_s), loop.x0_mm,
+                        loop.y0_mm)
+    return StartStop(inner, still_s=still_s, drive_s=drive_s, end_still_s=end_still_s)

@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "default: the --params file's, else the paper's left:90:0:2:8)")
     parser.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                         help="hold an eq. 18 parameter fixed (default C=1), repeatable")
+    parser.add_argument("--mirror", action="append", default=[], metavar="SRC=DST",
+                        help="also write receptive field DST with SRC's fit (e.g. left=right: "
+                             "the rail grids pass the target on the left only, and the pipeline "
+                             "is left-right symmetric), repeatable")
     parser.add_argument("--merge", action="store_true",
                         help="keep the other receptive fields of an existing --out file")
     add_evaluation_arguments(parser)
@@ -111,6 +115,20 @@ def responses_from_file(path: str, algorithm: int | None) -> dict[str, tuple[lis
         if "no response column" in str(exc):
             raise
         raise ValueError(f"{p}: non-numeric value ({exc})") from None
+    return out
+
+
+def _mirrors(items: list[str], fitted: dict[str, Any]) -> dict[str, str]:
+    """``--mirror SRC=DST`` items -> {DST: SRC}; SRC must be a fitted receptive field."""
+    out: dict[str, str] = {}
+    for item in items:
+        src, eq, dst = (x.strip() for x in item.partition("="))
+        if not eq or not src or not dst or src == dst:
+            raise ValueError(f"--mirror {item!r}: expected SRC=DST with two receptive fields")
+        if src not in fitted:
+            raise ValueError(f"--mirror {item!r}: {src!r} was not fitted (fitted: "
+                             f"{', '.join(fitted)})")
+        out[dst] = src
     return out
 
 
@@ -170,6 +188,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {r.tti:7.3f} {r.n:3d}   {r.energy_mean:11.5g} {r.energy_sigma:10.4g} "
                   f"{res:10.3g}   {_fmt(r.estimate_plus_sigma):>10} {_fmt(r.estimate_mean):>9} "
                   f"{_fmt(r.estimate_minus_sigma):>10}")
+    mirrors = _mirrors(args.mirror, cals)
+    for dst, src in mirrors.items():
+        cals[dst] = cals[src]
+    if mirrors:
+        meta["mirrored"] = mirrors
     out = Path(args.out)
     if args.merge and out.exists():
         merged = load_calibrations(out)

@@ -14,30 +14,34 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
-from ttimpact_ros.core.calibration import load_calibrations
+from ttimpact_ros.core.config_files import REPO_CONFIG_DIR
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
-from ttimpact_ros.processing.estimation import LEVEL_NAMES
+from ttimpact_ros.processing.estimation import LEVEL_NAMES, resolve_calibration
+from ttimpact_ros.processing.processor_schema import processor_values
 
 COMMAND = "demo"
 HELP = "run the simulated camera through the processor and print live time-to-impact estimates"
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+CONFIG_DIR = REPO_CONFIG_DIR
 RECEPTIVE_FIELDS = ["left:90:0:2:8", "right:-90:0:2:8", "front:0:0:4:8", "rear:180:0:4:8"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=20.0,
                         help="seconds to run (0: until interrupted)")
-    parser.add_argument("--algorithm", type=int, default=4, choices=ALGORITHMS,
-                        help="processor parameters from config/algorithmN.yaml")
+    parser.add_argument("--algorithm", type=int, default=DEFAULT_ALGORITHM, choices=ALGORITHMS,
+                        help="processor parameters from config/algorithmN.yaml (default "
+                             f"{DEFAULT_ALGORITHM}, the processor's)")
     parser.add_argument("--rate", type=float, default=100.0, help="camera frame rate (Hz)")
     parser.add_argument("--print-hz", type=float, default=2.0, help="lines printed per second")
     parser.add_argument("--processes", action="store_true",
                         help="camera and processor as two processes (default: composed)")
     parser.add_argument("--calibration", type=Path,
-                        help="calibration YAML for the processor (default: "
-                             "config/calibration_algorithmN.yaml when it exists)")
+                        help="calibration YAML for the processor (default: the processor's "
+                             "'auto', config/calibration_algorithmN.yaml)")
 
 
 def _fmt_tti(t: float) -> str:
@@ -59,20 +63,16 @@ def run(args: argparse.Namespace) -> int:
     from ttimpact_ros.nodes import qos  # lazy: see above
     from ttimpact_ros.nodes.harness import NodeProcess, Probe  # lazy: see above
 
-    params = {"receptive_fields": RECEPTIVE_FIELDS, "rate_hz": float(args.rate)}
-    shipped = CONFIG_DIR / f"calibration_algorithm{args.algorithm}.yaml"
-    if args.calibration is None and shipped.is_file():
-        args.calibration = shipped
-    uncalibrated = [spec.split(":")[0] for spec in RECEPTIVE_FIELDS]
+    params: dict[str, Any] = {"receptive_fields": RECEPTIVE_FIELDS, "rate_hz": float(args.rate)}
     if args.calibration:
-        fitted = load_calibrations(args.calibration)
-        uncalibrated = [n for n in uncalibrated if n not in fitted]
         params["calibration_file"] = str(args.calibration.resolve())
+    # what the processor will use (the shipped fit of the algorithm unless --calibration)
+    calibration = resolve_calibration(
+        processor_values({k: v for k, v in params.items() if k != "rate_hz"},
+                         algorithm=args.algorithm), [s.split(":")[0] for s in RECEPTIVE_FIELDS])
     pfile = CONFIG_DIR / f"algorithm{args.algorithm}.yaml"
     if args.processes:
-        procs = [NodeProcess("processor", {"receptive_fields": RECEPTIVE_FIELDS,
-                                           **({"calibration_file": params["calibration_file"]}
-                                              if args.calibration else {})},
+        procs = [NodeProcess("processor", {k: v for k, v in params.items() if k != "rate_hz"},
                              params_file=pfile),
                  NodeProcess("camera", {"rate_hz": float(args.rate)})]
     else:
@@ -80,10 +80,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"ttimpact demo: simulated robot passing textured posts at {args.rate:g} fps -> "
           f"processor (algorithm #{args.algorithm}, "
           f"{'two processes' if args.processes else 'composed'}); Ctrl-C to stop", flush=True)
-    if uncalibrated:
-        print(f"note: {', '.join(uncalibrated)} have no fitted calibration: their seconds come "
-              "from the placeholder calibration.* parameters (see `ttimpact calibrate`)",
-              flush=True)
+    print(f"calibration: {calibration.describe()}", flush=True)
     probe = Probe("ttimpact_demo")
     est = probe.subscribe(TimeToImpactArray, qos.ESTIMATE_TOPIC, qos.reliable_qos(10))
     for p in procs:

@@ -19,6 +19,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from ttimpact_ros.core import tuned as tuned_mod
+from ttimpact_ros.core.config_files import REPO_CONFIG_DIR
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM, PRESETS_BY_NUMBER
 from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, STAGES, check_tuned,
                                       markdown_table, tuned_provenance, tuned_values, validate)
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, processor_defaults,
@@ -27,7 +29,7 @@ from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, processo
 COMMAND = "params"
 HELP = "print the processor's parameters (Markdown table, or ROS YAML per algorithm)"
 
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+CONFIG_DIR = REPO_CONFIG_DIR
 DOCS_PARAMETERS = Path(__file__).resolve().parents[2] / "docs" / "parameters.md"
 TUNED_MODULE = Path(__file__).resolve().parents[1] / "core" / "tuned.py"
 
@@ -35,8 +37,9 @@ TUNED_MODULE = Path(__file__).resolve().parents[1] / "core" / "tuned.py"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--yaml", action="store_true",
                         help="print a ROS 2 parameter file (node: ros__parameters:)")
-    parser.add_argument("--algorithm", type=int, default=4, choices=ALGORITHMS,
-                        help="the paper's algorithm whose preset gives the values (default 4)")
+    parser.add_argument("--algorithm", type=int, default=DEFAULT_ALGORITHM, choices=ALGORITHMS,
+                        help="the algorithm whose preset gives the values (default "
+                             f"{DEFAULT_ALGORITHM}, the processor's)")
     parser.add_argument("--node", default="processor_node",
                         help="node name key of the YAML file (default processor_node)")
     parser.add_argument("-o", "--output", type=Path, help="write to this file")
@@ -59,7 +62,7 @@ def _range_text(p: Any) -> str:
     return p.kind.replace("_", " ")
 
 
-def processor_yaml(algorithm: int = 4, node: str = "processor_node", *,
+def processor_yaml(algorithm: int = DEFAULT_ALGORITHM, node: str = "processor_node", *,
                    overrides: Mapping[str, Any] | None = None, note: str | None = None) -> str:
     """The parameter file of ``algorithm`` for the processor node (deterministic text).
 
@@ -73,9 +76,14 @@ def processor_yaml(algorithm: int = 4, node: str = "processor_node", *,
     values = processor_defaults(algorithm)
     if overrides:
         values.update(validate(overrides))
+    entry = PRESETS_BY_NUMBER[int(algorithm)]
+    title = ([f"# Processor parameters of the paper's algorithm #{algorithm} (Skelton, Finn &",
+              "# Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema"]
+             if entry.paper else
+             [f"# Processor parameters of algorithm #{algorithm} -- {entry.description}",
+              "# (core/presets.py; not the paper's). GENERATED from the parameter schema"])
     lines = [
-        f"# Processor parameters of the paper's algorithm #{algorithm} (Skelton, Finn &",
-        "# Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema",
+        *title,
         "# (ttimpact_ros/core/schema.py, ttimpact_ros/processing/processor_schema.py) by",
         f"#   ttimpact params --yaml --algorithm {algorithm}",
         "# Do not edit by hand: change the schema and run `ttimpact params --write-config`.",
@@ -231,7 +239,12 @@ def tuned_note(algorithm: int) -> str:
     prov = tuned_provenance(algorithm)
     if prov is None:
         return "Values: schema defaults (not tuned yet)."
-    return (f"Values: tuned on the {prov['grid']} grid by `{prov['command']}` "
+    inherited = ""
+    if "tuned_for_algorithm" in prov:
+        moved = ", ".join(f"{k} {v:g}" for k, v in prov.get("overrides", {}).items())
+        inherited = (f"#{prov['tuned_for_algorithm']}'s tuned values"
+                     + (f" with {moved} (core/presets.py)" if moved else "") + ", ")
+    return (f"Values: {inherited}tuned on the {prov['grid']} grid by `{prov['command']}` "
             f"({prov['generations']} generations, {prov['evaluations']} evaluations, "
             f"{prov['elapsed_s'] / 60:.0f} min): Gadj {prov['gadj_start']:.4g} -> "
             f"{prov['gadj']:.4g}.")

@@ -14,6 +14,11 @@ The processor is configured like the node: ``--params-file`` (a ROS parameter fi
 ``--algorithm``, ``--calibration``. The output is assembled in a hidden directory beside OUT
 and renamed into place only when complete, so an interrupted run never leaves a bag that
 looks finished; OUT must not exist (``--overwrite`` replaces it once the new one is done).
+
+A damaged input (a recording cut short, a truncated last chunk, a corrupt message) is processed
+as far as it is readable: what was lost or skipped is printed on stderr, one line each
+(the first :data:`MAX_REPORTS`), and the exit code is 0. Only when no frame at all can be read
+does it fail (exit code 2, nothing written).
 """
 from __future__ import annotations
 
@@ -24,6 +29,7 @@ from typing import Any
 import yaml
 from tqdm import tqdm
 
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.offline import OfflineProcessor, process_source
 from ttimpact_ros.processing.processor_schema import read_parameter_file
@@ -31,6 +37,8 @@ from ttimpact_ros.tools.cli import CliError
 from ttimpact_ros.tools.info import add_source_arguments, one_line, open_source_cli
 
 COMMAND = "process-bag"
+#: Skip reports printed one per line (the rest are counted).
+MAX_REPORTS = 20
 HELP = "process a bag / recording / video offline into /tti/estimate and /tti/lptc (bag, CSV)"
 
 
@@ -46,7 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
                         help="override one processor parameter (YAML value), repeatable")
     parser.add_argument("--algorithm", type=int, choices=ALGORITHMS,
-                        help="the paper's algorithm (default: the parameter file's, else 4)")
+                        help="the algorithm (default: the parameter file's, else the "
+                             f"processor's default, {DEFAULT_ALGORITHM})")
     parser.add_argument("--calibration", metavar="YAML",
                         help="calibration file (the processor's calibration_file)")
     parser.add_argument("--node-name", default="processor_node",
@@ -115,8 +124,15 @@ def run(args: argparse.Namespace) -> int:
         msg += "; rejected: " + ", ".join(f"{k} {v}" for k, v in sorted(summary.rejected.items()))
     if summary.handled:
         msg += "; restarts: " + ", ".join(f"{k} {v}" for k, v in sorted(summary.handled.items()))
+    reports = summary.source_reports
+    for line in reports[:MAX_REPORTS]:
+        print(f"ttimpact process-bag: skipped: {line}", file=sys.stderr)
+    if len(reports) > MAX_REPORTS:
+        print(f"ttimpact process-bag: skipped: ... and {len(reports) - MAX_REPORTS} more",
+              file=sys.stderr)
     if summary.skipped_by_source:
-        msg += f"; {summary.skipped_by_source} skipped by the source ({src.skipped[0]})"
+        msg += (f"; the source skipped or lost data: {summary.skipped_by_source} report(s) "
+                "listed above")
     if summary.csv:
         msg += f"; CSV {summary.csv}"
     print(msg, file=sys.stderr)

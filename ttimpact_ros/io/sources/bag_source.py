@@ -3,9 +3,16 @@ frame source; reading and writing bags is :mod:`ttimpact_ros.io.bag`.
 
 The timestamp of a frame is its ``header.stamp`` (when the light hit the sensor), or the
 bag's receive time when the stamp is zero. A message in another encoding, or of another size
-than the first, is skipped and reported in ``skipped`` (the first message decides: an
+than the first, is skipped and reported in ``skipped`` (the first readable message decides: an
 unsupported encoding there raises :class:`~ttimpact_ros.io.image_codec.UnsupportedEncoding`
 naming topic and encoding).
+
+Damaged bags (issue 14): a message that cannot be deserialised or decoded is skipped and
+reported; a bag rosbags cannot open (a recording cut short, a truncated last chunk) is read
+through :class:`~ttimpact_ros.io.bag.SalvagedBag`, whose damage reports become
+``info.warnings``; when rosbags fails part-way through a bag, the rest is read through the
+salvage reader from where rosbags stopped. Only a bag without one readable image on the topic
+raises.
 """
 from __future__ import annotations
 
@@ -15,8 +22,8 @@ from typing import Any, Iterator
 import numpy as np
 
 from ttimpact_ros.core.intensity import default_bit_depth
-from ttimpact_ros.io.bag import (IMAGE_TYPE, BagError, bag_topics, one_line, open_bag_reader,
-                                 seconds_of_stamp)
+from ttimpact_ros.io.bag import (IMAGE_TYPE, BagError, SalvagedBag, bag_topics, one_line,
+                                 open_bag_reader, seconds_of_stamp)
 from ttimpact_ros.io.image_codec import ENCODING_DTYPES, UnsupportedEncoding, encoding_dtype, \
     image_to_array
 from ttimpact_ros.io.sources.frame_source import FrameSource, SourceInfo
@@ -75,6 +82,10 @@ class BagSource(FrameSource):
         if n == 0:
             raise BagError(f"{self.path}: topic '{topic}' holds no messages")
         first = self._first_message()
+        warnings: tuple[str, ...] = ()
+        if isinstance(reader, SalvagedBag):
+            warnings = (f"{self.path}: damaged bag, read directly from its storage files "
+                        f"({n} messages in complete records on '{topic}')", *reader.damage)
         dtype = encoding_dtype(first.encoding, topic)        # UnsupportedEncoding if not
         arr = image_to_array(first, topic=topic)
         if dtype.kind == "f":
@@ -90,24 +101,73 @@ class BagSource(FrameSource):
         self._info = SourceInfo(
             kind="bag", path=self.path, width=int(arr.shape[1]), height=int(arr.shape[0]),
             encoding=first.encoding, bit_depth=bits, fps=fps, frames=int(n),
-            duration_s=span_s, topic=topic, topics=topics)
+            duration_s=span_s, topic=topic, topics=topics, warnings=warnings)
 
-    def _decode(self, conn: Any, raw: bytes) -> Any:
+    def _decode(self, reader: Any, conn: Any, t_ns: int, raw: bytes) -> Any:
         try:
-            return self._reader.deserialize(raw, conn.msgtype)
+            return reader.deserialize(raw, conn.msgtype)
         except Exception as exc:
-            raise BagError(f"{self.path}: topic '{conn.topic}': cannot deserialise a "
-                           f"message: {one_line(exc)}") from None
+            raise BagError(f"{self.path}: topic '{conn.topic}': cannot deserialise the "
+                           f"message at {t_ns} ns: {one_line(exc)}; skipped") from None
 
     def _first_message(self) -> Any:
-        for conn, _t, raw in self._reader.messages(connections=self._conns):
-            return self._decode(conn, raw)
-        raise BagError(f"{self.path}: topic '{self.topic}' holds no messages")
+        """The first message that deserialises into an image (damaged ones before it are
+        reported when iterating)."""
+        errors = []
+        for reader, conn, t_ns, raw in self._raw_messages(report=errors.append):
+            try:
+                msg = self._decode(reader, conn, t_ns, raw)
+                image_to_array(msg, topic=self.topic)
+                return msg
+            except UnsupportedEncoding:
+                return msg
+            except ValueError as exc:  # BagError included
+                errors.append(str(exc))
+        raise BagError(f"{self.path}: topic '{self.topic}' holds no readable message"
+                       + (f" ({errors[0]})" if errors else ""))
+
+    def _raw_messages(self, report: Any) -> Iterator[tuple[Any, Any, int, bytes]]:
+        """``(reader, connection, time ns, raw)`` of the topic's messages. When rosbags fails
+        part-way (a damaged chunk or page), the rest comes from :class:`SalvagedBag`, from
+        the first message after the last one delivered."""
+        it = self._reader.messages(connections=self._conns)
+        last_t: int | None = None
+        at_last = 0          # messages delivered with time == last_t
+        while True:
+            try:
+                conn, t_ns, raw = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:  # noqa: BLE001 - rosbags' readers raise assorted types
+                if isinstance(self._reader, SalvagedBag):
+                    report(f"{self.path}: reading failed ({one_line(exc)}); the rest is lost")
+                    return
+                report(f"{self.path}: rosbags stopped reading ({one_line(exc)}); the rest "
+                       "is read directly from the storage files")
+                break
+            yield self._reader, conn, t_ns, raw
+            at_last = at_last + 1 if t_ns == last_t else 1
+            last_t = t_ns
+        try:
+            salvage = SalvagedBag(self.path, reason="read through after rosbags failed")
+        except BagError as exc:
+            report(f"{exc}; the rest is lost")
+            return
+        for line in salvage.damage[1:]:
+            report(line)
+        skip = at_last
+        for conn, t_ns, raw in salvage.messages(connections=self._conns):
+            if last_t is not None and t_ns < last_t:
+                continue
+            if t_ns == last_t and skip:
+                skip -= 1
+                continue
+            yield salvage, conn, t_ns, raw
 
     def _iter(self) -> Iterator[tuple[float, np.ndarray]]:
-        for conn, t_ns, raw in self._reader.messages(connections=self._conns):
+        for reader, conn, t_ns, raw in self._raw_messages(report=self.skipped.append):
             try:
-                msg = self._decode(conn, raw)
+                msg = self._decode(reader, conn, t_ns, raw)
             except BagError as exc:
                 self.skipped.append(str(exc))
                 continue
@@ -120,7 +180,8 @@ class BagSource(FrameSource):
             try:
                 arr = image_to_array(msg, topic=self.topic)
             except ValueError as exc:
-                self.skipped.append(f"{exc}; skipped")
+                self.skipped.append(f"topic '{self.topic}': message at {t_ns} ns: {exc}; "
+                                    "skipped")
                 continue
             if arr.shape != self._shape:
                 self.skipped.append(f"topic '{self.topic}': {arr.shape[1]} x {arr.shape[0]} "

@@ -1,0 +1,131 @@
+"""Trustworthy seconds (issue 11): a still camera reads "nothing approaching", and the
+processor's defaults are calibrated.
+
+The processor runs exactly as the live node (``FrameProcessor`` with the node's defaults: our
+algorithm #5 and the calibration shipped for it) on still scenes rendered by the simulator,
+at three lighting levels and with the sensor model's noise and twice that noise.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ttimpact_ros import sim
+from ttimpact_ros.core.calibration import load_calibrations
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
+from ttimpact_ros.processing import FrameProcessor, OfflineProcessor
+from ttimpact_ros.processing.estimation import LEVEL_CLEAR, resolve_calibration
+from ttimpact_ros.processing.processor_schema import processor_values
+
+REPO = Path(__file__).resolve().parents[1]
+FIELDS = ["left:90:0:2:8", "right:-90:0:2:8"]
+RATE_HZ = 100.0
+#: Frames after the processor's warm-up (``warmup_s``, 2 s) that are counted.
+COUNTED = 300
+
+
+def _sensor(exposure: float, noise: float) -> sim.SensorModel:
+    """The default sensor at ``exposure`` (lighting), its noise scaled by ``noise``: a quarter
+    of the electrons at a quarter of the gain keeps the mean digital value and doubles both the
+    shot and the read noise."""
+    base = sim.SensorModel()
+    k = noise ** 2
+    return sim.SensorModel(exposure=exposure, electrons_per_unit=base.electrons_per_unit / k,
+                           gain_e_per_dn=base.gain_e_per_dn / k,
+                           read_noise_e=base.read_noise_e / noise)
+
+
+def _scenes() -> dict[str, tuple[sim.Scene, sim.Pose2D]]:
+    posts = sim.posts_world(seed=0)
+    rail = sim.paper_scene(0.476)                       # Table 2's orange background
+    return {"posts": (posts, sim.posts_trajectory().pose(3.0)),
+            "rail": (rail, sim.Pose2D(1200.0, -300.0))}  # the target ahead on the left
+
+
+def _still_run(algorithm: int | None, scene: sim.Scene, pose: sim.Pose2D, exposure: float,
+               noise: float, seed: int = 0) -> tuple[dict[str, np.ndarray], FrameProcessor]:
+    values = processor_values({"receptive_fields": FIELDS}, algorithm=algorithm)
+    proc = FrameProcessor(values)
+    radiance = sim.PanoramicCamera().render(scene, pose)
+    sensor = _sensor(exposure, noise)
+    n_warm = int(values["warmup_s"] * RATE_HZ)
+    levels: dict[str, list[int]] = {f.split(":")[0]: [] for f in FIELDS}
+    energy: dict[str, list[float]] = {k: [] for k in levels}
+    for k in range(n_warm + COUNTED):
+        raw = sensor.expose(radiance, sim.frame_rng(seed, k), t_s=k / RATE_HZ)
+        res = proc.process(10.0 + k / RATE_HZ, raw)
+        if k >= n_warm:
+            for e in res.estimates:
+                levels[e["receptive_field"]].append(e["level"])
+                energy[e["receptive_field"]].append(e["motion_energy"])
+    out = {k: np.array(v) for k, v in levels.items()}
+    out.update({f"{k}.energy": np.array(v) for k, v in energy.items()})
+    return out, proc
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [1.0, 2.0])
+@pytest.mark.parametrize("exposure", [1.0, 0.3, 0.1])
+@pytest.mark.parametrize("scene_name", ["posts", "rail"])
+def test_a_still_camera_reads_clear_on_every_receptive_field(scene_name: str, exposure: float,
+                                                             noise: float) -> None:
+    scene, pose = _scenes()[scene_name]
+    run, proc = _still_run(None, scene, pose, exposure, noise)
+    for name in ("left", "right"):
+        clear = float(np.mean(run[name] == LEVEL_CLEAR))
+        # the margin the issue asks for: the no-motion energy below the energy of the longest
+        # calibrated time to impact
+        cal = proc.estimators[name].calibration
+        e_longest = float(cal.tti_to_energy(cal.tti_max))
+        p99 = float(np.percentile(run[f"{name}.energy"], 99))
+        print(f"\n{scene_name} exposure {exposure} noise x{noise} {name}: CLEAR {clear:.3f}, "
+              f"no-motion energy p99 {p99:.4f} vs E({cal.tti_max:g} s) = {e_longest:.4f} "
+              f"(margin {e_longest / max(p99, 1e-12):.2f}x)")
+        assert clear >= 0.99, f"{name}: only {clear:.1%} of the still frames read CLEAR"
+        assert p99 < e_longest
+
+
+def test_the_papers_magnitude_readout_reads_a_still_camera_as_an_obstacle() -> None:
+    """Why #5 exists: #4's noise floor sits inside its calibrated range (issue 11 measured
+    3.0-3.9 s on 100 % of still frames), so the test above fails for the paper's algorithm."""
+    scene, pose = _scenes()["posts"]
+    run, proc = _still_run(4, scene, pose, 1.0, 1.0)
+    assert proc.algorithm == 4
+    assert float(np.mean(run["left"] == LEVEL_CLEAR)) < 0.5
+
+
+def test_the_processor_defaults_are_calibrated() -> None:
+    values = processor_values()
+    assert values["algorithm"] == DEFAULT_ALGORITHM and values["calibration_file"] == "auto"
+    names = [s.split(":")[0] for s in values["receptive_fields"]]
+    choice = resolve_calibration(values, names)
+    assert choice.source == "file" and choice.uncalibrated == []
+    assert Path(choice.path) == REPO / "config" / f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml"
+    shipped = load_calibrations(choice.path)
+    assert {"left", "right"} <= set(shipped)
+    assert all(c.decreasing for c in shipped.values())
+    # the placeholder curve only when asked for, and said so
+    placeholder = resolve_calibration({**values, "calibration_file": ""}, names)
+    assert placeholder.source == "parameters" and "placeholder" in placeholder.describe()
+    # a field the file does not name reports UNKNOWN, never another field's seconds
+    extra = resolve_calibration(values, [*names, "front"])
+    assert extra.uncalibrated == ["front"] and "front" in extra.describe()
+    # an algorithm without a shipped fit has none (rather than a made-up curve)
+    none = resolve_calibration(processor_values(algorithm=1), names)
+    assert none.source == "none" and none.uncalibrated == names
+
+
+def test_process_bag_defaults_give_fitted_seconds() -> None:
+    """``ttimpact process-bag`` without options: the same calibrated defaults, fitted seconds
+    within the calibrated range for an energy inside it, UNKNOWN for an uncalibrated field."""
+    proc = OfflineProcessor({"receptive_fields": [*FIELDS, "front:0:0:4:8"]})
+    cal = load_calibrations(REPO / "config" / f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml")
+    assert proc.algorithm == DEFAULT_ALGORITHM
+    assert proc.estimators["left"].calibration.to_mapping() == cal["left"].to_mapping()
+    mid = float(cal["left"].tti_to_energy(3.0))
+    assert proc.estimators["left"](mid).time_to_impact_s == pytest.approx(3.0, rel=1e-6)
+    assert math.isinf(proc.estimators["left"](0.0).time_to_impact_s)     # no motion
+    assert math.isnan(proc.estimators["front"](mid).time_to_impact_s)    # uncalibrated

@@ -1,0 +1,744 @@
+"""Per-frame accuracy in closed loop: the processor's seconds against ground truth, frame by
+frame, while a simulated robot drives (issue 11, item 4; ``ttimpact accuracy``).
+
+::
+
+    from ttimpact_ros.evaluate import accuracy
+    runs = accuracy.default_runs(quick=True)
+    report = accuracy.measure(runs, overrides={"calibration_file": "config/..."})
+    report["within_25pct"], report["methods"]["dis"]["worlds"]["corridor"]
+
+What runs
+---------
+Each run (:class:`RunSpec`) is a world and a trajectory that stands still for ``still_s``,
+drives for ``drive_s`` and stands still for ``end_still_s``
+(:class:`ttimpact_ros.sim.motion.StartStop`): the posts world of the live demo
+(:func:`~ttimpact_ros.sim.worlds.posts_world`, one layout per seed, its loop), the corridor
+(:func:`~ttimpact_ros.sim.worlds.corridor_world`) and the hall
+(:func:`~ttimpact_ros.sim.worlds.hall_world`). Frame ``k`` is captured at ``t = k / fps`` by
+:class:`ttimpact_ros.sim.SimCamera` (36 x 180 mono16 with 12 significant bits, shot and read
+noise on, noise seed = the run's seed) and fed with stamp ``t`` to a
+:class:`ttimpact_ros.processing.FrameProcessor` built from
+:func:`~ttimpact_ros.processing.processor_values` ``(overrides, algorithm=...)``: the
+processor's own defaults (calibration, levels, receptive fields, warm-up) apply unless
+overridden -- exactly what the live node would report for these frames.
+
+Methods
+-------
+* ``tti``: the processor's ``time_to_impact_s`` and ``level`` per receptive field.
+* ``dis``: the conventional-vision reference (:mod:`.dis`): the mean OpenCV DIS flow
+  magnitude in each receptive field's window of the same native frames (:class:`.DisFlow`),
+  turned into seconds with the eq. 18 logistic fitted the way the pipeline's shipped
+  calibration was (:func:`fit_dis_calibration`: target peaks of the paper grid vs TTI,
+  ``C = 1``; ``config/calibration_dis.yaml``), through the same
+  :class:`ttimpact_ros.processing.estimation.Estimator` rules (NaN / +inf, ``max_tti_s``,
+  levels) with the processor's ``calibration.max_tti_s``, level thresholds and warm-up.
+  A receptive field the DIS file does not name is uncalibrated (NaN, UNKNOWN), as the
+  processor treats a field its calibration file does not name.
+
+Ground truth
+------------
+``truth = L / v`` (eq. 15) per receptive field and frame: ``L`` the horizontal range from the
+optical centre, at the camera's height, to the first surface in the field's azimuth (its
+elevation is ignored: the paper's L is taken at the horizon), ``v`` the trajectory's speed
+(:func:`ttimpact_ros.sim.simulation.perpendicular_tti` with ``side_deg`` = the field's
+azimuth). For a field at the perpendicular (the paper's LEFT) this is the paper's "time to
+impact": the time to travel the target's perpendicular distance at the current speed, not a
+time to collision; for a field straight ahead it is the time to collision. ``+inf`` while
+the robot stands still.
+
+Metrics (per method; overall, per world, per receptive field and per run)
+-------------------------------------------------------------------------
+Frame counts are over (frame, receptive field) pairs. ``W`` is ``level_warning_s``.
+
+* ``within_25pct``: of the frames with truth in [1, 6] s, the share whose estimate is finite
+  and within +/-25 % of the truth (NaN or +inf there is a miss).
+* ``false_alarm_rate``: of the frames with truth > 2 W (still frames included: truth +inf),
+  the share whose estimate is <= W (NaN is not an alarm).
+* ``stationary_clear_rate``: of the still frames before the drive after the processor's
+  warm-up (``warmup_s <= t < still_s``), the share where every receptive field's level is
+  CLEAR ("all fields together"; per receptive field: that field's level). Each method's
+  level follows its estimate with the processor's thresholds.
+* ``detection_latency_s``: an *event* is a stretch of frames where a field's truth is <= W
+  (entered from above W or at the drive's start). It is detected at the first frame from its
+  start until ``grace_s`` (0.5 s) after its last frame whose estimate is <= W; the latency is
+  that frame's time minus the event's first frame's (0 when the estimate already alarms
+  there). ``detection_latency_s`` is the median over detected events; an event whose window
+  outlasts the recording without a detection is *censored* (neither detected nor missed).
+  ``detection_rate`` = detected / (detected + missed).
+* diagnostics: ``median_relative_error`` (signed median of ``(estimate - truth) / truth``
+  over the [1, 6] s frames with a finite estimate), ``band_no_estimate`` (share of those
+  frames with NaN or +inf), ``counts``.
+
+The issue's goals (:data:`GOALS`) are checked for every method (``goals``: value, threshold,
+``pass``); ``null`` in the JSON is a metric with no qualifying frames (or a NaN).
+"""
+from __future__ import annotations
+
+import math
+import os
+import statistics as pystats
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+
+import cv2
+import numpy as np
+
+from ttimpact_ros.core.calibration import LogisticCalibration, fit_logistic, load_calibrations
+from ttimpact_ros.core.config_files import REPO_CONFIG_DIR, find_config
+from ttimpact_ros.core.intensity import intensity_scale
+from ttimpact_ros.core.receptive_field import BaseReceptiveField, paper_receptive_field
+from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, LEVEL_UNKNOWN, Estimator,
+                                                resolve_calibration)
+from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
+from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.sim.motion import StartStop, Trajectory
+from ttimpact_ros.sim.scene import Scene
+from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
+from ttimpact_ros.sim.worlds import (CORRIDOR, corridor_trajectory, corridor_world,
+                                     hall_trajectory, hall_world, posts_trajectory, posts_world)
+
+from .dis import DIS_PRESETS, DisFlow
+
+__all__ = [
+    "BAND_S", "DEFAULT_SEEDS", "DIS_CALIBRATION_NAME", "GOALS", "GRACE_S", "METHODS",
+    "METRIC_KEYS", "TOLERANCE", "WORLDS", "Event", "RunResult", "RunSpec", "Tally",
+    "default_dis_calibration_path", "default_runs", "detection_events", "fit_dis_calibration",
+    "frame_rows", "goal_checks", "json_safe", "measure", "run_closed_loop", "series_tally",
+    "summarise",
+]
+
+#: Methods measured: the processor itself and the DIS optical-flow reference.
+METHODS: tuple[str, ...] = ("tti", "dis")
+#: Ground-truth band (s) of ``within_25pct`` and its tolerance (relative).
+BAND_S: tuple[float, float] = (1.0, 6.0)
+TOLERANCE: float = 0.25
+#: Seconds after an event's last frame within which a detection still counts.
+GRACE_S: float = 0.5
+#: Posts layouts (and noise seeds) of the default run.
+DEFAULT_SEEDS: tuple[int, ...] = (0, 1, 2)
+#: The issue's goals: metric -> (comparison, threshold).
+GOALS: dict[str, tuple[str, float]] = {
+    "within_25pct": (">=", 0.8),
+    "false_alarm_rate": ("<=", 0.01),
+    "stationary_clear_rate": (">=", 0.99),
+}
+#: The metrics every method reports (also the top-level keys of the report).
+METRIC_KEYS: tuple[str, ...] = ("within_25pct", "false_alarm_rate", "stationary_clear_rate",
+                                "detection_latency_s")
+
+#: File name of the shipped DIS calibration (``config/``).
+DIS_CALIBRATION_NAME = "calibration_dis.yaml"
+
+
+def default_dis_calibration_path() -> Path:
+    """The shipped ``calibration_dis.yaml`` (:func:`~ttimpact_ros.core.config_files.find_config`:
+    the source tree's ``config/`` first, then the ament share directories); the source
+    tree's path when none is found (so the error names it)."""
+    return find_config(DIS_CALIBRATION_NAME) or REPO_CONFIG_DIR / DIS_CALIBRATION_NAME
+
+
+# ============================================================================ the runs
+def _posts(spec: "RunSpec") -> tuple[Scene, Trajectory]:
+    return posts_world(spec.seed), StartStop(posts_trajectory(spec.speed_mm_s), spec.still_s,
+                                             spec.drive_s, spec.end_still_s)
+
+
+def _corridor(spec: "RunSpec") -> tuple[Scene, Trajectory]:
+    # The corridor's line is finite: a faster or longer drive is cut to the line.
+    line_s = math.hypot(CORRIDOR["sweep_mm"], CORRIDOR["drift_mm"]) / spec.speed_mm_s
+    return corridor_world(), corridor_trajectory(
+        spec.speed_mm_s, still_s=spec.still_s, drive_s=min(spec.drive_s, line_s),
+        end_still_s=spec.end_still_s)
+
+
+def _hall(spec: "RunSpec") -> tuple[Scene, Trajectory]:
+    return hall_world(), hall_trajectory(spec.speed_mm_s, still_s=spec.still_s,
+                                         drive_s=spec.drive_s, end_still_s=spec.end_still_s)
+
+
+#: World name -> (scene, trajectory) of a run (a new world is one function and one entry).
+WORLDS: dict[str, Callable[["RunSpec"], tuple[Scene, Trajectory]]] = {
+    "posts": _posts, "corridor": _corridor, "hall": _hall,
+}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run: a world, its trajectory's timing and speed, a seed.
+
+    ``seed`` is the posts world's layout and every run's sensor-noise seed.
+    """
+
+    world: str
+    seed: int = 0
+    speed_mm_s: float = 250.0
+    still_s: float = 5.0
+    drive_s: float = 30.0
+    end_still_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.world not in WORLDS:
+            raise ValueError(f"unknown world {self.world!r} (known: {', '.join(WORLDS)})")
+        if not (self.speed_mm_s > 0 and math.isfinite(self.speed_mm_s)):
+            raise ValueError(f"speed must be > 0 mm/s, got {self.speed_mm_s}")
+
+    @property
+    def name(self) -> str:
+        return f"posts-s{self.seed}" if self.world == "posts" else self.world
+
+    def build(self) -> tuple[Scene, Trajectory]:
+        """The scene and the (still, drive, still) trajectory."""
+        return WORLDS[self.world](self)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "world": self.world, "seed": self.seed,
+                "speed_mm_s": self.speed_mm_s, "still_s": self.still_s,
+                "drive_s": self.drive_s, "end_still_s": self.end_still_s}
+
+
+def default_runs(*, quick: bool = False, seeds: Sequence[int] = DEFAULT_SEEDS,
+                 speed_mm_s: float = 250.0, worlds: Sequence[str] | None = None
+                 ) -> list[RunSpec]:
+    """The runs of ``ttimpact accuracy``.
+
+    Default: the posts world for each seed, the corridor and the hall (noise seed: the first
+    seed), each 5 s still, 30 s driving, 2 s still. ``quick``: one posts run (the first seed)
+    and one corridor run, 3 s still, 4 s driving, 1 s still. ``worlds`` keeps only those.
+    """
+    seeds = [int(s) for s in seeds] or [0]
+    if quick:
+        timing = {"still_s": 3.0, "drive_s": 4.0, "end_still_s": 1.0}
+        runs = [RunSpec("posts", seeds[0], speed_mm_s, **timing),
+                RunSpec("corridor", seeds[0], speed_mm_s, **timing)]
+    else:
+        runs = [RunSpec("posts", s, speed_mm_s) for s in seeds]
+        runs += [RunSpec("corridor", seeds[0], speed_mm_s), RunSpec("hall", seeds[0],
+                                                                    speed_mm_s)]
+    if worlds is not None:
+        unknown = sorted(set(worlds) - set(WORLDS))
+        if unknown:
+            raise ValueError(f"unknown world(s) {unknown} (known: {', '.join(WORLDS)})")
+        runs = [r for r in runs if r.world in worlds]
+    return runs
+
+
+# ============================================================================ one run
+@dataclass
+class RunResult:
+    """Per-frame series of one run: ``(N,)`` time and masks, ``(N, n_rf)`` per field.
+
+    ``estimates[method]`` seconds (NaN / +inf as reported), ``levels[method]`` the level,
+    ``responses[method]`` the motion energy (``tti``) or DIS flow (``dis``); ``stationary``
+    the still frames after warm-up before the drive; ``moving`` the driving frames.
+    """
+
+    spec: RunSpec
+    receptive_fields: list[str]
+    t_s: np.ndarray
+    truth_s: np.ndarray
+    moving: np.ndarray
+    stationary: np.ndarray
+    estimates: dict[str, np.ndarray]
+    levels: dict[str, np.ndarray]
+    responses: dict[str, np.ndarray]
+    rejected: int = 0
+    seconds: float = 0.0
+
+
+def _dis_estimators(values: Mapping[str, Any], names: Sequence[str],
+                    calibrations: Mapping[str, LogisticCalibration]) -> dict[str, Estimator]:
+    """One estimator per receptive field from the DIS calibrations, with the processor's
+    range limit, levels and warm-up; a field the file does not name is uncalibrated (its
+    estimates NaN), the processor's rule for its own calibration file."""
+    return {n: Estimator(calibrations.get(n), max_tti_s=values["calibration.max_tti_s"],
+                         level_alert_s=values["level_alert_s"],
+                         level_warning_s=values["level_warning_s"],
+                         level_monitor_s=values["level_monitor_s"],
+                         warmup_s=values["warmup_s"])
+            for n in names}
+
+
+def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
+                    methods: Sequence[str] = METHODS,
+                    dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
+                    dis_preset: str = "medium", fps: float = 100.0,
+                    progress: Callable[[int], Any] | None = None) -> RunResult:
+    """Drive one run frame by frame through the processor (and DIS); module docstring.
+
+    Parameters
+    ----------
+    spec : RunSpec
+    values : mapping
+        Complete processor parameters (:func:`~ttimpact_ros.processing.processor_values`).
+    methods : sequence of {"tti", "dis"}
+    dis_calibrations : mapping, optional
+        Receptive-field name -> DIS calibration (needed for ``"dis"``).
+    dis_preset : str
+        DIS preset (:data:`~.dis.DIS_PRESETS`).
+    fps : float
+        Frame rate: frame ``k`` is captured and stamped at ``k / fps``.
+    progress : callable, optional
+        Called with the number of frames done since the last call.
+    """
+    t0 = time.perf_counter()
+    methods = list(methods)
+    unknown = sorted(set(methods) - set(METHODS))
+    if unknown or not methods:
+        raise ValueError(f"methods must be a non-empty subset of {METHODS}, got {methods}")
+    if not (fps > 0 and math.isfinite(fps)):
+        raise ValueError(f"fps must be > 0, got {fps}")
+    scene, traj = spec.build()
+    cam = SimCamera(scene, seed=spec.seed)      # the default sensor: shot and read noise on
+    proc = FrameProcessor(values)
+    rfs: list[BaseReceptiveField] = list(proc.receptive_fields)
+    names = [rf.name for rf in rfs]
+    n = int(round(traj.duration_s * fps))
+    shape = (n, len(rfs))
+    t = np.arange(n) / fps
+    truth = np.empty(shape)
+    est = {m: np.full(shape, np.nan) for m in methods}
+    lev = {m: np.full(shape, LEVEL_UNKNOWN, np.int8) for m in methods}
+    resp = {m: np.full(shape, np.nan) for m in methods}
+    dis = dis_est = None
+    if "dis" in methods:
+        if dis_calibrations is None:
+            raise ValueError("the 'dis' method needs dis_calibrations")
+        dis = DisFlow(dis_preset)
+        dis_est = _dis_estimators(values, names, dis_calibrations)
+        scale = intensity_scale(np.uint16, mono16_bits=int(values["mono16_bits"]))
+    height = float(getattr(cam.camera, "height_mm", 350.0))
+    rejected = 0
+    old_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)        # DIS on one thread: deterministic, and lean on shared CPUs
+    try:
+        for k in range(n):
+            tk = float(t[k])
+            raw = cam.capture(traj.pose(tk), tk, k)
+            for j, rf in enumerate(rfs):
+                truth[k, j] = perpendicular_tti(scene, traj, tk, side_deg=rf.azimuth_deg,
+                                                height_mm=height)
+            if "tti" in est:
+                try:
+                    res = proc.process(tk, raw)
+                except FrameRejected:      # counted; the frame's estimates stay NaN/UNKNOWN
+                    rejected += 1
+                else:
+                    for j, e in enumerate(res.estimates):
+                        est["tti"][k, j] = e["time_to_impact_s"]
+                        lev["tti"][k, j] = e["level"]
+                        resp["tti"][k, j] = e["motion_energy"]
+            if dis is not None and dis_est is not None:
+                mag = dis.step(raw, scale=scale)
+                for j, rf in enumerate(rfs):
+                    flow = float(rf.mean(mag))
+                    e = dis_est[rf.name](flow, tk)
+                    est["dis"][k, j], lev["dis"][k, j], resp["dis"][k, j] = (
+                        e.time_to_impact_s, e.level, flow)
+            if progress is not None and (k % 100 == 99 or k == n - 1):
+                progress(k % 100 + 1)
+    finally:
+        cv2.setNumThreads(old_threads)
+    assert isinstance(traj, StartStop)
+    moving = np.array([traj.moving(x) for x in t], bool)
+    stationary = (t >= float(values["warmup_s"])) & (t < traj.still_s)
+    return RunResult(spec, names, t, truth, moving, stationary, est, lev, resp, rejected,
+                     time.perf_counter() - t0)
+
+
+# ============================================================================ the metrics
+@dataclass
+class Event:
+    """One approach: a stretch where a field's truth is <= the warning level."""
+
+    start_s: float
+    end_s: float
+    min_truth_s: float
+    status: str                     # "detected", "missed" or "censored"
+    latency_s: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"start_s": self.start_s, "end_s": self.end_s, "min_truth_s": self.min_truth_s,
+                "status": self.status, "latency_s": self.latency_s}
+
+
+def detection_events(t_s: np.ndarray, truth_s: np.ndarray, estimate_s: np.ndarray, *,
+                     warning_s: float, grace_s: float = GRACE_S) -> list[Event]:
+    """The approach events of one field's series and their detection (module docstring).
+
+    Parameters
+    ----------
+    t_s, truth_s, estimate_s : array_like, shape (N,)
+        Frame times (increasing), ground truth and estimates (s).
+    warning_s : float
+        The warning level ``W``: an event is truth <= W, a detection estimate <= W.
+    grace_s : float
+        How long after an event's last frame a detection still counts.
+    """
+    t = np.asarray(t_s, float)
+    tr = np.asarray(truth_s, float)
+    es = np.asarray(estimate_s, float)
+    low = tr <= warning_s
+    with np.errstate(invalid="ignore"):
+        alarm = es <= warning_s               # NaN compares False: no alarm
+    events: list[Event] = []
+    k, n = 0, t.size
+    while k < n:
+        if not low[k]:
+            k += 1
+            continue
+        a = k
+        while k < n and low[k]:
+            k += 1
+        b = k - 1                                   # last frame of the event
+        close = t[b] + grace_s
+        window = np.flatnonzero(alarm[a:] & (t[a:] <= close + 1e-9))
+        if window.size:
+            j = a + int(window[0])
+            events.append(Event(float(t[a]), float(t[b]), float(tr[a:b + 1].min()),
+                                "detected", float(t[j] - t[a])))
+        else:
+            status = "censored" if t[-1] < close - 1e-9 else "missed"
+            events.append(Event(float(t[a]), float(t[b]), float(tr[a:b + 1].min()), status))
+    return events
+
+
+@dataclass
+class Tally:
+    """Counts behind the metrics; tallies add up (runs, worlds, receptive fields)."""
+
+    frames: int = 0
+    band: int = 0
+    band_within: int = 0
+    band_no_estimate: int = 0
+    far: int = 0
+    far_alarm: int = 0
+    stationary: int = 0
+    stationary_clear: int = 0
+    detected: int = 0
+    missed: int = 0
+    censored: int = 0
+    latencies_s: list[float] = field(default_factory=list)
+    relative_errors: list[float] = field(default_factory=list)
+
+    def __add__(self, other: "Tally") -> "Tally":
+        out = Tally()
+        for f in ("frames", "band", "band_within", "band_no_estimate", "far", "far_alarm",
+                  "stationary", "stationary_clear", "detected", "missed", "censored"):
+            setattr(out, f, getattr(self, f) + getattr(other, f))
+        out.latencies_s = self.latencies_s + other.latencies_s
+        out.relative_errors = self.relative_errors + other.relative_errors
+        return out
+
+    @property
+    def events(self) -> int:
+        return self.detected + self.missed + self.censored
+
+    def metrics(self) -> dict[str, Any]:
+        """The metric block (rates NaN where nothing qualifies)."""
+        def rate(num: int, den: int) -> float:
+            return num / den if den else math.nan
+
+        return {
+            "within_25pct": rate(self.band_within, self.band),
+            "false_alarm_rate": rate(self.far_alarm, self.far),
+            "stationary_clear_rate": rate(self.stationary_clear, self.stationary),
+            "detection_latency_s": (float(pystats.median(self.latencies_s))
+                                    if self.latencies_s else math.nan),
+            "detection_rate": rate(self.detected, self.detected + self.missed),
+            "median_relative_error": (float(np.median(self.relative_errors))
+                                      if self.relative_errors else math.nan),
+            "band_no_estimate": rate(self.band_no_estimate, self.band),
+            "counts": {
+                "frames": self.frames, "frames_truth_1_6": self.band,
+                "frames_within_25pct": self.band_within,
+                "frames_truth_above_2w": self.far, "false_alarms": self.far_alarm,
+                "stationary_frames": self.stationary,
+                "stationary_clear": self.stationary_clear, "events": self.events,
+                "detected": self.detected, "missed": self.missed, "censored": self.censored,
+            },
+        }
+
+
+def series_tally(t_s: np.ndarray, truth_s: np.ndarray, estimate_s: np.ndarray,
+                 level: np.ndarray, stationary: np.ndarray, *, warning_s: float,
+                 band_s: tuple[float, float] = BAND_S, tolerance: float = TOLERANCE,
+                 grace_s: float = GRACE_S, events_out: list[Event] | None = None) -> Tally:
+    """The tally of one receptive field's series, all ``(N,)`` arrays: frame times, truth,
+    estimates (s), levels and the stationary mask (module docstring for the definitions);
+    ``events_out`` receives the series' approach events."""
+    tr = np.asarray(truth_s, float)
+    es = np.asarray(estimate_s, float)
+    st = np.asarray(stationary, bool)
+    lv = np.asarray(level)
+    out = Tally(frames=int(tr.size))
+    band = (tr >= band_s[0]) & (tr <= band_s[1])
+    finite = np.isfinite(es)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = (es - tr) / tr
+    ok = band & finite & (np.abs(rel) <= tolerance)
+    out.band, out.band_within = int(band.sum()), int(ok.sum())
+    out.band_no_estimate = int((band & ~finite).sum())
+    out.relative_errors = rel[band & finite].tolist()
+    far = tr > 2.0 * warning_s
+    with np.errstate(invalid="ignore"):
+        alarm = es <= warning_s
+    out.far, out.far_alarm = int(far.sum()), int((far & alarm).sum())
+    clear = lv == LEVEL_CLEAR
+    out.stationary, out.stationary_clear = int(st.sum()), int((st & clear).sum())
+    events = detection_events(t_s, tr, es, warning_s=warning_s, grace_s=grace_s)
+    for ev in events:
+        setattr(out, ev.status, getattr(out, ev.status) + 1)
+        if ev.latency_s is not None:
+            out.latencies_s.append(ev.latency_s)
+    if events_out is not None:
+        events_out.extend(events)
+    return out
+
+
+def _run_tallies(r: RunResult, method: str, warning_s: float, grace_s: float
+                 ) -> tuple[list[Tally], Tally, list[dict[str, Any]]]:
+    """Per-field tallies, the run's all-fields tally and its events, for one method."""
+    per_rf, events = [], []
+    for j, name in enumerate(r.receptive_fields):
+        found: list[Event] = []
+        per_rf.append(series_tally(r.t_s, r.truth_s[:, j], r.estimates[method][:, j],
+                                   r.levels[method][:, j], r.stationary,
+                                   warning_s=warning_s, grace_s=grace_s, events_out=found))
+        events += [{"run": r.spec.name, "receptive_field": name, **ev.to_dict()}
+                   for ev in found]
+    total = sum(per_rf[1:], per_rf[0])
+    # all fields together: a still frame counts as clear only when every field is CLEAR
+    clear_all = (r.levels[method] == LEVEL_CLEAR).all(axis=1)
+    total.stationary = int(r.stationary.sum())
+    total.stationary_clear = int((r.stationary & clear_all).sum())
+    return per_rf, total, events
+
+
+def goal_checks(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Each goal of :data:`GOALS`: ``value``, ``goal`` (e.g. ``">= 0.8"``), ``pass``
+    (False when the value is NaN: nothing measured is not a pass)."""
+    out = {}
+    for key, (op, thr) in GOALS.items():
+        v = float(metrics[key])
+        ok = (v >= thr) if op == ">=" else (v <= thr)
+        out[key] = {"value": v, "goal": f"{op} {thr:g}", "threshold": thr,
+                    "pass": bool(ok and not math.isnan(v))}
+    return out
+
+
+def summarise(results: Sequence[RunResult], method: str, *, warning_s: float,
+              grace_s: float = GRACE_S) -> dict[str, Any]:
+    """One method's block: the metrics overall, ``goals``, ``worlds``, ``receptive_fields``,
+    ``runs`` and ``events``."""
+    overall: Tally | None = None
+    worlds: dict[str, Tally] = {}
+    fields: dict[str, Tally] = {}
+    runs: dict[str, dict[str, Any]] = {}
+    events: list[dict[str, Any]] = []
+    for r in results:
+        per_rf, total, ev = _run_tallies(r, method, warning_s, grace_s)
+        events += ev
+        overall = total if overall is None else overall + total
+        worlds[r.spec.world] = worlds[r.spec.world] + total if r.spec.world in worlds \
+            else total
+        for name, t in zip(r.receptive_fields, per_rf):
+            fields[name] = fields[name] + t if name in fields else t
+        runs[r.spec.name] = total.metrics()
+    if overall is None:
+        raise ValueError("no runs to summarise")
+    out = overall.metrics()
+    out["goals"] = goal_checks(out)
+    out["worlds"] = {w: t.metrics() for w, t in worlds.items()}
+    out["receptive_fields"] = {n: t.metrics() for n, t in fields.items()}
+    out["runs"] = runs
+    out["events"] = events
+    return out
+
+
+# ============================================================================ the report
+def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = None,
+            algorithm: int | None = None, methods: Sequence[str] = METHODS,
+            dis_calibration: str | os.PathLike[str] | None = None,
+            dis_preset: str = "medium", fps: float = 100.0, grace_s: float = GRACE_S,
+            progress: Callable[[int], Any] | None = None,
+            log: Callable[[str], Any] | None = None,
+            keep: list[RunResult] | None = None) -> dict[str, Any]:
+    """Run every run through every method and report (the JSON of ``ttimpact accuracy``).
+
+    Parameters
+    ----------
+    runs : sequence of RunSpec
+    overrides : mapping, optional
+        Processor parameters over its defaults (as ``--params-file`` / ``-p``).
+    algorithm : int, optional
+        The paper's algorithm (default: the overrides', else 4).
+    methods : sequence of {"tti", "dis"}
+    dis_calibration : path, optional
+        DIS calibration file (default :func:`default_dis_calibration_path`).
+    dis_preset, fps, grace_s :
+        See :func:`run_closed_loop` and :func:`detection_events`.
+    progress, log : callable, optional
+        Frames done; one line per finished run.
+    keep : list, optional
+        Receives the :class:`RunResult` of every run (per-frame series, e.g. for a CSV).
+
+    Returns
+    -------
+    dict
+        Layout in docs/accuracy.md: the four metrics of the primary method (``tti`` when
+        measured) and its ``goals`` at the top level, ``primary_method``, ``methods``
+        (``{"tti": {...}, "dis": {...}}``, each with the same keys), ``settings``, ``runs``,
+        ``seconds``, ``frames``.
+    """
+    t0 = time.perf_counter()
+    methods = list(dict.fromkeys(methods))
+    if not methods or set(methods) - set(METHODS):
+        raise ValueError(f"methods must be a non-empty subset of {', '.join(METHODS)}, "
+                         f"got {methods}")
+    if dis_preset not in DIS_PRESETS:
+        raise ValueError(f"DIS preset {dis_preset!r} is not one of {', '.join(DIS_PRESETS)}")
+    if not runs:
+        raise ValueError("no runs")
+    values = processor_values(overrides, algorithm=algorithm)
+    warning_s = float(values["level_warning_s"])
+    dis_cals: dict[str, LogisticCalibration] | None = None
+    dis_path = None
+    if "dis" in methods:
+        dis_path = Path(dis_calibration) if dis_calibration else default_dis_calibration_path()
+        dis_cals = load_calibrations(dis_path)
+    results: list[RunResult] = []
+    for spec in runs:
+        r = run_closed_loop(spec, values, methods=methods, dis_calibrations=dis_cals,
+                            dis_preset=dis_preset, fps=fps, progress=progress)
+        results.append(r)
+        if log is not None:
+            log(f"{spec.name}: {r.t_s.size} frames in {r.seconds:.1f} s"
+                + (f" ({r.rejected} rejected)" if r.rejected else ""))
+    if keep is not None:
+        keep.extend(results)
+    blocks = {m: summarise(results, m, warning_s=warning_s, grace_s=grace_s) for m in methods}
+    primary = "tti" if "tti" in blocks else methods[0]
+    names = results[0].receptive_fields
+    choice = resolve_calibration(values, names)
+    settings: dict[str, Any] = {
+        "algorithm": int(values["algorithm"]),
+        "receptive_fields": list(values["receptive_fields"]),
+        "calibration_file": values["calibration_file"],
+        "calibration": {"source": choice.source, "path": choice.path or None,
+                        "uncalibrated": choice.uncalibrated, "describe": choice.describe()},
+        "calibration_parameters": None if choice.source != "parameters" else {
+            k: values[f"calibration.{k}"] for k in ("A", "K", "B", "C", "Q", "V")},
+        "calibration_max_tti_s": values["calibration.max_tti_s"],
+        "level_alert_s": values["level_alert_s"], "level_warning_s": warning_s,
+        "level_monitor_s": values["level_monitor_s"], "warmup_s": values["warmup_s"],
+        "overrides": dict(overrides or {}),
+        "fps": fps, "sensor_noise": True,
+        "speed_mm_s": sorted({r.speed_mm_s for r in runs}),
+        "seeds": sorted({r.seed for r in runs}),
+        "worlds": list(dict.fromkeys(r.world for r in runs)),
+        "band_s": list(BAND_S), "tolerance": TOLERANCE, "grace_s": grace_s,
+        "methods": methods,
+        "truth": "L / v: horizontal range at the camera's height along each receptive "
+                 "field's azimuth over the speed (eq. 15); +inf while still",
+    }
+    if dis_cals is not None:
+        settings["dis"] = {"preset": dis_preset, "calibration_file": str(dis_path),
+                           "uncalibrated": [n for n in names if n not in dis_cals]}
+    report: dict[str, Any] = {k: blocks[primary][k] for k in METRIC_KEYS}
+    report.update(primary_method=primary, goals=blocks[primary]["goals"], methods=blocks,
+                  settings=settings,
+                  runs=[{**r.spec.to_dict(), "frames": int(r.t_s.size),
+                         "rejected": r.rejected, "seconds": r.seconds} for r in results],
+                  frames=int(sum(r.t_s.size for r in results)),
+                  seconds=time.perf_counter() - t0)
+    return report
+
+
+def frame_rows(results: Iterable[RunResult]) -> Iterator[dict[str, Any]]:
+    """One row per frame, receptive field and method (for a CSV): run, world, t_s, field,
+    method, truth_s, estimate_s, level, response, moving, stationary."""
+    for r in results:
+        for m in r.estimates:
+            for j, name in enumerate(r.receptive_fields):
+                for k in range(r.t_s.size):
+                    yield {"run": r.spec.name, "world": r.spec.world,
+                           "t_s": round(float(r.t_s[k]), 6), "receptive_field": name,
+                           "method": m, "truth_s": float(r.truth_s[k, j]),
+                           "estimate_s": float(r.estimates[m][k, j]),
+                           "level": int(r.levels[m][k, j]),
+                           "response": float(r.responses[m][k, j]),
+                           "moving": bool(r.moving[k]), "stationary": bool(r.stationary[k])}
+
+
+def json_safe(x: Any) -> Any:
+    """Plain JSON: NaN and +/-inf become ``null`` (no qualifying frames / no estimate)."""
+    if isinstance(x, Mapping):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return json_safe(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+# ============================================================================ DIS calibration
+def fit_dis_calibration(grid: str | os.PathLike[str] = "paper", *, preset: str = "medium",
+                        cache_dir: str | os.PathLike[str] | None = None,
+                        jobs: int | None = None, seed: int = 0,
+                        fixed: Mapping[str, float] | None = None,
+                        mirror: Sequence[str] = ("right",), progress: bool = False
+                        ) -> tuple[dict[str, LogisticCalibration], dict[str, Any]]:
+    """Fit eq. 18 to DIS responses the way the pipeline's shipped calibration was fitted.
+
+    ``config/calibration_algorithm4.yaml`` came from ``ttimpact reproduce --grid paper``
+    followed by ``ttimpact calibrate --responses report.json``: the target peak per recording
+    of the paper's receptive field (:class:`~.fitness.GridEvaluation`, section 4.2) against
+    ground-truth TTI, sigma-weighted least squares on the group means with ``C = 1``
+    (:func:`~ttimpact_ros.core.calibration.fit_logistic`). This does the same with
+    ``GridEvaluation.responses("dis")`` (:mod:`.dis`) on ``grid`` (``"quick"``, ``"paper"``
+    or a ``ttimpact simulate`` manifest directory); the fields in ``mirror`` get the left
+    field's curve, as the shipped file's ``right`` does. ``fixed`` defaults to ``C = 1``
+    (``ttimpact calibrate``'s default).
+
+    Returns
+    -------
+    (calibrations, metadata)
+        Receptive-field name -> curve, and the metadata for the file (fit residuals and the
+        Table 4 rows per field).
+    """
+    from .fitness import GridEvaluation   # lazy: start-up time (the frame cache and grid)
+
+    fixed = dict({"C": 1.0} if fixed is None else fixed)
+    ev = GridEvaluation(grid, cache_dir=cache_dir, jobs=jobs, grid_kw={"seed": seed},
+                        receptive_fields=(paper_receptive_field(),), progress=progress)
+    t0 = time.perf_counter()
+    resp = ev.responses("dis", {"preset": preset})
+    tti = [p.tti_s for p in ev.plans]
+    cals: dict[str, LogisticCalibration] = {}
+    fits: dict[str, Any] = {}
+    for name, r in resp.items():
+        fit = fit_logistic(tti, r.target, fixed=fixed, name=name)
+        cals[name] = fit.calibration
+        fits[name] = {"rms_residual": fit.rms_residual, "chi2": fit.chi2,
+                      "residuals": fit.residuals.tolist(),
+                      "table4": [row.to_dict() for row in fit.table4]}
+    left = next(iter(cals.values()))
+    for m in mirror:
+        if m not in cals:
+            cals[m] = LogisticCalibration(**left.params, tti_min=left.tti_min,
+                                          tti_max=left.tti_max, name=m)
+    meta = {"method": "dis", "preset": preset, "fixed": fixed, "grid": str(grid), "seed": seed,
+            "recordings": len(ev.plans), "frames": ev.n_frames,
+            "warmup_s": ev.warmup_s, "lag_s": ev.lag_s,
+            "response": "mean DIS flow magnitude (pixels per frame) in the receptive field's "
+                        "window; target peak per recording (section 4.2)",
+            "mirrored": [m for m in mirror], "seconds": time.perf_counter() - t0,
+            "fits": fits}
+    return cals, meta

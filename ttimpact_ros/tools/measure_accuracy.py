@@ -1,0 +1,245 @@
+"""``ttimpact accuracy [--quick] [--json OUT]``: per-frame accuracy of the processor in closed
+loop, beside an OpenCV DIS optical-flow estimate (issue 11, item 4).
+
+The simulated robot stands still, drives and stands still again in the posts world (one
+layout per ``--seeds`` entry), a corridor and an open hall; every frame goes through the
+processor node's exact per-frame logic (:class:`ttimpact_ros.processing.FrameProcessor`) and
+each receptive field's estimate is compared with that field's ground truth ``L / v``. The
+metrics (``within_25pct``, ``false_alarm_rate``, ``stationary_clear_rate``,
+``detection_latency_s``), their definitions and the JSON layout are in
+:mod:`ttimpact_ros.evaluate.accuracy` and docs/accuracy.md.
+
+The processor is configured like ``ttimpact process-bag``: ``--params-file``, ``-p
+NAME:=VALUE``, ``--algorithm``, ``--calibration``; otherwise its defaults apply. The DIS
+reference reads ``config/calibration_dis.yaml`` (``--dis-calibration``), which this command
+also writes: ``ttimpact accuracy --fit-dis-calibration OUT --grid paper`` fits the eq. 18
+logistic to DIS responses on the grid the pipeline's shipped calibration came from.
+
+(The module is ``measure_accuracy`` because module names are distinct across the package and
+``evaluate/accuracy.py`` holds the measurement.)
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from typing import Any
+
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
+from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.processing.processor_schema import read_parameter_file
+from ttimpact_ros.tools.process_bag import parse_overrides
+
+COMMAND = "accuracy"
+HELP = ("per-frame time-to-impact accuracy in closed loop (posts, corridor, hall) beside "
+        "DIS optical flow; JSON report")
+
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true",
+                        help="one short posts run and one short corridor run (~8 s each)")
+    parser.add_argument("--json", metavar="OUT", help="write the report as JSON")
+    parser.add_argument("--csv", metavar="FILE",
+                        help="also write every frame (run, t, field, method, truth, estimate, "
+                             "level) as CSV")
+    parser.add_argument("--methods", default="tti,dis",
+                        help="comma-separated subset of tti,dis (default both)")
+    parser.add_argument("--worlds", default=None,
+                        help="comma-separated subset of posts,corridor,hall (default: all of "
+                             "the run set)")
+    parser.add_argument("--seeds", default="0,1,2",
+                        help="posts layouts, one run each; the first is also the corridor's "
+                             "and hall's noise seed (default 0,1,2; --quick uses the first)")
+    parser.add_argument("--speed", type=float, default=250.0, metavar="MM_S",
+                        help="driving speed in mm/s (default 250, the live demo's)")
+    parser.add_argument("--fps", type=float, default=100.0,
+                        help="frame rate of capture and stamps (default 100)")
+    parser.add_argument("--params-file", dest="params_file", metavar="YAML",
+                        help="processor parameters (ROS parameter file or flat YAML)")
+    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
+                        help="override one processor parameter (YAML value), repeatable")
+    parser.add_argument("--algorithm", type=int, choices=ALGORITHMS,
+                        help="the algorithm (default: the parameter file's, else the "
+                             f"processor's default, {DEFAULT_ALGORITHM})")
+    parser.add_argument("--calibration", metavar="YAML",
+                        help="calibration file (the processor's calibration_file)")
+    parser.add_argument("--node-name", default="processor_node",
+                        help="section of --params-file to read (default processor_node)")
+    parser.add_argument("--dis-calibration", metavar="YAML",
+                        help="DIS calibration (default config/calibration_dis.yaml)")
+    parser.add_argument("--dis-preset", default="medium",
+                        help="OpenCV DIS preset: ultrafast, fast or medium (default medium)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    fit = parser.add_argument_group("fitting the DIS calibration")
+    fit.add_argument("--fit-dis-calibration", metavar="OUT",
+                     help="instead of measuring: fit eq. 18 to DIS target responses on --grid "
+                          "and write the calibration file OUT")
+    fit.add_argument("--grid", choices=("quick", "paper"), default="paper",
+                     help="grid for --fit-dis-calibration (default paper, as the shipped "
+                          "calibration_algorithm4.yaml)")
+    fit.add_argument("--cache", metavar="DIR",
+                     help="frame cache (default $TTIMPACT_CACHE or ~/.cache/ttimpact)")
+    fit.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                     help="processes rendering the grid (default: CPUs)")
+
+
+def _csv_list(text: str | None, what: str) -> list[str] | None:
+    """Comma-separated names (validated where they are used: the evaluation's tables)."""
+    if text is None:
+        return None
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    if not items:
+        raise ValueError(f"--{what} is empty")
+    return items
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this run (recorded in the JSON and the calibration)."""
+    parts = ["ttimpact", COMMAND]
+    if args.fit_dis_calibration:
+        parts += ["--fit-dis-calibration", args.fit_dis_calibration, "--grid", args.grid,
+                  "--dis-preset", args.dis_preset]
+        if args.seeds != "0,1,2":
+            parts += ["--seeds", args.seeds]
+        return " ".join(shlex.quote(p) for p in parts)
+    flags = [("--quick", args.quick)]
+    parts += [f for f, on in flags if on]
+    for opt, val, default in (
+            ("--methods", args.methods, "tti,dis"), ("--worlds", args.worlds, None),
+            ("--seeds", args.seeds, "0,1,2"), ("--speed", args.speed, 250.0),
+            ("--fps", args.fps, 100.0), ("--params-file", args.params_file, None),
+            ("--algorithm", args.algorithm, None), ("--calibration", args.calibration, None),
+            ("--dis-calibration", args.dis_calibration, None),
+            ("--dis-preset", args.dis_preset, "medium"), ("--json", args.json, None)):
+        if val is not None and val != default:
+            parts += [opt, f"{val:g}" if isinstance(val, float) else str(val)]
+    for item in args.param:
+        parts += ["-p", item]
+    return " ".join(shlex.quote(p) for p in parts)
+
+
+def overrides_from_args(args: argparse.Namespace) -> tuple[dict[str, Any], int | None]:
+    """Processor overrides and the algorithm, as ``ttimpact process-bag`` assembles them."""
+    values: dict[str, Any] = {}
+    if args.params_file:
+        values.update(read_parameter_file(args.params_file, node=args.node_name))
+    values.update(parse_overrides(args.param))
+    if args.calibration:
+        values["calibration_file"] = args.calibration
+    algorithm = args.algorithm
+    if algorithm is not None and "algorithm" in values and int(values["algorithm"]) != algorithm:
+        values.pop("algorithm")       # --algorithm wins over the file
+    return values, algorithm
+
+
+def _fmt(x: Any, spec: str = ".3f") -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+
+
+def table(report: dict[str, Any]) -> str:
+    """The stdout summary: one row per method and world, then the goals."""
+    head = (f"{'method':6} {'world':9} {'within25':>8} {'false_al':>8} {'still_clr':>9} "
+            f"{'latency':>7} {'det/miss':>8} {'frames':>7} {'in_1_6s':>7}")
+    lines = [head, "-" * len(head)]
+    for m, block in report["methods"].items():
+        rows = [("all", block)] + list(block["worlds"].items())
+        for w, b in rows:
+            c = b["counts"]
+            lines.append(
+                f"{m:6} {w:9} {_fmt(b['within_25pct']):>8} {_fmt(b['false_alarm_rate']):>8} "
+                f"{_fmt(b['stationary_clear_rate']):>9} "
+                f"{_fmt(b['detection_latency_s'], '.2f'):>7} "
+                f"{c['detected']:>4}/{c['missed']:<3} {c['frames']:>7} "
+                f"{c['frames_truth_1_6']:>7}")
+    for m, block in report["methods"].items():
+        goals = ", ".join(f"{k} {_fmt(g['value'])} {g['goal']}: "
+                          f"{'pass' if g['pass'] else 'FAIL'}" for k, g in block["goals"].items())
+        lines.append(f"goals ({m}): {goals}")
+    return "\n".join(lines)
+
+
+def _fit_dis(args: argparse.Namespace) -> int:
+    # lazy: start-up time -- the evaluation stack pulls in the simulator and the grid
+    from ttimpact_ros.core.calibration import save_calibrations
+    from ttimpact_ros.evaluate.accuracy import fit_dis_calibration
+
+    if args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs} must be >= 1")
+    seeds = _csv_list(args.seeds, "seeds") or ["0"]
+    t0 = time.perf_counter()
+    cals, meta = fit_dis_calibration(args.grid, preset=args.dis_preset, cache_dir=args.cache,
+                                     jobs=args.jobs, seed=int(seeds[0]),
+                                     progress=not args.no_progress and sys.stderr.isatty())
+    meta = {"algorithm": "dis", "source": command_line(args), **meta,
+            "total_seconds": time.perf_counter() - t0}
+    save_calibrations(args.fit_dis_calibration, cals, metadata=meta)
+    for name, fit in meta["fits"].items():
+        c = cals[name]
+        print(f"receptive field {name}: A={c.A:.6g} K={c.K:.6g} B={c.B:.6g} C={c.C:.6g} "
+              f"Q={c.Q:.6g} V={c.V:.6g}; weighted chi2 {fit['chi2']:.3g}, rms residual "
+              f"{fit['rms_residual']:.3g}")
+        for r in fit["table4"]:
+            print(f"  TTI {r['tti']:6.3f} s  n {r['n']:3d}  mean flow {r['energy_mean']:.4g} "
+                  f"px/frame  estimate {_fmt(r['estimate_mean'])} s")
+    print(f"wrote {args.fit_dis_calibration} ({', '.join(cals)}) in "
+          f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.fit_dis_calibration:
+        return _fit_dis(args)
+    # the simulator, the processor and OpenCV load in seconds: only when measuring
+    from tqdm import tqdm  # lazy: start-up time
+    from ttimpact_ros.evaluate.accuracy import (  # lazy: start-up time
+        default_runs, frame_rows, json_safe, measure)
+
+    methods = _csv_list(args.methods, "methods")
+    worlds = _csv_list(args.worlds, "worlds")
+    try:
+        seeds = [int(s) for s in _csv_list(args.seeds, "seeds") or []]
+    except ValueError:
+        raise ValueError(f"--seeds {args.seeds!r}: expected integers like 0,1,2") from None
+    if not (args.fps > 0 and math.isfinite(args.fps)):
+        raise ValueError(f"--fps {args.fps} must be > 0")
+    overrides, algorithm = overrides_from_args(args)
+    runs = default_runs(quick=args.quick, seeds=seeds, speed_mm_s=args.speed, worlds=worlds)
+    if not runs:
+        raise ValueError("no runs left (check --worlds: --quick has posts and corridor)")
+    total = sum(int(round((r.still_s + r.drive_s + r.end_still_s) * args.fps)) for r in runs)
+
+    def log(msg: str) -> None:
+        print(f"ttimpact accuracy: {msg}", file=sys.stderr, flush=True)
+
+    kept: list[Any] | None = [] if args.csv else None
+    with tqdm(total=total, unit="frame", desc="accuracy", file=sys.stderr, leave=False,
+              disable=True if args.no_progress else None) as bar:
+        report = measure(runs, overrides=overrides, algorithm=algorithm, methods=methods,
+                         dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
+                         fps=args.fps, progress=bar.update, log=log, keep=kept)
+    report["settings"]["quick"] = bool(args.quick)
+    report["command"] = command_line(args)
+    print(table(report))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(json_safe(report), f, indent=1)
+            f.write("\n")
+        log(f"wrote {args.json}")
+    if args.csv:
+        with open(args.csv, "w", newline="") as f:
+            rows = frame_rows(kept or [])
+            first = next(rows, None)
+            if first is not None:
+                w = csv.DictWriter(f, fieldnames=list(first))
+                w.writeheader()
+                w.writerow(first)
+                w.writerows(rows)
+        log(f"wrote {args.csv}")
+    log(f"{report['frames']} frames in {report['seconds']:.0f} s")
+    return 0

@@ -34,6 +34,7 @@ setup(
             "camera_node = ttimpact_ros.nodes.camera_node:main",
             "replay_node = ttimpact_ros.nodes.replay_node:main",
             "processor_node = ttimpact_ros.nodes.processor_node:main",
+            "unwrap_node = ttimpact_ros.nodes.unwrap_node:main",
             "ttimpact_composed = ttimpact_ros.nodes.composed:main",
         ],
     },

@@ -5,6 +5,10 @@ from __future__ import annotations
 
 #: Images in: the camera driver's or the replay node's output, the processor's input.
 IMAGE_TOPIC = "camera/image_raw"
+#: The 36 x 180 working image (32FC1 in [0, 1]) that ``unwrap_node`` makes of ``image_raw``
+#: in the camera's process, input header copied; a processor in another process subscribes
+#: to it by remapping (``-r camera/image_raw:=camera/image_panorama``).
+PANORAMA_TOPIC = "camera/image_panorama"
 #: Per-receptive-field estimates (``ttimpact_msgs/TimeToImpactArray``).
 ESTIMATE_TOPIC = "tti/estimate"
 #: The LPTC map (``sensor_msgs/Image`` 32FC1).

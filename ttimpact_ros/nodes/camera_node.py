@@ -14,6 +14,13 @@ A lifecycle node: ``configure`` opens the device (or simulator), ``activate`` st
 publishing, ``deactivate`` stops, ``cleanup`` releases the device. With ``autostart`` (the
 default) it configures and activates itself; otherwise drive it through the standard
 ``~/change_state`` service.
+
+Full-resolution sensors with the processor in another process: run the camera composed with
+``unwrap_node`` (``ttimpact_composed --unwrap``). Each frame is then handed to the unwrap in
+this process (``sink``: no serialisation, no copy) and only the 36 x 180 panorama crosses on
+``camera/image_panorama``; ``camera/image_raw`` is published whenever something subscribes
+to it (a recorder). A 4.7 MB frame across processes costs tens of milliseconds in Python
+(docs/reliability_fullres.md).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The camera and replay nodes' own parameters, in the form of the core schema (no rclpy
+"""The camera, replay and unwrap nodes' own parameters, in the form of the core schema (no rclpy
 import). The processor's are :mod:`ttimpact_ros.processing.processor_schema`; all go through
 :mod:`.param_bridge` into ROS parameter descriptors and through ``ttimpact params`` into the docs.
 """
@@ -68,4 +68,15 @@ REPLAY_PARAMS: tuple[NodeParam, ...] = (
        read_only=True),
     _b("shutdown_on_end", False, "exit (code 0) at the end of the source instead of idling",
        read_only=True),
+)
+
+UNWRAP_PARAMS: tuple[NodeParam, ...] = (
+    _s("lens_file", "", "lens calibration YAML of the annular frames ('' = config/lens.yaml); "
+       "give the processor's lens_file the same", read_only=True),
+    _i("mono16_bits", 12, 8, 16, "bit",
+       "significant bits of mono16 input (12: data in 0..4095, as the camera's 'bits'); data "
+       "beyond them are counted as clipped"),
+    _i("opencv_threads", 1, 0, 64, "",
+       "OpenCV threads of this process (0 = OpenCV's default, one per core): on shared cores "
+       "worker threads made the unwrap slower, not faster", read_only=True),
 )

@@ -102,6 +102,49 @@ receptive_fields:
     V: 1.0
     tti_range: [1.1043755572303444, 2.3203487622050227]
 metadata:
+  # metadata.pipeline (the algorithm and pipeline parameters the energies were computed with;
+  # processing/estimation.py, "Provenance") was added after the fit: #5's defaults, which
+  # this fit ran with (only field_tau_s differed); a refit of config/calibration_algorithm5.yaml
+  # with them reproduced that file, so they had not changed since
+  pipeline:
+    algorithm: 5
+    wrap_columns: true
+    photoreceptor_enabled: true
+    lamina_enabled: true
+    emd_highpass_enabled: true
+    optical_scaling_enabled: true
+    contrast_adaptation_enabled: true
+    motion_adaptation_enabled: true
+    nonlinearity_enabled: true
+    pr_tau_s: 0.007968733870863044
+    pr_adapt_tau_s: 0.5331263150992583
+    pr_exponent: 0.9115648305312725
+    pr_semisat_scale: 0.5357003287818735
+    pr_dark_level: 0.0017226897365858343
+    lmc_tau_s: 0.16724994540682336
+    lmc_temporal_residual: 0.18275334688773343
+    lmc_surround_fwhm_px: 4.237134823413709
+    lmc_surround_weight: 0.9657798875618294
+    lmc_gain: 2.637986865532735
+    emd_tau_s: 0.04127258571936966
+    emd_hp_fwhm_px: 2.759741928873835
+    emd_hp_undelayed: true
+    os_offset: 0.15
+    ca_source: 4
+    ca_normaliser: none
+    ca_fwhm_px: 3.499571297818436
+    ca_cutoff_hz: 1.6485207121064385
+    ca_semisat: 0.001312776012484844
+    ca_exponent: 1.9312464780492389
+    ma_fwhm_px: 6.221282403106871
+    ma_cutoff_hz: 0.7619561557226501
+    ma_semisat: 0.00015168851065299282
+    ma_exponent: 0.43662597101831646
+    mli_readout: opponent
+    nl_exponent: 0.7625887568775414
+    nl_semisat: 0.001
+    lptc_fwhm_px: 1.7009166910079512
+    lptc_cutoff_hz: 4.823322955569277
   method: closed_loop
   fit_s: [1.0, 10.0]
   bins: 12

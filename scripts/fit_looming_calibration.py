@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import math
 import types
+from typing import Any
 
 import numpy as np
 
@@ -33,20 +34,23 @@ from ttimpact_ros.core.receptive_field import ring_specs
 from ttimpact_ros.evaluate import accuracy as acc
 from ttimpact_ros.evaluate import avoid as av
 from ttimpact_ros.evaluate.avoid_worlds import clearance_mm, make_world
-from ttimpact_ros.processing.estimation import Estimator
+from ttimpact_ros.processing.estimation import (Estimator, pipeline_provenance,
+                                                same_parameter_value)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
-from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 from ttimpact_ros.sim.camera import PanoramicCamera
 
 FPS, STILL_S, CRUISE_M_S, BODY_MM, MAX_FRAMES = 100.0, 3.0, 0.25, 150.0, 4000
 
 
-def drives(seed: int, n: int, specs: list[str], field_tau_s: float = 0.0
+def drives(seed: int, n: int, specs: list[str], field_tau_s: float = 0.0,
+           params: dict[str, Any] | None = None
            ) -> tuple[list[str], list[types.SimpleNamespace]]:
     """Head-on drives in `n` worlds of `seed`: one run record per world, in the form
-    `fit_closed_loop_calibration` takes."""
+    `fit_closed_loop_calibration` takes. `params`: processor parameters over the defaults
+    (the pipeline the fit is for)."""
     names = [s.split("/", 1)[-1].split(":")[0] for s in specs]
-    values = processor_values({"receptive_fields": ring_specs() + specs,
+    values = processor_values({**(params or {}), "receptive_fields": ring_specs() + specs,
                                "field_tau_s": field_tau_s})
     height = float(PanoramicCamera().height_mm)
     runs = []
@@ -93,12 +97,28 @@ def main() -> int:
                         "still-camera test's darkest, noisiest scene at 98.7 %% CLEAR: 1.75)")
     p.add_argument("--field-tau-s", type=float, default=0.0,
                    help="the processor's field_tau_s the energies are integrated with")
+    p.add_argument("--params", metavar="YAML", default=None,
+                   help="processor parameter file (flat or ROS) the energies are computed "
+                   "with, as `ttimpact calibrate --params` (default: the processor's defaults)")
     p.add_argument("--base", default=None,
                    help="calibration to add the fits to (default: the shipped one)")
     p.add_argument("--out", required=True, help="--base plus these fits")
     a = p.parse_args()
-    names, fit_runs = drives(a.fit_seed, a.fit_worlds, a.fields, a.field_tau_s)
-    _, held = drives(a.held_seed, a.held_worlds, a.fields, a.field_tau_s)
+    params = read_parameter_file(a.params) if a.params else {}
+    params.pop("receptive_fields", None)      # the ring plus --fields, as always
+    base = a.base or str(find_config("calibration_algorithm5.yaml"))
+    ship, base_meta = load_calibration_file(base)   # keep the base's metadata beside ours
+    # one file maps one pipeline's energies: the base must be a fit of the same pipeline
+    pipeline = pipeline_provenance(processor_values({**params, "field_tau_s": a.field_tau_s}))
+    old = base_meta.get("pipeline")
+    if isinstance(old, dict):
+        diff = [k for k in old if k in pipeline and not same_parameter_value(old[k],
+                                                                             pipeline[k])]
+        if diff:
+            raise SystemExit(f"{base} was fitted with other pipeline parameters "
+                             f"({', '.join(diff)}): give --base a fit of this pipeline")
+    names, fit_runs = drives(a.fit_seed, a.fit_worlds, a.fields, a.field_tau_s, params)
+    _, held = drives(a.held_seed, a.held_worlds, a.fields, a.field_tau_s, params)
     cals, meta = acc.fit_closed_loop_calibration(fit_runs, noise_margin=a.noise_margin)
     for j, nm in enumerate(names):
         if nm not in cals:
@@ -118,13 +138,12 @@ def main() -> int:
         print(f"   held out: {inside.sum()} frames with truth in range, finite "
               f"{np.isfinite(E[inside]).mean():.2f}, within 25 % {within.mean():.2f}; "
               f"false alarms (<= 2 s while truth > 3 s) {np.mean(E[T > 3.0] <= 2.0):.3f}")
-    base = a.base or str(find_config("calibration_algorithm5.yaml"))
-    ship, base_meta = load_calibration_file(base)   # keep the base's metadata beside ours
     ship.update(cals)
     save_calibrations(a.out, ship, metadata=acc.json_safe(
         {**base_meta, "looming_fits": {n: meta["fits"][n] for n in names},
          "fit": {"seed": a.fit_seed, "worlds": a.fit_worlds},
          "field_tau_s": a.field_tau_s, "noise_margin": a.noise_margin,
+         "pipeline": pipeline,
          "held_out": {"seed": a.held_seed, "worlds": a.held_worlds}}))
     print("wrote", a.out)
     return 0

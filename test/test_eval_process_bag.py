@@ -234,3 +234,20 @@ def test_parameter_file_and_cli_errors(recording, tmp_path, capsys) -> None:
                   "level_alert_s:=9.0", "--no-progress")
     assert rc == 2 and "level thresholds" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_process_bag_warns_when_its_seconds_come_from_a_calibration_of_other_energies(
+        recording, tmp_path, capsys) -> None:
+    """The shipped calibration records the pipeline it was fitted for: processing with
+    another EMD time constant writes estimates, but says first that their seconds are off;
+    the defaults say nothing."""
+    rc = _run_cli("process-bag", str(recording[0]), str(tmp_path / "a"), "--max-frames", "5",
+                  "--no-progress")
+    assert rc == 0 and "warning: calibration" not in capsys.readouterr().err
+    rc = _run_cli("process-bag", str(recording[0]), str(tmp_path / "b"), "--max-frames", "5",
+                  "-p", "emd_tau_s:=0.1", "--no-progress")
+    err = capsys.readouterr().err
+    assert rc == 0 and (tmp_path / "b").is_dir()
+    line = next(s for s in err.splitlines() if "warning: calibration" in s)
+    assert "calibration_algorithm5.yaml" in line
+    assert "MISMATCH: fitted with another pipeline: emd_tau_s 0.04127 (running 0.1)" in line

@@ -137,3 +137,15 @@ def test_calibrate_from_manifest(tiny_manifest, tmp_path) -> None:
                 "--fix", "A=0", "--no-progress") == 0
     cals = load_calibrations(tmp_path / "c.yaml")
     assert list(cals) == ["left"] and cals["left"].decreasing
+    # it records algorithm #2's pipeline (its preset switches), which #5 does not run
+    from ttimpact_ros.core.calibration import load_calibration_file
+    from ttimpact_ros.processing.estimation import pipeline_provenance, resolve_calibration
+    from ttimpact_ros.processing.processor_schema import processor_values
+
+    _, meta = load_calibration_file(tmp_path / "c.yaml")
+    assert meta["pipeline"] == pipeline_provenance(processor_values({"algorithm": 2}))
+    assert meta["pipeline"]["contrast_adaptation_enabled"] is False
+    five = resolve_calibration(processor_values({"calibration_file": str(tmp_path / "c.yaml")}),
+                               ["left"])
+    assert {"algorithm", "contrast_adaptation_enabled"} <= {k for k, _, _ in
+                                                            five.pipeline_mismatch}

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import yaml
 import pytest
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibrations
@@ -136,7 +137,6 @@ def test_the_shipped_calibration_covers_the_ring() -> None:
     assert set(cals) == set(measured) | set(looming)
     ahead = cals["ahead"]
     assert ahead.decreasing and 1.0 < ahead.tti_min < ahead.tti_max <= 10.0
-    import yaml
 
     meta = yaml.safe_load(path.read_text())["metadata"]
     assert meta["source"] == "closed_loop" and meta["min_flow_angle_deg"] == gap
@@ -183,6 +183,12 @@ def test_closed_loop_cli_quick(tmp_path) -> None:
     borrowed = {n for n, f in doc["fits"].items() if "mirrored_from" in f}
     assert set(load_calibrations(out)) == own | borrowed and own
     assert math.isfinite(doc["comparison"]["baseline"]["all"]["false_alarm_rate"])
+    # the file records the pipeline its energies came from: the processor's defaults
+    from ttimpact_ros.processing.estimation import pipeline_provenance
+    from ttimpact_ros.processing.processor_schema import processor_values
+
+    meta = yaml.safe_load(out.read_text())["metadata"]
+    assert meta["pipeline"] == pipeline_provenance(processor_values())
 
 
 def test_a_field_without_a_fit_takes_its_mirror_about_the_perpendicular() -> None:

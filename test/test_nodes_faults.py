@@ -19,6 +19,7 @@ observed by a real rclpy client (DDS on loopback), and ``ttimpact process-bag`` 
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -69,7 +70,7 @@ def _diag(msg) -> dict:
         st.level, bytes) else st.level, "_message": st.message}
 
 
-ERROR = 2
+WARN, ERROR = 1, 2
 
 
 # -- the camera stops -------------------------------------------------------------------------
@@ -655,43 +656,52 @@ def test_salvage_reads_compressed_chunks_and_reads_through_a_checksum_mismatch(t
 
 
 # -- calibrated defaults (issue 11) ------------------------------------------------------------
-@pytest.mark.ros
-def test_processor_node_defaults_are_calibrated_and_say_so(probe):
-    """A processor started with no calibration parameters runs the default algorithm with the
-    fit shipped for it, reports that in /diagnostics and at start-up, and a receptive field
-    the fit does not name is reported as uncalibrated (UNKNOWN), never given seconds."""
+@contextlib.contextmanager
+def _streaming_processor(probe, params: dict):
+    """A processor node with ``params`` (its estimates latched), matched to the probe and fed
+    ``_frame`` images until the block ends: yields ``(process, estimates, diagnostics)``."""
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Image
 
     from ttimpact_msgs.msg import TimeToImpactArray
-    from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
     from ttimpact_ros.nodes import qos
     from ttimpact_ros.nodes.harness import ImageStream, NodeProcess, latched_outputs
 
-    # "side" is off the ring (no curve in the file); "front" is at the heading (no estimate
-    # whatever the calibration)
-    params = {"receptive_fields": ["left:90:0:2:8", "side:50:0:4:8", "front:0:0:4:8"],
-              **latched_outputs("tti/estimate")}
     est = probe.subscribe(TimeToImpactArray, "tti/estimate", qos.latched_qos(500))
     diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(50))
     pub = probe.publisher(Image, "camera/image_raw", qos.reliable_qos(10))
-    with NodeProcess("processor", params) as proc:
+    with NodeProcess("processor", {**params, **latched_outputs("tti/estimate")}) as proc:
         assert probe.wait_for_subscribers(pub, 1, 60), proc.output()
         assert probe.wait_matched(est, diag, timeout=30, settle=0.5), proc.output()
         stream = ImageStream(pub, _frame).start()
         try:
             assert est.wait_for(20, 20), proc.output()
-            assert diag.wait_for(
-                lambda ms: any("calibration" in _diag(m) and _diag(m)["frames_processed"]
-                               != "0" for m in ms), 10), proc.output()
+            yield proc, est, diag
         finally:
             stream.close()
+
+
+@pytest.mark.ros
+def test_processor_node_defaults_are_calibrated_and_say_so(probe):
+    """A processor started with no calibration parameters runs the default algorithm with the
+    fit shipped for it, reports that in /diagnostics and at start-up, and a receptive field
+    the fit does not name is reported as uncalibrated (UNKNOWN), never given seconds."""
+    from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
+
+    # "side" is off the ring (no curve in the file); "front" is at the heading (no estimate
+    # whatever the calibration)
+    params = {"receptive_fields": ["left:90:0:2:8", "side:50:0:4:8", "front:0:0:4:8"]}
+    with _streaming_processor(probe, params) as (proc, est, diag):
+        assert diag.wait_for(
+            lambda ms: any("calibration" in _diag(m) and _diag(m)["frames_processed"]
+                           != "0" for m in ms), 10), proc.output()
         log = proc.output()
     d = next(_diag(m) for m in reversed(diag.messages) if "calibration" in _diag(m))
     assert d["algorithm"] == str(DEFAULT_ALGORITHM) and d["calibration_source"] == "file"
     assert f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml" in d["calibration"]
     assert d["uncalibrated_receptive_fields"] == "side"
     assert d["no_flow_receptive_fields"] == "front"
+    assert d["calibration_mismatch"] == ""                # the file's own pipeline
     assert "uncalibrated (UNKNOWN): side" in log           # said at start-up too
     assert "heading/tail (UNKNOWN, no translational flow): front" in log
     for m in est.messages:
@@ -701,3 +711,28 @@ def test_processor_node_defaults_are_calibrated_and_say_so(probe):
         for e in (side, front):
             assert math.isnan(e.time_to_impact_s) and e.level == 0 and e.confidence == 0
         assert not math.isnan(left.time_to_impact_s)        # fitted: seconds or +inf
+
+
+@pytest.mark.ros
+def test_processor_node_says_when_its_calibration_was_fitted_for_other_energies(probe):
+    """Another EMD time constant than the shipped fit's: estimates go on, and the start-up
+    log, the diagnostics (level WARN, the parameter named) and a live change back say so."""
+    from ttimpact_ros.processing.processor_schema import processor_values
+
+    params = {"receptive_fields": ["left:90:0:2:8"], "emd_tau_s": 0.1}
+    with _streaming_processor(probe, params) as (proc, est, diag):
+        said = "calibration fitted for other parameters (emd_tau_s): seconds off"
+        assert diag.wait_for(lambda ms: any(
+            _diag(m).get("calibration_mismatch") == "emd_tau_s"
+            and _diag(m)["_level"] == WARN and _diag(m)["_message"] == said
+            for m in ms), 15), [_diag(m) for m in diag.messages[-3:]]
+        assert "MISMATCH: fitted with another pipeline: emd_tau_s" in proc.output()
+        # back to the fitted value, live: the warning is lifted
+        n = len(diag.messages)
+        res = probe.set_parameters("processor_node",
+                                   {"emd_tau_s": processor_values()["emd_tau_s"]}, 10.0)
+        assert res[0].successful, res
+        assert diag.wait_for(lambda ms: any(_diag(m).get("calibration_mismatch") == ""
+                                            for m in ms[n:]), 15), proc.output()
+        log = proc.output()
+    assert "calibration: fitted" in log.split("parameters applied")[-1], log[-2000:]

@@ -256,8 +256,9 @@ class ProcessorNode(Node):
         calibration = self.frames.calibration
         # seconds a robot should not trust are said once, loudly, at start-up
         (log.info if calibration.source == "file" and not calibration.uncalibrated
-         and not calibration.integration_mismatch
+         and not calibration.mismatch
          else log.warning)(f"calibration: {calibration.describe()}")
+        self._mismatch_said = calibration.mismatch
 
     # -- parameters ------------------------------------------------------------------------
     def _on_params_accepted(self, _changes: dict[str, Any]) -> None:
@@ -309,6 +310,12 @@ class ProcessorNode(Node):
                                       f"{prep.compile_error}")
         self.get_logger().info(f"parameters applied: {prep.changes}" + (
             f" (prepared in {prep.warm_s * 1e3:.1f} ms)" if prep.warm_s else ""))
+        calibration = self.frames.calibration    # cached per file version: cheap
+        if calibration.mismatch != self._mismatch_said:
+            # said once per change of state, not per request of a parameter storm
+            self._mismatch_said = calibration.mismatch
+            (self.get_logger().warning if calibration.mismatch else self.get_logger().info)(
+                f"calibration: {calibration.describe()}")
 
     def _parameter_failed(self, changes: Mapping[str, Any], exc: BaseException) -> None:
         """An accepted change that could not be built (e.g. its calibration file vanished
@@ -574,6 +581,9 @@ class ProcessorNode(Node):
             "calibration_source": calibration.source,
             "uncalibrated_receptive_fields": ",".join(calibration.uncalibrated),
             "no_flow_receptive_fields": ",".join(calibration.no_flow),
+            "calibration_mismatch": ",".join(
+                [k for k, _, _ in calibration.pipeline_mismatch]
+                + (["field_tau_s"] if calibration.integration_mismatch else [])),
         }
         for reason, n in sorted(st.rejected.items()):
             values[f"rejected.{reason}"] = str(n)
@@ -600,6 +610,10 @@ class ProcessorNode(Node):
                 w["parameter_errors"]:
             status.level = DiagnosticStatus.WARN
             status.message = f"parameter change not applied: {st.last_parameter_error}"
+        elif calibration.mismatch:
+            status.level = DiagnosticStatus.WARN
+            status.message = ("calibration fitted for other parameters "
+                              f"({values['calibration_mismatch']}): seconds off")
         else:
             status.level, status.message = DiagnosticStatus.OK, "processing"
         return status

@@ -72,6 +72,16 @@ shipped calibrations are fitted without it); ``config/calibration_algorithm5_tau
 ``field_tau_s`` it was fitted with (``metadata.field_tau_s``; a file without it: 0); a
 mismatch is named in :meth:`CalibrationChoice.describe` (diagnostics, the node's start-up
 warning).
+
+Provenance: a curve maps the energies of one pipeline -- change a time constant or a gain and
+the same approach gives another energy, so the file's seconds are off. A calibration file
+written by ``ttimpact calibrate`` or ``scripts/fit_looming_calibration.py`` records the
+algorithm and every pipeline parameter its energies were computed with
+(``metadata.pipeline``, :func:`pipeline_provenance`); the processor compares them with its
+running values (:attr:`CalibrationChoice.pipeline_mismatch`) and names each difference in
+:meth:`CalibrationChoice.describe`, in its diagnostics (level WARN) and in a warning when it
+starts or a parameter change causes one. A file without ``metadata.pipeline`` (written before
+it existed, or by hand) is not checked.
 """
 from __future__ import annotations
 
@@ -84,6 +94,7 @@ from typing import Any, Iterable, Mapping
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibration_file
 from ttimpact_ros.core.config_files import calibration_file_name, find_config
 from ttimpact_ros.core.receptive_field import angle_from_axis_deg
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 
 #: Level constants; equal to ``ttimpact_msgs/msg/TimeToImpact.LEVEL_*`` (tested).
 LEVEL_UNKNOWN, LEVEL_CLEAR, LEVEL_MONITOR, LEVEL_WARNING, LEVEL_ALERT = 0, 1, 2, 3, 4
@@ -143,10 +154,29 @@ class CalibrationChoice:
     #: the ``field_tau_s`` the file's energies were integrated with, and the running one
     fitted_field_tau_s: float | None = None
     field_tau_s: float | None = None
+    #: the algorithm and pipeline parameters the file's energies were computed with
+    #: (``metadata.pipeline``; ``None``: not recorded, not checked), and the running ones
+    fitted_pipeline: Mapping[str, Any] | None = None
+    pipeline: Mapping[str, Any] | None = None
 
     @property
     def uncalibrated(self) -> list[str]:
         return [n for n, c in self.curves.items() if c is None]
+
+    @property
+    def pipeline_mismatch(self) -> tuple[tuple[str, Any, Any], ...]:
+        """``(name, fitted, running)`` of each recorded pipeline parameter (and the
+        algorithm) whose running value differs from the one the file was fitted with."""
+        if self.fitted_pipeline is None or self.pipeline is None:
+            return ()
+        return tuple((k, f, self.pipeline[k]) for k, f in self.fitted_pipeline.items()
+                     if k in self.pipeline and not same_parameter_value(f, self.pipeline[k]))
+
+    @property
+    def mismatch(self) -> bool:
+        """The seconds are off: the file was fitted on other energies than the running ones
+        (another integration or another pipeline)."""
+        return self.integration_mismatch or bool(self.pipeline_mismatch)
 
     @property
     def integration_mismatch(self) -> bool:
@@ -168,28 +198,62 @@ class CalibrationChoice:
         if self.integration_mismatch:
             out += (f"; MISMATCH: fitted with field_tau_s {self.fitted_field_tau_s:g} s, running "
                     f"with {self.field_tau_s:g} s (seconds off)")
+        diff = self.pipeline_mismatch
+        if diff:
+            shown = ", ".join(f"{k} {_show(f)} (running {_show(r)})" for k, f, r in diff[:4])
+            more = f" and {len(diff) - 4} more" if len(diff) > 4 else ""
+            out += f"; MISMATCH: fitted with another pipeline: {shown}{more} (seconds off)"
         return out
 
 
-def _load_calibrations_cached(path: str) -> tuple[dict[str, LogisticCalibration], float]:
-    """The file's curves and the ``field_tau_s`` they were fitted with
-    (``metadata.field_tau_s``; a file without it predates the integration: 0), re-read only
-    when the file changes: every parameter request (and each diagnostics period) resolves the
-    calibration, and a YAML parse costs ~8 ms."""
+def same_parameter_value(a: Any, b: Any) -> bool:
+    """Two parameter values are the same (floats to 1e-9 relative: a YAML round trip)."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return isinstance(a, bool) and isinstance(b, bool) and a == b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return list(a) == list(b)
+    return bool(a == b)
+
+
+def _show(v: Any) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def pipeline_provenance(values: Mapping[str, Any]) -> dict[str, Any]:
+    """What a calibration file records as ``metadata.pipeline``: the algorithm and every
+    pipeline (core schema) parameter of complete processor values (``processor_values``)."""
+    out: dict[str, Any] = {"algorithm": int(values["algorithm"])}
+    for name in SCHEMA_BY_NAME:
+        v = values[name]
+        out[name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def _load_calibrations_cached(path: str) -> tuple[dict[str, LogisticCalibration], float,
+                                                   dict[str, Any] | None]:
+    """The file's curves, the ``field_tau_s`` they were fitted with (``metadata.field_tau_s``;
+    a file without it predates the integration: 0) and its ``metadata.pipeline`` (or
+    ``None``), re-read only when the file changes: every parameter request (and each
+    diagnostics period) resolves the calibration, and a YAML parse costs ~8 ms."""
     st = os.stat(path)
-    curves, tau = _load_by_version(path, st.st_mtime_ns, st.st_size)
-    return dict(curves), tau
+    curves, tau, pipeline = _load_by_version(path, st.st_mtime_ns, st.st_size)
+    return dict(curves), tau, (None if pipeline is None else dict(pipeline))
 
 
 @lru_cache(maxsize=8)
 def _load_by_version(path: str, mtime_ns: int, size: int
-                     ) -> tuple[dict[str, LogisticCalibration], float]:
+                     ) -> tuple[dict[str, LogisticCalibration], float, dict[str, Any] | None]:
     curves, meta = load_calibration_file(path)
     try:
         tau = float(meta.get("field_tau_s", 0.0))
     except (TypeError, ValueError):
         tau = 0.0
-    return curves, tau
+    pipeline = meta.get("pipeline")
+    if not isinstance(pipeline, Mapping):
+        pipeline = None           # not recorded (or not a mapping): not checked
+    return curves, tau, (None if pipeline is None else dict(pipeline))
 
 
 def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> CalibrationChoice:
@@ -207,12 +271,17 @@ def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> Cali
             return CalibrationChoice("none", wanted, {n: None for n in names})
         setting = str(found)
     try:
-        from_file, fitted_tau = _load_calibrations_cached(setting)
+        from_file, fitted_tau, fitted_pipeline = _load_calibrations_cached(setting)
     except OSError as exc:
         raise ValueError(f"calibration_file '{setting}': {exc.strerror or exc}") from None
+    running = None
+    if fitted_pipeline is not None and "algorithm" in values and all(
+            k in values for k in SCHEMA_BY_NAME):
+        running = pipeline_provenance(values)
     return CalibrationChoice("file", setting, {n: from_file.get(n) for n in names},
                              fitted_field_tau_s=fitted_tau,
-                             field_tau_s=float(values.get("field_tau_s", 0.0)))
+                             field_tau_s=float(values.get("field_tau_s", 0.0)),
+                             fitted_pipeline=fitted_pipeline, pipeline=running)
 
 
 @dataclass(frozen=True)

@@ -35,13 +35,15 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
-from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calibrations,
-                                           save_calibrations)
+from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calibration_file,
+                                          load_calibrations, save_calibrations)
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.schema import ALGORITHMS
-from ttimpact_ros.processing.processor_schema import pipeline_parameters, read_parameter_file
+from ttimpact_ros.processing.estimation import pipeline_provenance, same_parameter_value
+from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
+                                                      read_parameter_file)
 from ttimpact_ros.tools.reproduce import add_evaluation_arguments, build_evaluation
 
 COMMAND = "calibrate"
@@ -171,7 +173,6 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
     from ttimpact_ros.evaluate import accuracy as acc
     from ttimpact_ros.processing.estimation import field_in_flow_gap, resolve_calibration
-    from ttimpact_ros.processing.processor_schema import processor_values
 
     overrides = dict(values)
     if args.receptive_fields:
@@ -236,15 +237,14 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                 fixed={"V": 1.0, "A": "no-motion median", **_fixed(args.fix)},
                 source="closed_loop", min_flow_angle_deg=gap,
                 field_tau_s=float(proc_values["field_tau_s"]),
+                pipeline=pipeline_provenance(proc_values),
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
                           "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}
                                             for sub, b in t.items()}
                                       for lab, t in table.items()}})
     out = Path(args.out)
     if args.merge and out.exists():
-        merged = load_calibrations(out)
-        merged.update(cals)
-        cals = merged
+        cals = _merged(out, cals, meta.get("pipeline"))
     if not cals:
         raise ValueError("no receptive field could be fitted (see above); nothing written")
     save_calibrations(out, cals, metadata=acc.json_safe(meta))
@@ -255,6 +255,22 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
              "fits": meta["fits"]}), indent=1))
     print(f"wrote {out} ({', '.join(cals)})", file=sys.stderr)
     return 0
+
+
+def _merged(out: Path, cals: dict[str, Any], pipeline: Mapping[str, Any] | None
+            ) -> dict[str, Any]:
+    """``--merge``: the curves of ``out`` updated with ``cals``; ``ValueError`` when ``out``
+    records another pipeline (one file's curves must map one pipeline's energies)."""
+    merged, old_meta = load_calibration_file(out)
+    old = old_meta.get("pipeline")
+    if isinstance(old, Mapping) and pipeline is not None:
+        diff = [k for k in old if k in pipeline and not same_parameter_value(old[k],
+                                                                             pipeline[k])]
+        if diff:
+            raise ValueError(f"--merge: {out} was fitted with other pipeline parameters "
+                             f"({', '.join(diff)}); write a new file instead")
+    merged.update(cals)
+    return merged
 
 
 def run(args: argparse.Namespace) -> int:
@@ -289,7 +305,9 @@ def run(args: argparse.Namespace) -> int:
         tti = [p.tti_s for p in ev.plans]
         data = {name: (tti, r.target.tolist()) for name, r in resp.items()}
         meta.update(source=ev.source_name, params=pipe, warmup_s=ev.warmup_s,
-                    lag_s=ev.lag_s)
+                    lag_s=ev.lag_s,
+                    pipeline=pipeline_provenance(processor_values({**pipe,
+                                                                   "algorithm": algorithm})))
     cals = {}
     report: dict[str, Any] = {}
     for name, (tti, y) in data.items():
@@ -318,9 +336,7 @@ def run(args: argparse.Namespace) -> int:
         meta["mirrored"] = mirrors
     out = Path(args.out)
     if args.merge and out.exists():
-        merged = load_calibrations(out)
-        merged.update(cals)
-        cals = merged
+        cals = _merged(out, cals, meta.get("pipeline"))
     meta["fits"] = report
     save_calibrations(out, cals, metadata=meta)
     print(f"wrote {out} ({', '.join(cals)}); use it with processor_node "

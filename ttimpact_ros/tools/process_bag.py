@@ -115,6 +115,11 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames {args.max_frames} must be >= 1")
     proc = processor_from_args(args)
+    calibration = proc.calibration
+    if calibration.mismatch or calibration.source != "file" or calibration.uncalibrated:
+        # seconds that should not be trusted are said before any are written
+        print(f"ttimpact process-bag: warning: calibration: {calibration.describe()}",
+              file=sys.stderr)
     src = open_source_cli(args)
     with src:
         for w in src.info.warnings:

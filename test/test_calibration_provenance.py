@@ -1,0 +1,102 @@
+"""A calibration maps the energies of one pipeline: files record the algorithm and pipeline
+parameters they were fitted with (``metadata.pipeline``), and a processor running other values
+says MISMATCH (processing/estimation.py, "Provenance")."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from ttimpact_ros.core.calibration import (LogisticCalibration, load_calibration_file,
+                                           save_calibrations)
+from ttimpact_ros.core.config_files import find_config
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME
+from ttimpact_ros.processing import FrameProcessor
+from ttimpact_ros.processing.estimation import (pipeline_provenance, resolve_calibration,
+                                                same_parameter_value)
+from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.tools import calibrate
+
+SPECS = ["left:90:0:2:8", "right:-90:0:2:8"]
+CURVE = LogisticCalibration(A=0.0, K=0.3, B=-0.6, C=1.0, Q=4.0, V=1.0, tti_min=1.0,
+                            tti_max=8.0)
+
+
+def _file(tmp_path: Path, name: str, pipeline: dict | None) -> str:
+    meta = {} if pipeline is None else {"pipeline": pipeline}
+    out = tmp_path / name
+    save_calibrations(out, {"left": CURVE, "right": CURVE}, metadata=meta)
+    return str(out)
+
+
+def test_provenance_is_the_algorithm_and_every_pipeline_parameter() -> None:
+    v = processor_values({"emd_tau_s": 0.1})
+    p = pipeline_provenance(v)
+    assert set(p) == {"algorithm", *SCHEMA_BY_NAME}
+    assert p["algorithm"] == 5 and p["emd_tau_s"] == 0.1
+    assert "field_tau_s" not in p and "receptive_fields" not in p    # node parameters
+    assert same_parameter_value(0.1, 0.1 * (1 + 1e-12))               # a YAML round trip
+    assert not same_parameter_value(0.1, 0.1001)
+    assert not same_parameter_value(True, 1) and same_parameter_value("opponent", "opponent")
+
+
+def test_a_file_fitted_with_other_pipeline_values_is_named_a_mismatch(tmp_path: Path) -> None:
+    path = _file(tmp_path, "cal.yaml", pipeline_provenance(processor_values()))
+    same = FrameProcessor(processor_values({"receptive_fields": SPECS,
+                                            "calibration_file": path})).calibration
+    assert same.pipeline_mismatch == () and not same.mismatch
+    assert "MISMATCH" not in same.describe()
+    other = FrameProcessor(processor_values({"receptive_fields": SPECS, "calibration_file": path,
+                                             "emd_tau_s": 0.1, "lmc_gain": 3.0})).calibration
+    names = [k for k, _, _ in other.pipeline_mismatch]
+    assert names == [k for k in SCHEMA_BY_NAME if k in ("emd_tau_s", "lmc_gain")]
+    fitted = dict((k, f) for k, f, _ in other.pipeline_mismatch)["emd_tau_s"]
+    assert fitted == pytest.approx(processor_values()["emd_tau_s"])
+    assert other.mismatch and not other.integration_mismatch
+    text = other.describe()
+    assert "MISMATCH: fitted with another pipeline: " in text and "(seconds off)" in text
+    assert f"emd_tau_s {fitted:.4g} (running 0.1)" in text
+    # another algorithm is another pipeline (its preset switches, its tuned values)
+    algo4 = resolve_calibration(processor_values({"algorithm": 4, "receptive_fields": SPECS,
+                                                  "calibration_file": path}), ["left"])
+    assert "algorithm" in [k for k, _, _ in algo4.pipeline_mismatch]
+
+
+def test_a_live_change_makes_the_mismatch_and_undoing_it_clears_it(tmp_path: Path) -> None:
+    path = _file(tmp_path, "cal.yaml", pipeline_provenance(processor_values()))
+    fp = FrameProcessor(processor_values({"receptive_fields": SPECS, "calibration_file": path}))
+    assert not fp.calibration.mismatch
+    fp.apply({"emd_tau_s": 0.2})
+    assert [k for k, _, _ in fp.calibration.pipeline_mismatch] == ["emd_tau_s"]
+    fp.apply({"emd_tau_s": processor_values()["emd_tau_s"]})
+    assert not fp.calibration.mismatch
+
+
+def test_a_file_without_provenance_is_not_checked(tmp_path: Path) -> None:
+    path = _file(tmp_path, "old.yaml", None)
+    choice = FrameProcessor(processor_values({"receptive_fields": SPECS, "calibration_file": path,
+                                              "emd_tau_s": 0.1})).calibration
+    assert choice.fitted_pipeline is None and not choice.mismatch
+
+
+def test_the_shipped_calibrations_record_the_pipeline_they_map() -> None:
+    """The default processor runs its own file without a mismatch; #5's alternative file for
+    field_tau_s 0.2 was fitted with the same pipeline (only the integration differs)."""
+    default = FrameProcessor(processor_values()).calibration
+    assert default.fitted_pipeline is not None and not default.mismatch, default.describe()
+    _, meta = load_calibration_file(find_config("calibration_algorithm5_tau02.yaml"))
+    assert all(same_parameter_value(meta["pipeline"][k], v)
+               for k, v in pipeline_provenance(processor_values()).items())
+    tau02 = FrameProcessor(processor_values({
+        "field_tau_s": 0.2,
+        "calibration_file": str(find_config("calibration_algorithm5_tau02.yaml"))})).calibration
+    assert not tau02.mismatch, tau02.describe()
+
+
+def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> None:
+    mine = pipeline_provenance(processor_values())
+    path = Path(_file(tmp_path, "cal.yaml", {**mine, "emd_tau_s": 0.1}))
+    with pytest.raises(ValueError, match=r"other pipeline parameters \(emd_tau_s\)"):
+        calibrate._merged(path, {"left": CURVE}, mine)
+    ok = Path(_file(tmp_path, "same.yaml", mine))
+    assert set(calibrate._merged(ok, {"extra": CURVE}, mine)) == {"left", "right", "extra"}

@@ -286,3 +286,14 @@ def test_derotate_hands_dis_the_image_shift_of_each_yaw_change(
                                                                    time_limit_s=0.5),
                       dis_calibrations=cal)
     assert shifts and all(x == 0.0 for x in shifts)   # off by default
+
+
+def test_the_cli_warns_before_it_drives_on_a_calibration_of_other_energies(capsys) -> None:
+    assert main(["avoid", "--quick", "--worlds", "1", "--methods", "tti", "--time-limit", "0.2",
+                 "--quiet", "-p", "lmc_gain:=3.0"]) == 0
+    err = capsys.readouterr().err
+    assert "ttimpact avoid: warning: calibration: fitted" in err
+    assert "MISMATCH: fitted with another pipeline: lmc_gain 2.638 (running 3) (seconds off)" in err
+    assert main(["avoid", "--quick", "--worlds", "1", "--methods", "tti", "--time-limit", "0.2",
+                 "--quiet"]) == 0
+    assert "warning: calibration" not in capsys.readouterr().err

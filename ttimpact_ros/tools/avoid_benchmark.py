@@ -22,8 +22,9 @@ import shlex
 import sys
 from typing import Any
 
+from ttimpact_ros.processing.estimation import field_in_flow_gap, resolve_calibration
 from ttimpact_ros.tools.measure_accuracy import add_evaluation_arguments
-from ttimpact_ros.tools.process_bag import overrides_from_args
+from ttimpact_ros.tools.process_bag import overrides_from_args, warn_untrusted_calibration
 
 COMMAND = "avoid"
 HELP = ("closed-loop obstacle-avoidance benchmark: a robot drives through random worlds on "
@@ -114,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
     # the benchmark pulls in the simulator, the processor and OpenCV: only when it runs
     from ttimpact_ros.evaluate.avoid import (  # lazy: start-up time
         ALL_METHODS, QUICK_TIME_LIMIT_S, TIME_LIMIT_S, BenchmarkConfig, EpisodeConfig,
-        benchmark, json_safe, plot_trajectories)
+        benchmark, benchmark_values, json_safe, plot_trajectories, ring_fields)
+
 
     if args.worlds is not None and args.worlds < 1:
         raise ValueError(f"--worlds {args.worlds} must be >= 1")
@@ -126,6 +128,11 @@ def run(args: argparse.Namespace) -> int:
     episode = EpisodeConfig(fps=args.fps, time_limit_s=limit, body_radius_mm=args.body_radius,
                             gate_mode=args.gate, derotate=args.derotate)
     overrides, algorithm = overrides_from_args(args)
+    if "tti" in methods:
+        values = benchmark_values(overrides, algorithm)
+        warn_untrusted_calibration("avoid", resolve_calibration(
+            values, [rf.name for rf in ring_fields(values)
+                     if not field_in_flow_gap(rf, float(values["min_flow_angle_deg"]))]))
     n = args.worlds if args.worlds is not None else (2 if args.quick else 50)
     cfg = BenchmarkConfig(n_worlds=n, seed=args.seed, quick=args.quick, methods=methods,
                           episode=episode, overrides=overrides, algorithm=algorithm,

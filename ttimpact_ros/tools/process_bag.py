@@ -106,6 +106,16 @@ def overrides_from_args(args: argparse.Namespace) -> tuple[dict[str, Any], int |
     return values, algorithm
 
 
+def warn_untrusted_calibration(command: str, calibration: Any) -> None:
+    """Say on stderr, before any estimate is written, when a run's seconds should not be
+    trusted: a calibration fitted for other energies (``MISMATCH``), the placeholder curve, no
+    shipped fit, or fields without a curve (a
+    :class:`~ttimpact_ros.processing.estimation.CalibrationChoice`)."""
+    if calibration.mismatch or calibration.source != "file" or calibration.uncalibrated:
+        print(f"ttimpact {command}: warning: calibration: {calibration.describe()}",
+              file=sys.stderr)
+
+
 def processor_from_args(args: argparse.Namespace) -> Any:
     values, algorithm = overrides_from_args(args)
     return OfflineProcessor(values, algorithm=algorithm)
@@ -115,11 +125,7 @@ def run(args: argparse.Namespace) -> int:
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames {args.max_frames} must be >= 1")
     proc = processor_from_args(args)
-    calibration = proc.calibration
-    if calibration.mismatch or calibration.source != "file" or calibration.uncalibrated:
-        # seconds that should not be trusted are said before any are written
-        print(f"ttimpact process-bag: warning: calibration: {calibration.describe()}",
-              file=sys.stderr)
+    warn_untrusted_calibration("process-bag", proc.calibration)
     src = open_source_cli(args)
     with src:
         for w in src.info.warnings:

@@ -267,6 +267,53 @@ def bag_topics(reader: Any) -> dict[str, dict[str, Any]]:
     return dict(sorted(out.items()))
 
 
+ODOMETRY_TYPE = "nav_msgs/msg/Odometry"
+
+
+def read_yaw_rates(path: str | Path, topic: str) -> tuple[list[float], list[float], list[str]]:
+    """``(stamps s, yaw rates rad/s, reports)`` of the ``nav_msgs/Odometry`` messages on
+    ``topic`` of a bag, in bag order: each message's header stamp (its bag time when the
+    stamp is zero) and ``twist.twist.angular.z`` -- what the processor's
+    ``yaw_compensation`` integrates. A topic given without its leading ``/`` (or with it)
+    matches either spelling. A message that does not deserialise is skipped and reported.
+
+    Raises :class:`BagError` when the topic is missing, of another type or empty."""
+    reader = open_bag_reader(path)
+    try:
+        topics = bag_topics(reader)
+        want = {topic, "/" + topic.lstrip("/"), topic.lstrip("/")}
+        found = [t for t in topics if t in want]
+        if not found:
+            odoms = [t for t, d in topics.items() if d["type"] == ODOMETRY_TYPE]
+            raise BagError(f"{path}: no odometry topic '{topic}' (topics: "
+                           f"{', '.join(topics) or 'none'}"
+                           + (f"; odometry on {', '.join(odoms)}: set odom_topic" if odoms
+                              else "") + ")")
+        name = found[0]
+        if topics[name]["type"] != ODOMETRY_TYPE:
+            raise BagError(f"{path}: topic '{name}' is {topics[name]['type']}, not "
+                           f"{ODOMETRY_TYPE}")
+        conns = [c for c in reader.connections if c.topic == name]
+        stamps: list[float] = []
+        rates: list[float] = []
+        reports: list[str] = []
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:  # noqa: BLE001 - rosbags raises assorted types
+                reports.append(f"{path}: topic '{name}': cannot deserialise the message at "
+                               f"{t_ns} ns: {one_line(exc)}; skipped")
+                continue
+            st = msg.header.stamp
+            stamps.append(seconds_of_stamp(st) if (st.sec or st.nanosec) else t_ns / 1e9)
+            rates.append(float(msg.twist.twist.angular.z))
+        if not stamps:
+            raise BagError(f"{path}: odometry topic '{name}' holds no readable message")
+        return stamps, rates, reports
+    finally:
+        reader.close()
+
+
 # --------------------------------------------------------------------------------------------
 # salvage: the readable part of a damaged bag, straight from its storage files
 # --------------------------------------------------------------------------------------------

@@ -17,6 +17,14 @@ messages.
 directory beside the target and renamed into place only when complete. What the source skipped
 (damaged bag messages, a truncated chunk) is reported in the summary; a source from which no
 frame at all could be read is an error, and nothing is written.
+
+Rotation compensation (``yaw_compensation``): the node integrates the yaw rates of the
+odometry it has received when an image arrives (:class:`~.yaw.YawIntegrator`); offline the
+odometry is handed over as a whole (:meth:`OfflineProcessor.set_odometry`, e.g. from the same
+bag: :func:`ttimpact_ros.io.bag.read_yaw_rates`) and each frame sees the samples stamped up to
+its own stamp -- what the node sees when odometry arrives no later than the image. A frame
+the odometry does not cover (older than ``max_odom_age_s``) is processed uncompensated and
+counted (``uncompensated``), as in the node.
 """
 from __future__ import annotations
 
@@ -36,6 +44,7 @@ from ttimpact_ros.io.topics import ESTIMATE_TOPIC, LPTC_TOPIC, absolute
 from ttimpact_ros.io.typestore import typestore
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
 from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.yaw import YawIntegrator
 
 __all__ = ["BAG_ESTIMATE_TOPIC", "BAG_LPTC_TOPIC", "OfflineProcessor", "ProcessSummary",
            "Rejected", "iter_estimates", "process_source"]
@@ -69,13 +78,48 @@ class OfflineProcessor(FrameProcessor):
         self.processed = 0
         self.rejected: Counter[str] = Counter()
         self.last_rejection: Rejected | None = None
+        #: ``yaw_compensation``: the integrator and the odometry samples not yet handed to it
+        self.yaw: YawIntegrator | None = None
+        self._odometry: list[tuple[float, float]] = []
+        self.odometry_rejected = 0
+        self.uncompensated = 0
+        if self.values["yaw_compensation"]:
+            self.yaw = YawIntegrator(max_age_s=float(self.values["max_odom_age_s"]))
+
+    def set_odometry(self, stamps_s: Iterable[float], yaw_rates_rad_s: Iterable[float]) -> None:
+        """The odometry of the whole stream for ``yaw_compensation``: yaw-rate samples (REP-103,
+        rad/s) at their stamps, in any order; non-finite ones are dropped and counted
+        (``odometry_rejected``). ``ValueError`` when the processor does not compensate."""
+        if self.yaw is None:
+            raise ValueError("set_odometry: yaw_compensation is off")
+        samples = []
+        for t, w in zip(stamps_s, yaw_rates_rad_s):
+            if np.isfinite(t) and np.isfinite(w):
+                samples.append((float(t), float(w)))
+            else:
+                self.odometry_rejected += 1
+        self._odometry = sorted(samples, reverse=True)     # popped from the end: oldest first
+
+    def _yaw_at(self, stamp_s: float) -> float | None:
+        if self.yaw is None:
+            return None
+        pending = self._odometry
+        while pending and pending[-1][0] <= stamp_s:
+            self.yaw.add(*pending.pop())
+        reading = self.yaw.at(stamp_s)
+        if not reading.fresh:
+            self.uncompensated += 1
+        return reading.yaw_rad
 
     def process(self, stamp_s: float, frame: np.ndarray, *,  # type: ignore[override]
                 stages: bool = False) -> FrameResult | Rejected:
         """Process one native frame stamped ``stamp_s`` (s): its estimates, or why it was
-        rejected (the node's reasons; the stream state is then unchanged)."""
+        rejected (the node's reasons; the stream state is then unchanged). With
+        ``yaw_compensation`` the yaw of :meth:`set_odometry`'s samples at the stamp goes
+        with it (module docstring)."""
         try:
-            res = super().process(stamp_s, frame, stages=stages)
+            yaw = self._yaw_at(float(stamp_s)) if np.isfinite(stamp_s) else None
+            res = super().process(stamp_s, frame, stages=stages, yaw_rad=yaw)
         except FrameRejected as r:
             self.rejected[r.reason] += 1
             self.last_rejection = Rejected(r.reason, r.detail)
@@ -113,6 +157,8 @@ class ProcessSummary:
     source_reports: list[str] = field(default_factory=list)
     clipped: int = 0
     csv: Path | None = None
+    #: ``yaw_compensation``: frames the odometry did not cover (None: not compensating)
+    uncompensated: int | None = None
 
 
 def _estimate_msg(types: Any, stamp_s: float, frame_id: str, res: FrameResult) -> Any:
@@ -235,6 +281,8 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
     summary.rejected = dict(proc.rejected)
     summary.handled = dict(proc.handled)
     summary.clipped = proc.clipped
+    if getattr(proc, "yaw", None) is not None:
+        summary.uncompensated = proc.uncompensated
     summary.source_reports = list(getattr(source, "skipped", []) or [])
     summary.skipped_by_source = len(summary.source_reports)
     return summary

@@ -19,6 +19,12 @@ A damaged input (a recording cut short, a truncated last chunk, a corrupt messag
 as far as it is readable: what was lost or skipped is printed on stderr, one line each
 (the first :data:`MAX_REPORTS`), and the exit code is 0. Only when no frame at all can be read
 does it fail (exit code 2, nothing written).
+
+Rotation compensation as the node does it (``-p yaw_compensation:=true``): the yaw rates of the
+bag's own ``nav_msgs/Odometry`` on ``odom_topic`` (default ``/odom``) are integrated, each
+frame compensated with the samples stamped up to it (:mod:`ttimpact_ros.processing.offline`);
+the summary says how many frames the odometry did not cover. An input without that topic is
+an error (exit code 2), not an uncompensated run.
 """
 from __future__ import annotations
 
@@ -31,6 +37,7 @@ from tqdm import tqdm
 
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.io.bag import BagError, read_yaw_rates
 from ttimpact_ros.processing.offline import OfflineProcessor, process_source
 from ttimpact_ros.processing.processor_schema import read_parameter_file
 from ttimpact_ros.tools.cli import CliError
@@ -130,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
     with src:
         for w in src.info.warnings:
             print(f"ttimpact process-bag: warning: {w}", file=sys.stderr)
+        odometry = _odometry(proc, src)
         total = src.info.frames
         if args.max_frames is not None:
             total = min(total, args.max_frames) if total is not None else args.max_frames
@@ -159,5 +167,28 @@ def run(args: argparse.Namespace) -> int:
                 "listed above")
     if summary.csv:
         msg += f"; CSV {summary.csv}"
+    if odometry:
+        msg += (f"; rotation compensation: {odometry} odometry samples on "
+                f"{proc.values['odom_topic']}, {summary.uncompensated} of {summary.processed} "
+                "frames uncompensated")
     print(msg, file=sys.stderr)
     return 0
+
+
+def _odometry(proc: OfflineProcessor, src: Any) -> int:
+    """``yaw_compensation``: hand the input bag's odometry (``odom_topic``) to the processor;
+    the number of samples (0: not compensating). A source without odometry is an error: a run
+    asked to compensate never silently does not."""
+    if proc.yaw is None:
+        return 0
+    if src.info.kind != "bag":
+        raise CliError(f"yaw_compensation needs odometry ({proc.values['odom_topic']}) beside "
+                       f"the images: only a bag carries it, the input is a {src.info.kind} source")
+    try:
+        stamps, rates, reports = read_yaw_rates(src.path, str(proc.values["odom_topic"]))
+    except (BagError, OSError) as exc:
+        raise CliError(f"yaw_compensation: {one_line(exc)}") from exc
+    for line in reports[:MAX_REPORTS]:
+        print(f"ttimpact process-bag: skipped: {line}", file=sys.stderr)
+    proc.set_odometry(stamps, rates)
+    return len(stamps) - proc.odometry_rejected

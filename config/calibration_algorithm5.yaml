@@ -101,6 +101,20 @@ receptive_fields:
     V: 1.0
     tti_range: [1.1043755572303444, 1.539779714035812]
 metadata:
+  # metadata.receptive_fields (the window each curve was fitted on), added with
+  # metadata.pipeline: the 2 x 8 ring and the 16 x 8 looming field of that fit's runs
+  receptive_fields:
+    right112: right112:-112.5:0:2:8
+    right: right:-90:0:2:8
+    right67: right67:-67.5:0:2:8
+    right45: right45:-45:0:2:8
+    left67: left67:67.5:0:2:8
+    left: left:90:0:2:8
+    left112: left112:112.5:0:2:8
+    right135: right135:-135:0:2:8
+    left45: left45:45:0:2:8
+    left135: left135:135:0:2:8
+    ahead: looming/ahead:0:0:16:8
   # metadata.pipeline (the algorithm and pipeline parameters the energies were computed with;
   # processing/estimation.py, "Provenance") was added after the fit: a refit with these values
   # (`ttimpact calibrate --closed-loop`, scripts/fit_looming_calibration.py) gave the same curves

@@ -30,7 +30,7 @@ import numpy as np
 
 from ttimpact_ros.core.calibration import load_calibration_file, save_calibrations
 from ttimpact_ros.core.config_files import find_config
-from ttimpact_ros.core.receptive_field import ring_specs
+from ttimpact_ros.core.receptive_field import parse_receptive_fields, ring_specs
 from ttimpact_ros.evaluate import accuracy as acc
 from ttimpact_ros.evaluate import avoid as av
 from ttimpact_ros.evaluate.avoid_worlds import clearance_mm, make_world
@@ -144,6 +144,9 @@ def main() -> int:
          "fit": {"seed": a.fit_seed, "worlds": a.fit_worlds},
          "field_tau_s": a.field_tau_s, "noise_margin": a.noise_margin,
          "pipeline": pipeline,
+         "receptive_fields": {**(base_meta.get("receptive_fields") or {}),
+                              **{rf.name: rf.spec() for rf in parse_receptive_fields(a.fields)
+                                 if rf.name in cals}},
          "held_out": {"seed": a.held_seed, "worlds": a.held_worlds}}))
     print("wrote", a.out)
     return 0

@@ -100,3 +100,21 @@ def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> N
         calibrate._merged(path, {"left": CURVE}, mine)
     ok = Path(_file(tmp_path, "same.yaml", mine))
     assert set(calibrate._merged(ok, {"extra": CURVE}, mine)) == {"left", "right", "extra"}
+
+
+def test_a_curve_fitted_on_another_window_is_named_a_mismatch() -> None:
+    """The shipped ring was fitted on 2 x 8 windows: a wider ``left`` averages other energies
+    (more texture, less noise), so its seconds are off too -- said per field."""
+    same = FrameProcessor(processor_values({"receptive_fields": SPECS})).calibration
+    assert same.fitted_windows is not None and same.window_mismatch == () and not same.mismatch
+    wide = FrameProcessor(processor_values({"receptive_fields": [
+        "left:90:0:6:8", "right:-90:0:2:8", "other:60:0:2:8"]})).calibration
+    assert wide.window_mismatch == (("left", "left:90:0:2:8", "left:90:0:6:8"),)
+    assert wide.mismatch and wide.mismatched == ["receptive_fields:left"]
+    assert "MISMATCH: fitted on other windows: left (fitted left:90:0:2:8, running " \
+        "left:90:0:6:8) (seconds off)" in wide.describe()
+    assert wide.uncalibrated == ["other"]                  # no curve: UNKNOWN, not a mismatch
+    wider = FrameProcessor(processor_values({"receptive_fields": [
+        "looming/ahead:0:0:20:8"]})).calibration
+    assert wider.window_mismatch == (("ahead", "looming/ahead:0:0:16:8",
+                                      "looming/ahead:0:0:20:8"),)

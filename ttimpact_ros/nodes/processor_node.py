@@ -581,9 +581,7 @@ class ProcessorNode(Node):
             "calibration_source": calibration.source,
             "uncalibrated_receptive_fields": ",".join(calibration.uncalibrated),
             "no_flow_receptive_fields": ",".join(calibration.no_flow),
-            "calibration_mismatch": ",".join(
-                [k for k, _, _ in calibration.pipeline_mismatch]
-                + (["field_tau_s"] if calibration.integration_mismatch else [])),
+            "calibration_mismatch": ",".join(calibration.mismatched),
         }
         for reason, n in sorted(st.rejected.items()):
             values[f"rejected.{reason}"] = str(n)

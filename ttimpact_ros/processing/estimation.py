@@ -93,7 +93,7 @@ from typing import Any, Iterable, Mapping
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibration_file
 from ttimpact_ros.core.config_files import calibration_file_name, find_config
-from ttimpact_ros.core.receptive_field import angle_from_axis_deg
+from ttimpact_ros.core.receptive_field import angle_from_axis_deg, parse_receptive_fields
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 
 #: Level constants; equal to ``ttimpact_msgs/msg/TimeToImpact.LEVEL_*`` (tested).
@@ -158,6 +158,10 @@ class CalibrationChoice:
     #: (``metadata.pipeline``; ``None``: not recorded, not checked), and the running ones
     fitted_pipeline: Mapping[str, Any] | None = None
     pipeline: Mapping[str, Any] | None = None
+    #: the window spec each curve was fitted on (``metadata.receptive_fields``; ``None``: not
+    #: recorded), and the running fields' specs, by name
+    fitted_windows: Mapping[str, str] | None = None
+    windows: Mapping[str, str] | None = None
 
     @property
     def uncalibrated(self) -> list[str]:
@@ -173,10 +177,29 @@ class CalibrationChoice:
                      if k in self.pipeline and not same_parameter_value(f, self.pipeline[k]))
 
     @property
+    def window_mismatch(self) -> tuple[tuple[str, str, str], ...]:
+        """``(name, fitted spec, running spec)`` of each running field whose curve was fitted
+        on another window (a wider window averages more texture and noise: other energies)."""
+        if self.fitted_windows is None or self.windows is None:
+            return ()
+        return tuple((n, self.fitted_windows[n], spec) for n, spec in self.windows.items()
+                     if n in self.fitted_windows and self.curves.get(n) is not None
+                     and not _same_window(self.fitted_windows[n], spec))
+
+    @property
     def mismatch(self) -> bool:
         """The seconds are off: the file was fitted on other energies than the running ones
-        (another integration or another pipeline)."""
-        return self.integration_mismatch or bool(self.pipeline_mismatch)
+        (another integration, another pipeline or other windows)."""
+        return (self.integration_mismatch or bool(self.pipeline_mismatch)
+                or bool(self.window_mismatch))
+
+    @property
+    def mismatched(self) -> list[str]:
+        """What differs, for diagnostics: pipeline parameter names, ``field_tau_s``, and
+        ``receptive_fields:<name>`` per field fitted on another window."""
+        return ([k for k, _, _ in self.pipeline_mismatch]
+                + (["field_tau_s"] if self.integration_mismatch else [])
+                + [f"receptive_fields:{n}" for n, _, _ in self.window_mismatch])
 
     @property
     def integration_mismatch(self) -> bool:
@@ -203,7 +226,21 @@ class CalibrationChoice:
             shown = ", ".join(f"{k} {_show(f)} (running {_show(r)})" for k, f, r in diff[:4])
             more = f" and {len(diff) - 4} more" if len(diff) > 4 else ""
             out += f"; MISMATCH: fitted with another pipeline: {shown}{more} (seconds off)"
+        wins = self.window_mismatch
+        if wins:
+            shown = ", ".join(f"{n} (fitted {f}, running {r})" for n, f, r in wins[:3])
+            more = f" and {len(wins) - 3} more" if len(wins) > 3 else ""
+            out += f"; MISMATCH: fitted on other windows: {shown}{more} (seconds off)"
         return out
+
+
+def _same_window(a: str, b: str) -> bool:
+    """Two receptive-field specs describe the same window (kind, direction, size)."""
+    try:
+        fa, fb = parse_receptive_fields([a])[0], parse_receptive_fields([b])[0]
+    except ValueError:
+        return a == b
+    return fa.spec() == fb.spec() and type(fa) is type(fb)
 
 
 def same_parameter_value(a: Any, b: Any) -> bool:
@@ -253,7 +290,14 @@ def _load_by_version(path: str, mtime_ns: int, size: int
     pipeline = meta.get("pipeline")
     if not isinstance(pipeline, Mapping):
         pipeline = None           # not recorded (or not a mapping): not checked
+    windows = meta.get("receptive_fields")
+    if isinstance(windows, Mapping):
+        pipeline = {**(pipeline or {}), _WINDOWS: {str(k): str(v) for k, v in windows.items()}}
     return curves, tau, (None if pipeline is None else dict(pipeline))
+
+
+#: Where the loader keeps ``metadata.receptive_fields`` beside ``metadata.pipeline``.
+_WINDOWS = "__receptive_fields__"
 
 
 def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> CalibrationChoice:
@@ -271,17 +315,24 @@ def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> Cali
             return CalibrationChoice("none", wanted, {n: None for n in names})
         setting = str(found)
     try:
-        from_file, fitted_tau, fitted_pipeline = _load_calibrations_cached(setting)
+        from_file, fitted_tau, fitted = _load_calibrations_cached(setting)
     except OSError as exc:
         raise ValueError(f"calibration_file '{setting}': {exc.strerror or exc}") from None
+    fitted_windows = None if fitted is None else fitted.pop(_WINDOWS, None)
+    fitted_pipeline = fitted or None
     running = None
     if fitted_pipeline is not None and "algorithm" in values and all(
             k in values for k in SCHEMA_BY_NAME):
         running = pipeline_provenance(values)
+    windows = None
+    if fitted_windows is not None and "receptive_fields" in values:
+        windows = {rf.name: rf.spec() for rf in parse_receptive_fields(values["receptive_fields"])
+                   if rf.name in names}
     return CalibrationChoice("file", setting, {n: from_file.get(n) for n in names},
                              fitted_field_tau_s=fitted_tau,
                              field_tau_s=float(values.get("field_tau_s", 0.0)),
-                             fitted_pipeline=fitted_pipeline, pipeline=running)
+                             fitted_pipeline=fitted_pipeline, pipeline=running,
+                             fitted_windows=fitted_windows, windows=windows)
 
 
 @dataclass(frozen=True)

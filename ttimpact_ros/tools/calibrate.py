@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calibration_file,
                                           load_calibrations, save_calibrations)
-from ttimpact_ros.core.receptive_field import parse_receptive_fields
+from ttimpact_ros.core.receptive_field import paper_receptive_field, parse_receptive_fields
 from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.estimation import pipeline_provenance, same_parameter_value
 from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
@@ -238,12 +238,16 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                 source="closed_loop", min_flow_angle_deg=gap,
                 field_tau_s=float(proc_values["field_tau_s"]),
                 pipeline=pipeline_provenance(proc_values),
+                receptive_fields={rf.name: rf.spec() for rf in rfs if rf.name in cals},
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
                           "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}
                                             for sub, b in t.items()}
                                       for lab, t in table.items()}})
     out = Path(args.out)
     if args.merge and out.exists():
+        windows = _merged_windows(out, meta.get("receptive_fields"))
+        if windows is not None:
+            meta["receptive_fields"] = windows
         cals = _merged(out, cals, meta.get("pipeline"))
     if not cals:
         raise ValueError("no receptive field could be fitted (see above); nothing written")
@@ -271,6 +275,15 @@ def _merged(out: Path, cals: dict[str, Any], pipeline: Mapping[str, Any] | None
                              f"({', '.join(diff)}); write a new file instead")
     merged.update(cals)
     return merged
+
+
+def _merged_windows(out: Path, windows: Mapping[str, str] | None) -> dict[str, str] | None:
+    """``--merge``: the windows of ``out``'s curves updated with ``windows``."""
+    _, old_meta = load_calibration_file(out)
+    old = old_meta.get("receptive_fields")
+    if not isinstance(old, Mapping) or windows is None:
+        return None if windows is None else dict(windows)
+    return {**{str(k): str(v) for k, v in old.items()}, **windows}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -307,7 +320,9 @@ def run(args: argparse.Namespace) -> int:
         meta.update(source=ev.source_name, params=pipe, warmup_s=ev.warmup_s,
                     lag_s=ev.lag_s,
                     pipeline=pipeline_provenance(processor_values({**pipe,
-                                                                   "algorithm": algorithm})))
+                                                                   "algorithm": algorithm})),
+                    receptive_fields={rf.name: rf.spec() for rf in
+                                      (rfs or [paper_receptive_field()])})
     cals = {}
     report: dict[str, Any] = {}
     for name, (tti, y) in data.items():
@@ -336,6 +351,9 @@ def run(args: argparse.Namespace) -> int:
         meta["mirrored"] = mirrors
     out = Path(args.out)
     if args.merge and out.exists():
+        windows = _merged_windows(out, meta.get("receptive_fields"))
+        if windows is not None:
+            meta["receptive_fields"] = windows
         cals = _merged(out, cals, meta.get("pipeline"))
     meta["fits"] = report
     save_calibrations(out, cals, metadata=meta)

@@ -10,11 +10,12 @@ import pytest
 from ttimpact_ros.core.calibration import (LogisticCalibration, load_calibration_file,
                                            save_calibrations)
 from ttimpact_ros.core.config_files import find_config
+from ttimpact_ros.core.receptive_field import AHEAD_LOOMING_SPEC, ring_specs
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 from ttimpact_ros.processing import FrameProcessor
 from ttimpact_ros.processing.estimation import (pipeline_provenance, resolve_calibration,
                                                 same_parameter_value)
-from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 from ttimpact_ros.tools import calibrate
 
 SPECS = ["left:90:0:2:8", "right:-90:0:2:8"]
@@ -80,17 +81,29 @@ def test_a_file_without_provenance_is_not_checked(tmp_path: Path) -> None:
 
 
 def test_the_shipped_calibrations_record_the_pipeline_they_map() -> None:
-    """The default processor runs its own file without a mismatch; #5's alternative file for
-    field_tau_s 0.2 was fitted with the same pipeline (only the integration differs)."""
+    """The default processor runs its own file without a mismatch; #5's alternative files (for
+    field_tau_s 0.2; for a ring of 10 x 12 windows) were fitted with the same pipeline."""
     default = FrameProcessor(processor_values()).calibration
     assert default.fitted_pipeline is not None and not default.mismatch, default.describe()
-    _, meta = load_calibration_file(find_config("calibration_algorithm5_tau02.yaml"))
-    assert all(same_parameter_value(meta["pipeline"][k], v)
-               for k, v in pipeline_provenance(processor_values()).items())
+    for name in ("calibration_algorithm5.yaml", "calibration_algorithm5_tau02.yaml",
+                 "calibration_algorithm5_ring10x12.yaml"):
+        _, meta = load_calibration_file(find_config(name))
+        assert all(same_parameter_value(meta["pipeline"][k], v)
+                   for k, v in pipeline_provenance(processor_values()).items()), name
     tau02 = FrameProcessor(processor_values({
         "field_tau_s": 0.2,
         "calibration_file": str(find_config("calibration_algorithm5_tau02.yaml"))})).calibration
     assert not tau02.mismatch, tau02.describe()
+    # the wide ring's file holds with its parameter file -- and names every measured field a
+    # mismatch on the default 2 x 8 ring
+    wide = read_parameter_file(find_config("processor_ring10x12.yaml"))
+    assert wide["receptive_fields"] == ring_specs(16, 10, 12) + [AHEAD_LOOMING_SPEC]
+    fitted = FrameProcessor(processor_values(wide)).calibration
+    assert fitted.source == "file" and fitted.path.endswith("calibration_algorithm5_ring10x12.yaml")
+    assert not fitted.mismatch and fitted.uncalibrated == [], fitted.describe()
+    narrow = FrameProcessor(processor_values({"calibration_file": wide["calibration_file"]}))
+    assert len([m for m in narrow.calibration.mismatched if m.startswith("receptive_fields:")]) \
+        == 10                                              # the ring's measured fields
 
 
 def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> None:
@@ -105,9 +118,11 @@ def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> N
 def test_a_curve_fitted_on_another_window_is_named_a_mismatch() -> None:
     """The shipped ring was fitted on 2 x 8 windows: a wider ``left`` averages other energies
     (more texture, less noise), so its seconds are off too -- said per field."""
-    same = FrameProcessor(processor_values({"receptive_fields": SPECS})).calibration
+    cal = str(find_config("calibration_algorithm5.yaml"))
+    same = FrameProcessor(processor_values({"receptive_fields": SPECS,
+                                            "calibration_file": cal})).calibration
     assert same.fitted_windows is not None and same.window_mismatch == () and not same.mismatch
-    wide = FrameProcessor(processor_values({"receptive_fields": [
+    wide = FrameProcessor(processor_values({"calibration_file": cal, "receptive_fields": [
         "left:90:0:6:8", "right:-90:0:2:8", "other:60:0:2:8"]})).calibration
     assert wide.window_mismatch == (("left", "left:90:0:2:8", "left:90:0:6:8"),)
     assert wide.mismatch and wide.mismatched == ["receptive_fields:left"]
@@ -115,6 +130,18 @@ def test_a_curve_fitted_on_another_window_is_named_a_mismatch() -> None:
         "left:90:0:6:8) (seconds off)" in wide.describe()
     assert wide.uncalibrated == ["other"]                  # no curve: UNKNOWN, not a mismatch
     wider = FrameProcessor(processor_values({"receptive_fields": [
-        "looming/ahead:0:0:20:8"]})).calibration
+        "looming/ahead:0:0:20:8"], "calibration_file": cal})).calibration
     assert wider.window_mismatch == (("ahead", "looming/ahead:0:0:16:8",
                                       "looming/ahead:0:0:20:8"),)
+
+
+def test_a_shipped_alternative_is_found_by_its_documented_path_from_anywhere(tmp_path: Path,
+                                                                              monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)                       # not the repository root
+    choice = resolve_calibration(processor_values({
+        "calibration_file": "config/calibration_algorithm5_tau02.yaml"}), ["left"])
+    assert choice.source == "file" and Path(choice.path) == find_config(
+        "calibration_algorithm5_tau02.yaml") and choice.curves["left"] is not None
+    with pytest.raises(ValueError, match="no_such.yaml"):
+        resolve_calibration(processor_values({}) | {"calibration_file": "config/no_such.yaml"},
+                            ["left"])

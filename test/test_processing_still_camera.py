@@ -48,11 +48,12 @@ def _scenes() -> dict[str, tuple[sim.Scene, sim.Pose2D]]:
 
 
 def _still_run(algorithm: int | None, scene: sim.Scene, pose: sim.Pose2D, exposure: float,
-               noise: float, seed: int = 0, fields: list[str] | None = None
-               ) -> tuple[dict[str, np.ndarray], FrameProcessor]:
+               noise: float, seed: int = 0, fields: list[str] | None = None,
+               overrides: dict | None = None) -> tuple[dict[str, np.ndarray], FrameProcessor]:
     """Levels and energies per receptive field of a still camera; ``fields`` default: the
-    processor's own (the ring)."""
-    values = processor_values({"receptive_fields": fields} if fields else None,
+    processor's own (the ring); ``overrides``: other processor parameters."""
+    values = processor_values({**(overrides or {}),
+                               **({"receptive_fields": fields} if fields else {})},
                               algorithm=algorithm)
     proc = FrameProcessor(values)
     radiance = sim.PanoramicCamera().render(scene, pose)
@@ -102,6 +103,25 @@ def test_a_still_camera_reads_clear_on_every_receptive_field(scene_name: str, ex
               f"(margin {e_longest / max(p99, 1e-12):.2f}x)")
         assert clear >= 0.99, f"{name}: only {clear:.1%} of the still frames read CLEAR"
         assert p99 < e_longest
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene_name", ["posts", "rail"])
+def test_the_wide_ring_option_reads_a_still_camera_as_clear_too(scene_name: str) -> None:
+    """config/processor_ring10x12.yaml (10 x 12 windows and their own fit), in the darkest,
+    noisiest of the conditions above."""
+    from ttimpact_ros.core.config_files import find_config
+    from ttimpact_ros.processing.processor_schema import read_parameter_file
+
+    scene, pose = _scenes()[scene_name]
+    wide = read_parameter_file(find_config("processor_ring10x12.yaml"))
+    run, proc = _still_run(None, scene, pose, 0.1, 2.0, overrides=wide)
+    assert not proc.calibration.mismatch, proc.calibration.describe()
+    gap = proc.values["min_flow_angle_deg"]
+    measured = [rf.name for rf in proc.receptive_fields if not field_in_flow_gap(rf, gap)]
+    assert len(measured) == 11 and proc.receptive_fields[0].width_px == 10
+    for name in measured:
+        assert float(np.mean(run[name] == LEVEL_CLEAR)) >= 0.99, name
 
 
 def test_the_papers_magnitude_readout_reads_a_still_camera_as_an_obstacle() -> None:

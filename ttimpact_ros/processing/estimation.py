@@ -6,7 +6,9 @@ the processor's ``calibration_file`` (:func:`resolve_calibration`):
 
 - ``"auto"`` (the default): the fitted calibration shipped for the algorithm
   (``config/calibration_algorithm<N>.yaml``); an algorithm without one has no fitted seconds;
-- a path: that calibration file (keyed by receptive-field name);
+- a path: that calibration file (keyed by receptive-field name); a relative path that does not
+  exist from the working directory is looked up by its file name among the shipped config
+  files (so ``config/calibration_algorithm5_tau02.yaml`` works from anywhere);
 - ``""``: the ``calibration.*`` parameters for every receptive field -- a placeholder curve
   unless they are set to a fit; only when asked for, and the diagnostics say so.
 
@@ -314,6 +316,11 @@ def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> Cali
         if found is None:
             return CalibrationChoice("none", wanted, {n: None for n in names})
         setting = str(found)
+    elif not os.path.isabs(setting) and not os.path.exists(setting):
+        # a shipped alternative named as in the docs (config/<file>) from another directory
+        found = find_config(os.path.basename(setting))
+        if found is not None:
+            setting = str(found)
     try:
         from_file, fitted_tau, fitted = _load_calibrations_cached(setting)
     except OSError as exc:

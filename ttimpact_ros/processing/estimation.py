@@ -91,6 +91,7 @@ import math
 import os
 from dataclasses import dataclass
 from functools import lru_cache
+from types import MappingProxyType
 from typing import Any, Iterable, Mapping
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibration_file
@@ -270,36 +271,41 @@ def pipeline_provenance(values: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _load_calibrations_cached(path: str) -> tuple[dict[str, LogisticCalibration], float,
-                                                   dict[str, Any] | None]:
-    """The file's curves, the ``field_tau_s`` they were fitted with (``metadata.field_tau_s``;
-    a file without it predates the integration: 0) and its ``metadata.pipeline`` (or
-    ``None``), re-read only when the file changes: every parameter request (and each
-    diagnostics period) resolves the calibration, and a YAML parse costs ~8 ms."""
+@dataclass(frozen=True)
+class _FittedFile:
+    """What a calibration file says about its curves: the curves, the ``field_tau_s`` they were
+    fitted with (``metadata.field_tau_s``; a file without it predates the integration: 0), and
+    -- ``None`` when not recorded, then not checked -- the pipeline (``metadata.pipeline``) and
+    each curve's window (``metadata.receptive_fields``)."""
+
+    curves: Mapping[str, LogisticCalibration]
+    field_tau_s: float
+    pipeline: Mapping[str, Any] | None
+    windows: Mapping[str, str] | None
+
+
+def _load_calibrations_cached(path: str) -> _FittedFile:
+    """:class:`_FittedFile` of ``path``, re-read only when the file changes: every parameter
+    request (and each diagnostics period) resolves the calibration, and a YAML parse costs
+    ~8 ms. Read-only views: the cached object is shared."""
     st = os.stat(path)
-    curves, tau, pipeline = _load_by_version(path, st.st_mtime_ns, st.st_size)
-    return dict(curves), tau, (None if pipeline is None else dict(pipeline))
+    return _load_by_version(path, st.st_mtime_ns, st.st_size)
 
 
 @lru_cache(maxsize=8)
-def _load_by_version(path: str, mtime_ns: int, size: int
-                     ) -> tuple[dict[str, LogisticCalibration], float, dict[str, Any] | None]:
+def _load_by_version(path: str, mtime_ns: int, size: int) -> _FittedFile:
     curves, meta = load_calibration_file(path)
     try:
         tau = float(meta.get("field_tau_s", 0.0))
     except (TypeError, ValueError):
         tau = 0.0
     pipeline = meta.get("pipeline")
-    if not isinstance(pipeline, Mapping):
-        pipeline = None           # not recorded (or not a mapping): not checked
     windows = meta.get("receptive_fields")
-    if isinstance(windows, Mapping):
-        pipeline = {**(pipeline or {}), _WINDOWS: {str(k): str(v) for k, v in windows.items()}}
-    return curves, tau, (None if pipeline is None else dict(pipeline))
-
-
-#: Where the loader keeps ``metadata.receptive_fields`` beside ``metadata.pipeline``.
-_WINDOWS = "__receptive_fields__"
+    return _FittedFile(
+        MappingProxyType(dict(curves)), tau,
+        MappingProxyType(dict(pipeline)) if isinstance(pipeline, Mapping) else None,
+        MappingProxyType({str(k): str(v) for k, v in windows.items()})
+        if isinstance(windows, Mapping) else None)
 
 
 def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> CalibrationChoice:
@@ -322,24 +328,25 @@ def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> Cali
         if found is not None:
             setting = str(found)
     try:
-        from_file, fitted_tau, fitted = _load_calibrations_cached(setting)
+        fitted = _load_calibrations_cached(setting)
     except OSError as exc:
         raise ValueError(f"calibration_file '{setting}': {exc.strerror or exc}") from None
-    fitted_windows = None if fitted is None else fitted.pop(_WINDOWS, None)
-    fitted_pipeline = fitted or None
     running = None
-    if fitted_pipeline is not None and "algorithm" in values and all(
+    if fitted.pipeline is not None and "algorithm" in values and all(
             k in values for k in SCHEMA_BY_NAME):
         running = pipeline_provenance(values)
     windows = None
-    if fitted_windows is not None and "receptive_fields" in values:
+    if fitted.windows is not None and "receptive_fields" in values:
         windows = {rf.name: rf.spec() for rf in parse_receptive_fields(values["receptive_fields"])
                    if rf.name in names}
-    return CalibrationChoice("file", setting, {n: from_file.get(n) for n in names},
-                             fitted_field_tau_s=fitted_tau,
+    return CalibrationChoice("file", setting, {n: fitted.curves.get(n) for n in names},
+                             fitted_field_tau_s=fitted.field_tau_s,
                              field_tau_s=float(values.get("field_tau_s", 0.0)),
-                             fitted_pipeline=fitted_pipeline, pipeline=running,
-                             fitted_windows=fitted_windows, windows=windows)
+                             # plain copies: a choice may be pickled (worker processes)
+                             fitted_pipeline=None if fitted.pipeline is None
+                             else dict(fitted.pipeline), pipeline=running,
+                             fitted_windows=None if fitted.windows is None
+                             else dict(fitted.windows), windows=windows)
 
 
 @dataclass(frozen=True)

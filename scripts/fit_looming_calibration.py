@@ -34,8 +34,8 @@ from ttimpact_ros.core.receptive_field import parse_receptive_fields, ring_specs
 from ttimpact_ros.evaluate import accuracy as acc
 from ttimpact_ros.evaluate import avoid as av
 from ttimpact_ros.evaluate.avoid_worlds import clearance_mm, make_world
-from ttimpact_ros.processing.estimation import (Estimator, pipeline_provenance,
-                                                same_parameter_value)
+from ttimpact_ros.processing.estimation import (Estimator, differing_parameters,
+                                                pipeline_provenance)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 from ttimpact_ros.sim.camera import PanoramicCamera
@@ -112,8 +112,7 @@ def main() -> int:
     pipeline = pipeline_provenance(processor_values({**params, "field_tau_s": a.field_tau_s}))
     old = base_meta.get("pipeline")
     if isinstance(old, dict):
-        diff = [k for k in old if k in pipeline and not same_parameter_value(old[k],
-                                                                             pipeline[k])]
+        diff = differing_parameters(old, pipeline)
         if diff:
             raise SystemExit(f"{base} was fitted with other pipeline parameters "
                              f"({', '.join(diff)}): give --base a fit of this pipeline")

@@ -110,9 +110,10 @@ def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> N
     mine = pipeline_provenance(processor_values())
     path = Path(_file(tmp_path, "cal.yaml", {**mine, "emd_tau_s": 0.1}))
     with pytest.raises(ValueError, match=r"other pipeline parameters \(emd_tau_s\)"):
-        calibrate._merged(path, {"left": CURVE}, mine)
+        calibrate._merged(path, {"left": CURVE}, {"pipeline": mine})
     ok = Path(_file(tmp_path, "same.yaml", mine))
-    assert set(calibrate._merged(ok, {"extra": CURVE}, mine)) == {"left", "right", "extra"}
+    assert set(calibrate._merged(ok, {"extra": CURVE}, {"pipeline": mine})) == \
+        {"left", "right", "extra"}
 
 
 def test_a_curve_fitted_on_another_window_is_named_a_mismatch() -> None:

@@ -87,6 +87,7 @@ it existed, or by hand) is not checked.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -176,8 +177,8 @@ class CalibrationChoice:
         algorithm) whose running value differs from the one the file was fitted with."""
         if self.fitted_pipeline is None or self.pipeline is None:
             return ()
-        return tuple((k, f, self.pipeline[k]) for k, f in self.fitted_pipeline.items()
-                     if k in self.pipeline and not same_parameter_value(f, self.pipeline[k]))
+        return tuple((k, self.fitted_pipeline[k], self.pipeline[k])
+                     for k in differing_parameters(self.fitted_pipeline, self.pipeline))
 
     @property
     def window_mismatch(self) -> tuple[tuple[str, str, str], ...]:
@@ -255,6 +256,13 @@ def same_parameter_value(a: Any, b: Any) -> bool:
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         return list(a) == list(b)
     return bool(a == b)
+
+
+def differing_parameters(fitted: Mapping[str, Any], running: Mapping[str, Any]) -> list[str]:
+    """The names in both provenance mappings (:func:`pipeline_provenance`) whose values differ
+    (:func:`same_parameter_value`), in ``fitted``'s order."""
+    return [k for k, f in fitted.items() if k in running
+            and not same_parameter_value(f, running[k])]
 
 
 def _show(v: Any) -> str:
@@ -347,6 +355,18 @@ def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> Cali
                              else dict(fitted.pipeline), pipeline=running,
                              fitted_windows=None if fitted.windows is None
                              else dict(fitted.windows), windows=windows)
+
+
+def calibration_for(values: Mapping[str, Any],
+                    receptive_fields: Iterable[Any]) -> CalibrationChoice:
+    """:func:`resolve_calibration` for receptive-field objects: the fields at the heading or
+    the tail (``min_flow_angle_deg``; :func:`field_in_flow_gap`) are left out of the curves and
+    listed as ``no_flow`` -- what the processor reports in its logs and diagnostics."""
+    rfs = list(receptive_fields)
+    gap = float(values["min_flow_angle_deg"])
+    no_flow = tuple(rf.name for rf in rfs if field_in_flow_gap(rf, gap))
+    choice = resolve_calibration(values, [rf.name for rf in rfs if rf.name not in no_flow])
+    return dataclasses.replace(choice, no_flow=no_flow)
 
 
 @dataclass(frozen=True)

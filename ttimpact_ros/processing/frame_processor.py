@@ -23,7 +23,6 @@ the live state (it may run in another thread while frames are processed), and
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import subprocess
@@ -47,9 +46,9 @@ from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
-                                                FieldIntegrator, direction_agreement,
-                                                estimators_for,
-                                                field_in_flow_gap, resolve_calibration)
+                                                FieldIntegrator, calibration_for,
+                                                direction_agreement, estimators_for,
+                                                field_in_flow_gap)
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -168,11 +167,7 @@ class FrameProcessor:
     def calibration(self) -> CalibrationChoice:
         """Which energy -> time curves the estimators use (for logs and diagnostics); fields
         at the heading or the tail (``min_flow_angle_deg``) are listed as ``no_flow``."""
-        gap = float(self.values["min_flow_angle_deg"])
-        no_flow = [rf.name for rf in self.receptive_fields if field_in_flow_gap(rf, gap)]
-        choice = resolve_calibration(self.values, [rf.name for rf in self.receptive_fields
-                                                   if rf.name not in no_flow])
-        return dataclasses.replace(choice, no_flow=tuple(no_flow))
+        return calibration_for(self.values, self.receptive_fields)
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)

@@ -22,7 +22,7 @@ import shlex
 import sys
 from typing import Any
 
-from ttimpact_ros.processing.estimation import field_in_flow_gap, resolve_calibration
+from ttimpact_ros.processing.estimation import calibration_for
 from ttimpact_ros.tools.measure_accuracy import add_evaluation_arguments
 from ttimpact_ros.tools.process_bag import overrides_from_args, warn_untrusted_calibration
 
@@ -117,7 +117,6 @@ def run(args: argparse.Namespace) -> int:
         ALL_METHODS, QUICK_TIME_LIMIT_S, TIME_LIMIT_S, BenchmarkConfig, EpisodeConfig,
         benchmark, benchmark_values, json_safe, plot_trajectories, ring_fields)
 
-
     if args.worlds is not None and args.worlds < 1:
         raise ValueError(f"--worlds {args.worlds} must be >= 1")
     methods = tuple(ALL_METHODS)
@@ -130,9 +129,7 @@ def run(args: argparse.Namespace) -> int:
     overrides, algorithm = overrides_from_args(args)
     if "tti" in methods:
         values = benchmark_values(overrides, algorithm)
-        warn_untrusted_calibration("avoid", resolve_calibration(
-            values, [rf.name for rf in ring_fields(values)
-                     if not field_in_flow_gap(rf, float(values["min_flow_angle_deg"]))]))
+        warn_untrusted_calibration("avoid", calibration_for(values, ring_fields(values)))
     n = args.worlds if args.worlds is not None else (2 if args.quick else 50)
     cfg = BenchmarkConfig(n_worlds=n, seed=args.seed, quick=args.quick, methods=methods,
                           episode=episode, overrides=overrides, algorithm=algorithm,

@@ -41,7 +41,7 @@ from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calib
                                           load_calibrations, save_calibrations)
 from ttimpact_ros.core.receptive_field import paper_receptive_field, parse_receptive_fields
 from ttimpact_ros.core.schema import ALGORITHMS
-from ttimpact_ros.processing.estimation import pipeline_provenance, same_parameter_value
+from ttimpact_ros.processing.estimation import differing_parameters, pipeline_provenance
 from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
                                                       read_parameter_file)
 from ttimpact_ros.tools.reproduce import add_evaluation_arguments, build_evaluation
@@ -245,10 +245,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                                       for lab, t in table.items()}})
     out = Path(args.out)
     if args.merge and out.exists():
-        windows = _merged_windows(out, meta.get("receptive_fields"))
-        if windows is not None:
-            meta["receptive_fields"] = windows
-        cals = _merged(out, cals, meta.get("pipeline"))
+        cals = _merged(out, cals, meta)
     if not cals:
         raise ValueError("no receptive field could be fitted (see above); nothing written")
     save_calibrations(out, cals, metadata=acc.json_safe(meta))
@@ -261,29 +258,23 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     return 0
 
 
-def _merged(out: Path, cals: dict[str, Any], pipeline: Mapping[str, Any] | None
-            ) -> dict[str, Any]:
-    """``--merge``: the curves of ``out`` updated with ``cals``; ``ValueError`` when ``out``
-    records another pipeline (one file's curves must map one pipeline's energies)."""
+def _merged(out: Path, cals: dict[str, Any], meta: dict[str, Any]) -> dict[str, Any]:
+    """``--merge``: the curves of ``out`` updated with ``cals``, and ``meta``'s
+    ``receptive_fields`` (the curves' windows) updated over ``out``'s; ``ValueError`` when
+    ``out`` records another pipeline (one file's curves must map one pipeline's energies)."""
     merged, old_meta = load_calibration_file(out)
-    old = old_meta.get("pipeline")
-    if isinstance(old, Mapping) and pipeline is not None:
-        diff = [k for k in old if k in pipeline and not same_parameter_value(old[k],
-                                                                             pipeline[k])]
+    old, new = old_meta.get("pipeline"), meta.get("pipeline")
+    if isinstance(old, Mapping) and new is not None:
+        diff = differing_parameters(old, new)
         if diff:
             raise ValueError(f"--merge: {out} was fitted with other pipeline parameters "
                              f"({', '.join(diff)}); write a new file instead")
+    windows, old_windows = meta.get("receptive_fields"), old_meta.get("receptive_fields")
+    if windows is not None and isinstance(old_windows, Mapping):
+        meta["receptive_fields"] = {**{str(k): str(v) for k, v in old_windows.items()},
+                                    **windows}
     merged.update(cals)
     return merged
-
-
-def _merged_windows(out: Path, windows: Mapping[str, str] | None) -> dict[str, str] | None:
-    """``--merge``: the windows of ``out``'s curves updated with ``windows``."""
-    _, old_meta = load_calibration_file(out)
-    old = old_meta.get("receptive_fields")
-    if not isinstance(old, Mapping) or windows is None:
-        return None if windows is None else dict(windows)
-    return {**{str(k): str(v) for k, v in old.items()}, **windows}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -351,10 +342,7 @@ def run(args: argparse.Namespace) -> int:
         meta["mirrored"] = mirrors
     out = Path(args.out)
     if args.merge and out.exists():
-        windows = _merged_windows(out, meta.get("receptive_fields"))
-        if windows is not None:
-            meta["receptive_fields"] = windows
-        cals = _merged(out, cals, meta.get("pipeline"))
+        cals = _merged(out, cals, meta)
     meta["fits"] = report
     save_calibrations(out, cals, metadata=meta)
     print(f"wrote {out} ({', '.join(cals)}); use it with processor_node "

@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibrations
+from ttimpact_ros.core.config_files import find_config
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.evaluate import accuracy as acc
 from ttimpact_ros.processing import processor_values
@@ -307,8 +308,8 @@ def test_dis_flow_subtracts_a_known_rotation() -> None:
     assert float(np.median(m_wrong[inner])) == pytest.approx(2.0, abs=0.3)
 
 
-def test_shipped_dis_calibration() -> None:
-    path = acc.default_dis_calibration_path()
+def test_shipped_paper_grid_dis_calibration() -> None:
+    path = find_config("calibration_dis.yaml")
     cals = load_calibrations(path)
     assert {"left", "right"} <= set(cals)
     left = cals["left"]
@@ -403,7 +404,10 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
     assert s["no_flow_receptive_fields"] == ["right157", "right22", "front", "left22",
                                              "left157", "rear"]
     assert s["level_warning_s"] == 2.0 and s["seeds"] == [0] and s["speed_mm_s"] == [250.0]
-    assert s["quick"] is True and s["dis"]["calibration_file"].endswith("calibration_dis.yaml")
+    assert s["quick"] is True
+    assert s["dis"]["calibration_file"].endswith("calibration_dis_ring.yaml")
+    assert s["dis"]["flow"] == {"preset": "medium", "gap_frames": 10, "readout": "signed",
+                                "wrap": True}
     assert [x["name"] for x in r["runs"]] == ["posts-s0", "corridor"]
     assert r["frames"] == 1600 and r["command"].startswith("ttimpact accuracy --quick")
 

@@ -273,9 +273,9 @@ def test_derotate_hands_dis_the_image_shift_of_each_yaw_change(
     monkeypatch.setattr(DisFlow, "step", spy)
     w = dataclasses.replace(post_ahead_world(post_x_mm=2000.0, radius_mm=120.0, goal_mm=4000.0),
                             start=Pose2D(0.0, 0.0, 0.3))
-    cal = avoid.load_calibrations(avoid.default_dis_calibration_path())
+    cal, flow = avoid.load_dis_calibration(avoid.default_dis_calibration_path())
     cfg = avoid.EpisodeConfig(settle_s=0.2, time_limit_s=0.5, derotate=True)
-    ep = avoid.run_episode(w, "dis", values, episode=cfg, dis_calibrations=cal)
+    ep = avoid.run_episode(w, "dis", values, episode=cfg, dis_calibrations=cal, dis_flow=flow)
     assert len(shifts) == 20 + ep.t_s.size and np.ptp(ep.heading_rad) > 0.05
     headings = np.concatenate([[w.start.heading_rad] * 21, ep.heading_rad[:-1]])
     want = [0.0] + [yaw_columns(b - a, 180) for a, b in zip(headings[:-1], headings[1:])]
@@ -284,7 +284,7 @@ def test_derotate_hands_dis_the_image_shift_of_each_yaw_change(
     shifts.clear()
     avoid.run_episode(w, "dis", values, episode=avoid.EpisodeConfig(settle_s=0.2,
                                                                    time_limit_s=0.5),
-                      dis_calibrations=cal)
+                      dis_calibrations=cal, dis_flow=flow)
     assert shifts and all(x == 0.0 for x in shifts)   # off by default
 
 

@@ -202,3 +202,58 @@ def test_a_field_without_a_fit_takes_its_mirror_about_the_perpendicular() -> Non
     # without azimuths nothing is borrowed
     cals, meta = acc.fit_closed_loop_calibration(runs, settle_s=0.0)
     assert set(cals) == {"left45"} and meta["mirrored"] == {}
+
+
+def test_the_fit_and_reestimation_take_the_dis_responses() -> None:
+    """``method="dis"``: the same procedure on the DIS flow recorded beside the energy (here
+    the energy is flat, so only the DIS responses can give a curve)."""
+    runs = []
+    for s in range(3):
+        r = _synthetic_run(s)
+        flat = np.full_like(r.responses["tti"], 0.02)
+        runs.append(acc.RunResult(r.spec, r.receptive_fields, r.t_s, r.truth_s, r.moving,
+                                  r.stationary, {**r.estimates, "dis": r.estimates["tti"]},
+                                  {**r.levels, "dis": r.levels["tti"]},
+                                  {"tti": flat, "dis": r.responses["tti"]}))
+    assert not acc.fit_closed_loop_calibration(runs, settle_s=0.0)[0]     # energy: flat
+    cals, meta = acc.fit_closed_loop_calibration(runs, settle_s=0.0, method="dis")
+    assert set(cals) == {"left"} and meta["responses"] == "dis"
+    assert cals["left"].energy_to_tti(TRUE.tti_to_energy(3.0)) == pytest.approx(3.0, rel=0.1)
+    values = processor_values({"warmup_s": 0.0,
+                               "receptive_fields": ["left:90:0:2:8", "flat:80:0:2:8"]})
+    table = acc.compare_calibrations(runs, values, {"fit": cals}, method="dis",
+                                     subsets={"left": ["left"]})
+    assert table["fit"]["left"]["within_25pct"] > 0.8
+    redone = acc.reestimate(runs, values, cals, method="dis")
+    assert np.isfinite(redone[0].estimates["dis"][:, 0]).any()
+    assert np.isnan(redone[0].estimates["tti"]).all()       # the other method's untouched
+
+
+@pytest.mark.slow
+def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
+    """``--method dis``: the conventional baseline through the same closed-loop procedure; the
+    file records the DIS flow its curves map, and marks itself as no pipeline's."""
+    from ttimpact_ros.evaluate.dis import DisSettings
+    from ttimpact_ros.tools.cli import main
+
+    out, report = tmp_path / "dis.yaml", tmp_path / "dis.json"
+    assert main(["calibrate", "--closed-loop", "--quick", "--method", "dis", "--dis-gap", "5",
+                 "--out", str(out), "--json", str(report), "--no-progress"]) == 0
+    doc = json.loads(report.read_text())
+    assert set(doc["comparison"]) == {"closed_loop"}        # no baseline of the same flow
+    assert doc["baseline"] is None
+    for name in ("front", "rear"):
+        assert "skipped" in doc["fits"][name]
+    meta = yaml.safe_load(out.read_text())["metadata"]
+    assert meta["dis_flow"] == DisSettings(gap_frames=5, readout="signed", wrap=True).to_dict()
+    assert meta["pipeline"] == {"algorithm": "dis"} and meta["responses"] == "dis"
+    cals, flow = acc.load_dis_calibration(out)
+    assert flow.gap_frames == 5 and {"left", "right"} <= set(cals)
+    # a baseline fitted for another flow cannot be compared on these responses (said before
+    # any drive)
+    capsys.readouterr()
+    assert main(["calibrate", "--closed-loop", "--quick", "--method", "dis", "--out",
+                 str(tmp_path / "b.yaml"), "--baseline", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert "maps another DIS flow (DIS medium, flow over 5 frames" in err
+    assert "posts-s0" not in err and not (tmp_path / "b.yaml").exists()

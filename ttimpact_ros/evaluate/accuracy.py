@@ -26,15 +26,20 @@ overridden -- exactly what the live node would report for these frames.
 Methods
 -------
 * ``tti``: the processor's ``time_to_impact_s`` and ``level`` per receptive field.
-* ``dis``: the conventional-vision reference (:mod:`.dis`): the mean OpenCV DIS flow
-  magnitude in each receptive field's window of the same native frames (:class:`.DisFlow`),
-  turned into seconds with the eq. 18 logistic fitted the way the pipeline's shipped
-  calibration was (:func:`fit_dis_calibration`: target peaks of the paper grid vs TTI,
-  ``C = 1``; ``config/calibration_dis.yaml``), through the same
+* ``dis``: the conventional-vision reference (:mod:`.dis`): OpenCV DIS optical flow in
+  each receptive field's window of the same native frames (:class:`.DisFlow`), turned into
+  seconds by a DIS calibration file through the same
   :class:`ttimpact_ros.processing.estimation.Estimator` rules (NaN / +inf, ``max_tti_s``,
-  levels) with the processor's ``calibration.max_tti_s``, level thresholds and warm-up.
-  A receptive field the DIS file does not name is uncalibrated (NaN, UNKNOWN), as the
-  processor treats a field its calibration file does not name.
+  levels) with the processor's ``calibration.max_tti_s``, level thresholds and warm-up. The
+  file says how the flow is computed (``metadata.dis_flow``, :class:`.DisSettings`). The
+  default, ``config/calibration_dis_ring.yaml``, is fitted by the procedure the processor's
+  own calibration comes from (``ttimpact calibrate --closed-loop --method dis`` on the same
+  drives, the looming field by ``scripts/fit_looming_calibration.py --method dis``): the
+  signed flow along forward translation's direction over 10 frames, the panorama wrapped.
+  ``config/calibration_dis.yaml`` is the original reference, the per-frame flow magnitude
+  fitted on the paper grid's target peaks (:func:`fit_dis_calibration`), noise-bound in
+  closed loop. A receptive field the DIS file does not name is uncalibrated (NaN, UNKNOWN),
+  as the processor treats a field its calibration file does not name.
 
 Ground truth
 ------------
@@ -89,7 +94,8 @@ from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 import cv2
 import numpy as np
 
-from ttimpact_ros.core.calibration import LogisticCalibration, fit_logistic, load_calibrations
+from ttimpact_ros.core.calibration import (LogisticCalibration, fit_logistic,
+                                           load_calibration_file)
 from ttimpact_ros.core.config_files import REPO_CONFIG_DIR, find_config
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, paper_receptive_field,
@@ -104,13 +110,14 @@ from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
 from ttimpact_ros.sim.worlds import (CORRIDOR, corridor_trajectory, corridor_world,
                                      hall_trajectory, hall_world, posts_trajectory, posts_world)
 
-from .dis import DIS_PRESETS, DisFlow
+from .dis import DIS_PRESETS, DisFlow, DisSettings, dis_settings_of
 
 __all__ = [
     "BAND_S", "DEFAULT_SEEDS", "DIS_CALIBRATION_NAME", "GOALS", "GRACE_S", "METHODS",
     "METRIC_KEYS", "TOLERANCE", "WORLDS", "Event", "RunResult", "RunSpec", "Tally",
     "default_dis_calibration_path", "default_runs", "detection_events", "fit_dis_calibration",
-    "frame_rows", "goal_checks", "json_safe", "measure", "run_closed_loop", "series_tally",
+    "frame_rows", "goal_checks", "json_safe", "load_dis_calibration", "measure",
+    "run_closed_loop", "series_tally",
     "summarise",
 ]
 
@@ -133,15 +140,31 @@ GOALS: dict[str, tuple[str, float]] = {
 METRIC_KEYS: tuple[str, ...] = ("within_25pct", "false_alarm_rate", "stationary_clear_rate",
                                 "detection_latency_s")
 
-#: File name of the shipped DIS calibration (``config/``).
-DIS_CALIBRATION_NAME = "calibration_dis.yaml"
+#: File name of the shipped DIS calibration (``config/``): the closed-loop fit of the ring
+#: and the looming field, the procedure the processor's own calibration was made with
+#: (``ttimpact calibrate --closed-loop --method dis``; ``config/calibration_dis.yaml`` is the
+#: paper-grid fit of the per-frame flow magnitude, ``--fit-dis-calibration``).
+DIS_CALIBRATION_NAME = "calibration_dis_ring.yaml"
 
 
 def default_dis_calibration_path() -> Path:
-    """The shipped ``calibration_dis.yaml`` (:func:`~ttimpact_ros.core.config_files.find_config`:
-    the source tree's ``config/`` first, then the ament share directories); the source
-    tree's path when none is found (so the error names it)."""
+    """The shipped ``calibration_dis_ring.yaml``
+    (:func:`~ttimpact_ros.core.config_files.find_config`: the source tree's ``config/``
+    first, then the ament share directories); the source tree's path when none is found (so
+    the error names it)."""
     return find_config(DIS_CALIBRATION_NAME) or REPO_CONFIG_DIR / DIS_CALIBRATION_NAME
+
+
+def load_dis_calibration(path: str | os.PathLike[str], preset: str = "medium"
+                         ) -> tuple[dict[str, LogisticCalibration], DisSettings]:
+    """A DIS calibration file's curves and the DIS settings it was fitted for
+    (:func:`~.dis.dis_settings_of`). ``preset`` is the caller's: a file fitted with another
+    preset is an error (its curves map another flow)."""
+    cals, meta = load_calibration_file(path)
+    flow = dis_settings_of(meta)
+    if flow.preset != preset:
+        raise ValueError(f"{path} was fitted for DIS preset {flow.preset!r}, not {preset!r}")
+    return cals, flow
 
 
 # ============================================================================ the runs
@@ -272,7 +295,8 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
                     methods: Sequence[str] = METHODS,
                     dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
                     dis_preset: str = "medium", fps: float = 100.0,
-                    progress: Callable[[int], Any] | None = None) -> RunResult:
+                    progress: Callable[[int], Any] | None = None,
+                    dis_flow: DisSettings | None = None) -> RunResult:
     """Drive one run frame by frame through the processor (and DIS); module docstring.
 
     Parameters
@@ -285,6 +309,9 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
         Receptive-field name -> DIS calibration (needed for ``"dis"``).
     dis_preset : str
         DIS preset (:data:`~.dis.DIS_PRESETS`).
+    dis_flow : DisSettings, optional
+        The DIS reference's settings (gap, readout, wrap; :class:`~.dis.DisSettings`);
+        default the original per-frame magnitude with ``dis_preset``.
     fps : float
         Frame rate: frame ``k`` is captured and stamped at ``k / fps``.
     progress : callable, optional
@@ -313,7 +340,7 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
     if "dis" in methods:
         if dis_calibrations is None:
             raise ValueError("the 'dis' method needs dis_calibrations")
-        dis = DisFlow(dis_preset)
+        dis = DisFlow(dis_flow if dis_flow is not None else DisSettings(dis_preset))
         dis_est = _dis_estimators(values, names, dis_calibrations)
         scale = intensity_scale(np.uint16, mono16_bits=int(values["mono16_bits"]))
     height = float(getattr(cam.camera, "height_mm", 350.0))
@@ -621,13 +648,15 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
     warning_s = float(values["level_warning_s"])
     dis_cals: dict[str, LogisticCalibration] | None = None
     dis_path = None
+    dis_flow = DisSettings(dis_preset)
     if "dis" in methods:
         dis_path = Path(dis_calibration) if dis_calibration else default_dis_calibration_path()
-        dis_cals = load_calibrations(dis_path)
+        dis_cals, dis_flow = load_dis_calibration(dis_path, dis_preset)
     results: list[RunResult] = []
     for spec in runs:
         r = run_closed_loop(spec, values, methods=methods, dis_calibrations=dis_cals,
-                            dis_preset=dis_preset, fps=fps, progress=progress)
+                            dis_preset=dis_preset, fps=fps, progress=progress,
+                            dis_flow=dis_flow)
         results.append(r)
         if log is not None:
             log(f"{spec.name}: {r.t_s.size} frames in {r.seconds:.1f} s"
@@ -663,6 +692,7 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
     }
     if dis_cals is not None:
         settings["dis"] = {"preset": dis_preset, "calibration_file": str(dis_path),
+                           "flow": dis_flow.to_dict(),
                            "uncalibrated": [n for n in names if n not in dis_cals]}
     report: dict[str, Any] = {k: blocks[primary][k] for k in METRIC_KEYS}
     report.update(primary_method=primary, goals=blocks[primary]["goals"], methods=blocks,
@@ -816,14 +846,15 @@ def yaw_rate_deg_s(spec: RunSpec, t_s: np.ndarray) -> np.ndarray:
 
 def calibration_pairs(results: Sequence[RunResult], *,
                       settle_s: float = CLOSED_LOOP_SETTLE_S,
-                      max_yaw_deg_s: float = math.inf
+                      max_yaw_deg_s: float = math.inf, method: str = "tti"
                       ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Receptive field -> ``(truth_s, energy, run)`` of every driving frame (from ``settle_s``
     after the drive starts) with a finite truth and energy, over all ``results`` (``run``:
     the index of the frame's run in ``results``); with
     ``max_yaw_deg_s`` only the frames turning slower than that (the truth ``L / v`` is the
     translation's; a turn adds flow of its own, towards the tail on one side and against it
-    on the other)."""
+    on the other). ``method``: whose responses (``tti``: the motion energy; ``dis``: the DIS
+    flow)."""
     out: dict[str, tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]] = {}
     for i, r in enumerate(results):
         start = float(r.t_s[np.argmax(r.moving)]) if r.moving.any() else math.inf
@@ -831,7 +862,7 @@ def calibration_pairs(results: Sequence[RunResult], *,
         if math.isfinite(max_yaw_deg_s):
             use &= np.abs(yaw_rate_deg_s(r.spec, r.t_s)) <= max_yaw_deg_s
         for j, name in enumerate(r.receptive_fields):
-            tr, en = r.truth_s[use, j], r.responses["tti"][use, j]
+            tr, en = r.truth_s[use, j], r.responses[method][use, j]
             ok = np.isfinite(tr) & np.isfinite(en)
             t_list, e_list, i_list = out.setdefault(name, ([], [], []))
             t_list.append(tr[ok])
@@ -885,7 +916,8 @@ def fit_closed_loop_calibration(results: Sequence[RunResult], *,
                                 settle_s: float = CLOSED_LOOP_SETTLE_S,
                                 max_yaw_deg_s: float = math.inf,
                                 noise_margin: float = NOISE_MARGIN,
-                                azimuths: Mapping[str, float] | None = None
+                                azimuths: Mapping[str, float] | None = None,
+                                method: str = "tti"
                                 ) -> tuple[dict[str, LogisticCalibration], dict[str, Any]]:
     """One eq. 18 logistic per receptive field from closed-loop drives (the ring's
     calibration; ``ttimpact calibrate --closed-loop``).
@@ -916,15 +948,19 @@ def fit_closed_loop_calibration(results: Sequence[RunResult], *,
     (``-az``; the pipeline is left-right symmetric), else both (``az - 180``);
     ``metadata["mirrored"]`` lists them.
 
+    ``method``: whose recorded responses are fitted -- ``tti`` (the motion energy), or
+    ``dis`` (the DIS reference's flow, the same procedure for the conventional baseline).
+
     Returns
     -------
     (calibrations, metadata)
         Field -> curve, and per field the bins, the fit's residuals and what was skipped.
     """
-    pairs = calibration_pairs(results, settle_s=settle_s, max_yaw_deg_s=max_yaw_deg_s)
+    pairs = calibration_pairs(results, settle_s=settle_s, max_yaw_deg_s=max_yaw_deg_s,
+                              method=method)
     still: dict[str, np.ndarray] = {}
     for j, name in enumerate(results[0].receptive_fields):
-        e = np.concatenate([r.responses["tti"][r.stationary, j] for r in results])
+        e = np.concatenate([r.responses[method][r.stationary, j] for r in results])
         still[name] = e[np.isfinite(e)]
     skip = set(skip)
     cals: dict[str, LogisticCalibration] = {}
@@ -994,7 +1030,7 @@ def fit_closed_loop_calibration(results: Sequence[RunResult], *,
                 entry.update(mirrored_from=src, tti_range=list(c.tti_range))
                 if math.isfinite(p99) and p99 > 0:
                     entry["margin"] = float(c.tti_to_energy(c.tti_max)) / p99
-    meta = {"method": "closed_loop", "fit_s": list(fit_s), "bins": bins, "mirrored": mirrored,
+    meta = {"method": "closed_loop", "responses": method, "fit_s": list(fit_s), "bins": bins, "mirrored": mirrored,
             "min_frames": min_frames, "settle_s": settle_s, "max_yaw_deg_s": max_yaw_deg_s,
             "noise_margin": noise_margin,
             "runs": [r.spec.to_dict() for r in results], "fits": fits}
@@ -1002,14 +1038,15 @@ def fit_closed_loop_calibration(results: Sequence[RunResult], *,
 
 
 def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
-               calibrations: Mapping[str, LogisticCalibration | None]) -> list[RunResult]:
+               calibrations: Mapping[str, LogisticCalibration | None], *,
+               method: str = "tti") -> list[RunResult]:
     """The same runs with the ``tti`` estimates and levels recomputed from their recorded
     energies through other curves (a field without one: NaN / UNKNOWN), with the processor's
     rules (:class:`~ttimpact_ros.processing.estimation.Estimator` with ``values``' range,
     levels and warm-up; NaN for fields in the heading/tail gap of
     ``values["min_flow_angle_deg"]``). The energies do not depend on the calibration, so one
     drive judges many calibrations. Confidence is not recorded, so the direction agreement is
-    not needed."""
+    not needed. ``method``: whose responses and estimates (``tti`` or ``dis``)."""
     gap = float(values["min_flow_angle_deg"])
     out = []
     for r in results:
@@ -1017,7 +1054,7 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
         ests = _dis_estimators(values, r.receptive_fields, calibrations)
         est = np.full(r.truth_s.shape, np.nan)
         lev = np.full(r.truth_s.shape, LEVEL_UNKNOWN, np.int8)
-        energy = r.responses["tti"]
+        energy = r.responses[method]
         for j, name in enumerate(r.receptive_fields):
             rf = specs.get(name)
             if rf is not None and field_in_flow_gap(rf, gap):
@@ -1029,8 +1066,8 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
                 e = e_of(float(energy[k, j]), float(r.t_s[k]))
                 est[k, j], lev[k, j] = e.time_to_impact_s, e.level
         out.append(RunResult(r.spec, list(r.receptive_fields), r.t_s, r.truth_s, r.moving,
-                             r.stationary, {**r.estimates, "tti": est},
-                             {**r.levels, "tti": lev}, r.responses, r.rejected, r.seconds,
+                             r.stationary, {**r.estimates, method: est},
+                             {**r.levels, method: lev}, r.responses, r.rejected, r.seconds,
                              _no_flow(values, list(specs.values()))))
     return out
 
@@ -1050,20 +1087,21 @@ def restrict(results: Sequence[RunResult], names: Sequence[str]) -> list[RunResu
 
 def compare_calibrations(results: Sequence[RunResult], values: Mapping[str, Any],
                          candidates: Mapping[str, Mapping[str, LogisticCalibration | None]],
-                         *, subsets: Mapping[str, Sequence[str]] | None = None
-                         ) -> dict[str, Any]:
+                         *, subsets: Mapping[str, Sequence[str]] | None = None,
+                         method: str = "tti") -> dict[str, Any]:
     """Per-frame accuracy of each candidate calibration (label -> field -> curve) on the
     same recorded runs (:func:`reestimate`): for each candidate and each subset of fields
     (``subsets``: label -> names; default ``{"all": every field}``) the metrics of
-    :func:`summarise` without the per-run and event lists."""
+    :func:`summarise` without the per-run and event lists. ``method``: whose recorded
+    responses the curves map (``tti`` or ``dis``)."""
     warning_s = float(values["level_warning_s"])
     names = list(results[0].receptive_fields)
     subsets = dict(subsets or {"all": names})
     out: dict[str, Any] = {}
     for label, cals in candidates.items():
-        redone = reestimate(results, values, cals)
+        redone = reestimate(results, values, cals, method=method)
         out[label] = {}
         for sub, fields in subsets.items():
-            block = summarise(restrict(redone, fields), "tti", warning_s=warning_s)
+            block = summarise(restrict(redone, fields), method, warning_s=warning_s)
             out[label][sub] = {k: v for k, v in block.items() if k not in ("runs", "events")}
     return out

@@ -59,13 +59,16 @@ Methods (same worlds, same controller, same goal seeking)
   processor's defaults: algorithm, receptive fields, calibration, levels, warm-up);
   each receptive field's ``time_to_impact_s``, ``level`` and ``confidence``.
 * ``dis``: the conventional-vision reference of ``ttimpact accuracy`` (:mod:`.accuracy`):
-  the mean OpenCV DIS flow magnitude in each receptive field's window of the same frames
-  (:class:`~.dis.DisFlow`), turned into seconds by ``config/calibration_dis.yaml``'s eq. 18
-  curve with the processor's estimator rules (range limit, levels, warm-up). That file is
-  fitted at the perpendiculars (``left``, ``right``); a ring field it does not name gets the
-  ``left`` curve through the geometry of forward translation -- the flow at azimuth ``phi``
-  for the same time ``d / v`` is ``|sin phi|`` times the perpendicular's -- applied above
-  DIS's no-motion floor (the curve's long-TTI asymptote ``E_0``, the mean flow magnitude
+  OpenCV DIS optical flow in each receptive field's window of the same frames
+  (:class:`~.dis.DisFlow`, computed as the DIS calibration file's ``metadata.dis_flow``
+  says), turned into seconds by that file's eq. 18 curves with the processor's estimator
+  rules (range limit, levels, warm-up). The default file,
+  ``config/calibration_dis_ring.yaml``, has a closed-loop fit for every ring field a flow
+  method measures and for the looming field (the processor's own procedure). A field a file
+  does not name (the paper-grid ``config/calibration_dis.yaml`` names only ``left`` and
+  ``right``) gets the ``left`` curve through the geometry of forward translation -- the flow
+  at azimuth ``phi`` for the same time ``d / v`` is ``|sin phi|`` times the perpendicular's --
+  applied above DIS's no-motion floor (the curve's long-TTI asymptote ``E_0``, the flow
   that noise alone gives): ``E_90 = E_0 + (E - E_0) / |sin phi|`` (:func:`dis_transfer`).
   This is what the pipeline's optical scaling (eq. 6-9) does for its own energy. Fields
   within ``min_flow_angle_deg`` of the heading or the tail report NaN (UNKNOWN), the
@@ -102,7 +105,7 @@ from typing import Any, Callable, Mapping, Sequence
 import cv2
 import numpy as np
 
-from ttimpact_ros.core.calibration import LogisticCalibration, load_calibrations
+from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.derotation import yaw_columns
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
@@ -115,10 +118,10 @@ from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.sensor import SensorModel, frame_rng
 
-from .accuracy import default_dis_calibration_path, json_safe
+from .accuracy import default_dis_calibration_path, json_safe, load_dis_calibration
 from .avoid_worlds import (GOAL_MM, QUICK_GOAL_MM, TEXTURE_FAMILIES, AvoidWorld, clearance_mm,
                            make_world, nearest_surface)
-from .dis import DIS_PRESETS, DisFlow
+from .dis import DIS_PRESETS, DisFlow, DisSettings
 
 __all__ = [
     "ALL_METHODS", "BENCHMARK_CONTROLLER", "FALLBACK_RING", "GOALS", "METHODS", "METHOD_COLOURS",
@@ -381,9 +384,9 @@ class _TtiSource:
 
 class _DisSource:
     def __init__(self, values: Mapping[str, Any], calibrations: Mapping[str, LogisticCalibration],
-                 preset: str) -> None:
+                 flow: DisSettings) -> None:
         self.fields = ring_fields(values)
-        self.dis = DisFlow(preset)
+        self.dis = DisFlow(flow)
         self.scale = intensity_scale(np.uint16, mono16_bits=int(values["mono16_bits"]))
         base = calibrations.get("left") or next(iter(calibrations.values()))
         min_angle = _min_flow_angle(values)
@@ -537,7 +540,7 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
                 controller: AvoidanceController | None = None,
                 controller_config: AvoidanceConfig | None = None,
                 dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
-                dis_preset: str = "medium") -> Episode:
+                dis_preset: str = "medium", dis_flow: DisSettings | None = None) -> Episode:
     """Drive one episode of ``method`` in ``world`` (module docstring).
 
     Parameters
@@ -553,6 +556,9 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
         reset first.
     dis_calibrations : mapping
         Receptive-field name -> DIS calibration (needed for ``dis``).
+    dis_flow : DisSettings, optional
+        How the DIS flow is computed (what the calibration maps; default the per-frame
+        magnitude with ``dis_preset``).
     """
     if method not in ALL_METHODS:
         raise ValueError(f"unknown method {method!r} (known: {', '.join(ALL_METHODS)})")
@@ -578,7 +584,8 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
     elif method == "dis":
         if dis_calibrations is None:
             raise ValueError("the 'dis' method needs dis_calibrations")
-        source = _DisSource(values, dis_calibrations, dis_preset)
+        source = _DisSource(values, dis_calibrations,
+                            dis_flow if dis_flow is not None else DisSettings(dis_preset))
     elif method in ("oracle", "oracle_lateral"):
         source = _OracleSource(values, world, lateral=method == "oracle_lateral")
     state_index = {s: i for i, s in enumerate(STATES)}
@@ -766,10 +773,11 @@ def benchmark(cfg: BenchmarkConfig, *, log: Callable[[str], Any] | None = None,
     values = benchmark_values(cfg.overrides, cfg.algorithm)
     dis_cals = None
     dis_path = None
+    dis_flow = DisSettings(cfg.dis_preset)
     if "dis" in cfg.methods:
         dis_path = Path(cfg.dis_calibration) if cfg.dis_calibration else \
             default_dis_calibration_path()
-        dis_cals = load_calibrations(dis_path)
+        dis_cals, dis_flow = load_dis_calibration(dis_path, cfg.dis_preset)
     ctrl = AvoidanceController(cfg.controller)
     episodes: dict[str, list[Episode]] = {m: [] for m in cfg.methods}
     per_world: list[dict[str, Any]] = []
@@ -778,7 +786,8 @@ def benchmark(cfg: BenchmarkConfig, *, log: Callable[[str], Any] | None = None,
         got: dict[str, Episode] = {}
         for m in cfg.methods:
             e = run_episode(world, m, values, episode=cfg.episode, controller=ctrl,
-                            dis_calibrations=dis_cals, dis_preset=cfg.dis_preset)
+                            dis_calibrations=dis_cals, dis_preset=cfg.dis_preset,
+                            dis_flow=dis_flow)
             got[m] = e
             episodes[m].append(e)
         per_world.append({**world.to_dict(),
@@ -792,14 +801,14 @@ def benchmark(cfg: BenchmarkConfig, *, log: Callable[[str], Any] | None = None,
                 f"clr {e.min_clearance_mm:.0f}" for m, e in got.items())
                 + f" ({sum(e.seconds for e in got.values()):.0f} s)")
         if partial is not None and i + 1 < cfg.n_worlds:
-            partial(_report(cfg, values, episodes, per_world, dis_cals, dis_path, t0))
-    return _report(cfg, values, episodes, per_world, dis_cals, dis_path, t0)
+            partial(_report(cfg, values, episodes, per_world, dis_cals, dis_path, t0, dis_flow))
+    return _report(cfg, values, episodes, per_world, dis_cals, dis_path, t0, dis_flow)
 
 
 def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
             episodes: Mapping[str, Sequence[Episode]], per_world: Sequence[dict[str, Any]],
             dis_cals: Mapping[str, LogisticCalibration] | None, dis_path: Path | None,
-            t0: float) -> dict[str, Any]:
+            t0: float, dis_flow: DisSettings) -> dict[str, Any]:
     blocks = {m: summarise_method(eps) for m, eps in episodes.items()}
     rfs = ring_fields(values)
     choice = resolve_calibration(values, [rf.name for rf in rfs])
@@ -826,6 +835,7 @@ def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
     if dis_cals is not None:
         settings["dis"] = {
             "preset": cfg.dis_preset, "calibration_file": str(dis_path),
+            "flow": dis_flow.to_dict(),
             "named_fields": [rf.name for rf in rfs if rf.name in dis_cals],
             "transfer": "fields the file does not name: the 'left' curve on "
                         "E0 + (E - E0) / |sin(azimuth)|, E0 its long-TTI asymptote"}

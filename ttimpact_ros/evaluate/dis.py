@@ -11,22 +11,108 @@ recordings.
 :class:`DisFlow` is the same computation one frame at a time, for closed-loop runs
 (:mod:`.accuracy`): ``DisFlow().step(frame, scale=...)`` gives the frame's flow-magnitude map,
 whose receptive-field mean is the response ``dis_stream`` reports for that frame.
+
+That per-frame, magnitude-of-flow reference is noise-bound at 100 Hz: standing still its
+99th percentile in a ring field (0.05-0.17 px/frame) lies above the flow of an approach
+(0.03-0.09 px/frame), so its calibration is degenerate (docs/accuracy.md). A conventional
+engineer would not run DIS that way, so :class:`DisSettings` describes the reference a
+closed-loop calibration is fitted for, and the calibration file records it
+(``metadata.dis_flow``; :func:`dis_settings_of`):
+
+* ``gap_frames`` -- flow from the frame ``gap_frames`` back (divided by the gap: still
+  px/frame). Measured on a calibration drive (posts, the first calibration seed, 250 mm/s):
+  a gap of 10 frames (0.1 s) lowers the no-motion 99th percentile of ``left`` from 0.070 to
+  0.006 px/frame while an approach reads 0.04 (correlation of the flow with log L / v from
+  -0.21 to -0.58).
+* ``readout`` -- ``magnitude`` (noise has a positive mean) or ``signed``: the horizontal
+  flow along the direction forward translation moves each column (towards the tail, on
+  both sides), whose noise has zero mean -- the readout #5 uses for the EMD.
+* ``wrap`` -- pad the panorama circularly before DIS, so a field across the image's seam
+  (``right``, at azimuth -90 deg) is not at an image border.
 """
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Mapping
 
 import cv2
 import numpy as np
 
+from ttimpact_ros.core import geometry
 from .frames import SCALE_12BIT, SEGMENTS
 
 if TYPE_CHECKING:  # pragma: no cover
     from .fitness import GridEvaluation
 
-__all__ = ["DIS_PRESETS", "DisFlow", "dis_stream", "dis_traces"]
+__all__ = ["DIS_PRESETS", "DIS_READOUTS", "DisFlow", "DisSettings", "dis_settings_of",
+           "dis_stream", "dis_traces", "translation_sign"]
 
 DIS_PRESETS: tuple[str, ...] = ("ultrafast", "fast", "medium")
+DIS_READOUTS: tuple[str, ...] = ("magnitude", "signed")
+#: Columns of circular padding with ``wrap``: DIS's coarsest pyramid level of a 36-row image
+#: spans a few pixels, its patches 8-12; 16 columns keep the seam out of every patch.
+WRAP_COLS = 16
+
+
+@dataclass(frozen=True)
+class DisSettings:
+    """How the DIS reference's per-pixel response is computed (module docstring).
+
+    The defaults are the original per-frame magnitude, which ``config/calibration_dis.yaml``
+    (fitted on the paper grid) maps.
+    """
+
+    preset: str = "medium"
+    gap_frames: int = 1
+    readout: str = "magnitude"
+    wrap: bool = False
+
+    def __post_init__(self) -> None:
+        if self.preset not in DIS_PRESETS:
+            raise ValueError(f"DIS preset {self.preset!r} is not one of {', '.join(DIS_PRESETS)}")
+        if not (isinstance(self.gap_frames, (int, np.integer)) and 1 <= self.gap_frames <= 100):
+            raise ValueError(f"DIS gap_frames must be an integer in [1, 100], got "
+                             f"{self.gap_frames!r}")
+        if self.readout not in DIS_READOUTS:
+            raise ValueError(f"DIS readout {self.readout!r} is not one of "
+                             f"{', '.join(DIS_READOUTS)}")
+        if not isinstance(self.wrap, (bool, np.bool_)):
+            raise ValueError(f"DIS wrap must be true or false, got {self.wrap!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (bool(v) if k == "wrap" else v) for k, v in asdict(self).items()}
+
+    def describe(self) -> str:
+        return (f"DIS {self.preset}, flow over {self.gap_frames} frame"
+                f"{'s' if self.gap_frames != 1 else ''}, {self.readout}"
+                f"{', wrapped' if self.wrap else ''}")
+
+
+def dis_settings_of(metadata: Mapping[str, Any] | None) -> DisSettings:
+    """The settings a DIS calibration file was fitted for: its ``metadata.dis_flow``, or
+    (a file without it, such as the paper-grid fit) the original per-frame magnitude with
+    the file's ``preset``. An unknown key is an error, not a silently different reference."""
+    meta = dict(metadata or {})
+    block = meta.get("dis_flow")
+    if block is None:
+        return DisSettings(preset=str(meta.get("preset", "medium")))
+    if not isinstance(block, Mapping):
+        raise ValueError(f"metadata.dis_flow must be a mapping, got {block!r}")
+    unknown = sorted(set(block) - set(DisSettings.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"metadata.dis_flow has unknown key(s) {unknown}")
+    return DisSettings(**dict(block))
+
+
+def translation_sign(n_cols: int) -> np.ndarray:
+    """Per column of a panorama, the sign of the column flow forward translation gives
+    (float32, ``(n_cols,)``): points move from the heading towards the tail, so azimuth grows
+    on the left (``sin az > 0``), and columns run against azimuth (``core.geometry``); 0 at
+    the heading and the tail."""
+    az = np.radians(np.asarray(geometry.azimuth_of_column(np.arange(n_cols), n_cols), float))
+    s = np.sin(az)
+    return (-np.sign(np.where(np.abs(s) < 1e-9, 0.0, s))).astype(np.float32)
 
 
 def _make(preset: str) -> Any:
@@ -84,44 +170,74 @@ def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
 
 
 class DisFlow:
-    """Streaming DIS flow magnitude: one frame in, its flow-magnitude map out.
+    """Streaming DIS flow response: one frame in, its per-pixel response map out.
 
     Each frame is converted to 8 bits exactly as :func:`dis_stream` does
-    (``round(255 * scale * frame)``, clipped) and compared with the previous one; the first
-    frame after construction or :meth:`reset` has no predecessor and gives a zero map (the 0
-    response ``dis_stream`` reports for a segment's first frame).
+    (``round(255 * scale * frame)``, clipped) and compared with the one ``gap_frames`` back
+    (fewer at the start: the oldest kept, the response divided by the frames actually
+    between); the first frame after construction or :meth:`reset` has no predecessor and
+    gives a zero map (the 0 response ``dis_stream`` reports for a segment's first frame).
+    With the default settings the map is ``dis_stream``'s flow magnitude.
 
     Parameters
     ----------
-    preset : str
-        One of :data:`DIS_PRESETS`.
+    preset : str or DisSettings
+        One of :data:`DIS_PRESETS`, or the complete settings.
     """
 
-    def __init__(self, preset: str = "medium") -> None:
-        self.preset = preset
-        self._dis = _make(preset)
-        self._prev: np.ndarray | None = None
+    def __init__(self, preset: "str | DisSettings" = "medium") -> None:
+        self.settings = preset if isinstance(preset, DisSettings) else DisSettings(preset)
+        self.preset = self.settings.preset
+        self._dis = _make(self.preset)
+        # (8-bit frame, cumulative camera shift in columns at that frame)
+        self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
+        self._shift = 0.0
+        self._sign: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Forget the previous frame (the next one gives a zero map)."""
-        self._prev = None
+        """Forget the previous frames (the next one gives a zero map)."""
+        self._buf.clear()
+        self._shift = 0.0
 
     def step(self, frame: np.ndarray, *, scale: float, shift_cols: float = 0.0) -> np.ndarray:
-        """Flow magnitude (pixels per frame, float32, the frame's shape) from the previous
-        frame to ``frame`` (native values; ``scale`` maps them to [0, 1]).
+        """Response (pixels per frame, float32, the frame's shape) from the frame
+        ``gap_frames`` back to ``frame`` (native values; ``scale`` maps them to [0, 1]).
 
         ``shift_cols``: for a panorama (columns = azimuth), the columns the camera's own yaw
         moved the image by since the previous frame (+ = towards larger columns, a left turn:
-        :func:`~ttimpact_ros.core.derotation.yaw_columns` of the yaw change). It is subtracted
-        from the horizontal flow before the magnitude: the rotation compensation the
-        pipeline's ``yaw_rad`` gives the EMD, for a flow method (exact for a camera whose axis
-        is vertical: a yaw moves every pixel by the same number of columns)."""
+        :func:`~ttimpact_ros.core.derotation.yaw_columns` of the yaw change). Their sum over
+        the gap is subtracted from the horizontal flow before the readout: the rotation
+        compensation the pipeline's ``yaw_rad`` gives the EMD, for a flow method (exact for a
+        camera whose axis is vertical: a yaw moves every pixel by the same number of
+        columns)."""
         cur = np.clip(np.rint(np.asarray(frame, np.float32) * (255.0 * scale)), 0,
                       255).astype(np.uint8)
-        prev, self._prev = self._prev, cur
-        if prev is None or prev.shape != cur.shape:
+        if self._buf and self._buf[-1][0].shape != cur.shape:
+            self.reset()
+        self._shift += float(shift_cols)
+        self._buf.append((cur, self._shift))
+        if len(self._buf) < 2:
             return np.zeros(cur.shape, np.float32)
-        flow = self._dis.calc(prev, cur, None)
-        if shift_cols:
-            return np.hypot(flow[..., 0] - np.float32(shift_cols), flow[..., 1])
-        return np.hypot(flow[..., 0], flow[..., 1])
+        prev, prev_shift = self._buf[0]
+        gap = len(self._buf) - 1
+        st = self.settings
+        if st.wrap:
+            w = min(WRAP_COLS, cur.shape[1])
+            pad = ((0, 0), (w, w))
+            flow = self._dis.calc(np.pad(prev, pad, mode="wrap"), np.pad(cur, pad, mode="wrap"),
+                                  None)[:, w:w + cur.shape[1]]
+        else:
+            flow = self._dis.calc(prev, cur, None)
+        u = flow[..., 0]
+        moved = self._shift - prev_shift
+        if moved:
+            u = u - np.float32(moved)
+        if st.readout == "signed":
+            if self._sign is None or self._sign.size != cur.shape[1]:
+                self._sign = translation_sign(cur.shape[1])
+            out = u * self._sign
+        else:
+            out = np.hypot(u, flow[..., 1])
+        if gap != 1:
+            out = out * np.float32(1.0 / gap)
+        return out.astype(np.float32, copy=False)

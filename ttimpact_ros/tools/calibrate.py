@@ -22,6 +22,11 @@ come from
   layouts and the hall are held out and the per-frame accuracy there is reported for the new
   curves and for ``--baseline`` (default: the calibration the processor uses now).
   ``--quick``: shorter and fewer drives. ``--json`` writes the comparison.
+  ``--method dis`` fits the conventional baseline the same way: OpenCV DIS optical flow in
+  the same receptive fields of the same frames (``--dis-gap``, ``--dis-readout``,
+  ``--dis-preset``, ``--dis-wrap``: :class:`ttimpact_ros.evaluate.dis.DisSettings`, recorded
+  in the file's ``metadata.dis_flow`` so that ``ttimpact accuracy`` and ``ttimpact avoid``
+  compute the flow the curves map).
 
 Writes the calibration file the processor loads (``calibration_file``) and prints, per
 receptive field, the residuals and the Table 4 style estimates at the mean response and at
@@ -83,6 +88,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "is left-right symmetric), repeatable")
     parser.add_argument("--merge", action="store_true",
                         help="keep the other receptive fields of an existing --out file")
+    dis = parser.add_argument_group("--closed-loop --method dis (the conventional baseline)")
+    dis.add_argument("--method", choices=("tti", "dis"), default="tti",
+                     help="--closed-loop: whose responses to fit: the processor's motion "
+                          "energy (tti, default) or DIS optical flow (dis)")
+    dis.add_argument("--dis-preset", default="medium", help="DIS preset (default medium)")
+    dis.add_argument("--dis-gap", type=int, default=10, metavar="FRAMES",
+                     help="flow from the frame this many back (default 10: 0.1 s at 100 Hz)")
+    dis.add_argument("--dis-readout", choices=("signed", "magnitude"), default="signed",
+                     help="signed: the flow along forward translation's direction (default); "
+                          "magnitude: the flow vector's length")
+    dis.add_argument("--dis-wrap", action=argparse.BooleanOptionalAction, default=True,
+                     help="pad the panorama circularly before DIS (default on)")
     add_evaluation_arguments(parser)
 
 
@@ -172,6 +189,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     """``--closed-loop``: drive, fit, judge on held-out worlds, write (module docstring)."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
     from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.dis import DisSettings
     from ttimpact_ros.processing.estimation import field_in_flow_gap, resolve_calibration
 
     overrides = dict(values)
@@ -188,23 +206,39 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     gap = float(proc_values["min_flow_angle_deg"])
     skip = [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]
     progress = (lambda s: print(s, file=sys.stderr)) if not args.no_progress else None
+    method = args.method
+    dis_flow = None
+    base_cals: dict[str, Any] | None = None
+    if method == "dis":
+        dis_flow = DisSettings(args.dis_preset, args.dis_gap, args.dis_readout,
+                               bool(args.dis_wrap))
+        # a baseline maps the same responses only if it was fitted for the same DIS flow:
+        # checked before the drives, not after them
+        if args.baseline:
+            base_cals, base_flow = acc.load_dis_calibration(args.baseline, dis_flow.preset)
+            if base_flow != dis_flow:
+                raise ValueError(f"--baseline {args.baseline} maps another DIS flow "
+                                 f"({base_flow.describe()}), not {dis_flow.describe()}")
 
     def drive(runs: list[Any]) -> list[Any]:
         out = []
         for spec in runs:
-            r = acc.run_closed_loop(spec, record, methods=("tti",))
+            r = acc.run_closed_loop(spec, record, methods=(method,), dis_calibrations={},
+                                    dis_flow=dis_flow)
             out.append(r)
             if progress is not None:
                 progress(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s")
         return out
 
-    print(f"ttimpact calibrate --closed-loop: algorithm {proc_values['algorithm']}, "
+    what = (f"algorithm {proc_values['algorithm']}" if dis_flow is None
+            else dis_flow.describe())
+    print(f"ttimpact calibrate --closed-loop: {what}, "
           f"{len(rfs)} receptive fields; fitting on {[r.name for r in fit_runs]}",
           file=sys.stderr)
     fitted = drive(fit_runs)
     cals, meta = acc.fit_closed_loop_calibration(
         fitted, skip=skip, fixed=_fixed(args.fix),
-        azimuths={rf.name: rf.azimuth_deg for rf in rfs})
+        azimuths={rf.name: rf.azimuth_deg for rf in rfs}, method=method)
     for name, entry in meta["fits"].items():
         if name in meta["mirrored"]:
             print(f"receptive field {name}: not fitted ({entry.get('failed')}); takes the "
@@ -219,25 +253,37 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     print(f"held out: {[r.name for r in held_runs]}", file=sys.stderr)
     held = drive(held_runs)
     names = [rf.name for rf in rfs]
-    if args.baseline:
-        base = load_calibrations(args.baseline)
-        base_label = str(args.baseline)
+    candidates = {"closed_loop": {n: cals.get(n) for n in names}}
+    base_label: str | None = None
+    if dis_flow is not None:
+        if base_cals is not None:
+            candidates["baseline"] = {n: base_cals.get(n) for n in names}
+            base_label = str(args.baseline)
     else:
-        choice = resolve_calibration(proc_values, names)
-        base = {n: c for n, c in choice.curves.items()}
-        base_label = choice.path or choice.source
-    candidates = {"closed_loop": {n: cals.get(n) for n in names},
-                  "baseline": {n: base.get(n) for n in names}}
+        if args.baseline:
+            base = load_calibrations(args.baseline)
+            base_label = str(args.baseline)
+        else:
+            choice = resolve_calibration(proc_values, names)
+            base = {n: c for n, c in choice.curves.items()}
+            base_label = choice.path or choice.source
+        candidates["baseline"] = {n: base.get(n) for n in names}
     subsets = {"all": names}
     if {"left", "right"} <= set(names):
         subsets["left_right"] = ["left", "right"]
-    table = acc.compare_calibrations(held, proc_values, candidates, subsets=subsets)
+    table = acc.compare_calibrations(held, proc_values, candidates, subsets=subsets,
+                                     method=method)
     _print_comparison(table)
-    meta.update(algorithm=int(proc_values["algorithm"]),
-                fixed={"V": 1.0, "A": "no-motion median", **_fixed(args.fix)},
+    if dis_flow is not None:
+        # "pipeline": a processor given this file by mistake reports the mismatch
+        meta.update(algorithm="dis", dis_flow=dis_flow.to_dict(), preset=dis_flow.preset,
+                    pipeline={"algorithm": "dis"})
+    else:
+        meta.update(algorithm=int(proc_values["algorithm"]),
+                    field_tau_s=float(proc_values["field_tau_s"]),
+                    pipeline=pipeline_provenance(proc_values))
+    meta.update(fixed={"V": 1.0, "A": "no-motion median", **_fixed(args.fix)},
                 source="closed_loop", min_flow_angle_deg=gap,
-                field_tau_s=float(proc_values["field_tau_s"]),
-                pipeline=pipeline_provenance(proc_values),
                 receptive_fields={rf.name: rf.spec() for rf in rfs if rf.name in cals},
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
                           "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}
@@ -269,6 +315,9 @@ def _merged(out: Path, cals: dict[str, Any], meta: dict[str, Any]) -> dict[str, 
         if diff:
             raise ValueError(f"--merge: {out} was fitted with other pipeline parameters "
                              f"({', '.join(diff)}); write a new file instead")
+    if old_meta.get("dis_flow") != meta.get("dis_flow"):
+        raise ValueError(f"--merge: {out} maps another DIS flow ({old_meta.get('dis_flow')}, "
+                         f"this fit {meta.get('dis_flow')}); write a new file instead")
     windows, old_windows = meta.get("receptive_fields"), old_meta.get("receptive_fields")
     if windows is not None and isinstance(old_windows, Mapping):
         meta["receptive_fields"] = {**{str(k): str(v) for k, v in old_windows.items()},

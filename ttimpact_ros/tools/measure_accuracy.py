@@ -11,9 +11,11 @@ metrics (``within_25pct``, ``false_alarm_rate``, ``stationary_clear_rate``,
 
 The processor is configured like ``ttimpact process-bag``: ``--params-file``, ``-p
 NAME:=VALUE``, ``--algorithm``, ``--calibration``; otherwise its defaults apply. The DIS
-reference reads ``config/calibration_dis.yaml`` (``--dis-calibration``), which this command
-also writes: ``ttimpact accuracy --fit-dis-calibration OUT --grid paper`` fits the eq. 18
-logistic to DIS responses on the grid the pipeline's shipped calibration came from.
+reference reads ``config/calibration_dis_ring.yaml`` (``--dis-calibration``; the file says
+how its flow is computed), the closed-loop fit of ``ttimpact calibrate --closed-loop --method
+dis``. ``ttimpact accuracy --fit-dis-calibration OUT --grid paper`` fits the original
+reference instead (per-frame flow magnitude, the paper grid's target peaks:
+``config/calibration_dis.yaml``).
 
 (The module is ``measure_accuracy`` because module names are distinct across the package and
 ``evaluate/accuracy.py`` holds the measurement.)
@@ -43,7 +45,8 @@ def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
     reference's; shared by ``ttimpact accuracy`` and ``ttimpact avoid``."""
     add_processor_arguments(parser)
     parser.add_argument("--dis-calibration", metavar="YAML",
-                        help="DIS calibration (default config/calibration_dis.yaml)")
+                        help="DIS calibration (default config/calibration_dis_ring.yaml); "
+                             "its metadata.dis_flow says how the flow is computed")
     parser.add_argument("--dis-preset", default="medium",
                         help="OpenCV DIS preset: ultrafast, fast or medium (default medium)")
 

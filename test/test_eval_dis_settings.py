@@ -206,3 +206,49 @@ def test_shipped_closed_loop_dis_calibration() -> None:
     assert meta["pipeline"] == {"algorithm": "dis"} and meta["responses"] == "dis"
     held = meta["held_out"]["metrics"]["closed_loop"]["left_right"]
     assert 0.0 < held["within_25pct"] <= 1.0 and held["false_alarm_rate"] < 0.05
+
+
+def test_grid_traces_take_the_settings(tiny_manifest) -> None:
+    """``dis_traces`` options are the settings: the defaults are ``dis_stream``'s per-frame
+    magnitude, others the streaming ``DisFlow`` restarted at each segment's first frame."""
+    from ttimpact_ros.evaluate import GridEvaluation
+    from ttimpact_ros.evaluate.dis import dis_stream, dis_traces
+    from ttimpact_ros.evaluate.frames import SCALE_12BIT, SEGMENTS
+
+    ev = GridEvaluation(tiny_manifest)
+    plain = dis_traces(ev)
+    fr = ev.frames(0, SEGMENTS[0])
+    wins = [rf.window(fr.shape[1], fr.shape[2]) for rf in ev.receptive_fields]
+    np.testing.assert_array_equal(plain[(0, SEGMENTS[0])],
+                                  dis_stream(fr, wins, scale=float(SCALE_12BIT)))
+    opts = {"gap_frames": 5, "readout": "signed", "wrap": True}
+    tr = dis_traces(ev, opts)
+    flow = DisFlow(DisSettings(**opts))
+    want = [float(np.mean(flow.step(f, scale=float(SCALE_12BIT))[wins[0]])) for f in fr]
+    np.testing.assert_allclose(tr[(0, SEGMENTS[0])][:, 0], want, rtol=1e-6, atol=1e-9)
+    assert tr[(0, SEGMENTS[0])][0, 0] == 0.0
+    assert set(tr) == set(plain)
+    with pytest.raises(ValueError, match="unknown DIS option"):
+        dis_traces(ev, {"smoothing": 1})
+
+
+def test_reproduce_takes_dis_settings_from_a_file(tmp_path) -> None:
+    """``ttimpact reproduce --params dis=YAML``: a mapping of settings, or a DIS calibration
+    (its ``metadata.dis_flow``); anything else is a clear error."""
+    from ttimpact_ros.tools.reproduce import parse_params
+
+    plain = tmp_path / "dis.yaml"
+    plain.write_text("gap_frames: 4\nreadout: signed\n")
+    assert parse_params([f"dis={plain}"])["dis"] == DisSettings(gap_frames=4,
+                                                               readout="signed").to_dict()
+    ring = parse_params([f"dis={acc.default_dis_calibration_path()}"])["dis"]
+    assert ring == DisSettings("medium", 10, "signed", True).to_dict()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("gap: 4\n")
+    with pytest.raises(ValueError, match="dis="):
+        parse_params([f"dis={bad}"])
+    bad.write_text("readout: sideways\n")
+    with pytest.raises(ValueError, match="readout"):
+        parse_params([f"dis={bad}"])
+    with pytest.raises(ValueError, match="or dis"):
+        parse_params([f"7={plain}"])

@@ -1030,7 +1030,8 @@ def fit_closed_loop_calibration(results: Sequence[RunResult], *,
                 entry.update(mirrored_from=src, tti_range=list(c.tti_range))
                 if math.isfinite(p99) and p99 > 0:
                     entry["margin"] = float(c.tti_to_energy(c.tti_max)) / p99
-    meta = {"method": "closed_loop", "responses": method, "fit_s": list(fit_s), "bins": bins, "mirrored": mirrored,
+    meta = {"method": "closed_loop", "responses": method, "fit_s": list(fit_s), "bins": bins,
+            "mirrored": mirrored,
             "min_frames": min_frames, "settle_s": settle_s, "max_yaw_deg_s": max_yaw_deg_s,
             "noise_margin": noise_margin,
             "runs": [r.spec.to_dict() for r in results], "fits": fits}

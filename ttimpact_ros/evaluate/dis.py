@@ -150,11 +150,15 @@ def dis_stream(frames: np.ndarray, windows: list[tuple[slice, np.ndarray]], *,
 
 def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
                ) -> dict[tuple[int, str], np.ndarray]:
-    """DIS traces per (plan index, segment) of a grid evaluation; ``options``: ``preset``."""
+    """DIS traces per (plan index, segment) of a grid evaluation. ``options``: the
+    :class:`DisSettings` fields (``preset``, ``gap_frames``, ``readout``, ``wrap``); the
+    defaults give :func:`dis_stream`'s per-frame magnitude."""
     opts = dict(options or {})
-    preset = str(opts.pop("preset", "medium"))
-    if opts:
-        raise ValueError(f"unknown DIS option(s) {sorted(opts)}; known: preset")
+    unknown = sorted(set(opts) - set(DisSettings.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"unknown DIS option(s) {unknown}; known: "
+                         f"{', '.join(DisSettings.__dataclass_fields__)}")
+    settings = DisSettings(**opts)
     old = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
@@ -163,7 +167,17 @@ def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
             for s in SEGMENTS:
                 fr = ev.frames(i, s)
                 wins = [rf.window(fr.shape[1], fr.shape[2]) for rf in ev.receptive_fields]
-                out[(i, s)] = dis_stream(fr, wins, scale=float(SCALE_12BIT), preset=preset)
+                if settings == DisSettings(settings.preset):
+                    out[(i, s)] = dis_stream(fr, wins, scale=float(SCALE_12BIT),
+                                             preset=settings.preset)
+                    continue
+                flow = DisFlow(settings)     # each segment from its own first frame
+                tr = np.zeros((fr.shape[0], len(wins)))
+                for t in range(fr.shape[0]):
+                    m = flow.step(fr[t], scale=float(SCALE_12BIT))
+                    for j, (rows, cols) in enumerate(wins):
+                        tr[t, j] = float(m[rows][:, cols].mean())
+                out[(i, s)] = tr
         return out
     finally:
         cv2.setNumThreads(old)

@@ -22,6 +22,7 @@ import argparse
 import os
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from ttimpact_ros.core.schema import ALGORITHMS, preset
@@ -86,14 +87,40 @@ def build_evaluation(args: argparse.Namespace, receptive_fields: Any = None) -> 
 
 
 def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``--params ALG=YAML`` items -> ALG -> parameters. ``dis=YAML``: a mapping of
+    :class:`~ttimpact_ros.evaluate.dis.DisSettings` fields (preset, gap_frames, readout, wrap),
+    or a DIS calibration file (its ``metadata.dis_flow``)."""
     out: dict[str, dict[str, Any]] = {}
     for item in items:
         algo, eq, path = item.partition("=")
+        if eq and algo == "dis":
+            out[algo] = _dis_options(path)
+            continue
         if not eq or algo not in {str(a) for a in ALGORITHMS}:
             raise ValueError(f"--params {item!r}: expected ALG=YAML with ALG one of "
-                             f"{', '.join(map(str, ALGORITHMS))}")
+                             f"{', '.join(map(str, ALGORITHMS))} or dis")
         out[algo] = pipeline_parameters(read_parameter_file(path), algorithm=int(algo))
     return out
+
+
+def _dis_options(path: str) -> dict[str, Any]:
+    # lazy: start-up time -- the DIS module imports OpenCV
+    import yaml
+
+    from ttimpact_ros.evaluate.dis import DisSettings, dis_settings_of
+
+    try:
+        doc = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"--params dis={path}: {exc}") from None
+    if isinstance(doc, dict) and doc.get("format") == "ttimpact_calibration":
+        return dis_settings_of(doc.get("metadata")).to_dict()
+    if not isinstance(doc, dict):
+        raise ValueError(f"--params dis={path}: expected a mapping of DIS settings")
+    try:
+        return DisSettings(**doc).to_dict()
+    except TypeError as exc:
+        raise ValueError(f"--params dis={path}: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:

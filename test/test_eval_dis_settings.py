@@ -36,9 +36,11 @@ def test_translation_sign_follows_forward_motion() -> None:
     assert s.shape == (geometry.N_COLS,) and s.dtype == np.float32
     assert s[_column(90.0)] == -1.0 and s[_column(45.0)] == -1.0
     assert s[_column(-90.0)] == 1.0 and s[_column(-135.0)] == 1.0
-    assert set(np.unique(s)) <= {-1.0, 0.0, 1.0}
-    # a rendered drive agrees: the flow along the sign is positive on both sides
-    assert (s < 0).sum() == pytest.approx((s > 0).sum(), abs=2)
+    # every column: the sign of d(column)/dt = -(d azimuth/dt) / 2 deg, with
+    # d azimuth/dt proportional to sin(azimuth) for forward translation
+    az = np.radians(np.asarray(geometry.azimuth_of_column(np.arange(geometry.N_COLS)), float))
+    np.testing.assert_array_equal(s, -np.sign(np.sin(az)))
+    assert (s < 0).sum() == (s > 0).sum() == geometry.N_COLS // 2
 
 
 def test_gap_gives_px_per_frame_with_less_noise() -> None:

@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 import cv2
 import numpy as np
 
-from ttimpact_ros.core import geometry
+from ttimpact_ros.core.mli import horizontal_sign
 from .frames import SCALE_12BIT, SEGMENTS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -107,12 +107,10 @@ def dis_settings_of(metadata: Mapping[str, Any] | None) -> DisSettings:
 
 def translation_sign(n_cols: int) -> np.ndarray:
     """Per column of a panorama, the sign of the column flow forward translation gives
-    (float32, ``(n_cols,)``): points move from the heading towards the tail, so azimuth grows
-    on the left (``sin az > 0``), and columns run against azimuth (``core.geometry``); 0 at
-    the heading and the tail."""
-    az = np.radians(np.asarray(geometry.azimuth_of_column(np.arange(n_cols), n_cols), float))
-    s = np.sin(az)
-    return (-np.sign(np.where(np.abs(s) < 1e-9, 0.0, s))).astype(np.float32)
+    (float32, ``(n_cols,)``): points move from the heading towards the tail, to decreasing
+    columns on the LEFT half and increasing ones on the RIGHT half -- ``-S_h``, the sign #5's
+    opponent readout uses for the EMD (:func:`ttimpact_ros.core.mli.horizontal_sign`)."""
+    return (-horizontal_sign(n_cols)).astype(np.float32)
 
 
 def _make(preset: str) -> Any:
@@ -226,29 +224,29 @@ class DisFlow:
         columns)."""
         cur = np.clip(np.rint(np.asarray(frame, np.float32) * (255.0 * scale)), 0,
                       255).astype(np.uint8)
+        st = self.settings
+        n_cols = cur.shape[1]
+        w = min(WRAP_COLS, n_cols) if st.wrap else 0
+        if w:                                  # kept padded: each frame is padded once
+            cur = np.pad(cur, ((0, 0), (w, w)), mode="wrap")
         if self._buf and self._buf[-1][0].shape != cur.shape:
             self.reset()
         self._shift += float(shift_cols)
         self._buf.append((cur, self._shift))
         if len(self._buf) < 2:
-            return np.zeros(cur.shape, np.float32)
+            return np.zeros((cur.shape[0], n_cols), np.float32)
         prev, prev_shift = self._buf[0]
         gap = len(self._buf) - 1
-        st = self.settings
-        if st.wrap:
-            w = min(WRAP_COLS, cur.shape[1])
-            pad = ((0, 0), (w, w))
-            flow = self._dis.calc(np.pad(prev, pad, mode="wrap"), np.pad(cur, pad, mode="wrap"),
-                                  None)[:, w:w + cur.shape[1]]
-        else:
-            flow = self._dis.calc(prev, cur, None)
+        flow = self._dis.calc(prev, cur, None)
+        if w:
+            flow = flow[:, w:w + n_cols]
         u = flow[..., 0]
         moved = self._shift - prev_shift
         if moved:
             u = u - np.float32(moved)
         if st.readout == "signed":
-            if self._sign is None or self._sign.size != cur.shape[1]:
-                self._sign = translation_sign(cur.shape[1])
+            if self._sign is None or self._sign.size != n_cols:
+                self._sign = translation_sign(n_cols)
             out = u * self._sign
         else:
             out = np.hypot(u, flow[..., 1])

@@ -254,3 +254,16 @@ def test_reproduce_takes_dis_settings_from_a_file(tmp_path) -> None:
         parse_params([f"dis={bad}"])
     with pytest.raises(ValueError, match="or dis"):
         parse_params([f"7={plain}"])
+
+
+def test_a_processor_given_the_dis_file_says_mismatch() -> None:
+    """The DIS file maps flow, not motion energy: a processor configured with it by mistake
+    keeps running but reports the mismatch (its provenance names algorithm ``dis``)."""
+    from ttimpact_ros.processing.frame_processor import FrameProcessor
+    from ttimpact_ros.processing.processor_schema import processor_values
+
+    fp = FrameProcessor(processor_values(
+        {"calibration_file": str(acc.default_dis_calibration_path())}))
+    choice = fp.calibration
+    assert choice.mismatch and "algorithm" in choice.mismatched
+    assert "algorithm dis (running 5)" in choice.describe()

@@ -25,6 +25,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from ttimpact_ros.core.schema import ALGORITHMS, preset
 from ttimpact_ros.processing.processor_schema import pipeline_parameters, read_parameter_file
 
@@ -105,8 +107,6 @@ def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
 
 def _dis_options(path: str) -> dict[str, Any]:
     # lazy: start-up time -- the DIS module imports OpenCV
-    import yaml
-
     from ttimpact_ros.evaluate.dis import DisSettings, dis_settings_of
 
     try:

@@ -110,7 +110,7 @@ from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
 from ttimpact_ros.sim.worlds import (CORRIDOR, corridor_trajectory, corridor_world,
                                      hall_trajectory, hall_world, posts_trajectory, posts_world)
 
-from .dis import DIS_PRESETS, DisFlow, DisSettings, dis_settings_of
+from .dis import DisFlow, DisSettings, dis_settings_of
 
 __all__ = [
     "BAND_S", "DEFAULT_SEEDS", "DIS_CALIBRATION_NAME", "GOALS", "GRACE_S", "METHODS",
@@ -640,15 +640,13 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
     if not methods or set(methods) - set(METHODS):
         raise ValueError(f"methods must be a non-empty subset of {', '.join(METHODS)}, "
                          f"got {methods}")
-    if dis_preset not in DIS_PRESETS:
-        raise ValueError(f"DIS preset {dis_preset!r} is not one of {', '.join(DIS_PRESETS)}")
+    dis_flow = DisSettings(dis_preset)          # checks the preset; the file's, if measured
     if not runs:
         raise ValueError("no runs")
     values = processor_values(overrides, algorithm=algorithm)
     warning_s = float(values["level_warning_s"])
     dis_cals: dict[str, LogisticCalibration] | None = None
     dis_path = None
-    dis_flow = DisSettings(dis_preset)
     if "dis" in methods:
         dis_path = Path(dis_calibration) if dis_calibration else default_dis_calibration_path()
         dis_cals, dis_flow = load_dis_calibration(dis_path, dis_preset)

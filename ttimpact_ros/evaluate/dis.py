@@ -80,6 +80,16 @@ class DisSettings:
         if not isinstance(self.wrap, (bool, np.bool_)):
             raise ValueError(f"DIS wrap must be true or false, got {self.wrap!r}")
 
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, Any], what: str) -> "DisSettings":
+        """Settings from a mapping of their fields (a file's, options); a key that is not a
+        field is an error naming ``what``, not a silently different reference."""
+        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"unknown {what} {unknown}; known: "
+                             f"{', '.join(cls.__dataclass_fields__)}")
+        return cls(**dict(values))
+
     def to_dict(self) -> dict[str, Any]:
         return {k: (bool(v) if k == "wrap" else v) for k, v in asdict(self).items()}
 
@@ -99,10 +109,7 @@ def dis_settings_of(metadata: Mapping[str, Any] | None) -> DisSettings:
         return DisSettings(preset=str(meta.get("preset", "medium")))
     if not isinstance(block, Mapping):
         raise ValueError(f"metadata.dis_flow must be a mapping, got {block!r}")
-    unknown = sorted(set(block) - set(DisSettings.__dataclass_fields__))
-    if unknown:
-        raise ValueError(f"metadata.dis_flow has unknown key(s) {unknown}")
-    return DisSettings(**dict(block))
+    return DisSettings.from_mapping(block, "key(s) in metadata.dis_flow")
 
 
 def translation_sign(n_cols: int) -> np.ndarray:
@@ -150,13 +157,8 @@ def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
                ) -> dict[tuple[int, str], np.ndarray]:
     """DIS traces per (plan index, segment) of a grid evaluation. ``options``: the
     :class:`DisSettings` fields (``preset``, ``gap_frames``, ``readout``, ``wrap``); the
-    defaults give :func:`dis_stream`'s per-frame magnitude."""
-    opts = dict(options or {})
-    unknown = sorted(set(opts) - set(DisSettings.__dataclass_fields__))
-    if unknown:
-        raise ValueError(f"unknown DIS option(s) {unknown}; known: "
-                         f"{', '.join(DisSettings.__dataclass_fields__)}")
-    settings = DisSettings(**opts)
+    defaults give :func:`dis_stream`'s per-frame magnitude, exactly (tested)."""
+    settings = DisSettings.from_mapping(options or {}, "DIS option(s)")
     old = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
@@ -165,10 +167,6 @@ def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
             for s in SEGMENTS:
                 fr = ev.frames(i, s)
                 wins = [rf.window(fr.shape[1], fr.shape[2]) for rf in ev.receptive_fields]
-                if settings == DisSettings(settings.preset):
-                    out[(i, s)] = dis_stream(fr, wins, scale=float(SCALE_12BIT),
-                                             preset=settings.preset)
-                    continue
                 flow = DisFlow(settings)     # each segment from its own first frame
                 tr = np.zeros((fr.shape[0], len(wins)))
                 for t in range(fr.shape[0]):

@@ -117,10 +117,7 @@ def _dis_options(path: str) -> dict[str, Any]:
         return dis_settings_of(doc.get("metadata")).to_dict()
     if not isinstance(doc, dict):
         raise ValueError(f"--params dis={path}: expected a mapping of DIS settings")
-    try:
-        return DisSettings(**doc).to_dict()
-    except TypeError as exc:
-        raise ValueError(f"--params dis={path}: {exc}") from None
+    return DisSettings.from_mapping(doc, f"key(s) in --params dis={path}").to_dict()
 
 
 def run(args: argparse.Namespace) -> int:

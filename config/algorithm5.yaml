@@ -90,6 +90,8 @@ processor_node:
     pr_semisat_scale: 0.5357003287818735
     # dark-noise floor added to the adaptation state (high gain in the dark); [1e-06, 0.5] intensity (log)
     pr_dark_level: 0.0017226897365858343
+    # FWHM of a spatial Gaussian pooling of the input before phototransduction (0 = off; ours, not the paper's): spatial summation, which trades acuity for signal as insects do in dim light, averages out the per-pixel sensor noise the EMD's correlation would square; [0, 30] px
+    pr_pool_fwhm_px: 0.0
     # --- pipeline: lamina ---
     # time constant of the relaxed temporal high-pass; [0.001, 10] s (log)
     lmc_tau_s: 0.16724994540682336

@@ -13,8 +13,8 @@ from ttimpact_ros.core.config_files import find_config
 from ttimpact_ros.core.receptive_field import AHEAD_LOOMING_SPEC, ring_specs
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 from ttimpact_ros.processing import FrameProcessor
-from ttimpact_ros.processing.estimation import (pipeline_provenance, resolve_calibration,
-                                                same_parameter_value)
+from ttimpact_ros.processing.estimation import (differing_parameters, pipeline_provenance,
+                                                resolve_calibration, same_parameter_value)
 from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 from ttimpact_ros.tools import calibrate
 
@@ -88,8 +88,14 @@ def test_the_shipped_calibrations_record_the_pipeline_they_map() -> None:
     for name in ("calibration_algorithm5.yaml", "calibration_algorithm5_tau02.yaml",
                  "calibration_algorithm5_ring10x12.yaml"):
         _, meta = load_calibration_file(find_config(name))
-        assert all(same_parameter_value(meta["pipeline"][k], v)
-                   for k, v in pipeline_provenance(processor_values()).items()), name
+        assert differing_parameters(meta["pipeline"],
+                                    pipeline_provenance(processor_values())) == [], name
+        # they predate the input pooling, so they hold for it off, and only off
+        assert "pr_pool_fwhm_px" not in meta["pipeline"]
+        assert differing_parameters(meta["pipeline"], pipeline_provenance(processor_values(
+            {"pr_pool_fwhm_px": 4.71}))) == ["pr_pool_fwhm_px"], name
+    pooled = FrameProcessor(processor_values({"pr_pool_fwhm_px": 4.71})).calibration
+    assert pooled.mismatch and "pr_pool_fwhm_px" in pooled.describe()
     tau02 = FrameProcessor(processor_values({
         "field_tau_s": 0.2,
         "calibration_file": str(find_config("calibration_algorithm5_tau02.yaml"))})).calibration

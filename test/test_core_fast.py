@@ -46,6 +46,8 @@ VARIANTS = [
     (4, {"emd_hp_undelayed": False, "ca_source": 2, "ca_normaliser": "source"}),
     (4, {"ca_source": 1, "ca_normaliser": "luminance", "ma_exponent": 1.3, "nl_exponent": 2.0}),
     (4, {"emd_highpass_enabled": False, "optical_scaling_enabled": False, "ca_exponent": 1.0}),
+    (5, {"pr_pool_fwhm_px": 4.71}),
+    (5, {"pr_pool_fwhm_px": 12.0, "wrap_columns": False}),
 ]
 
 

@@ -130,6 +130,38 @@ def test_photoreceptor_normalises_mean_luminance_and_has_high_gain_in_the_dark()
     assert 0.0 <= min(steady.values()) and max(steady.values()) < 1.0
 
 
+@pytest.mark.parametrize("backend", [b for b, e in BACKENDS.items() if e.available])
+def test_photoreceptor_pooling_averages_pixel_noise_and_keeps_coarse_texture(
+        backend: str) -> None:
+    make = BACKENDS[backend].stages["photoreceptor"]
+    pooled = {**P4, "pr_pool_fwhm_px": 4.71}   # sigma 2 px
+    rng = np.random.default_rng(3)
+    cols = np.arange(180)
+    coarse = 0.3 * (1.0 + 0.2 * np.sin(2 * np.pi * cols / 30.0))   # 60 deg period
+    outs: dict[str, list[float]] = {"off": [], "on": []}
+    for key, params in (("off", P4), ("on", pooled)):
+        noise_pr, grating_pr = make(), make()
+        for k in range(300):
+            flat = np.full((36, 180), 0.3, np.float32)
+            flat += rng.normal(0.0, 0.01, flat.shape).astype(np.float32)
+            noise_out = noise_pr.step(flat, dt=DT, params=params)
+            # drifting at 1 px per frame (3.3 Hz): a static pattern adapts away per pixel
+            grating_out = grating_pr.step(np.tile(np.roll(coarse, k), (36, 1)).astype(
+                np.float32), dt=DT, params=params)
+        outs[key] = [float(noise_out[4:-4].std()), float(np.ptp(grating_out[18]))]
+    # independent noise: variance / (4 pi sigma^2) = 1/50 in theory, std / 7
+    assert outs["on"][0] < outs["off"][0] / 5.0
+    # a 30 px (60 deg) period keeps the Gaussian's MTF exp(-2 pi^2 sigma^2 / lambda^2) = 0.916
+    assert outs["on"][1] / outs["off"][1] == pytest.approx(
+        math.exp(-2 * math.pi ** 2 * 2.0 ** 2 / 30.0 ** 2), abs=0.02)
+    assert outs["off"][1] > 0.02
+    # a uniform image: the pooling's DC gain is 1
+    a, b = make(), make()
+    flat = np.full((36, 180), 0.4, np.float32)
+    np.testing.assert_allclose(a.step(flat, dt=DT, params=pooled),
+                               b.step(flat, dt=DT, params=P4), rtol=1e-5)
+
+
 def test_photoreceptor_lags_its_input() -> None:
     pr = Photoreceptor()
     pr.step(np.full((4, 8), 0.2, np.float32), dt=DT, params=P4)

@@ -151,12 +151,25 @@ def test_tallies_add_and_all_fields_together() -> None:
     run = acc.RunResult(acc.RunSpec("corridor"), ["left", "right"], t,
                         np.stack([truth, truth], axis=1), ~np.isinf(truth), still,
                         {"tti": est}, {"tti": np.stack([_levels(c) for c in est.T], axis=1)},
-                        {"tti": est})
+                        {"tti": 1.0 / est})
     block = acc.summarise([run], "tti", warning_s=W)
     assert block["stationary_clear_rate"] == 0.0
     assert block["receptive_fields"]["left"]["stationary_clear_rate"] == 1.0
     assert block["receptive_fields"]["right"]["stationary_clear_rate"] == 0.0
     assert block["within_25pct"] == 0.5
+    # responses falling as the time grows: the left field's determines the truth (a curve
+    # could be perfect), the right field's is constant (no curve beats one value)
+    fields = block["receptive_fields"]
+    assert fields["left"]["within_25pct_ceiling"] == 1.0
+    assert fields["right"]["within_25pct_ceiling"] == fields["right"]["within_25pct_constant"]
+    band = (truth >= 1.0) & (truth <= 6.0)
+    best_constant = max(np.mean(np.abs(c - truth[band]) <= 0.25 * truth[band])
+                        for c in np.unique(truth[band]))
+    assert fields["right"]["within_25pct_constant"] >= best_constant
+    assert block["within_25pct_ceiling"] == pytest.approx(
+        (1.0 + fields["right"]["within_25pct_ceiling"]) / 2)
+    assert "within_25pct_ceiling" not in acc.summarise([run], "tti", warning_s=W,
+                                                       ceiling=False)
     assert set(block["worlds"]) == {"corridor"} and set(block["runs"]) == {"corridor"}
     assert {e["receptive_field"] for e in block["events"]} == {"left", "right"}
 
@@ -368,6 +381,9 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
         for key in acc.METRIC_KEYS + ("detection_rate", "counts", "goals", "worlds",
                                       "receptive_fields", "runs", "events"):
             assert key in block, (m, key)
+        # what a calibration of the response could reach at best, and a blind constant
+        assert block["within_25pct_constant"] <= block["within_25pct_ceiling"] <= 1.0
+        assert block["within_25pct"] <= block["within_25pct_ceiling"]
         assert set(block["worlds"]) == {"posts", "corridor"}
         assert set(block["runs"]) == {"posts-s0", "corridor"}
         ring = [rf.name for rf in parse_receptive_fields(processor_values({})["receptive_fields"])]
@@ -430,6 +446,9 @@ def test_cli_overrides_reach_the_processor(tmp_path, capsys) -> None:
     assert doc["settings"]["calibration_parameters"] is None
     tti = doc["methods"]["tti"]
     assert tti["band_no_estimate"] == 1.0 and tti["within_25pct"] == 0.0
-    assert "tti    corridor" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "tti    corridor" in printed
+    assert f"headroom (tti): within25 0.000; the best decreasing curve of the response " \
+        f"could reach {tti['within_25pct_ceiling']:.3f}" in printed
     assert main(["accuracy", "--quick", "--methods", "sift"]) == 2
     assert main(["accuracy", "--quick", "-p", "no_such_param:=1"]) == 2

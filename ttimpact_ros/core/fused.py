@@ -104,6 +104,9 @@ class FusedPhotoreceptor(Photoreceptor):
 
     def step(self, x: np.ndarray, *, dt: float, params: Mapping[str, Any]) -> np.ndarray:
         x3 = _kernels.as3d(x)
+        pool = float(params["pr_pool_fwhm_px"])
+        if pool > 0.0:
+            x3 = gaussian_fused(x3, pool, params["wrap_columns"])
         s_tr, a_tr, init_tr = self.transduction.fused_state(x3.shape, dt, params["pr_tau_s"])
         s_ad, a_ad, init_ad = self.adaptation.fused_state(x3.shape, dt, params["pr_adapt_tau_s"])
         ratio = np.empty_like(x3)

@@ -12,7 +12,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .filters import DTYPE, LowPass
+from .filters import DTYPE, LowPass, spatial_gaussian
 from .stage import Stage
 
 
@@ -33,7 +33,15 @@ class Photoreceptor(Stage):
         self.adaptation_state = None
 
     def step(self, x: np.ndarray, *, dt: float, params: Mapping[str, Any]) -> np.ndarray:
-        """Compress linear intensities ``x`` (in [0, 1]) to a PR response in [0, 1)."""
+        """Compress linear intensities ``x`` (in [0, 1]) to a PR response in [0, 1).
+
+        With ``pr_pool_fwhm_px`` > 0 the input is first pooled by a spatial Gaussian (ours):
+        the sensor's noise is independent per pixel while the texture that matters for slow,
+        low-contrast approaches is coarse, so pooling raises the signal-to-noise ratio that
+        the EMD's multiplication squares."""
+        pool = float(params["pr_pool_fwhm_px"])
+        if pool > 0.0:
+            x = spatial_gaussian(x, pool, wrap=params["wrap_columns"])
         i_in = self.transduction.step(x, dt, params["pr_tau_s"])
         adapt = self.adaptation.step(i_in, dt, params["pr_adapt_tau_s"])
         self.adaptation_state = adapt

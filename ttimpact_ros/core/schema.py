@@ -146,6 +146,11 @@ SCHEMA: tuple[Param, ...] = (
        "semi-saturation as a multiple of the adaptation state", log=True),
     _f("pr_dark_level", 1e-3, 1e-6, 0.5, "intensity", "photoreceptor",
        "dark-noise floor added to the adaptation state (high gain in the dark)", log=True),
+    _f("pr_pool_fwhm_px", 0.0, 0.0, 30.0, "px", "photoreceptor",
+       "FWHM of a spatial Gaussian pooling of the input before phototransduction (0 = off; "
+       "ours, not the paper's): spatial summation, which trades acuity for signal as "
+       "insects do in dim light, averages out the per-pixel sensor noise the EMD's "
+       "correlation would square", source="design", tunable=False),
     # --- lamina monopolar cells (3.2.2) --------------------------------------------------
     _f("lmc_tau_s", 0.1, 1e-3, 10.0, "s", "lamina",
        "time constant of the relaxed temporal high-pass", log=True),

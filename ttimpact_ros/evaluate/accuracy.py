@@ -76,7 +76,12 @@ keep their own per-field block.
   ``detection_rate`` = detected / (detected + missed).
 * diagnostics: ``median_relative_error`` (signed median of ``(estimate - truth) / truth``
   over the [1, 6] s frames with a finite estimate), ``band_no_estimate`` (share of those
-  frames with NaN or +inf), ``counts``.
+  frames with NaN or +inf), ``counts``; ``within_25pct_ceiling`` (overall and per field:
+  the largest share of the [1, 6] s frames that *any* decreasing curve of the field's
+  recorded response, fitted with hindsight on these frames, puts within 25 % -- an upper
+  bound on what a calibration of that response can reach, :mod:`.ceiling`) and
+  ``within_25pct_constant`` (the same for one constant value per field: what an estimate
+  that ignores the camera scores on these runs' truths).
 
 The issue's goals (:data:`GOALS`) are checked for every method (``goals``: value, threshold,
 ``pass``); ``null`` in the JSON is a metric with no qualifying frames (or a NaN).
@@ -110,6 +115,7 @@ from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
 from ttimpact_ros.sim.worlds import (CORRIDOR, corridor_trajectory, corridor_world,
                                      hall_trajectory, hall_world, posts_trajectory, posts_world)
 
+from .ceiling import ceiling_counts
 from .dis import DisFlow, DisSettings, dis_settings_of
 
 __all__ = [
@@ -571,10 +577,27 @@ def goal_checks(metrics: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
+def _ceilings(results: Sequence[RunResult], method: str) -> dict[str, tuple[int, int, int]]:
+    """Receptive field -> ``(ceiling, constant, band)`` frame counts over all ``results``
+    (:mod:`.ceiling`): the most [1, 6] s frames one decreasing curve of the field's recorded
+    response puts within 25 % of the truth, the most one constant value does, and the band's
+    frames."""
+    out = {}
+    for j, name in enumerate(results[0].receptive_fields):
+        tr = np.concatenate([r.truth_s[:, j] for r in results])
+        rs = np.concatenate([r.responses[method][:, j] for r in results])
+        best, band = ceiling_counts(tr, rs, band_s=BAND_S, tolerance=TOLERANCE)
+        const, _ = ceiling_counts(tr, np.zeros_like(rs), band_s=BAND_S, tolerance=TOLERANCE)
+        out[name] = (best, const, band)
+    return out
+
+
 def summarise(results: Sequence[RunResult], method: str, *, warning_s: float,
-              grace_s: float = GRACE_S) -> dict[str, Any]:
+              grace_s: float = GRACE_S, ceiling: bool = True) -> dict[str, Any]:
     """One method's block: the metrics overall, ``goals``, ``worlds``, ``receptive_fields``,
-    ``runs`` and ``events``."""
+    ``runs`` and ``events``; with ``ceiling`` also ``within_25pct_ceiling`` and
+    ``within_25pct_constant`` overall and per field (:func:`_ceilings`; the overall ones
+    over the fields the totals count)."""
     overall: Tally | None = None
     worlds: dict[str, Tally] = {}
     fields: dict[str, Tally] = {}
@@ -595,6 +618,14 @@ def summarise(results: Sequence[RunResult], method: str, *, warning_s: float,
     out["goals"] = goal_checks(out)
     out["worlds"] = {w: t.metrics() for w, t in worlds.items()}
     out["receptive_fields"] = {n: t.metrics() for n, t in fields.items()}
+    if ceiling:
+        counts = _ceilings(results, method)
+        counted = [n for n in counts if n not in results[0].no_flow] or list(counts)
+        for key, i in (("within_25pct_ceiling", 0), ("within_25pct_constant", 1)):
+            band = sum(counts[n][2] for n in counted)
+            out[key] = sum(counts[n][i] for n in counted) / band if band else math.nan
+            for n, c in counts.items():
+                out["receptive_fields"][n][key] = c[i] / c[2] if c[2] else math.nan
     out["runs"] = runs
     out["events"] = events
     return out
@@ -1101,6 +1132,7 @@ def compare_calibrations(results: Sequence[RunResult], values: Mapping[str, Any]
         redone = reestimate(results, values, cals, method=method)
         out[label] = {}
         for sub, fields in subsets.items():
-            block = summarise(restrict(redone, fields), method, warning_s=warning_s)
+            block = summarise(restrict(redone, fields), method, warning_s=warning_s,
+                              ceiling=False)
             out[label][sub] = {k: v for k, v in block.items() if k not in ("runs", "events")}
     return out

@@ -177,7 +177,8 @@ class CalibrationChoice:
         algorithm) whose running value differs from the one the file was fitted with."""
         if self.fitted_pipeline is None or self.pipeline is None:
             return ()
-        return tuple((k, self.fitted_pipeline[k], self.pipeline[k])
+        fitted = {**PARAMETERS_ADDED_LATER, **self.fitted_pipeline}
+        return tuple((k, fitted[k], self.pipeline[k])
                      for k in differing_parameters(self.fitted_pipeline, self.pipeline))
 
     @property
@@ -258,9 +259,18 @@ def same_parameter_value(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
+#: Pipeline parameters added after calibration files recorded their pipeline, each with the
+#: value that reproduces the pipeline from before it: a file that does not record one was
+#: fitted with that value (so running another value is a mismatch, not an unknown).
+PARAMETERS_ADDED_LATER: Mapping[str, Any] = MappingProxyType({"pr_pool_fwhm_px": 0.0})
+
+
 def differing_parameters(fitted: Mapping[str, Any], running: Mapping[str, Any]) -> list[str]:
     """The names in both provenance mappings (:func:`pipeline_provenance`) whose values differ
-    (:func:`same_parameter_value`), in ``fitted``'s order."""
+    (:func:`same_parameter_value`), in ``fitted``'s order; a parameter of
+    :data:`PARAMETERS_ADDED_LATER` that ``fitted`` does not record counts with its old
+    value."""
+    fitted = {**fitted, **{k: v for k, v in PARAMETERS_ADDED_LATER.items() if k not in fitted}}
     return [k for k, f in fitted.items() if k in running
             and not same_parameter_value(f, running[k])]
 

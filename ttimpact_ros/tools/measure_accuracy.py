@@ -143,6 +143,12 @@ def table(report: dict[str, Any]) -> str:
         goals = ", ".join(f"{k} {_fmt(g['value'])} {g['goal']}: "
                           f"{'pass' if g['pass'] else 'FAIL'}" for k, g in block["goals"].items())
         lines.append(f"goals ({m}): {goals}")
+    for m, block in report["methods"].items():
+        if "within_25pct_ceiling" in block:
+            lines.append(f"headroom ({m}): within25 {_fmt(block['within_25pct'])}; the best "
+                         f"decreasing curve of the response could reach "
+                         f"{_fmt(block['within_25pct_ceiling'])}, one constant per field "
+                         f"{_fmt(block['within_25pct_constant'])} (docs/accuracy.md)")
     return "\n".join(lines)
 
 

@@ -409,6 +409,7 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
         assert r[key] == r["methods"]["tti"][key]
     assert r["goals"] == r["methods"]["tti"]["goals"]
     s = r["settings"]
+    assert s["derotate"] is False
     defaults = processor_values({})                  # the processor's own defaults apply
     assert s["algorithm"] == defaults["algorithm"]
     assert s["receptive_fields"] == defaults["receptive_fields"]
@@ -433,12 +434,13 @@ def test_cli_overrides_reach_the_processor(tmp_path, capsys) -> None:
 
     out = tmp_path / "a.json"
     assert main(["accuracy", "--quick", "--worlds", "corridor", "--methods", "tti",
-                 "-p", "level_warning_s:=3.0", "-p", "receptive_fields:=[\"r:-90:0:2:8\"]",
+                 "--derotate", "-p", "level_warning_s:=3.0", "-p", "receptive_fields:=[\"r:-90:0:2:8\"]",
                  "--calibration", "config/calibration_algorithm4.yaml", "--json", str(out),
                  "--no-progress"]) == 0
     doc = json.loads(out.read_text())
     assert set(doc["methods"]) == {"tti"} and [x["name"] for x in doc["runs"]] == ["corridor"]
-    assert doc["settings"]["level_warning_s"] == 3.0
+    assert doc["settings"]["level_warning_s"] == 3.0 and doc["settings"]["derotate"] is True
+    assert " --derotate" in doc["command"]
     assert doc["settings"]["receptive_fields"] == ["r:-90:0:2:8"]
     assert doc["settings"]["calibration_file"] == "config/calibration_algorithm4.yaml"
     assert doc["settings"]["calibration"]["source"] == "file"
@@ -452,3 +454,67 @@ def test_cli_overrides_reach_the_processor(tmp_path, capsys) -> None:
         f"could reach {tti['within_25pct_ceiling']:.3f}" in printed
     assert main(["accuracy", "--quick", "--methods", "sift"]) == 2
     assert main(["accuracy", "--quick", "-p", "no_such_param:=1"]) == 2
+
+
+def _spin(spec: acc.RunSpec):
+    """The posts world's scene, the camera turning on the spot at 0.6 rad/s (no translation:
+    truth +inf throughout)."""
+    from ttimpact_ros.sim.motion import WaypointTrajectory
+    from ttimpact_ros.sim.worlds import posts_world
+
+    start = acc.WORLDS["posts"](spec)[1].pose(0.0)
+    t = np.arange(0.0, 10.0, 0.5)       # waypoints closer than half a turn (unwrapping)
+    spin = WaypointTrajectory(t, np.full(t.size, start.x_mm), np.full(t.size, start.y_mm),
+                              start.heading_rad + 0.6 * t)
+    return posts_world(spec.seed), StartStop(spin, spec.still_s, spec.drive_s, spec.end_still_s)
+
+
+def test_derotate_gives_both_methods_the_heading(monkeypatch) -> None:
+    """A camera turning on the spot: without its heading, the turn's flow reads as an approach
+    on one side (false alarms; the truth is +inf); with it (``derotate``: the processor's yaw
+    input, DIS's column shift) both methods stay quiet, and each was handed the heading."""
+    from ttimpact_ros.evaluate import dis as dis_mod
+    from ttimpact_ros.processing.frame_processor import FrameProcessor
+
+    monkeypatch.setitem(acc.WORLDS, "spin", _spin)
+    spec = acc.RunSpec("spin", still_s=2.5, drive_s=3.0, end_still_s=0.0)
+    yaws: list = []
+    shifts: list = []
+    process, step = FrameProcessor.process, dis_mod.DisFlow.step
+
+    def spy_process(self, stamp_s, frame, **kw):
+        yaws.append(kw.get("yaw_rad"))
+        return process(self, stamp_s, frame, **kw)
+
+    def spy_step(self, frame, **kw):
+        shifts.append(kw.get("shift_cols", 0.0))
+        return step(self, frame, **kw)
+
+    monkeypatch.setattr(FrameProcessor, "process", spy_process)
+    monkeypatch.setattr(dis_mod.DisFlow, "step", spy_step)
+    values = processor_values({})
+    dis_cals, dis_flow = acc.load_dis_calibration(acc.default_dis_calibration_path())
+    alarms = {}
+    for derotate in (False, True):
+        yaws.clear()
+        shifts.clear()
+        r = acc.run_closed_loop(spec, values, dis_calibrations=dis_cals, dis_flow=dis_flow,
+                                derotate=derotate)
+        assert np.isinf(r.truth_s).all()
+        counted = [j for j, n in enumerate(r.receptive_fields) if n not in r.no_flow]
+        spinning = r.t_s >= 3.0                          # past the first 0.5 s of the turn
+        for m in ("tti", "dis"):
+            est = r.estimates[m][spinning][:, counted]
+            alarms[m, derotate] = float(np.mean(est <= W))
+        if derotate:
+            heading = [_spin(spec)[1].pose(float(t)).heading_rad for t in r.t_s]
+            np.testing.assert_allclose(yaws, heading)
+            assert shifts[0] == 0.0
+            # 0.6 rad/s at 100 Hz is 0.006 rad per frame: 180 columns per 2 pi
+            np.testing.assert_allclose(shifts[260:270], 0.006 * 180 / (2 * math.pi),
+                                       rtol=1e-6)
+        else:
+            assert yaws == [None] * r.t_s.size and not any(shifts)
+    for m in ("tti", "dis"):
+        assert alarms[m, False] > 0.05, (m, alarms)
+        assert alarms[m, True] < 0.01, (m, alarms)

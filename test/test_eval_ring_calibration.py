@@ -189,6 +189,7 @@ def test_closed_loop_cli_quick(tmp_path) -> None:
 
     meta = yaml.safe_load(out.read_text())["metadata"]
     assert meta["pipeline"] == pipeline_provenance(processor_values())
+    assert meta["derotate"] is False
 
 
 def test_a_field_without_a_fit_takes_its_mirror_about_the_perpendicular() -> None:
@@ -238,7 +239,7 @@ def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
 
     out, report = tmp_path / "dis.yaml", tmp_path / "dis.json"
     assert main(["calibrate", "--closed-loop", "--quick", "--method", "dis", "--dis-gap", "5",
-                 "--out", str(out), "--json", str(report), "--no-progress"]) == 0
+                 "--derotate", "--out", str(out), "--json", str(report), "--no-progress"]) == 0
     doc = json.loads(report.read_text())
     assert set(doc["comparison"]) == {"closed_loop"}        # no baseline of the same flow
     assert doc["baseline"] is None
@@ -247,6 +248,7 @@ def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
     meta = yaml.safe_load(out.read_text())["metadata"]
     assert meta["dis_flow"] == DisSettings(gap_frames=5, readout="signed", wrap=True).to_dict()
     assert meta["pipeline"] == {"algorithm": "dis"} and meta["responses"] == "dis"
+    assert meta["derotate"] is True
     cals, flow = acc.load_dis_calibration(out)
     assert flow.gap_frames == 5 and {"left", "right"} <= set(cals)
     # a baseline fitted for another flow cannot be compared on these responses (said before

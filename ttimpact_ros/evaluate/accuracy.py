@@ -102,6 +102,7 @@ import numpy as np
 from ttimpact_ros.core.calibration import (LogisticCalibration, fit_logistic,
                                            load_calibration_file)
 from ttimpact_ros.core.config_files import REPO_CONFIG_DIR, find_config
+from ttimpact_ros.core.derotation import yaw_columns
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, paper_receptive_field,
                                               parse_receptive_fields)
@@ -302,7 +303,7 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
                     dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
                     dis_preset: str = "medium", fps: float = 100.0,
                     progress: Callable[[int], Any] | None = None,
-                    dis_flow: DisSettings | None = None) -> RunResult:
+                    dis_flow: DisSettings | None = None, derotate: bool = False) -> RunResult:
     """Drive one run frame by frame through the processor (and DIS); module docstring.
 
     Parameters
@@ -322,6 +323,13 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
         Frame rate: frame ``k`` is captured and stamped at ``k / fps``.
     progress : callable, optional
         Called with the number of frames done since the last call.
+    derotate : bool
+        Give both methods the camera's heading with every frame, as a gyro or the odometry
+        would (here exact): ``tti`` through the processor's yaw input (what its
+        ``yaw_compensation`` does with ``/odom``; :mod:`ttimpact_ros.core.derotation`), ``dis``
+        by subtracting the heading change's image shift from its horizontal flow (as
+        ``ttimpact avoid --derotate``). Without it a turn's own flow is read as (or against)
+        an approach.
     """
     t0 = time.perf_counter()
     methods = list(methods)
@@ -354,15 +362,18 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
     old_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)        # DIS on one thread: deterministic, and lean on shared CPUs
     try:
+        last_yaw: float | None = None
         for k in range(n):
             tk = float(t[k])
-            raw = cam.capture(traj.pose(tk), tk, k)
+            pose = traj.pose(tk)
+            raw = cam.capture(pose, tk, k)
+            yaw = float(pose.heading_rad) if derotate else None
             for j, rf in enumerate(rfs):
                 truth[k, j] = perpendicular_tti(scene, traj, tk, side_deg=rf.azimuth_deg,
                                                 height_mm=height)
             if "tti" in est:
                 try:
-                    res = proc.process(tk, raw)
+                    res = proc.process(tk, raw, yaw_rad=yaw)
                 except FrameRejected:      # counted; the frame's estimates stay NaN/UNKNOWN
                     rejected += 1
                 else:
@@ -371,7 +382,12 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
                         lev["tti"][k, j] = e["level"]
                         resp["tti"][k, j] = e["motion_energy"]
             if dis is not None and dis_est is not None:
-                mag = dis.step(raw, scale=scale)
+                shift = 0.0
+                if yaw is not None:
+                    if last_yaw is not None:
+                        shift = yaw_columns(yaw - last_yaw, raw.shape[-1])
+                    last_yaw = yaw
+                mag = dis.step(raw, scale=scale, shift_cols=shift)
                 for j, rf in enumerate(rfs):
                     flow = float(rf.mean(mag))
                     e = dis_est[rf.name](flow, tk)
@@ -638,7 +654,7 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
             dis_preset: str = "medium", fps: float = 100.0, grace_s: float = GRACE_S,
             progress: Callable[[int], Any] | None = None,
             log: Callable[[str], Any] | None = None,
-            keep: list[RunResult] | None = None) -> dict[str, Any]:
+            keep: list[RunResult] | None = None, derotate: bool = False) -> dict[str, Any]:
     """Run every run through every method and report (the JSON of ``ttimpact accuracy``).
 
     Parameters
@@ -657,6 +673,8 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
         Frames done; one line per finished run.
     keep : list, optional
         Receives the :class:`RunResult` of every run (per-frame series, e.g. for a CSV).
+    derotate : bool
+        Rotation compensation with the exact heading for both methods (:func:`run_closed_loop`).
 
     Returns
     -------
@@ -685,7 +703,7 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
     for spec in runs:
         r = run_closed_loop(spec, values, methods=methods, dis_calibrations=dis_cals,
                             dis_preset=dis_preset, fps=fps, progress=progress,
-                            dis_flow=dis_flow)
+                            dis_flow=dis_flow, derotate=derotate)
         results.append(r)
         if log is not None:
             log(f"{spec.name}: {r.t_s.size} frames in {r.seconds:.1f} s"
@@ -710,7 +728,7 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
         "level_alert_s": values["level_alert_s"], "level_warning_s": warning_s,
         "level_monitor_s": values["level_monitor_s"], "warmup_s": values["warmup_s"],
         "overrides": dict(overrides or {}),
-        "fps": fps, "sensor_noise": True,
+        "fps": fps, "sensor_noise": True, "derotate": bool(derotate),
         "speed_mm_s": sorted({r.speed_mm_s for r in runs}),
         "seeds": sorted({r.seed for r in runs}),
         "worlds": list(dict.fromkeys(r.world for r in runs)),

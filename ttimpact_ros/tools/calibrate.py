@@ -66,6 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "drives with per-frame ground truth, judged on held-out worlds")
     parser.add_argument("--quick", action="store_true",
                         help="--closed-loop: fewer and shorter drives (a smoke test)")
+    parser.add_argument("--derotate", action="store_true",
+                        help="--closed-loop: the drives give the processor (or DIS) the "
+                             "camera's heading with every frame, as yaw_compensation with "
+                             "odometry does (recorded as metadata.derotate)")
     parser.add_argument("--baseline", metavar="YAML",
                         help="--closed-loop: calibration compared on the held-out worlds "
                              "(default: the one the processor resolves now)")
@@ -224,7 +228,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
         out = []
         for spec in runs:
             r = acc.run_closed_loop(spec, record, methods=(method,), dis_calibrations={},
-                                    dis_flow=dis_flow)
+                                    dis_flow=dis_flow, derotate=args.derotate)
             out.append(r)
             if progress is not None:
                 progress(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s")
@@ -283,7 +287,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                     field_tau_s=float(proc_values["field_tau_s"]),
                     pipeline=pipeline_provenance(proc_values))
     meta.update(fixed={"V": 1.0, "A": "no-motion median", **_fixed(args.fix)},
-                source="closed_loop", min_flow_angle_deg=gap,
+                source="closed_loop", min_flow_angle_deg=gap, derotate=bool(args.derotate),
                 receptive_fields={rf.name: rf.spec() for rf in rfs if rf.name in cals},
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
                           "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}

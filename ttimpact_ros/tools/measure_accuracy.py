@@ -70,6 +70,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="driving speed in mm/s (default 250, the live demo's)")
     parser.add_argument("--fps", type=float, default=100.0,
                         help="frame rate of capture and stamps (default 100)")
+    parser.add_argument("--derotate", action="store_true",
+                        help="give both methods the camera's heading with every frame (a "
+                             "perfect gyro: the processor's yaw_compensation with odometry), "
+                             "so the trajectories' turns are not read as approaches")
     add_evaluation_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     fit = parser.add_argument_group("fitting the DIS calibration")
@@ -104,7 +108,7 @@ def command_line(args: argparse.Namespace) -> str:
         if args.seeds != "0,1,2":
             parts += ["--seeds", args.seeds]
         return " ".join(shlex.quote(p) for p in parts)
-    flags = [("--quick", args.quick)]
+    flags = [("--quick", args.quick), ("--derotate", args.derotate)]
     parts += [f for f, on in flags if on]
     for opt, val, default in (
             ("--methods", args.methods, "tti,dis"), ("--worlds", args.worlds, None),
@@ -210,7 +214,8 @@ def run(args: argparse.Namespace) -> int:
               disable=True if args.no_progress else None) as bar:
         report = measure(runs, overrides=overrides, algorithm=algorithm, methods=methods,
                          dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
-                         fps=args.fps, progress=bar.update, log=log, keep=kept)
+                         fps=args.fps, progress=bar.update, log=log, keep=kept,
+                         derotate=args.derotate)
     report["settings"]["quick"] = bool(args.quick)
     report["command"] = command_line(args)
     print(table(report))

@@ -259,3 +259,17 @@ def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert "maps another DIS flow (DIS medium, flow over 5 frames" in err
     assert "posts-s0" not in err and not (tmp_path / "b.yaml").exists()
+
+
+def test_calibration_runs_take_other_fit_layouts_but_never_the_held_out_ones() -> None:
+    fit, held = acc.calibration_runs()
+    assert [r.name for r in fit] == ["posts-s0", "posts-s1", "posts-s2", "posts-s3", "corridor"]
+    assert [r.name for r in held] == ["posts-s4", "posts-s5", "hall"]
+    fit, held = acc.calibration_runs(fit_seeds=[0, 1, 2, 3, 6, 7, 7])
+    assert [r.name for r in fit] == ["posts-s0", "posts-s1", "posts-s2", "posts-s3",
+                                     "posts-s6", "posts-s7", "corridor"]
+    assert [r.name for r in held] == ["posts-s4", "posts-s5", "hall"]
+    with pytest.raises(ValueError, match=r"include held-out posts layouts \[5\]"):
+        acc.calibration_runs(fit_seeds=[0, 5])
+    with pytest.raises(ValueError, match="fit_seeds is empty"):
+        acc.calibration_runs(fit_seeds=[])

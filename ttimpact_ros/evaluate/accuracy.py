@@ -860,16 +860,26 @@ CALIBRATION_SEEDS: tuple[int, ...] = (0, 1, 2, 3)
 HELD_OUT_SEEDS: tuple[int, ...] = (4, 5)
 
 
-def calibration_runs(*, quick: bool = False, speed_mm_s: float = 250.0
+def calibration_runs(*, quick: bool = False, speed_mm_s: float = 250.0,
+                     fit_seeds: Sequence[int] | None = None
                      ) -> tuple[list[RunSpec], list[RunSpec]]:
     """``(fit, held_out)`` runs of the ring's closed-loop calibration: the posts world with
-    :data:`CALIBRATION_SEEDS` and the corridor to fit; the posts world with
-    :data:`HELD_OUT_SEEDS` and the hall, never seen by the fit, to judge it. Each as
-    :func:`default_runs` (5 s still, 30 s driving, 2 s still); ``quick``: two posts layouts
-    and the corridor to fit, one layout and the hall held out, 2 s still and 8 s driving."""
+    :data:`CALIBRATION_SEEDS` (or ``fit_seeds``: other posts layouts, never the held-out
+    ones) and the corridor to fit; the posts world with :data:`HELD_OUT_SEEDS` and the hall,
+    never seen by the fit, to judge it. Each as :func:`default_runs` (5 s still, 30 s
+    driving, 2 s still); ``quick``: two posts layouts and the corridor to fit, one layout and
+    the hall held out, 2 s still and 8 s driving."""
     timing = ({"still_s": 2.5, "drive_s": 8.0, "end_still_s": 0.5} if quick else {})
-    fit_seeds = CALIBRATION_SEEDS[:2] if quick else CALIBRATION_SEEDS
     held_seeds = HELD_OUT_SEEDS[:1] if quick else HELD_OUT_SEEDS
+    if fit_seeds is None:
+        fit_seeds = CALIBRATION_SEEDS[:2] if quick else CALIBRATION_SEEDS
+    else:
+        fit_seeds = tuple(dict.fromkeys(int(x) for x in fit_seeds))
+        if not fit_seeds:
+            raise ValueError("fit_seeds is empty")
+        if set(fit_seeds) & set(HELD_OUT_SEEDS):
+            raise ValueError(f"fit_seeds {list(fit_seeds)} include held-out posts layouts "
+                             f"{sorted(set(fit_seeds) & set(HELD_OUT_SEEDS))}")
     fit = [RunSpec("posts", s, speed_mm_s, **timing) for s in fit_seeds]
     fit.append(RunSpec("corridor", fit_seeds[0], speed_mm_s, **timing))
     held = [RunSpec("posts", s, speed_mm_s, **timing) for s in held_seeds]

@@ -66,6 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "drives with per-frame ground truth, judged on held-out worlds")
     parser.add_argument("--quick", action="store_true",
                         help="--closed-loop: fewer and shorter drives (a smoke test)")
+    parser.add_argument("--fit-seeds", metavar="N,N,...", default=None,
+                        help="--closed-loop: the posts layouts driven for the fit (default "
+                             "0,1,2,3; never the held-out 4, 5), with the corridor")
     parser.add_argument("--derotate", action="store_true",
                         help="--closed-loop: the drives give the processor (or DIS) the "
                              "camera's heading with every frame, as yaw_compensation with "
@@ -205,7 +208,13 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     # energies do not depend on the calibration nor on the heading/tail rule: record every
     # field's, then apply the rule when estimating
     record = processor_values({**overrides, "min_flow_angle_deg": 0.0})
-    fit_runs, held_runs = acc.calibration_runs(quick=args.quick)
+    try:
+        fit_seeds = (None if args.fit_seeds is None
+                     else [int(x) for x in str(args.fit_seeds).split(",") if x.strip()])
+    except ValueError:
+        raise ValueError(f"--fit-seeds {args.fit_seeds!r}: expected integers like "
+                         "0,1,2,3") from None
+    fit_runs, held_runs = acc.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
     rfs = parse_receptive_fields(proc_values["receptive_fields"])
     gap = float(proc_values["min_flow_angle_deg"])
     skip = [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]

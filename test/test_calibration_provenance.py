@@ -90,8 +90,9 @@ def test_the_shipped_calibrations_record_the_pipeline_they_map() -> None:
         _, meta = load_calibration_file(find_config(name))
         assert differing_parameters(meta["pipeline"],
                                     pipeline_provenance(processor_values())) == [], name
-        # they predate the input pooling, so they hold for it off, and only off
-        assert "pr_pool_fwhm_px" not in meta["pipeline"]
+        # fitted without input pooling (the older files predate the parameter): they hold
+        # for it off, and only off
+        assert meta["pipeline"].get("pr_pool_fwhm_px", 0.0) == 0.0
         assert differing_parameters(meta["pipeline"], pipeline_provenance(processor_values(
             {"pr_pool_fwhm_px": 4.71}))) == ["pr_pool_fwhm_px"], name
     pooled = FrameProcessor(processor_values({"pr_pool_fwhm_px": 4.71})).calibration

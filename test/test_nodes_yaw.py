@@ -69,6 +69,12 @@ def _run(probe: Probe, compensate: bool) -> tuple[list, dict]:
                 assert probe.wait_for_subscribers(odom_pub, 1, 30), proc.output()
             assert probe.wait_matched(est, diag, timeout=30, settle=0.5), proc.output()
             n = N_STILL + N_TURN
+            # odometry and images are separate topics, delivered in no guaranteed order: one
+            # sample ahead of the stream, so the first image cannot outrun every sample
+            prime = Odometry()
+            prime.header.stamp = stamp_msg(T0 - 0.01)
+            odom_pub.publish(prime)
+            time.sleep(0.3)
             for k in range(n):
                 t = T0 + k * 0.01
                 odom = Odometry()
@@ -127,7 +133,7 @@ def test_a_turn_on_the_spot_reads_as_an_approach_unless_compensated(probe):
     assert comp_fig["yaw_compensation"] == "on (/odom)"
     n = N_STILL + N_TURN
     assert comp_fig["odometry_rejected"] == "1"                 # the NaN sample
-    assert int(comp_fig["odometry_received"]) == n
+    assert int(comp_fig["odometry_received"]) == n + 1           # with the priming sample
     # every image stamp lies within the odometry (same stamps): none went uncompensated
     assert comp_fig["frames_uncompensated"] == "0"
     assert len(comp) == n and comp_fig["frames_processed"] == str(n)

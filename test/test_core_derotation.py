@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from ttimpact_ros.core.derotation import shift_columns, yaw_columns
+from ttimpact_ros.core.derotation import YawSteps, shift_columns, yaw_columns
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS, azimuth_of_column, column_of_azimuth
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import ring_receptive_fields
@@ -181,3 +181,13 @@ def test_no_yaw_is_bit_identical_to_a_pipeline_that_never_got_one():
     for k in range(30):
         rc = c.step(_view(world, 0.0, 0.5 * k), 0.01, yaw_rad=0.0)
     np.testing.assert_array_equal(ra.lptc, rc.lptc)
+
+
+def test_yaw_steps_give_the_columns_moved_since_the_previous_frame() -> None:
+    steps = YawSteps()
+    assert steps.step(1.0, 180) == 0.0                 # nothing before the first frame
+    assert steps.step(1.0 + math.radians(4.0), 180) == pytest.approx(2.0)   # 2 deg/column
+    # across the +-pi seam the change is still the short way round
+    steps = YawSteps()
+    steps.step(math.pi - 0.01, 180)
+    assert steps.step(-math.pi + 0.01, 180) == pytest.approx(yaw_columns(0.02, 180))

@@ -38,6 +38,22 @@ def yaw_columns(yaw_rad: float, n_cols: int) -> float:
     return (cols + n_cols / 2.0) % n_cols - n_cols / 2.0
 
 
+class YawSteps:
+    """The columns the panorama moved by between consecutive frames of a stream, from each
+    frame's absolute yaw: what a flow method that compares frames (DIS) subtracts, where the
+    pipeline takes the absolute yaw itself."""
+
+    def __init__(self) -> None:
+        self._last: float | None = None
+
+    def step(self, yaw_rad: float, n_cols: int) -> float:
+        """:func:`yaw_columns` of the yaw change since the previous call (0 for the first)."""
+        yaw = float(yaw_rad)
+        out = 0.0 if self._last is None else yaw_columns(yaw - self._last, n_cols)
+        self._last = yaw
+        return out
+
+
 def shift_columns(x: np.ndarray, cols: float) -> np.ndarray:
     """``out[..., c] = x[..., c + cols]`` on the circle of columns (last axis), for a
     fractional ``cols``, by the Fourier shift theorem; float32, a new array. A whole number of

@@ -102,7 +102,7 @@ import numpy as np
 from ttimpact_ros.core.calibration import (LogisticCalibration, fit_logistic,
                                            load_calibration_file)
 from ttimpact_ros.core.config_files import REPO_CONFIG_DIR, find_config
-from ttimpact_ros.core.derotation import yaw_columns
+from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, paper_receptive_field,
                                               parse_receptive_fields)
@@ -362,7 +362,7 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
     old_threads = cv2.getNumThreads()
     cv2.setNumThreads(1)        # DIS on one thread: deterministic, and lean on shared CPUs
     try:
-        last_yaw: float | None = None
+        yaw_steps = YawSteps()
         for k in range(n):
             tk = float(t[k])
             pose = traj.pose(tk)
@@ -382,11 +382,7 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
                         lev["tti"][k, j] = e["level"]
                         resp["tti"][k, j] = e["motion_energy"]
             if dis is not None and dis_est is not None:
-                shift = 0.0
-                if yaw is not None:
-                    if last_yaw is not None:
-                        shift = yaw_columns(yaw - last_yaw, raw.shape[-1])
-                    last_yaw = yaw
+                shift = 0.0 if yaw is None else yaw_steps.step(yaw, raw.shape[-1])
                 mag = dis.step(raw, scale=scale, shift_cols=shift)
                 for j, rf in enumerate(rfs):
                     flow = float(rf.mean(mag))

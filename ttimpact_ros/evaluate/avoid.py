@@ -106,7 +106,7 @@ import cv2
 import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration
-from ttimpact_ros.core.derotation import yaw_columns
+from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
@@ -405,16 +405,13 @@ class _DisSource:
             self.plan.append((rf, est, floor))
         self.seconds = 0.0
         self.rejected = 0
-        self._last_yaw: float | None = None
+        self._yaw_steps = YawSteps()
 
     def __call__(self, raw: np.ndarray, t_s: float,
                  yaw_rad: float | None = None) -> list[DirectionEstimate]:
         t0 = time.perf_counter()
-        shift = 0.0
-        if yaw_rad is not None:      # compensated: the image shift of the yaw since the last
-            if self._last_yaw is not None:
-                shift = yaw_columns(yaw_rad - self._last_yaw, raw.shape[-1])
-            self._last_yaw = float(yaw_rad)
+        # compensated: the image shift of the yaw since the last frame
+        shift = 0.0 if yaw_rad is None else self._yaw_steps.step(yaw_rad, raw.shape[-1])
         mag = self.dis.step(raw, scale=self.scale, shift_cols=shift)
         out = []
         for rf, est, floor in self.plan:

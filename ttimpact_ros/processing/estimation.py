@@ -177,9 +177,9 @@ class CalibrationChoice:
         algorithm) whose running value differs from the one the file was fitted with."""
         if self.fitted_pipeline is None or self.pipeline is None:
             return ()
-        fitted = {**PARAMETERS_ADDED_LATER, **self.fitted_pipeline}
+        fitted = as_fitted(self.fitted_pipeline)
         return tuple((k, fitted[k], self.pipeline[k])
-                     for k in differing_parameters(self.fitted_pipeline, self.pipeline))
+                     for k in differing_parameters(fitted, self.pipeline))
 
     @property
     def window_mismatch(self) -> tuple[tuple[str, str, str], ...]:
@@ -265,12 +265,17 @@ def same_parameter_value(a: Any, b: Any) -> bool:
 PARAMETERS_ADDED_LATER: Mapping[str, Any] = MappingProxyType({"pr_pool_fwhm_px": 0.0})
 
 
+def as_fitted(fitted: Mapping[str, Any]) -> dict[str, Any]:
+    """A file's recorded pipeline with each parameter of :data:`PARAMETERS_ADDED_LATER` it
+    does not record at its old value (after the recorded ones, in their order)."""
+    return {**fitted, **{k: v for k, v in PARAMETERS_ADDED_LATER.items() if k not in fitted}}
+
+
 def differing_parameters(fitted: Mapping[str, Any], running: Mapping[str, Any]) -> list[str]:
     """The names in both provenance mappings (:func:`pipeline_provenance`) whose values differ
-    (:func:`same_parameter_value`), in ``fitted``'s order; a parameter of
-    :data:`PARAMETERS_ADDED_LATER` that ``fitted`` does not record counts with its old
-    value."""
-    fitted = {**fitted, **{k: v for k, v in PARAMETERS_ADDED_LATER.items() if k not in fitted}}
+    (:func:`same_parameter_value`), in ``fitted``'s order; ``fitted`` is read
+    :func:`as_fitted` (a parameter added later counts with its old value)."""
+    fitted = as_fitted(fitted)
     return [k for k, f in fitted.items() if k in running
             and not same_parameter_value(f, running[k])]
 

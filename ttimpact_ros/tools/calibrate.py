@@ -49,6 +49,7 @@ from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.estimation import differing_parameters, pipeline_provenance
 from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
                                                       read_parameter_file)
+from ttimpact_ros.tools.measure_accuracy import int_list
 from ttimpact_ros.tools.reproduce import add_evaluation_arguments, build_evaluation
 
 COMMAND = "calibrate"
@@ -208,12 +209,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     # energies do not depend on the calibration nor on the heading/tail rule: record every
     # field's, then apply the rule when estimating
     record = processor_values({**overrides, "min_flow_angle_deg": 0.0})
-    try:
-        fit_seeds = (None if args.fit_seeds is None
-                     else [int(x) for x in str(args.fit_seeds).split(",") if x.strip()])
-    except ValueError:
-        raise ValueError(f"--fit-seeds {args.fit_seeds!r}: expected integers like "
-                         "0,1,2,3") from None
+    fit_seeds = int_list(args.fit_seeds, "fit-seeds", "0,1,2,3")
     fit_runs, held_runs = acc.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
     rfs = parse_receptive_fields(proc_values["receptive_fields"])
     gap = float(proc_values["min_flow_angle_deg"])

@@ -99,6 +99,15 @@ def _csv_list(text: str | None, what: str) -> list[str] | None:
     return items
 
 
+def int_list(text: str | None, what: str, example: str) -> list[int] | None:
+    """Comma-separated integers of option ``--what`` (``None`` when not given)."""
+    try:
+        items = _csv_list(text, what)
+        return None if items is None else [int(x) for x in items]
+    except ValueError:
+        raise ValueError(f"--{what} {text!r}: expected integers like {example}") from None
+
+
 def command_line(args: argparse.Namespace) -> str:
     """The command that reproduces this run (recorded in the JSON and the calibration)."""
     parts = ["ttimpact", COMMAND]
@@ -194,10 +203,7 @@ def run(args: argparse.Namespace) -> int:
 
     methods = _csv_list(args.methods, "methods")
     worlds = _csv_list(args.worlds, "worlds")
-    try:
-        seeds = [int(s) for s in _csv_list(args.seeds, "seeds") or []]
-    except ValueError:
-        raise ValueError(f"--seeds {args.seeds!r}: expected integers like 0,1,2") from None
+    seeds = int_list(args.seeds, "seeds", "0,1,2") or []
     if not (args.fps > 0 and math.isfinite(args.fps)):
         raise ValueError(f"--fps {args.fps} must be > 0")
     overrides, algorithm = overrides_from_args(args)

@@ -297,3 +297,26 @@ def test_the_cli_warns_before_it_drives_on_a_calibration_of_other_energies(capsy
     assert main(["avoid", "--quick", "--worlds", "1", "--methods", "tti", "--time-limit", "0.2",
                  "--quiet"]) == 0
     assert "warning: calibration" not in capsys.readouterr().err
+
+
+def test_dis_reads_its_looming_field_by_the_processors_rule(values: dict) -> None:
+    # the looming field sits at the heading, inside min_flow_angle_deg, but measures the
+    # expansion there: the processor estimates it, and the DIS reference must too when its
+    # file has a curve for it (it was blanked with the ring's heading fields before)
+    cal, flow = avoid.load_dis_calibration(avoid.default_dis_calibration_path())
+    assert "ahead" in cal
+    src = avoid._DisSource(values, cal, flow)
+    plan = {rf.name: est for rf, est, _ in src.plan}
+    assert plan["ahead"] is not None and plan["ahead"].calibration is cal["ahead"]
+    assert plan["front"] is None and plan["left22"] is None and plan["rear"] is None
+    assert plan["left45"] is not None and plan["right135"] is not None
+    # a file without a looming curve (the paper-grid one names left and right only): the
+    # ring's fields get the left curve through the sine geometry, the looming field nothing
+    paper = avoid.load_dis_calibration(avoid.default_dis_calibration_path().with_name(
+        "calibration_dis.yaml"))[0]
+    assert "ahead" not in paper
+    src = avoid._DisSource(values, paper, avoid.DisSettings("medium"))
+    plan = {rf.name: (est, floor) for rf, est, floor in src.plan}
+    assert plan["ahead"][0] is None
+    assert plan["left67"][0] is not None and plan["left67"][1] is not None
+    assert plan["left"][1] is None                 # its own curve, no transfer

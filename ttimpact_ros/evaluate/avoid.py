@@ -111,7 +111,8 @@ from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, level_of, wrap_deg)
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, Estimator, resolve_calibration
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, field_in_flow_gap,
+                                               resolve_calibration)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.camera import PanoramicCamera
@@ -394,10 +395,13 @@ class _DisSource:
         for rf in self.fields:
             cal = calibrations.get(rf.name)
             floor: float | None = None
-            if _blind(rf.azimuth_deg, min_angle):
+            # the processor's rule: a looming field measures at the heading (expansion)
+            if field_in_flow_gap(rf, min_angle):
                 cal = None
-            elif cal is None:
+            elif cal is None and getattr(rf, "needs_translational_flow", True):
                 cal, floor = base, float(base.energy_asymptotes[0])
+            # (a looming field the file does not name stays UNKNOWN: the sine transfer of a
+            # translation's flow means nothing for an expansion at the heading)
             est = None if cal is None else Estimator(
                 cal, max_tti_s=values["calibration.max_tti_s"],
                 level_alert_s=values["level_alert_s"], level_warning_s=values["level_warning_s"],

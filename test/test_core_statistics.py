@@ -223,3 +223,31 @@ def test_mean_confidence_interval() -> None:
     assert boot.low < boot.mean < boot.high
     with pytest.raises(ValueError, match="method"):
         mean_confidence_interval(x, method="z")
+
+
+def test_wilson_interval_against_known_values() -> None:
+    from ttimpact_ros.core.statistics import wilson_interval
+    # 0 of 50: the upper limit is not 0 (a Wald interval would say [0, 0])
+    lo, hi = wilson_interval(0, 50)
+    assert lo == 0.0 and math.isclose(hi, 0.0713, abs_tol=5e-4)
+    lo, hi = wilson_interval(19, 50)             # tti's 0.38 collisions
+    assert math.isclose(lo, 0.259, abs_tol=1e-3) and math.isclose(hi, 0.518, abs_tol=1e-3)
+    lo, hi = wilson_interval(50, 50)
+    assert hi == 1.0 and math.isclose(lo, 0.9287, abs_tol=5e-4)
+    assert wilson_interval(5, 10, confidence=0.99)[0] < wilson_interval(5, 10)[0]
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
+    with pytest.raises(ValueError, match="successes <= n"):
+        wilson_interval(3, 2)
+    with pytest.raises(ValueError, match="confidence"):
+        wilson_interval(1, 2, confidence=1.0)
+
+
+def test_mcnemar_exact_is_the_two_sided_binomial_tail() -> None:
+    from ttimpact_ros.core.statistics import mcnemar_exact
+    assert mcnemar_exact(0, 0) == 1.0
+    assert math.isclose(mcnemar_exact(0, 6), 2.0 / 64.0)
+    assert math.isclose(mcnemar_exact(6, 0), mcnemar_exact(0, 6))         # symmetric
+    assert math.isclose(mcnemar_exact(2, 8), 2.0 * (1 + 10 + 45) / 1024.0)
+    assert mcnemar_exact(5, 5) == 1.0
+    with pytest.raises(ValueError, match=">= 0"):
+        mcnemar_exact(-1, 2)

@@ -56,6 +56,17 @@ def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
             assert rec["outcome"] in ("collision", "goal", "timeout")
             assert rec["collided"] == (rec["outcome"] == "collision")
     assert set(report["goals"]) == set(avoid.GOALS)
+    for m in avoid.METHODS:
+        b = report["methods"][m]
+        for key in ("collision_rate", "goal_rate"):
+            lo, hi = b[f"{key}_ci95"]
+            assert 0.0 <= lo <= b[key] <= hi <= 1.0 and hi - lo > 0.3    # 2 worlds: wide
+    # tti against every other method, on the same two worlds
+    assert set(report["paired"]) == {f"tti_vs_{m}" for m in report["methods"] if m != "tti"}
+    c = report["paired"]["tti_vs_none"]
+    tti_hits = sum(w["methods"]["tti"]["collided"] for w in report["per_world"])
+    assert c["worlds"] == 2 and c["collided"]["both"] == tti_hits          # none always hits
+    assert c["collided"]["only_a"] == 0 and c["collided"]["only_b"] == 2 - tti_hits
     assert report["settings"]["episode"]["time_limit_s"] == avoid.QUICK_TIME_LIMIT_S
     assert len(report["settings"]["fields"]) >= 16
     assert report["command"].startswith("ttimpact avoid --quick")
@@ -320,3 +331,24 @@ def test_dis_reads_its_looming_field_by_the_processors_rule(values: dict) -> Non
     assert plan["ahead"][0] is None
     assert plan["left67"][0] is not None and plan["left67"][1] is not None
     assert plan["left"][1] is None                 # its own curve, no transfer
+
+
+def test_paired_comparison_counts_the_worlds_where_the_methods_differ() -> None:
+    def rec(name: str, **methods: tuple[bool, bool]) -> dict:
+        return {"name": name, "methods": {m: {"collided": c, "reached_goal": g}
+                                          for m, (c, g) in methods.items()}}
+
+    a = [rec("w0", tti=(True, False)), rec("w1", tti=(False, True)),
+         rec("w2", tti=(True, False)), rec("w3", tti=(False, False)), rec("only_a", tti=(1, 0))]
+    b = [rec("w0", dis=(True, False)), rec("w1", dis=(True, False)),
+         rec("w2", dis=(False, False)), rec("w3", dis=(False, False)), rec("only_b", dis=(1, 0))]
+    c = avoid.paired_comparison(a, "tti", b, "dis")
+    assert c["worlds"] == 4                  # joined by name; unmatched worlds left out
+    assert c["collided"] == {"both": 1, "only_a": 1, "only_b": 1, "neither": 1, "p_value": 1.0}
+    assert c["reached_goal"]["only_a"] == 1 and c["reached_goal"]["only_b"] == 0
+    assert c["reached_goal"]["p_value"] == 1.0          # one discordant world: 2 x 1/2
+    # nine worlds where only tti collides, none the other way: exact p = 2 / 2^9
+    many_a = [rec(f"w{i}", tti=(True, False)) for i in range(9)]
+    many_b = [rec(f"w{i}", dis=(False, False)) for i in range(9)]
+    p = avoid.paired_comparison(many_a, "tti", many_b, "dis")["collided"]["p_value"]
+    assert math.isclose(p, 2.0 / 512.0)

@@ -52,7 +52,7 @@ __all__ = [
     "D_CAP", "DEFAULT_KNEE", "GeometricScore", "MeanCI", "SpearmanSummary",
     "distinctiveness", "extended_log", "geometric_score", "group_by_tti", "group_percentiles",
     "mean_confidence_interval", "overlap_free", "percentile_overlaps", "points_per_decade",
-    "spearman_by_configuration", "spearman_summary",
+    "mcnemar_exact", "spearman_by_configuration", "spearman_summary", "wilson_interval",
 ]
 
 #: Default knee ``d0`` of the extended logarithm used for non-positive D_i (module docstring).
@@ -460,3 +460,47 @@ def spearman_summary(configuration: Sequence[Hashable], background_rank: ArrayLi
     return SpearmanSummary(rho=rho, summary=mean_confidence_interval(
         vals, confidence=confidence, method=method), n_undefined=int(np.sum(~np.isfinite(vals))))
 
+
+
+# --------------------------------------------------------------------------------------------
+# rates over episodes (the closed-loop benchmark, not the paper)
+# --------------------------------------------------------------------------------------------
+def wilson_interval(successes: int, n: int, *, confidence: float = 0.95) -> tuple[float, float]:
+    """Two-sided Wilson score interval of a binomial rate ``successes / n``.
+
+    Chosen over the normal ("Wald") interval because the benchmark's rates sit near 0 or 1
+    over a few dozen worlds, where Wald collapses to a zero width (0 of 50 collisions is not
+    a certainty of none); Wilson stays inside [0, 1] and keeps its coverage there. ``n = 0``
+    gives ``(nan, nan)``.
+    """
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    k, n = int(successes), int(n)
+    if n < 0 or not 0 <= k <= max(n, 0):
+        raise ValueError(f"need 0 <= successes <= n, got {successes} of {n}")
+    if n == 0:
+        return math.nan, math.nan
+    z = float(_scipy_stats().norm.ppf(0.5 + confidence / 2.0))
+    p = k / n
+    den = 1.0 + z * z / n
+    centre = (p + z * z / (2.0 * n)) / den
+    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / den
+    # the limits at k = 0 and k = n are exactly 0 and 1 (the two terms cancel; rounding
+    # would leave 1e-17)
+    return (0.0 if k == 0 else max(0.0, centre - half),
+            1.0 if k == n else min(1.0, centre + half))
+
+
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value for paired binary outcomes: ``only_a`` pairs where the
+    event happened under A alone, ``only_b`` under B alone (the pairs where both or neither
+    had it carry no information about the difference). Under the null each discordant pair
+    is a fair coin: ``p = min(1, 2 P(X <= min(only_a, only_b)))``, ``X ~ Bin(only_a + only_b,
+    1/2)``; 1 when there is no discordant pair."""
+    a, b = int(only_a), int(only_b)
+    if a < 0 or b < 0:
+        raise ValueError(f"counts must be >= 0, got {only_a}, {only_b}")
+    n = a + b
+    if n == 0:
+        return 1.0
+    return float(min(1.0, 2.0 * _scipy_stats().binom.cdf(min(a, b), n, 0.5)))

@@ -109,6 +109,7 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
+from ttimpact_ros.core.statistics import mcnemar_exact, wilson_interval
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, level_of, wrap_deg)
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, field_in_flow_gap,
@@ -126,10 +127,10 @@ from .dis import DIS_PRESETS, DisFlow, DisSettings
 
 __all__ = [
     "ALL_METHODS", "BENCHMARK_CONTROLLER", "FALLBACK_RING", "GOALS", "METHODS", "METHOD_COLOURS",
-    "QUICK_TIME_LIMIT_S", "RENDERED_METHODS", "STATES", "TIME_LIMIT_S",
+    "PAIRED_OUTCOMES", "QUICK_TIME_LIMIT_S", "RENDERED_METHODS", "STATES", "TIME_LIMIT_S",
     "BenchmarkConfig", "Episode", "EpisodeConfig", "Unicycle", "benchmark", "benchmark_values",
-    "dis_transfer", "goal_checks", "json_safe", "plot_trajectories", "quick_config",
-    "ring_fields", "run_episode", "summarise_method",
+    "dis_transfer", "goal_checks", "json_safe", "paired_comparison", "plot_trajectories",
+    "quick_config", "ring_fields", "run_episode", "summarise_method",
 ]
 
 #: The issue's methods (the JSON's ``methods`` keys) and the diagnostic extra.
@@ -706,10 +707,14 @@ def summarise_method(episodes: Sequence[Episode]) -> dict[str, Any]:
         if e.state.size:
             steps += np.bincount(e.state, minlength=len(STATES))
     mins = [e.min_clearance_mm for e in episodes]
+    collided = sum(e.collided for e in episodes)
     return {
         "episodes": n,
-        "collision_rate": sum(e.collided for e in episodes) / n,
+        "collision_rate": collided / n,
+        # 50 worlds leave a rate uncertain by about +/-0.1: say so beside it
+        "collision_rate_ci95": list(wilson_interval(collided, n)),
         "goal_rate": len(reached) / n,
+        "goal_rate_ci95": list(wilson_interval(len(reached), n)),
         "timeout_rate": sum(not e.collided and not e.reached for e in episodes) / n,
         "mean_speed_mm_s": _mean([e.mean_speed_mm_s for e in episodes]),
         "min_clearance_mm": float(np.min(mins)),
@@ -731,6 +736,39 @@ def summarise_method(episodes: Sequence[Episode]) -> dict[str, Any]:
         "ms_per_step": 1e3 * sum(e.seconds for e in episodes)
         / max(1, sum(e.t_s.size for e in episodes)),
     }
+
+
+#: The per-world outcomes :func:`paired_comparison` compares (keys of a ``per_world`` record's
+#: ``methods.<method>``).
+PAIRED_OUTCOMES: tuple[str, ...] = ("collided", "reached_goal")
+
+
+def paired_comparison(per_world_a: Sequence[Mapping[str, Any]], method_a: str,
+                      per_world_b: Sequence[Mapping[str, Any]], method_b: str
+                      ) -> dict[str, Any]:
+    """Two methods on the same worlds, world by world (``per_world`` records of one report or
+    of two, joined by world name; worlds only one of them has are left out).
+
+    For each of :data:`PAIRED_OUTCOMES`: how many worlds had it under both methods, under
+    ``method_a`` only, under ``method_b`` only, under neither, and the two-sided exact McNemar
+    p-value of the difference (:func:`~ttimpact_ros.core.statistics.mcnemar_exact`). The
+    same worlds make the comparison far sharper than two independent rates: only the worlds
+    where the methods differ count.
+    """
+    def outcomes(records: Sequence[Mapping[str, Any]], m: str) -> dict[str, Mapping[str, Any]]:
+        return {r["name"]: r["methods"][m] for r in records if m in r.get("methods", {})}
+
+    a, b = outcomes(per_world_a, method_a), outcomes(per_world_b, method_b)
+    common = [w for w in a if w in b]
+    out: dict[str, Any] = {"a": method_a, "b": method_b, "worlds": len(common)}
+    for key in PAIRED_OUTCOMES:
+        both = sum(bool(a[w][key]) and bool(b[w][key]) for w in common)
+        only_a = sum(bool(a[w][key]) and not b[w][key] for w in common)
+        only_b = sum(bool(b[w][key]) and not a[w][key] for w in common)
+        out[key] = {"both": both, "only_a": only_a, "only_b": only_b,
+                    "neither": len(common) - both - only_a - only_b,
+                    "p_value": mcnemar_exact(only_a, only_b)}
+    return out
 
 
 def goal_checks(methods: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -840,9 +878,13 @@ def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
             "named_fields": [rf.name for rf in rfs if rf.name in dis_cals],
             "transfer": "fields the file does not name: the 'left' curve on "
                         "E0 + (E - E0) / |sin(azimuth)|, E0 its long-TTI asymptote"}
+    # tti against every other method measured, on the same worlds
+    paired = {f"tti_vs_{m}": paired_comparison(per_world, "tti", per_world, m)
+              for m in blocks if m != "tti" and "tti" in blocks}
     return {"worlds": len(per_world), "complete": len(per_world) == cfg.n_worlds,
-            "methods": blocks, "goals": goal_checks(blocks), "settings": settings,
-            "per_world": list(per_world), "seconds": time.perf_counter() - t0}
+            "methods": blocks, "goals": goal_checks(blocks), "paired": paired,
+            "settings": settings, "per_world": list(per_world),
+            "seconds": time.perf_counter() - t0}
 
 
 # ============================================================================ figures

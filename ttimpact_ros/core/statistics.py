@@ -461,7 +461,6 @@ def spearman_summary(configuration: Sequence[Hashable], background_rank: ArrayLi
         vals, confidence=confidence, method=method), n_undefined=int(np.sum(~np.isfinite(vals))))
 
 
-
 # --------------------------------------------------------------------------------------------
 # rates over episodes (the closed-loop benchmark, not the paper)
 # --------------------------------------------------------------------------------------------

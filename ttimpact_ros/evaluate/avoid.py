@@ -400,9 +400,9 @@ class _DisSource:
             if field_in_flow_gap(rf, min_angle):
                 cal = None
             elif cal is None and getattr(rf, "needs_translational_flow", True):
+                # a looming field the file does not name stays UNKNOWN: the sine transfer of a
+                # translation's flow means nothing for an expansion at the heading
                 cal, floor = base, float(base.energy_asymptotes[0])
-            # (a looming field the file does not name stays UNKNOWN: the sine transfer of a
-            # translation's flow means nothing for an expansion at the heading)
             est = None if cal is None else Estimator(
                 cal, max_tti_s=values["calibration.max_tti_s"],
                 level_alert_s=values["level_alert_s"], level_warning_s=values["level_warning_s"],
@@ -711,7 +711,7 @@ def summarise_method(episodes: Sequence[Episode]) -> dict[str, Any]:
     return {
         "episodes": n,
         "collision_rate": collided / n,
-        # 50 worlds leave a rate uncertain by about +/-0.1: say so beside it
+        # 50 worlds leave a rate near 0.4 uncertain by about +/-0.13: say so beside it
         "collision_rate_ci95": list(wilson_interval(collided, n)),
         "goal_rate": len(reached) / n,
         "goal_rate_ci95": list(wilson_interval(len(reached), n)),

@@ -81,14 +81,16 @@ def table(report: dict[str, Any]) -> str:
                      f"{_fmt(b['median_min_clearance_mm'], '.0f'):>10} "
                      f"{_fmt(b['time_s'], '.1f'):>7}")
     for m, b in report["methods"].items():
-        lo, hi = b.get("collision_rate_ci95", (None, None))
-        glo, ghi = b.get("goal_rate_ci95", (None, None))
+        if "collision_rate_ci95" not in b:          # a report written before they existed
+            continue
+        lo, hi = b["collision_rate_ci95"]
+        glo, ghi = b["goal_rate_ci95"]
         lines.append(f"{m}: 95 % intervals: collision {_fmt(lo, '.2f')}-{_fmt(hi, '.2f')}, "
                      f"goal {_fmt(glo, '.2f')}-{_fmt(ghi, '.2f')}")
     for name, c in report.get("paired", {}).items():
-        parts = [f"{key} only {c['a']} {c[key]['only_a']}, only {c['b']} {c[key]['only_b']}, "
-                 f"both {c[key]['both']} (p {c[key]['p_value']:.3g})" for key in
-                 ("collided", "reached_goal")]
+        parts = [f"{key} only {c['a']} {v['only_a']}, only {c['b']} {v['only_b']}, "
+                 f"both {v['both']} (p {v['p_value']:.3g})"
+                 for key, v in c.items() if isinstance(v, dict)]      # the outcomes
         lines.append(f"paired {name} over {c['worlds']} worlds: " + "; ".join(parts))
     for k, g in report["goals"].items():
         verdict = "n/a" if g["pass"] is None else "pass" if g["pass"] else "FAIL"

@@ -352,3 +352,35 @@ def test_paired_comparison_counts_the_worlds_where_the_methods_differ() -> None:
     many_b = [rec(f"w{i}", dis=(False, False)) for i in range(9)]
     p = avoid.paired_comparison(many_a, "tti", many_b, "dis")["collided"]["p_value"]
     assert math.isclose(p, 2.0 / 512.0)
+
+
+def test_cli_compare_pairs_two_saved_reports(tmp_path: Path, capsys) -> None:
+    def report(path: Path, method: str, outcomes: dict[str, tuple[bool, bool]],
+               extra: tuple[str, ...] = ()) -> Path:
+        per_world = [{"name": w, "methods": {m: {"collided": c, "reached_goal": g}
+                                             for m in (method, *extra)}}
+                     for w, (c, g) in outcomes.items()]
+        path.write_text(json.dumps({"methods": {m: {} for m in (method, *extra)},
+                                    "per_world": per_world}))
+        return path
+
+    a = report(tmp_path / "a.json", "tti", {"w0": (True, False), "w1": (False, True),
+                                            "w2": (True, False), "x": (True, False)})
+    b = report(tmp_path / "b.json", "dis", {"w0": (False, False), "w1": (False, False),
+                                            "w2": (False, True)}, extra=("oracle",))
+    assert main(["avoid", "--compare", str(a), f"{b}:dis"]) == 0
+    out = capsys.readouterr().out
+    assert "a.json:tti (a) vs b.json:dis (b) over 3 common worlds" in out
+    assert "collided: both 0, only a 2, only b 0, neither 1; exact McNemar p 0.5" in out
+    assert "reached_goal: both 0, only a 1, only b 1, neither 1; exact McNemar p 1" in out
+    # a report of several methods needs one named; a method it lacks, or no common world
+    assert main(["avoid", "--compare", str(a), str(b)]) == 2
+    assert "holds methods ['dis', 'oracle']: say which" in capsys.readouterr().err
+    assert main(["avoid", "--compare", str(a), f"{b}:none"]) == 2
+    assert "has no method 'none'" in capsys.readouterr().err
+    c = report(tmp_path / "c.json", "tti", {"other": (True, True)})
+    assert main(["avoid", "--compare", str(a), str(c)]) == 2
+    assert "share no world" in capsys.readouterr().err
+    (tmp_path / "bad.json").write_text("[1, 2]")
+    assert main(["avoid", "--compare", str(a), str(tmp_path / "bad.json")]) == 2
+    assert "not a ttimpact avoid report" in capsys.readouterr().err

@@ -1,5 +1,6 @@
 """``ttimpact avoid [--worlds N] [--seed S] [--quick] [--json OUT] [--plot DIR]``: the
-closed-loop obstacle-avoidance benchmark (issue 12, item 5).
+closed-loop obstacle-avoidance benchmark (issue 12, item 5); ``ttimpact avoid --compare A B``
+compares two saved reports world by world.
 
 A unicycle robot drives towards a goal through randomly generated worlds whose straight line
 collides; the camera is rendered at every step and the example avoidance controller
@@ -60,6 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "with --gate off")
     add_evaluation_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no per-world log lines")
+    parser.add_argument("--compare", nargs=2, metavar=("A.json[:METHOD]", "B.json[:METHOD]"),
+                        help="run nothing: compare two reports' methods world by world (the "
+                             "worlds both hold; collisions and goals, exact McNemar p). "
+                             "METHOD may be left out when a report holds one method")
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -123,7 +128,47 @@ def command_line(args: argparse.Namespace) -> str:
     return " ".join(shlex.quote(p) for p in parts)
 
 
+def _report_method(spec: str) -> tuple[dict[str, Any], str, str]:
+    """``PATH[:METHOD]`` -> (report, method, label) for ``--compare``."""
+    path, method = spec, None
+    if not os.path.exists(spec) and ":" in spec:
+        path, method = spec.rsplit(":", 1)
+    with open(path) as f:
+        report = json.load(f)
+    if not isinstance(report, dict) or "per_world" not in report or "methods" not in report:
+        raise ValueError(f"{path} is not a ttimpact avoid report (no per_world / methods)")
+    have = list(report["methods"])
+    if method is None:
+        if len(have) != 1:
+            raise ValueError(f"{path} holds methods {have}: say which, as {path}:METHOD")
+        method = have[0]
+    elif method not in have:
+        raise ValueError(f"{path} has no method {method!r} (it holds {have})")
+    return report, method, f"{os.path.basename(path)}:{method}"
+
+
+def compare(specs: list[str]) -> str:
+    """``--compare``: the paired comparison of two saved reports, as text."""
+    # lazy: start-up time -- the benchmark module pulls in the simulator and OpenCV
+    from ttimpact_ros.evaluate.avoid import paired_comparison
+
+    (ra, ma, la), (rb, mb, lb) = (_report_method(s) for s in specs)
+    c = paired_comparison(ra["per_world"], ma, rb["per_world"], mb)
+    if not c["worlds"]:
+        raise ValueError(f"{la} and {lb} share no world (different --seed or --quick?)")
+    lines = [f"{la} (a) vs {lb} (b) over {c['worlds']} common worlds"]
+    for key, v in c.items():
+        if isinstance(v, dict):                                   # the outcomes
+            lines.append(f"{key}: both {v['both']}, only a {v['only_a']}, only b "
+                         f"{v['only_b']}, neither {v['neither']}; exact McNemar p "
+                         f"{v['p_value']:.3g}")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.compare:
+        print(compare(list(args.compare)))
+        return 0
     # the benchmark pulls in the simulator, the processor and OpenCV: only when it runs
     from ttimpact_ros.evaluate.avoid import (  # lazy: start-up time
         ALL_METHODS, QUICK_TIME_LIMIT_S, TIME_LIMIT_S, BenchmarkConfig, EpisodeConfig,

@@ -93,10 +93,8 @@ def table(report: dict[str, Any]) -> str:
         lines.append(f"{m}: 95 % intervals: collision {_fmt(lo, '.2f')}-{_fmt(hi, '.2f')}, "
                      f"goal {_fmt(glo, '.2f')}-{_fmt(ghi, '.2f')}")
     for name, c in report.get("paired", {}).items():
-        parts = [f"{key} only {c['a']} {v['only_a']}, only {c['b']} {v['only_b']}, "
-                 f"both {v['both']} (p {v['p_value']:.3g})"
-                 for key, v in c.items() if isinstance(v, dict)]      # the outcomes
-        lines.append(f"paired {name} over {c['worlds']} worlds: " + "; ".join(parts))
+        lines.append(f"paired {name} over {c['worlds']} worlds:")
+        lines += [f"  {line}" for line in _paired_lines(c, c["a"], c["b"])]
     for k, g in report["goals"].items():
         verdict = "n/a" if g["pass"] is None else "pass" if g["pass"] else "FAIL"
         lines.append(f"goal {k} ({g['goal']}): {verdict}")
@@ -128,6 +126,14 @@ def command_line(args: argparse.Namespace) -> str:
     return " ".join(shlex.quote(p) for p in parts)
 
 
+def _paired_lines(c: dict[str, Any], a: str, b: str) -> list[str]:
+    """One line per outcome of a paired comparison (``paired_comparison``), the two methods
+    called ``a`` and ``b``."""
+    return [f"{key}: both {v['both']}, only {a} {v['only_a']}, only {b} {v['only_b']}, "
+            f"neither {v['neither']}; exact McNemar p {v['p_value']:.3g}"
+            for key, v in c.items() if isinstance(v, dict)]          # the outcomes
+
+
 def _report_method(spec: str) -> tuple[dict[str, Any], str, str]:
     """``PATH[:METHOD]`` -> (report, method, label) for ``--compare``."""
     path, method = spec, None
@@ -156,13 +162,8 @@ def compare(specs: list[str]) -> str:
     c = paired_comparison(ra["per_world"], ma, rb["per_world"], mb)
     if not c["worlds"]:
         raise ValueError(f"{la} and {lb} share no world (different --seed or --quick?)")
-    lines = [f"{la} (a) vs {lb} (b) over {c['worlds']} common worlds"]
-    for key, v in c.items():
-        if isinstance(v, dict):                                   # the outcomes
-            lines.append(f"{key}: both {v['both']}, only a {v['only_a']}, only b "
-                         f"{v['only_b']}, neither {v['neither']}; exact McNemar p "
-                         f"{v['p_value']:.3g}")
-    return "\n".join(lines)
+    return "\n".join([f"{la} (a) vs {lb} (b) over {c['worlds']} common worlds",
+                      *_paired_lines(c, "a", "b")])
 
 
 def run(args: argparse.Namespace) -> int:

@@ -26,6 +26,16 @@ processor_node:
     max_frame_gap_s: 0.5
     # time constant of each receptive field's temporal integration before the calibration (first-order low-pass; 0 = off; ours, not the paper's): averages the sensor noise out of the energy so that longer times can be told from none; a calibration holds only for the value it was fitted with (the shipped files: 0; config/calibration_algorithm5_tau02.yaml: 0.2); [0, 5] s
     field_tau_s: 0.0
+    # how a receptive field's seconds are read: 'energy' = the pipeline's motion energy through the calibration curve (eq. 18/19; the paper's); 'interpolation' = ours: the image speed by gradient interpolation on the photoreceptor output, seconds = |sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; the calibration file is then not used); one of energy, interpolation
+    readout: "energy"
+    # readout 'interpolation': frames between the two images compared; [1, 100] frame
+    interp_gap_frames: 5
+    # readout 'interpolation': time constant of the low-pass of each field's least-squares sums (0 = off); [0, 5] s
+    interp_tau_s: 0.2
+    # readout 'interpolation': standard deviation of the Gaussian blur before the gradients (0 = none); [0, 5] px
+    interp_blur_px: 1.0
+    # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
+    interp_min_t: 2.0
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

@@ -124,6 +124,32 @@ def test_the_wide_ring_option_reads_a_still_camera_as_clear_too(scene_name: str)
         assert float(np.mean(run[name] == LEVEL_CLEAR)) >= 0.99, name
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("exposure,noise", [(0.1, 2.0), (1.0, 1.0)])
+@pytest.mark.parametrize("scene_name", ["posts", "rail"])
+def test_the_interpolation_readout_reads_a_still_camera_as_clear(scene_name: str,
+                                                                 exposure: float,
+                                                                 noise: float) -> None:
+    """config/processor_interpolation.yaml (seconds from the measured image speed, no
+    curve): the darkest, noisiest condition and the brightest, cleanest one."""
+    from ttimpact_ros.core.config_files import find_config
+    from ttimpact_ros.processing.processor_schema import read_parameter_file
+
+    scene, pose = _scenes()[scene_name]
+    values = read_parameter_file(find_config("processor_interpolation.yaml"))
+    run, proc = _still_run(None, scene, pose, exposure, noise, overrides=values)
+    assert proc.calibration.source == "geometry" and proc.interpolation is not None
+    gap = proc.values["min_flow_angle_deg"]
+    measured = [rf.name for rf in proc.receptive_fields if not field_in_flow_gap(rf, gap)]
+    assert len(measured) == 11 and proc.receptive_fields[0].width_px == 6
+    for name in measured:
+        clear = float(np.mean(run[name] == LEVEL_CLEAR))
+        rate = run[f"{name}.energy"]           # the measured rate, 1/s
+        print(f"\n{scene_name} exposure {exposure} noise x{noise} {name}: CLEAR {clear:.3f}, "
+              f"rate p99 {np.percentile(rate, 99):.4f} 1/s")
+        assert clear >= 0.99, name
+
+
 def test_the_papers_magnitude_readout_reads_a_still_camera_as_an_obstacle() -> None:
     """Why #5 exists: #4's noise floor sits inside its calibrated range (issue 11 measured
     3.0-3.9 s on 100 % of still frames), so the test above fails for the paper's algorithm."""

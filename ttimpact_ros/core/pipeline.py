@@ -107,6 +107,11 @@ class Pipeline:
         self._shape: tuple[int, ...] | None = None
         self._chunks: list[Pipeline] = []
         self.frames = 0
+        #: the last single-stream step's photoreceptor output (its input where the stage is
+        #: off; world-fixed when derotated) and the columns it is shifted by from the
+        #: camera's azimuths: what a readout beside the EMD reads (:mod:`.interpolation`)
+        self.last_photoreceptor: np.ndarray | None = None
+        self.last_shift_cols = 0.0
 
     # -- parameters ----------------------------------------------------------------------
     @property
@@ -249,6 +254,8 @@ class Pipeline:
                 out["pr_adaptation"] = adaptation.copy()
         else:
             pr = adaptation = x
+        if pr.ndim == 2:
+            self.last_photoreceptor, self.last_shift_cols = pr, shift
         lmc = self.lamina.step(pr, dt=dt, params=p) if p["lamina_enabled"] else pr
         if record and p["lamina_enabled"]:
             out["lamina"] = lmc.copy()

@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any, Mapping
 import cv2
 import numpy as np
 
-from ttimpact_ros.core.mli import horizontal_sign
+from ttimpact_ros.core.interpolation import translation_sign
 from .frames import SCALE_12BIT, SEGMENTS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -110,14 +110,6 @@ def dis_settings_of(metadata: Mapping[str, Any] | None) -> DisSettings:
     if not isinstance(block, Mapping):
         raise ValueError(f"metadata.dis_flow must be a mapping, got {block!r}")
     return DisSettings.from_mapping(block, "key(s) in metadata.dis_flow")
-
-
-def translation_sign(n_cols: int) -> np.ndarray:
-    """Per column of a panorama, the sign of the column flow forward translation gives
-    (float32, ``(n_cols,)``): points move from the heading towards the tail, to decreasing
-    columns on the LEFT half and increasing ones on the RIGHT half -- ``-S_h``, the sign #5's
-    opponent readout uses for the EMD (:func:`ttimpact_ros.core.mli.horizontal_sign`)."""
-    return (-horizontal_sign(n_cols)).astype(np.float32)
 
 
 def _make(preset: str) -> Any:

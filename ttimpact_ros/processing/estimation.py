@@ -138,6 +138,9 @@ def parameter_calibration(values: Mapping[str, Any]) -> LogisticCalibration:
 
 #: ``calibration_file`` value selecting the calibration shipped for the algorithm.
 AUTO_CALIBRATION = "auto"
+#: :attr:`CalibrationChoice.source` of the ``interpolation`` readout: seconds from the
+#: geometry (:mod:`ttimpact_ros.core.interpolation`), no curve
+GEOMETRY = "geometry"
 
 
 @dataclass(frozen=True)
@@ -145,8 +148,9 @@ class CalibrationChoice:
     """Which energy -> time curves the processor uses (for estimation and diagnostics).
 
     ``source``: ``"file"`` (a fitted calibration file: ``path``), ``"parameters"`` (the
-    ``calibration.*`` parameters, asked for with ``calibration_file: ''``) or ``"none"`` (no
-    calibration is shipped for the algorithm); ``curves``: receptive-field name -> curve, or
+    ``calibration.*`` parameters, asked for with ``calibration_file: ''``), ``"none"`` (no
+    calibration is shipped for the algorithm) or ``"geometry"`` (readout ``interpolation``:
+    no curve, ``curves`` empty); ``curves``: receptive-field name -> curve, or
     ``None`` for an uncalibrated field."""
 
     source: str
@@ -216,7 +220,9 @@ class CalibrationChoice:
 
     def describe(self) -> str:
         """One line for logs and diagnostics."""
-        what = {"file": f"fitted, {self.path}",
+        what = {GEOMETRY: "the geometry (readout 'interpolation': 1 / measured rate, no "
+                          "fitted curve; calibration_file not used)",
+                "file": f"fitted, {self.path}",
                 "parameters": "the calibration.* parameters (placeholder unless set to a fit)",
                 "none": f"none shipped for this algorithm ({self.path} not found)"}[self.source]
         missing = self.uncalibrated
@@ -380,6 +386,8 @@ def calibration_for(values: Mapping[str, Any],
     rfs = list(receptive_fields)
     gap = float(values["min_flow_angle_deg"])
     no_flow = tuple(rf.name for rf in rfs if field_in_flow_gap(rf, gap))
+    if values.get("readout", "energy") == "interpolation":
+        return CalibrationChoice(GEOMETRY, "", {}, no_flow=no_flow)
     choice = resolve_calibration(values, [rf.name for rf in rfs if rf.name not in no_flow])
     return dataclasses.replace(choice, no_flow=no_flow)
 

@@ -35,8 +35,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ttimpact_ros.core import _kernels
+from ttimpact_ros.core.derotation import shift_columns
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.intensity import intensity_scale
+from ttimpact_ros.core.interpolation import GradientFlow, InterpolationSettings, rate_to_tti
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, flow_direction_deg,
                                               parse_receptive_fields,
@@ -48,7 +50,7 @@ from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
                                                 FieldIntegrator, calibration_for,
                                                 direction_agreement, estimators_for,
-                                                field_in_flow_gap)
+                                                field_in_flow_gap, level_of)
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -118,6 +120,10 @@ class Prepared:
     estimators: dict[str, Any] | None = None
     front_end: Any = None
     lens: Any = None
+    #: the interpolation readout rebuilt (``readout``, ``interp_*`` or the fields changed;
+    #: its value ``None`` then means the readout is off)
+    interpolation_changed: bool = False
+    interpolation: GradientFlow | None = None
     warm_s: float = 0.0
     compile_s: float = 0.0
     compile_error: str = ""
@@ -178,6 +184,7 @@ class FrameProcessor:
                                  self.receptive_fields)
         self.estimators = estimators_for(v, [rf.name for rf in self.receptive_fields])
         self.integrator = FieldIntegrator(v.get("field_tau_s", 0.0))
+        self.interpolation = self._new_interpolation(v, self.receptive_fields)
         self._lens: Any = None
         self._frontend: Any = None
         self._frontend_mode: str | None = None
@@ -187,6 +194,16 @@ class FrameProcessor:
         self.handled: Counter[str] = Counter()
         self.clipped = 0
         self.events: list[tuple[str, str]] = []
+
+    @staticmethod
+    def _new_interpolation(values: Mapping[str, Any], rfs: Sequence[BaseReceptiveField]
+                           ) -> GradientFlow | None:
+        """The interpolation readout when ``readout`` asks for it (else ``None``)."""
+        if values.get("readout", "energy") != "interpolation":
+            return None
+        return GradientFlow(rfs, InterpolationSettings(
+            gap_frames=int(values["interp_gap_frames"]), tau_s=float(values["interp_tau_s"]),
+            blur_px=float(values["interp_blur_px"]), min_t=float(values["interp_min_t"])))
 
     # -- warm start and live parameter changes --------------------------------------------
     @staticmethod
@@ -249,6 +266,9 @@ class FrameProcessor:
         if any(k.startswith("calibration") or k.startswith("level_") or k in
                ("warmup_s", "receptive_fields") for k in changes):
             prep.estimators = estimators_for(values, [rf.name for rf in rfs])
+        if any(k.startswith("interp_") or k in ("readout", "receptive_fields") for k in changes):
+            prep.interpolation_changed = True
+            prep.interpolation = self._new_interpolation(values, rfs)
         lens = self._lens
         if "input_mode" in changes:
             if lens is None:
@@ -289,6 +309,8 @@ class FrameProcessor:
             self.integrator.tau_s = float(prep.changes["field_tau_s"])
         if prep.estimators is not None:
             self.estimators = prep.estimators
+        if prep.interpolation_changed:      # a new readout starts empty: NaN for a gap
+            self.interpolation = prep.interpolation
         if prep.lens is not None and self._lens is None:
             self._lens = prep.lens
         if prep.front_end is not None:
@@ -443,6 +465,36 @@ class FrameProcessor:
             return nominal, True
         return dt, False
 
+    def _read_interpolation(self, dt: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The interpolation readout's ``(rate, t statistic)`` per field for the frame the
+        pipeline just stepped (``None`` when ``readout`` is ``energy``)."""
+        if self.interpolation is None:
+            return None
+        pr = self.pipeline.last_photoreceptor
+        assert pr is not None
+        shift = self.pipeline.last_shift_cols
+        back = (lambda m: shift_columns(m, -shift)) if shift else None
+        return self.interpolation.step(pr, dt, to_camera=back)
+
+    def _interpolated(self, rate: float, t_stat: float, running_s: float
+                      ) -> tuple[float, float, int]:
+        """Seconds, confidence and level of one field from the interpolation readout:
+        ``1 / rate`` (+inf beyond ``calibration.max_tti_s``), the processor's levels; the
+        confidence ramps over ``warmup_s`` and, for a finite time, with the t statistic
+        (1 from twice ``interp_min_t``)."""
+        v = self.values
+        tti = rate_to_tti(rate, float(v["calibration.max_tti_s"]))
+        if math.isnan(tti):
+            return tti, 0.0, LEVEL_UNKNOWN
+        warm_s = float(v["warmup_s"])
+        conf = 1.0 if warm_s <= 0 else min(1.0, max(0.0, running_s / warm_s))
+        if math.isfinite(tti):
+            need = 2.0 * float(v["interp_min_t"])
+            conf *= 1.0 if need <= 0 else min(1.0, t_stat / need)
+        level = level_of(tti, float(v["level_alert_s"]), float(v["level_warning_s"]),
+                         float(v["level_monitor_s"]))
+        return tti, conf, level
+
     # -- one frame ---------------------------------------------------------------------------
     def process(self, stamp_s: float, frame: np.ndarray, *, stages: bool = False,
                 yaw_rad: float | None = None) -> FrameResult:
@@ -456,10 +508,13 @@ class FrameProcessor:
         if restart:
             self.pipeline.reset()
             self.integrator.reset()
+            if self.interpolation is not None:
+                self.interpolation.reset()
         try:
             out = self.pipeline.step(work, dt, stages=stages, yaw_rad=yaw_rad)
         except ValueError as exc:
             raise FrameRejected("pipeline_rejected", str(exc)) from None
+        interp = self._read_interpolation(dt)
         if restart:
             self._stream_start = stamp
         self._last_stamp = stamp
@@ -467,12 +522,18 @@ class FrameProcessor:
         running_s = stamp - start  # a stream may start at stamp 0.0
         estimates = []
         gap = float(self.values["min_flow_angle_deg"])
-        for rf in self.receptive_fields:
-            energy = self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)
+        for j, rf in enumerate(self.receptive_fields):
+            if interp is None:
+                energy = self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)
+            else:
+                energy = float(interp[0][j])
             direction = flow_direction_deg(*out.flow[rf.name])
             if field_in_flow_gap(rf, gap):
                 # no translational flow to measure there (estimation module docstring)
                 tti, conf, level, agree = math.nan, 0.0, LEVEL_UNKNOWN, math.nan
+            elif interp is not None:
+                agree = direction_agreement(direction, _expected_direction(rf))
+                tti, conf, level = self._interpolated(energy, float(interp[1][j]), running_s)
             else:
                 agree = direction_agreement(direction, _expected_direction(rf))
                 # a looming field claims expansion, not one flow direction: not weighted

@@ -92,6 +92,10 @@ def string_array_param(name: str, default: list[str], description: str, *,
 #: heading and the tail.
 MIN_FLOW_ANGLE_DEG: float = 30.0
 
+#: Values of ``readout``: the calibrated motion energy (the paper's) or ours, the image speed
+#: by gradient interpolation (:mod:`ttimpact_ros.core.interpolation`).
+READOUTS: tuple[str, ...] = ("energy", "interpolation")
+
 #: Short names for the tables below (and the camera and replay nodes' tables).
 _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, string_param,
                            string_array_param)
@@ -129,6 +133,23 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "of the energy so that longer times can be told from none; a calibration holds only "
        "for the value it was fitted with (the shipped files: 0; "
        "config/calibration_algorithm5_tau02.yaml: 0.2)"),
+    _c("readout", "energy", READOUTS,
+       "how a receptive field's seconds are read: 'energy' = the pipeline's motion energy "
+       "through the calibration curve (eq. 18/19; the paper's); 'interpolation' = ours: the "
+       "image speed by gradient interpolation on the photoreceptor output, seconds = "
+       "|sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; "
+       "the calibration file is then not used)"),
+    _i("interp_gap_frames", 5, 1, 100, "frame",
+       "readout 'interpolation': frames between the two images compared"),
+    _f("interp_tau_s", 0.2, 0.0, 5.0, "s",
+       "readout 'interpolation': time constant of the low-pass of each field's "
+       "least-squares sums (0 = off)"),
+    _f("interp_blur_px", 1.0, 0.0, 5.0, "px",
+       "readout 'interpolation': standard deviation of the Gaussian blur before the "
+       "gradients (0 = none)"),
+    _f("interp_min_t", 2.0, 0.0, 100.0, "",
+       "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
+       "to report motion; below it the field reads +inf (no evidence of an approach)"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

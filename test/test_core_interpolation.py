@@ -1,0 +1,170 @@
+"""The interpolation readout (core/interpolation.py): image speed by gradient interpolation,
+seconds from the geometry. Known motions of a synthetic texture give known rates; a still,
+noisy texture gives none; contrast does not matter; an expansion gives its rate."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ttimpact_ros.core.derotation import shift_columns
+from ttimpact_ros.core.geometry import azimuth_of_column
+from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings, rate_to_tti,
+                                             translation_sign)
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
+
+FPS = 100.0
+RING = ["left:90:0:6:12", "left45:45:0:6:12", "left135:135:0:6:12", "right:-90:0:6:12"]
+
+
+def _texture(seed: int = 0, contrast: float = 0.3) -> np.ndarray:
+    """36 x 180 smooth random texture about 0.5 (correlated over ~2 px)."""
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal((36, 180))
+    k = np.exp(-0.5 * (np.arange(-4, 5) / 1.5) ** 2)
+    k /= k.sum()
+    x = np.apply_along_axis(lambda r: np.convolve(np.r_[r[-4:], r, r[:4]], k, "valid"), 1, x)
+    x = (x - x.mean()) / x.std()
+    return (0.5 + contrast * 0.5 * x / 3.0).astype(np.float32)
+
+
+def _run(frames: list[np.ndarray], fields: list[str], dt: float = 1 / FPS,
+         settings: InterpolationSettings | None = None) -> np.ndarray:
+    flow = GradientFlow(parse_receptive_fields(fields), settings)
+    return np.array([flow.step(f, dt)[0] for f in frames])
+
+
+def test_a_drifting_texture_gives_its_speed_divided_by_the_sine_of_the_azimuth() -> None:
+    tex = _texture()
+    u = 0.2                                     # columns per frame, towards decreasing columns
+    frames = [shift_columns(tex, k * u) for k in range(120)]
+    rate = _run(frames, RING)[-20:].mean(0)
+    omega = u * (2 * math.pi / 180) * FPS       # rad/s
+    # the pattern moves to decreasing columns: towards the tail on the LEFT half (an
+    # approach), towards the heading on the RIGHT half (receding: a negative rate, +inf s).
+    # 1 px over the 5-frame gap on a texture correlated over 1.5 px overstates the speed by
+    # a few per cent (the module docstring's 2 tan(kd/2) / kd); the estimate errs early
+    assert rate[0] == pytest.approx(omega, rel=0.08) and rate[0] >= omega
+    assert rate[1] == pytest.approx(omega / math.sin(math.radians(45)), rel=0.08)
+    assert rate[2] == pytest.approx(omega / math.sin(math.radians(135)), rel=0.08)
+    assert rate[3] == pytest.approx(-omega, rel=0.08)
+    assert rate_to_tti(rate[0]) == pytest.approx(1 / omega, rel=0.08)
+    assert rate_to_tti(rate[3]) == math.inf
+    # a slower drift (0.25 px over the gap) is read almost exactly
+    slow = _run([shift_columns(tex, k * u / 4) for k in range(120)], RING[:1])[-20:, 0].mean()
+    assert slow == pytest.approx(omega / 4, rel=0.02)
+
+
+def test_the_rate_does_not_depend_on_contrast_or_on_uneven_frame_intervals() -> None:
+    speed = 10.0                                  # columns per second
+    rates = []
+    for contrast, uneven in ((0.3, False), (0.03, False), (0.3, True)):
+        tex = _texture(contrast=contrast)
+        dts = [0.008 if (k % 2 and uneven) else (0.012 if uneven else 0.01) for k in range(80)]
+        t = np.cumsum(dts)
+        flow = GradientFlow(parse_receptive_fields(RING[:1]))
+        out = [flow.step(shift_columns(tex, speed * tk), dt)[0][0] for tk, dt in zip(t, dts)]
+        rates.append(float(np.mean(out[-10:])))
+    assert rates[1] == pytest.approx(rates[0], rel=0.02)      # 10x less contrast
+    assert rates[2] == pytest.approx(rates[0], rel=0.02)      # the same speed, jittered stamps
+
+
+def test_a_still_noisy_texture_reads_no_motion() -> None:
+    tex = _texture(contrast=0.02)
+    rng = np.random.default_rng(1)
+    frames = [tex + rng.normal(0, 0.01, tex.shape).astype(np.float32) for _ in range(400)]
+    rate = _run(frames, RING)[100:]
+    clear = np.mean(rate == 0.0, axis=0)    # 0 = +inf seconds
+    assert np.all(clear >= 0.99), clear
+    # without the t-statistic gate the noise reads as motion (< 10 s) now and then
+    raw = _run(frames, RING, settings=InterpolationSettings(min_t=0.0))[100:]
+    assert np.mean(raw > 0.1) > 0.05, np.mean(raw > 0.1)
+
+
+def test_an_expansion_about_the_heading_gives_the_looming_fields_rate() -> None:
+    a = 0.5                                         # 1/s: time to contact 2 s
+    rng = np.random.default_rng(2)
+    base = _texture(3)
+    cols = np.arange(180)
+    az = np.radians(np.asarray(azimuth_of_column(cols.astype(float))))
+    frames = []
+    for k in range(60):
+        # a point at angle theta from the heading moves to theta * exp(a t): the image at
+        # (theta, t) is the first frame's at theta * exp(-a t), sampled along the columns
+        src = az * math.exp(-a * k / FPS)
+        pos = 134.5 - np.degrees(src) / 2.0         # column of that azimuth (FRONT 134.5)
+        frames.append(np.stack([np.interp(pos, cols, row, period=180) for row in base])
+                      .astype(np.float32) + rng.normal(0, 1e-3, base.shape).astype(np.float32))
+    rate = _run(frames, ["looming/ahead:0:0:16:8"])[-10:, 0].mean()
+    assert rate == pytest.approx(a, rel=0.15)
+
+
+def test_reset_and_the_first_frames_give_nan_and_bad_settings_are_refused() -> None:
+    flow = GradientFlow(parse_receptive_fields(RING[:1]), InterpolationSettings(gap_frames=3))
+    tex = _texture()
+    out = [flow.step(shift_columns(tex, 0.1 * k), 0.01)[0][0] for k in range(5)]
+    assert np.isnan(out[:3]).all() and np.isfinite(out[3:]).all()
+    flow.reset()
+    assert np.isnan(flow.step(tex, 0.01)[0][0])
+    with pytest.raises(ValueError, match="gap_frames"):
+        InterpolationSettings(gap_frames=0)
+    with pytest.raises(ValueError, match="tau_s"):
+        InterpolationSettings(tau_s=-1.0)
+    with pytest.raises(ValueError, match="one"):
+        flow.step(np.zeros((2, 36, 180), np.float32), 0.01)
+
+
+def test_rate_to_tti_and_the_translation_sign() -> None:
+    assert rate_to_tti(0.5) == 2.0 and rate_to_tti(0.0) == math.inf
+    assert rate_to_tti(-1.0) == math.inf and math.isnan(rate_to_tti(math.nan))
+    assert rate_to_tti(0.05, max_tti_s=10.0) == math.inf
+    s = translation_sign(180)
+    assert s[90] == -1.0 and s[0] == 1.0       # LEFT: to decreasing columns; RIGHT: increasing
+
+
+# -- the processor with readout 'interpolation' ---------------------------------------------
+def _native(img: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(img * 4095), 0, 4095).astype(np.uint16)
+
+
+def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live() -> None:
+    from ttimpact_ros.processing import FrameProcessor, processor_values
+    from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN
+
+    fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
+    proc = FrameProcessor(processor_values({"receptive_fields": fields}))
+    assert proc.interpolation is None and proc.calibration.source == "file"
+    tex = _texture(contrast=0.4)
+    u = 0.1                                 # columns per frame: left approaches, right recedes
+    for k in range(50):
+        proc.process(k / FPS, _native(shift_columns(tex, k * u)))
+    proc.commit(proc.prepare({"readout": "interpolation"}, warm=False))
+    assert proc.calibration.source == "geometry"
+    assert "no fitted curve" in proc.calibration.describe()
+    out = []
+    for k in range(50, 400):
+        out.append(proc.process(k / FPS, _native(shift_columns(tex, k * u))).estimates)
+    # a new readout starts empty: its first frames are NaN / UNKNOWN
+    assert math.isnan(out[0][0]["time_to_impact_s"]) and out[0][0]["level"] == LEVEL_UNKNOWN
+    left = [e[0]["time_to_impact_s"] for e in out[-50:]]
+    expect = 1.0 / (u * (2 * math.pi / 180) * FPS)          # 2.86 s
+    assert np.median(left) == pytest.approx(expect, rel=0.08)
+    assert out[-1][0]["motion_energy"] == pytest.approx(1 / left[-1])     # the rate, 1/s
+    assert out[-1][0]["confidence"] == pytest.approx(1.0)
+    assert all(e[1]["time_to_impact_s"] == math.inf for e in out[-50:])    # receding
+    assert all(math.isnan(e[2]["time_to_impact_s"]) for e in out[-50:])    # heading: no flow
+    # and back: the calibrated energy again
+    proc.commit(proc.prepare({"readout": "energy"}, warm=False))
+    assert proc.interpolation is None and proc.calibration.source == "file"
+
+
+def test_readout_and_its_parameters_are_validated() -> None:
+    from ttimpact_ros.processing import processor_values
+
+    with pytest.raises(ValueError, match="readout"):
+        processor_values({"readout": "optical_flow"})
+    with pytest.raises(ValueError, match="interp_gap_frames"):
+        processor_values({"interp_gap_frames": 0})
+    with pytest.raises(ValueError, match="interp_min_t"):
+        processor_values({"interp_min_t": -1.0})

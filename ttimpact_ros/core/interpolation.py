@@ -1,0 +1,218 @@
+"""A displacement readout beside the EMD (ours, not the paper's): per receptive field, the
+image speed by gradient interpolation, turned into seconds by the geometry alone.
+
+Why: an EMD is tuned to temporal frequency, not to image speed, so a field's motion energy
+at a given time to impact depends on the texture in its window (docs/accuracy.md, "How far
+could a calibration go?"): held out, no energy -> time curve of the 2 x 8 ring passes 0.79 of
+the frames within 25 %, and the fitted curves transfer between worlds far worse. A speed
+estimate that does not depend on the texture needs no fitted curve at all: for forward
+translation at speed ``v`` a static point at azimuth ``theta`` (from the heading) and
+horizontal range ``L`` moves at ``omega = v sin(theta) / L``, so the field's time to impact
+``L / v`` (eq. 15) is ``|sin theta| / omega`` -- the calibration *is* the geometry.
+
+The speed comes from the gradient constraint ``I_t + u I_x = 0`` solved by least squares over
+the field's window (the image interpolation of Srinivasan 1994, proposed for the honeybee's
+odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
+
+* ``I_x``: the horizontal derivative (spectral, exact for a band-limited image) of the
+  photoreceptor image blurred by ``blur_px`` (a Gaussian, circular in azimuth), averaged over
+  the two frames compared;
+* ``I_t``: the change of the blurred image since the frame ``gap_frames`` back (a longer
+  base than one frame: at 100 Hz the image of a 3 s approach moves 0.1 px per frame);
+* ``u = -sum(s I_x I_t) / sum(I_x^2)`` with ``s`` the sign of the column flow forward
+  translation gives (towards the tail, :func:`translation_sign`), so ``u > 0`` is an
+  approach and noise has zero mean; ``omega = u * (2 pi / n_cols) / (time of the gap)``;
+* the window sums are low-passed with ``tau_s`` (a weighted least squares over the recent
+  past) before the ratio;
+* no motion reads as no motion: the estimate counts only while its t statistic
+  ``|u| / se(u)`` (``se^2`` = the residual variance of the constraint over ``sum(I_x^2)``)
+  is at least ``min_t``; below it the field reports rate 0 (+inf, nothing approaching). A
+  still camera gives ``u`` of zero mean and a t statistic of order 1; a uniform surface gives
+  no gradient and so no evidence.
+
+A looming field (at the heading, where translation gives no sideways flow) fits the affine
+model ``u = a * s * |theta|`` instead (flow grows with the angle from the focus of
+expansion): ``a`` per second is the expansion rate, whose inverse is the time to contact.
+
+Rotation: the pipeline's frames are world-fixed when it gets the camera's yaw
+(:mod:`.derotation`), so the photoreceptor image this readout compares holds translation
+only; the per-pixel products are read back at the camera's azimuths, like the LPTC map.
+
+The rate a field reports (``1 / s``) is ``omega / |sin theta|`` (ring) or ``a`` (looming):
+the inverse of its time to impact; :func:`rate_to_tti` maps it to seconds.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from .geometry import azimuth_of_column
+from .mli import horizontal_sign
+from .receptive_field import BaseReceptiveField, LoomingField
+
+__all__ = ["GradientFlow", "InterpolationSettings", "rate_to_tti", "translation_sign"]
+
+
+def translation_sign(n_cols: int) -> np.ndarray:
+    """Per column of a panorama, the sign of the column flow forward translation gives
+    (float32, ``(n_cols,)``): points move from the heading towards the tail, to decreasing
+    columns on the LEFT half and increasing ones on the RIGHT half -- ``-S_h``, the sign #5's
+    opponent readout uses for the EMD (:func:`~ttimpact_ros.core.mli.horizontal_sign`)."""
+    return (-horizontal_sign(n_cols)).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class InterpolationSettings:
+    """The readout's parameters (processor parameters ``interp_*``; module docstring)."""
+
+    gap_frames: int = 5
+    tau_s: float = 0.2
+    blur_px: float = 1.0
+    min_t: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.gap_frames, (int, np.integer)) and 1 <= self.gap_frames <= 100):
+            raise ValueError(f"gap_frames must be an integer in [1, 100], got {self.gap_frames!r}")
+        for name, low in (("tau_s", 0.0), ("blur_px", 0.0), ("min_t", 0.0)):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= low):
+                raise ValueError(f"{name} must be finite and >= {low}, got {v!r}")
+
+
+def _column_derivative(x: np.ndarray) -> np.ndarray:
+    """d x / d column on the circle of columns, by the spectrum (exact for a band-limited
+    image). A central difference would attenuate the gradient of fine texture by
+    ``sin(k) / k`` and so overstate the speed (by 11 % for texture correlated over 2 px)."""
+    n = x.shape[-1]
+    k = 2.0 * np.pi * np.fft.rfftfreq(n)
+    if n % 2 == 0:
+        k[-1] = 0.0                  # the Nyquist bin has no defined derivative
+    return np.fft.irfft(np.fft.rfft(x, axis=-1) * (1j * k), n=n, axis=-1).astype(np.float32)
+
+
+def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
+    """Seconds to impact for a field's rate (1/s): ``1 / rate``; ``+inf`` for a rate <= 0
+    (nothing approaching) or a time beyond ``max_tti_s``; NaN stays NaN."""
+    r = float(rate)
+    if math.isnan(r):
+        return math.nan
+    if r <= 0:
+        return math.inf
+    t = 1.0 / r
+    return math.inf if t > max_tti_s else t
+
+
+class GradientFlow:
+    """Streaming readout: one photoreceptor image in, each field's rate (1/s) and t statistic
+    out (module docstring). State: the last ``gap_frames`` blurred images with their times
+    and each field's low-passed sums; :meth:`reset` forgets them (the next ``gap_frames``
+    frames report NaN).
+
+    Parameters
+    ----------
+    receptive_fields : the fields to read (camera-fixed windows).
+    settings : :class:`InterpolationSettings`.
+    """
+
+    def __init__(self, receptive_fields: Sequence[BaseReceptiveField],
+                 settings: InterpolationSettings | None = None) -> None:
+        self.settings = settings or InterpolationSettings()
+        self.receptive_fields = tuple(receptive_fields)
+        self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
+        self._sums: np.ndarray | None = None
+        self._plan: list[tuple[np.ndarray, np.ndarray, bool, float]] | None = None
+        self._plan_shape: tuple[int, int] | None = None
+        self._t = 0.0
+
+    def reset(self) -> None:
+        self._buf.clear()
+        self._sums = None
+        self._t = 0.0
+
+    def _make_plan(self, n_rows: int, n_cols: int) -> None:
+        sign = translation_sign(n_cols)
+        plan = []
+        for rf in self.receptive_fields:
+            rows, cols = rf.window(n_rows, n_cols)   # type: ignore[attr-defined]
+            r = np.arange(n_rows)[rows]
+            idx = (r[:, None] * n_cols + np.asarray(cols)[None, :]).ravel()
+            s = np.broadcast_to(sign[np.asarray(cols)], (r.size, len(cols))).ravel()
+            looming = isinstance(rf, LoomingField)
+            if looming:
+                # the angle from the heading in columns, signed by the flow
+                az = np.asarray(azimuth_of_column(np.asarray(cols, float), n_cols))
+                th = np.abs(az) * (n_cols / 360.0)
+                s = (s * np.broadcast_to(th, (r.size, len(cols))).ravel())
+                scale = 1.0
+            else:
+                scale = abs(math.sin(math.radians(float(rf.azimuth_deg))))
+            plan.append((idx, s.astype(np.float64), looming, scale))
+        self._plan = plan
+        self._plan_shape = (n_rows, n_cols)
+
+    def step(self, image: np.ndarray, dt: float,
+             to_camera: Callable[[np.ndarray], np.ndarray] | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+        """Read one photoreceptor image (``(rows, cols)`` float32, world-fixed when the
+        pipeline derotates) taken ``dt`` s after the previous one. ``to_camera`` maps a
+        per-pixel map back to the camera's azimuths (the pipeline's derotation; identity when
+        ``None``). Returns ``(rate, t_stat)``, one float64 per field: NaN until the buffer
+        holds ``gap_frames`` earlier frames."""
+        st = self.settings
+        img = np.asarray(image, np.float32)
+        if img.ndim != 2:
+            raise ValueError(f"GradientFlow reads one (rows, cols) image, got {img.shape}")
+        n_rows, n_cols = img.shape
+        if self._plan_shape != (n_rows, n_cols):
+            self._make_plan(n_rows, n_cols)
+            self.reset()
+        if st.blur_px > 0:
+            img = gaussian_filter1d(img, st.blur_px, axis=1, mode="wrap")
+            img = gaussian_filter1d(img, st.blur_px, axis=0, mode="nearest")
+        self._t += float(dt)
+        self._buf.append((img, self._t))
+        n = len(self.receptive_fields)
+        nan = np.full(n, np.nan)
+        if len(self._buf) <= st.gap_frames:
+            return nan, nan.copy()
+        old, t_old = self._buf[0]
+        span = self._t - t_old
+        it = img - old
+        ix = _column_derivative(0.5 * (img + old))
+        maps = [ix * it, ix * ix, it * it]
+        if to_camera is not None:
+            maps = [to_camera(m) for m in maps]
+        pxt, pxx, ptt = (m.ravel().astype(np.float64) for m in maps)
+        assert self._plan is not None
+        sums = np.empty((n, 3))
+        for j, (idx, s, looming, _scale) in enumerate(self._plan):
+            w2 = s * s if looming else 1.0
+            sums[j] = (np.dot(s, pxt[idx]), float(np.sum(w2 * pxx[idx])), float(ptt[idx].sum()))
+        if self._sums is None or st.tau_s <= 0:
+            self._sums = sums
+        else:
+            a = 1.0 - math.exp(-float(dt) / st.tau_s)
+            self._sums += a * (sums - self._sums)
+        sxt, sxx, stt = self._sums.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = -sxt / sxx                                     # columns (or 1) per gap
+            npx = np.array([p[0].size for p in self._plan], float)
+            res = np.maximum(stt - sxt * sxt / sxx, 1e-30) / npx
+            t_stat = np.abs(u) / np.sqrt(res / sxx)
+        rate = np.empty(n)
+        for j, (_idx, _s, looming, scale) in enumerate(self._plan):
+            if looming:
+                rate[j] = u[j] / span                          # expansion rate, 1/s
+            else:
+                omega = u[j] * (2.0 * math.pi / n_cols) / span  # rad/s towards the tail
+                rate[j] = omega / scale if scale > 1e-6 else math.nan
+        bad = ~np.isfinite(u)
+        rate[bad], t_stat[bad] = np.nan, 0.0
+        weak = np.isfinite(rate) & (t_stat < st.min_t)
+        rate[weak] = 0.0
+        return rate, np.nan_to_num(t_stat, nan=0.0)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core.derotation import shift_columns
-from ttimpact_ros.core.geometry import azimuth_of_column
 from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings, rate_to_tti,
                                              translation_sign)
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
@@ -82,22 +81,11 @@ def test_a_still_noisy_texture_reads_no_motion() -> None:
     assert np.mean(raw > 0.1) > 0.05, np.mean(raw > 0.1)
 
 
-def test_an_expansion_about_the_heading_gives_the_looming_fields_rate() -> None:
-    a = 0.5                                         # 1/s: time to contact 2 s
-    rng = np.random.default_rng(2)
-    base = _texture(3)
-    cols = np.arange(180)
-    az = np.radians(np.asarray(azimuth_of_column(cols.astype(float))))
-    frames = []
-    for k in range(60):
-        # a point at angle theta from the heading moves to theta * exp(a t): the image at
-        # (theta, t) is the first frame's at theta * exp(-a t), sampled along the columns
-        src = az * math.exp(-a * k / FPS)
-        pos = 134.5 - np.degrees(src) / 2.0         # column of that azimuth (FRONT 134.5)
-        frames.append(np.stack([np.interp(pos, cols, row, period=180) for row in base])
-                      .astype(np.float32) + rng.normal(0, 1e-3, base.shape).astype(np.float32))
-    rate = _run(frames, ["looming/ahead:0:0:16:8"])[-10:, 0].mean()
-    assert rate == pytest.approx(a, rel=0.15)
+def test_a_looming_field_is_not_read() -> None:
+    tex = _texture()
+    frames = [shift_columns(tex, 0.1 * k) for k in range(20)]
+    rate = _run(frames, ["looming/ahead:0:0:16:8", "left:90:0:6:12"])
+    assert np.isnan(rate[:, 0]).all() and np.isfinite(rate[-1, 1])
 
 
 def test_reset_and_the_first_frames_give_nan_and_bad_settings_are_refused() -> None:
@@ -134,14 +122,15 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
 
     fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
     proc = FrameProcessor(processor_values({"receptive_fields": fields}))
-    assert proc.interpolation is None and proc.calibration.source == "file"
+    assert proc.interpolation is None and proc.calibration.geometry == ()
     tex = _texture(contrast=0.4)
     u = 0.1                                 # columns per frame: left approaches, right recedes
     for k in range(50):
         proc.process(k / FPS, _native(shift_columns(tex, k * u)))
     proc.commit(proc.prepare({"readout": "interpolation"}, warm=False))
-    assert proc.calibration.source == "geometry"
-    assert "no fitted curve" in proc.calibration.describe()
+    assert proc.calibration.geometry == ("left", "right") and not proc.calibration.mismatch
+    assert proc.calibration.no_flow == ("front",)
+    assert "2 ring fields from the geometry" in proc.calibration.describe()
     out = []
     for k in range(50, 400):
         out.append(proc.process(k / FPS, _native(shift_columns(tex, k * u))).estimates)
@@ -156,7 +145,7 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert all(math.isnan(e[2]["time_to_impact_s"]) for e in out[-50:])    # heading: no flow
     # and back: the calibrated energy again
     proc.commit(proc.prepare({"readout": "energy"}, warm=False))
-    assert proc.interpolation is None and proc.calibration.source == "file"
+    assert proc.interpolation is None and proc.calibration.geometry == ()
 
 
 def test_readout_and_its_parameters_are_validated() -> None:

@@ -138,7 +138,10 @@ def test_the_interpolation_readout_reads_a_still_camera_as_clear(scene_name: str
     scene, pose = _scenes()[scene_name]
     values = read_parameter_file(find_config("processor_interpolation.yaml"))
     run, proc = _still_run(None, scene, pose, exposure, noise, overrides=values)
-    assert proc.calibration.source == "geometry" and proc.interpolation is not None
+    said = proc.calibration
+    # the ring from the geometry, the looming field from its shipped curve
+    assert len(said.geometry) == 10 and set(said.curves) == {"ahead"}, said.describe()
+    assert not said.mismatch and not said.uncalibrated and proc.interpolation is not None
     gap = proc.values["min_flow_angle_deg"]
     measured = [rf.name for rf in proc.receptive_fields if not field_in_flow_gap(rf, gap)]
     assert len(measured) == 11 and proc.receptive_fields[0].width_px == 6

@@ -30,16 +30,18 @@ odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
   still camera gives ``u`` of zero mean and a t statistic of order 1; a uniform surface gives
   no gradient and so no evidence.
 
-A looming field (at the heading, where translation gives no sideways flow) fits the affine
-model ``u = a * s * |theta|`` instead (flow grows with the angle from the focus of
-expansion): ``a`` per second is the expansion rate, whose inverse is the time to contact.
+Looming fields are not read (NaN): at the heading translation gives no sideways flow, and an
+affine expansion model ``u = a * s * |theta|`` fitted there read the photoreceptor's fading of
+a nearly static image as expansion (false alarms on 17-24 % of the frames with nothing within
+4 s on the fit drives; 8 % on the log intensity). The processor keeps the energy readout and
+its calibration for them.
 
 Rotation: the pipeline's frames are world-fixed when it gets the camera's yaw
 (:mod:`.derotation`), so the photoreceptor image this readout compares holds translation
 only; the per-pixel products are read back at the camera's azimuths, like the LPTC map.
 
-The rate a field reports (``1 / s``) is ``omega / |sin theta|`` (ring) or ``a`` (looming):
-the inverse of its time to impact; :func:`rate_to_tti` maps it to seconds.
+The rate a field reports (``1 / s``) is ``omega / |sin theta|``: the inverse of its time to
+impact; :func:`rate_to_tti` maps it to seconds.
 """
 from __future__ import annotations
 
@@ -51,7 +53,6 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from .geometry import azimuth_of_column
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField, LoomingField
 
@@ -143,14 +144,7 @@ class GradientFlow:
             idx = (r[:, None] * n_cols + np.asarray(cols)[None, :]).ravel()
             s = np.broadcast_to(sign[np.asarray(cols)], (r.size, len(cols))).ravel()
             looming = isinstance(rf, LoomingField)
-            if looming:
-                # the angle from the heading in columns, signed by the flow
-                az = np.asarray(azimuth_of_column(np.asarray(cols, float), n_cols))
-                th = np.abs(az) * (n_cols / 360.0)
-                s = (s * np.broadcast_to(th, (r.size, len(cols))).ravel())
-                scale = 1.0
-            else:
-                scale = abs(math.sin(math.radians(float(rf.azimuth_deg))))
+            scale = abs(math.sin(math.radians(float(rf.azimuth_deg))))
             plan.append((idx, s.astype(np.float64), looming, scale))
         self._plan = plan
         self._plan_shape = (n_rows, n_cols)
@@ -162,7 +156,7 @@ class GradientFlow:
         pipeline derotates) taken ``dt`` s after the previous one. ``to_camera`` maps a
         per-pixel map back to the camera's azimuths (the pipeline's derotation; identity when
         ``None``). Returns ``(rate, t_stat)``, one float64 per field: NaN until the buffer
-        holds ``gap_frames`` earlier frames."""
+        holds ``gap_frames`` earlier frames, and always for a looming field."""
         st = self.settings
         img = np.asarray(image, np.float32)
         if img.ndim != 2:
@@ -190,9 +184,8 @@ class GradientFlow:
         pxt, pxx, ptt = (m.ravel().astype(np.float64) for m in maps)
         assert self._plan is not None
         sums = np.empty((n, 3))
-        for j, (idx, s, looming, _scale) in enumerate(self._plan):
-            w2 = s * s if looming else 1.0
-            sums[j] = (np.dot(s, pxt[idx]), float(np.sum(w2 * pxx[idx])), float(ptt[idx].sum()))
+        for j, (idx, s, _looming, _scale) in enumerate(self._plan):
+            sums[j] = (np.dot(s, pxt[idx]), float(pxx[idx].sum()), float(ptt[idx].sum()))
         if self._sums is None or st.tau_s <= 0:
             self._sums = sums
         else:
@@ -200,18 +193,15 @@ class GradientFlow:
             self._sums += a * (sums - self._sums)
         sxt, sxx, stt = self._sums.T
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = -sxt / sxx                                     # columns (or 1) per gap
+            u = -sxt / sxx                                     # columns per gap
             npx = np.array([p[0].size for p in self._plan], float)
             res = np.maximum(stt - sxt * sxt / sxx, 1e-30) / npx
             t_stat = np.abs(u) / np.sqrt(res / sxx)
         rate = np.empty(n)
         for j, (_idx, _s, looming, scale) in enumerate(self._plan):
-            if looming:
-                rate[j] = u[j] / span                          # expansion rate, 1/s
-            else:
-                omega = u[j] * (2.0 * math.pi / n_cols) / span  # rad/s towards the tail
-                rate[j] = omega / scale if scale > 1e-6 else math.nan
-        bad = ~np.isfinite(u)
+            omega = u[j] * (2.0 * math.pi / n_cols) / span      # rad/s towards the tail
+            rate[j] = omega / scale if scale > 1e-6 and not looming else math.nan
+        bad = ~np.isfinite(rate)
         rate[bad], t_stat[bad] = np.nan, 0.0
         weak = np.isfinite(rate) & (t_stat < st.min_t)
         rate[weak] = 0.0

@@ -255,7 +255,7 @@ class ProcessorNode(Node):
                  f"{self.warm_up_s:.2f} s (backend {self.pipeline.backend})")
         calibration = self.frames.calibration
         # seconds a robot should not trust are said once, loudly, at start-up
-        (log.info if calibration.source in ("file", "geometry") and not calibration.uncalibrated
+        (log.info if calibration.source == "file" and not calibration.uncalibrated
          and not calibration.mismatch
          else log.warning)(f"calibration: {calibration.describe()}")
         self._mismatch_said = calibration.mismatch

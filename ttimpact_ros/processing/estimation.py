@@ -138,9 +138,6 @@ def parameter_calibration(values: Mapping[str, Any]) -> LogisticCalibration:
 
 #: ``calibration_file`` value selecting the calibration shipped for the algorithm.
 AUTO_CALIBRATION = "auto"
-#: :attr:`CalibrationChoice.source` of the ``interpolation`` readout: seconds from the
-#: geometry (:mod:`ttimpact_ros.core.interpolation`), no curve
-GEOMETRY = "geometry"
 
 
 @dataclass(frozen=True)
@@ -148,9 +145,8 @@ class CalibrationChoice:
     """Which energy -> time curves the processor uses (for estimation and diagnostics).
 
     ``source``: ``"file"`` (a fitted calibration file: ``path``), ``"parameters"`` (the
-    ``calibration.*`` parameters, asked for with ``calibration_file: ''``), ``"none"`` (no
-    calibration is shipped for the algorithm) or ``"geometry"`` (readout ``interpolation``:
-    no curve, ``curves`` empty); ``curves``: receptive-field name -> curve, or
+    ``calibration.*`` parameters, asked for with ``calibration_file: ''``) or ``"none"`` (no
+    calibration is shipped for the algorithm); ``curves``: receptive-field name -> curve, or
     ``None`` for an uncalibrated field."""
 
     source: str
@@ -170,6 +166,9 @@ class CalibrationChoice:
     #: recorded), and the running fields' specs, by name
     fitted_windows: Mapping[str, str] | None = None
     windows: Mapping[str, str] | None = None
+    #: fields whose seconds come from the geometry (readout ``interpolation``,
+    #: :mod:`ttimpact_ros.core.interpolation`): no curve, so not in ``curves``
+    geometry: tuple[str, ...] = ()
 
     @property
     def uncalibrated(self) -> list[str]:
@@ -220,13 +219,15 @@ class CalibrationChoice:
 
     def describe(self) -> str:
         """One line for logs and diagnostics."""
-        what = {GEOMETRY: "the geometry (readout 'interpolation': 1 / measured rate, no "
-                          "fitted curve; calibration_file not used)",
-                "file": f"fitted, {self.path}",
+        what = {"file": f"fitted, {self.path}",
                 "parameters": "the calibration.* parameters (placeholder unless set to a fit)",
                 "none": f"none shipped for this algorithm ({self.path} not found)"}[self.source]
         missing = self.uncalibrated
         out = what + (f"; uncalibrated (UNKNOWN): {', '.join(missing)}" if missing else "")
+        if self.geometry:
+            out = (f"{len(self.geometry)} ring fields from the geometry (readout "
+                   f"'interpolation': 1 / measured rate, no fitted curve); the other fields: "
+                   + (out if self.curves else "none"))
         if self.no_flow:
             out += f"; heading/tail (UNKNOWN, no translational flow): {', '.join(self.no_flow)}"
         if self.integration_mismatch:
@@ -386,10 +387,14 @@ def calibration_for(values: Mapping[str, Any],
     rfs = list(receptive_fields)
     gap = float(values["min_flow_angle_deg"])
     no_flow = tuple(rf.name for rf in rfs if field_in_flow_gap(rf, gap))
+    geometry: tuple[str, ...] = ()
     if values.get("readout", "energy") == "interpolation":
-        return CalibrationChoice(GEOMETRY, "", {}, no_flow=no_flow)
-    choice = resolve_calibration(values, [rf.name for rf in rfs if rf.name not in no_flow])
-    return dataclasses.replace(choice, no_flow=no_flow)
+        # the ring's seconds come from the geometry; looming fields keep their curves
+        geometry = tuple(rf.name for rf in rfs if rf.name not in no_flow
+                         and getattr(rf, "needs_translational_flow", True))
+    choice = resolve_calibration(values, [rf.name for rf in rfs
+                                          if rf.name not in no_flow and rf.name not in geometry])
+    return dataclasses.replace(choice, no_flow=no_flow, geometry=geometry)
 
 
 @dataclass(frozen=True)

@@ -523,15 +523,19 @@ class FrameProcessor:
         estimates = []
         gap = float(self.values["min_flow_angle_deg"])
         for j, rf in enumerate(self.receptive_fields):
-            if interp is None:
-                energy = self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)
-            else:
+            # the interpolation readout reads the ring; a looming field keeps its energy
+            # and curve (core/interpolation.py says why)
+            by_geometry = interp is not None and rf.needs_translational_flow
+            if by_geometry:
                 energy = float(interp[0][j])
+            else:
+                energy = self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)
             direction = flow_direction_deg(*out.flow[rf.name])
             if field_in_flow_gap(rf, gap):
                 # no translational flow to measure there (estimation module docstring)
                 tti, conf, level, agree = math.nan, 0.0, LEVEL_UNKNOWN, math.nan
-            elif interp is not None:
+            elif by_geometry:
+                assert interp is not None
                 agree = direction_agreement(direction, _expected_direction(rf))
                 tti, conf, level = self._interpolated(energy, float(interp[1][j]), running_s)
             else:

@@ -31,10 +31,12 @@ odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
   no gradient and so no evidence.
 
 Looming fields are not read (NaN): at the heading translation gives no sideways flow, and an
-affine expansion model ``u = a * s * |theta|`` fitted there read the photoreceptor's fading of
-a nearly static image as expansion (false alarms on 17-24 % of the frames with nothing within
-4 s on the fit drives; 8 % on the log intensity). The processor keeps the energy readout and
-its calibration for them.
+affine expansion model ``u = a * s * |theta|`` fitted there was unusable: on the straight
+stretches of the fit drives, with nothing within 4 s ahead, it said <= 2 s on 21 % of the
+frames (3-4 % on the log intensity), and on head-on drives it was within 25 % on 19 % of
+the frames (7-9 %); adding a contrast-gain and an offset term to the least squares changed
+neither, so the cause is not the photoreceptor's adaptation alone and is not known. The
+processor keeps the energy readout and its calibration for them.
 
 Rotation: the pipeline's frames are world-fixed when it gets the camera's yaw
 (:mod:`.derotation`), so the photoreceptor image this readout compares holds translation

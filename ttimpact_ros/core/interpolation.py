@@ -56,7 +56,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from .mli import horizontal_sign
-from .receptive_field import BaseReceptiveField, LoomingField
+from .receptive_field import BaseReceptiveField, FieldMeans
 
 __all__ = ["GradientFlow", "InterpolationSettings", "rate_to_tti", "translation_sign"]
 
@@ -112,8 +112,8 @@ def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
 class GradientFlow:
     """Streaming readout: one photoreceptor image in, each field's rate (1/s) and t statistic
     out (module docstring). State: the last ``gap_frames`` blurred images with their times
-    and each field's low-passed sums; :meth:`reset` forgets them (the next ``gap_frames``
-    frames report NaN).
+    and each field's low-passed window means; :meth:`reset` forgets them (the next
+    ``gap_frames`` frames report NaN).
 
     Parameters
     ----------
@@ -125,30 +125,35 @@ class GradientFlow:
                  settings: InterpolationSettings | None = None) -> None:
         self.settings = settings or InterpolationSettings()
         self.receptive_fields = tuple(receptive_fields)
+        # looming fields are not read (module docstring): no window sums for them
+        self._read = np.array([rf.needs_translational_flow for rf in self.receptive_fields],
+                              bool)
+        read = [rf for rf, r in zip(self.receptive_fields, self._read) if r]
+        self._means = FieldMeans(read)
+        self._sin = np.array([abs(math.sin(math.radians(float(rf.azimuth_deg)))) for rf in read])
         self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
-        self._sums: np.ndarray | None = None
-        self._plan: list[tuple[np.ndarray, np.ndarray, bool, float]] | None = None
-        self._plan_shape: tuple[int, int] | None = None
+        self._avg: np.ndarray | None = None          # (fields read, 3) low-passed means
+        self._shape: tuple[int, int] | None = None
+        self._npx = np.zeros(len(read))
+        self._sign = np.zeros(0, np.float32)
         self._t = 0.0
 
     def reset(self) -> None:
         self._buf.clear()
-        self._sums = None
+        self._avg = None
         self._t = 0.0
 
-    def _make_plan(self, n_rows: int, n_cols: int) -> None:
-        sign = translation_sign(n_cols)
-        plan = []
-        for rf in self.receptive_fields:
-            rows, cols = rf.window(n_rows, n_cols)   # type: ignore[attr-defined]
-            r = np.arange(n_rows)[rows]
-            idx = (r[:, None] * n_cols + np.asarray(cols)[None, :]).ravel()
-            s = np.broadcast_to(sign[np.asarray(cols)], (r.size, len(cols))).ravel()
-            looming = isinstance(rf, LoomingField)
-            scale = abs(math.sin(math.radians(float(rf.azimuth_deg))))
-            plan.append((idx, s.astype(np.float64), looming, scale))
-        self._plan = plan
-        self._plan_shape = (n_rows, n_cols)
+    def _new_shape(self, n_rows: int, n_cols: int) -> None:
+        counts = []
+        for rf in self._means.rfs:
+            idx = rf.flat_indices(n_rows, n_cols)
+            if idx is None:
+                raise ValueError(f"receptive field {rf.name!r} has no pixel window to read")
+            counts.append(idx.size)
+        self._npx = np.array(counts, float)
+        self._sign = translation_sign(n_cols)
+        self._shape = (n_rows, n_cols)
+        self.reset()
 
     def step(self, image: np.ndarray, dt: float,
              to_camera: Callable[[np.ndarray], np.ndarray] | None = None
@@ -163,18 +168,17 @@ class GradientFlow:
         if img.ndim != 2:
             raise ValueError(f"GradientFlow reads one (rows, cols) image, got {img.shape}")
         n_rows, n_cols = img.shape
-        if self._plan_shape != (n_rows, n_cols):
-            self._make_plan(n_rows, n_cols)
-            self.reset()
+        if self._shape != (n_rows, n_cols):
+            self._new_shape(n_rows, n_cols)
         if st.blur_px > 0:
             img = gaussian_filter1d(img, st.blur_px, axis=1, mode="wrap")
             img = gaussian_filter1d(img, st.blur_px, axis=0, mode="nearest")
         self._t += float(dt)
         self._buf.append((img, self._t))
         n = len(self.receptive_fields)
-        nan = np.full(n, np.nan)
-        if len(self._buf) <= st.gap_frames:
-            return nan, nan.copy()
+        rate, t_stat = np.full(n, np.nan), np.zeros(n)
+        if len(self._buf) <= st.gap_frames or not self._read.any():
+            return rate, t_stat
         old, t_old = self._buf[0]
         span = self._t - t_old
         it = img - old
@@ -182,28 +186,22 @@ class GradientFlow:
         maps = [ix * it, ix * ix, it * it]
         if to_camera is not None:
             maps = [to_camera(m) for m in maps]
-        pxt, pxx, ptt = (m.ravel().astype(np.float64) for m in maps)
-        assert self._plan is not None
-        sums = np.empty((n, 3))
-        for j, (idx, s, _looming, _scale) in enumerate(self._plan):
-            sums[j] = (np.dot(s, pxt[idx]), float(pxx[idx].sum()), float(ptt[idx].sum()))
-        if self._sums is None or st.tau_s <= 0:
-            self._sums = sums
+        maps[0] = maps[0] * self._sign               # along translation, at camera azimuths
+        means = self._means(np.stack(maps))          # (fields read, 3)
+        if self._avg is None or st.tau_s <= 0:
+            self._avg = means
         else:
             a = 1.0 - math.exp(-float(dt) / st.tau_s)
-            self._sums += a * (sums - self._sums)
-        sxt, sxx, stt = self._sums.T
+            self._avg += a * (means - self._avg)
+        mxt, mxx, mtt = self._avg.T
         with np.errstate(divide="ignore", invalid="ignore"):
-            u = -sxt / sxx                                     # columns per gap
-            npx = np.array([p[0].size for p in self._plan], float)
-            res = np.maximum(stt - sxt * sxt / sxx, 1e-30) / npx
-            t_stat = np.abs(u) / np.sqrt(res / sxx)
-        rate = np.empty(n)
-        for j, (_idx, _s, looming, scale) in enumerate(self._plan):
-            omega = u[j] * (2.0 * math.pi / n_cols) / span      # rad/s towards the tail
-            rate[j] = omega / scale if scale > 1e-6 and not looming else math.nan
-        bad = ~np.isfinite(rate)
-        rate[bad], t_stat[bad] = np.nan, 0.0
-        weak = np.isfinite(rate) & (t_stat < st.min_t)
-        rate[weak] = 0.0
-        return rate, np.nan_to_num(t_stat, nan=0.0)
+            u = -mxt / mxx                                     # columns per gap
+            res = np.maximum(mtt - mxt * mxt / mxx, 1e-30 / self._npx)   # per pixel
+            ts = np.abs(u) / np.sqrt(res / (mxx * self._npx))
+            omega = u * (2.0 * math.pi / n_cols) / span        # rad/s towards the tail
+            r = np.where(self._sin > 1e-6, omega / self._sin, np.nan)
+        bad = ~np.isfinite(r)
+        r[bad], ts[bad] = np.nan, 0.0
+        r[np.isfinite(r) & (ts < st.min_t)] = 0.0
+        rate[self._read], t_stat[self._read] = r, np.nan_to_num(ts, nan=0.0)
+        return rate, t_stat

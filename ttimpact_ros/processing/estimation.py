@@ -404,6 +404,12 @@ class Estimate:
     level: int
 
 
+def warmup_factor(running_s: float, warmup_s: float) -> float:
+    """The confidence factor of a stream ``running_s`` s after its (re)start: ramps from 0 to
+    1 over ``warmup_s`` (the adaptation states settle); 1 without a warm-up."""
+    return 1.0 if warmup_s <= 0 else min(1.0, max(0.0, running_s / warmup_s))
+
+
 class Estimator:
     """Turns one receptive field's motion energy into an :class:`Estimate`; with
     ``calibration=None`` (an uncalibrated field) every estimate is ``NaN`` / UNKNOWN."""
@@ -465,8 +471,7 @@ class Estimator:
         t = self.tti(energy)
         if math.isnan(t):
             return Estimate(t, 0.0, LEVEL_UNKNOWN)
-        warm = 1.0 if self.warmup_s <= 0 else min(1.0, max(0.0, running_s / self.warmup_s))
-        conf = warm
+        conf = warmup_factor(running_s, self.warmup_s)
         if math.isfinite(t):
             if math.isfinite(self._span) and self._span != 0:
                 y = (float(energy) - self._long) / self._span

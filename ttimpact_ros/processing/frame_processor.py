@@ -50,7 +50,7 @@ from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
                                                 FieldIntegrator, calibration_for,
                                                 direction_agreement, estimators_for,
-                                                field_in_flow_gap, level_of)
+                                                field_in_flow_gap, level_of, warmup_factor)
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -486,8 +486,7 @@ class FrameProcessor:
         tti = rate_to_tti(rate, float(v["calibration.max_tti_s"]))
         if math.isnan(tti):
             return tti, 0.0, LEVEL_UNKNOWN
-        warm_s = float(v["warmup_s"])
-        conf = 1.0 if warm_s <= 0 else min(1.0, max(0.0, running_s / warm_s))
+        conf = warmup_factor(running_s, float(v["warmup_s"]))
         if math.isfinite(tti):
             need = 2.0 * float(v["interp_min_t"])
             conf *= 1.0 if need <= 0 else min(1.0, t_stat / need)

@@ -10,7 +10,7 @@ processor_node:
     # --- node ---
     # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (ALGORITHM.md 3) or our #5 (#4 with the opponent readout; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
     algorithm: 3
-    # receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the ring of 16 2 x 8 windows on the horizon every 22.5 deg (left = the paper's left:90:0:2:8) and the frontal looming field looming/ahead:0:0:16:8; string array
+    # receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the ring of 16 6 x 12 windows on the horizon every 22.5 deg, read by the interpolation readout, and the frontal looming field looming/ahead:0:0:16:8; the energy readout's calibration holds the paper's 2 x 8 windows (left:90:0:2:8; config/processor_energy.yaml); string array
     receptive_fields: ["right157:-157.5:0:2:8", "right135:-135:0:2:8", "right112:-112.5:0:2:8", "right:-90:0:2:8", "right67:-67.5:0:2:8", "right45:-45:0:2:8", "right22:-22.5:0:2:8", "front:0:0:2:8", "left22:22.5:0:2:8", "left45:45:0:2:8", "left67:67.5:0:2:8", "left:90:0:2:8", "left112:112.5:0:2:8", "left135:135:0:2:8", "left157:157.5:0:2:8", "rear:180:0:2:8", "looming/ahead:0:0:16:8"]
     # fields whose azimuth lies within this angle of the heading (0) or the tail (180) report NaN / UNKNOWN / confidence 0: translational flow ~ sin(angle) vanishes there and the optical scaling's offset os_offset dominates; [0, 90] deg
     min_flow_angle_deg: 30.0
@@ -26,7 +26,7 @@ processor_node:
     max_frame_gap_s: 0.5
     # time constant of each receptive field's temporal integration before the calibration (first-order low-pass; 0 = off; ours, not the paper's): averages the sensor noise out of the energy so that longer times can be told from none; a calibration holds only for the value it was fitted with (the shipped files: 0; config/calibration_algorithm5_tau02.yaml: 0.2); [0, 5] s
     field_tau_s: 0.0
-    # how a receptive field's seconds are read: 'energy' = the pipeline's motion energy through the calibration curve (eq. 18/19; the paper's); 'interpolation' = ours: the image speed by gradient interpolation on the photoreceptor output, seconds = |sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; the calibration file is then not used); one of energy, interpolation
+    # how a receptive field's seconds are read: 'interpolation' (the default; ours) = the image speed by gradient interpolation on the photoreceptor output, seconds = |sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; looming fields keep the energy and their curve); 'energy' = the pipeline's motion energy through the calibration curve for every field (eq. 18/19; the paper's, and the default of the paper's algorithms #1-#4, with the 2 x 8 ring); one of energy, interpolation
     readout: "energy"
     # readout 'interpolation': frames between the two images compared; [1, 100] frame
     interp_gap_frames: 5

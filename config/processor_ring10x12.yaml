@@ -1,10 +1,11 @@
-# Processor parameters for the ring of 10 x 12 windows and its calibration (an option: docs/accuracy.md,
-# "Wider windows"; the default is the paper's 2 x 8 ring). Hand-written: the values are schema
-# parameters (ttimpact params), only two of them set here. Use:
+# Processor parameters for the energy readout on a ring of 10 x 12 windows and its calibration (an
+# option: docs/accuracy.md, "Wider windows"). Hand-written: the values are schema parameters
+# (ttimpact params), only three of them set here. Use:
 #   processor_node --ros-args --params-file config/processor_ring10x12.yaml
 #   ttimpact process-bag IN OUT --params-file config/processor_ring10x12.yaml
 processor_node:
   ros__parameters:
+    readout: "energy"
     receptive_fields: [
       "right157:-157.5:0:10:12",
       "right135:-135:0:10:12",

@@ -19,6 +19,8 @@ from ttimpact_ros.processing.processor_schema import processor_values, read_para
 from ttimpact_ros.tools import calibrate
 
 SPECS = ["left:90:0:2:8", "right:-90:0:2:8"]
+#: the energy readout, whose curves these files hold (the default ring reads the geometry)
+ENERGY = {"readout": "energy"}
 CURVE = LogisticCalibration(A=0.0, K=0.3, B=-0.6, C=1.0, Q=4.0, V=1.0, tti_min=1.0,
                             tti_max=8.0)
 
@@ -43,11 +45,11 @@ def test_provenance_is_the_algorithm_and_every_pipeline_parameter() -> None:
 
 def test_a_file_fitted_with_other_pipeline_values_is_named_a_mismatch(tmp_path: Path) -> None:
     path = _file(tmp_path, "cal.yaml", pipeline_provenance(processor_values()))
-    same = FrameProcessor(processor_values({"receptive_fields": SPECS,
+    same = FrameProcessor(processor_values({**ENERGY, "receptive_fields": SPECS,
                                             "calibration_file": path})).calibration
     assert same.pipeline_mismatch == () and not same.mismatch
     assert "MISMATCH" not in same.describe()
-    other = FrameProcessor(processor_values({"receptive_fields": SPECS, "calibration_file": path,
+    other = FrameProcessor(processor_values({**ENERGY, "receptive_fields": SPECS, "calibration_file": path,
                                              "emd_tau_s": 0.1, "lmc_gain": 3.0})).calibration
     names = [k for k, _, _ in other.pipeline_mismatch]
     assert names == [k for k in SCHEMA_BY_NAME if k in ("emd_tau_s", "lmc_gain")]
@@ -61,11 +63,16 @@ def test_a_file_fitted_with_other_pipeline_values_is_named_a_mismatch(tmp_path: 
     algo4 = resolve_calibration(processor_values({"algorithm": 4, "receptive_fields": SPECS,
                                                   "calibration_file": path}), ["left"])
     assert "algorithm" in [k for k, _, _ in algo4.pipeline_mismatch]
+    # read from the geometry, no field maps energy through a curve: nothing can be off
+    geo = FrameProcessor(processor_values({"receptive_fields": SPECS, "calibration_file": path,
+                                           "emd_tau_s": 0.1})).calibration
+    assert geo.geometry == ("left", "right") and not geo.in_use
+    assert geo.pipeline_mismatch == () and not geo.mismatch
 
 
 def test_a_live_change_makes_the_mismatch_and_undoing_it_clears_it(tmp_path: Path) -> None:
     path = _file(tmp_path, "cal.yaml", pipeline_provenance(processor_values()))
-    fp = FrameProcessor(processor_values({"receptive_fields": SPECS, "calibration_file": path}))
+    fp = FrameProcessor(processor_values({**ENERGY, "receptive_fields": SPECS, "calibration_file": path}))
     assert not fp.calibration.mismatch
     fp.apply({"emd_tau_s": 0.2})
     assert [k for k, _, _ in fp.calibration.pipeline_mismatch] == ["emd_tau_s"]
@@ -108,9 +115,18 @@ def test_the_shipped_calibrations_record_the_pipeline_they_map() -> None:
     fitted = FrameProcessor(processor_values(wide)).calibration
     assert fitted.source == "file" and fitted.path.endswith("calibration_algorithm5_ring10x12.yaml")
     assert not fitted.mismatch and fitted.uncalibrated == [], fitted.describe()
-    narrow = FrameProcessor(processor_values({"calibration_file": wide["calibration_file"]}))
+    energy = read_parameter_file(find_config("processor_energy.yaml"))
+    assert energy["readout"] == "energy" and energy["receptive_fields"] == \
+        ring_specs() + [AHEAD_LOOMING_SPEC]
+    assert not FrameProcessor(processor_values(energy)).calibration.mismatch
+    narrow = FrameProcessor(processor_values({**energy,
+                                              "calibration_file": wide["calibration_file"]}))
     assert len([m for m in narrow.calibration.mismatched if m.startswith("receptive_fields:")]) \
         == 10                                              # the ring's measured fields
+    # the default ring is read from the geometry: the 10 x 12 file's curves do not apply to
+    # it, only to the looming field, whose window is the file's
+    geo = FrameProcessor(processor_values({"calibration_file": wide["calibration_file"]}))
+    assert len(geo.calibration.geometry) == 10 and not geo.calibration.mismatch   # measured
 
 
 def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> None:
@@ -127,17 +143,17 @@ def test_a_curve_fitted_on_another_window_is_named_a_mismatch() -> None:
     """The shipped ring was fitted on 2 x 8 windows: a wider ``left`` averages other energies
     (more texture, less noise), so its seconds are off too -- said per field."""
     cal = str(find_config("calibration_algorithm5.yaml"))
-    same = FrameProcessor(processor_values({"receptive_fields": SPECS,
+    same = FrameProcessor(processor_values({**ENERGY, "receptive_fields": SPECS,
                                             "calibration_file": cal})).calibration
     assert same.fitted_windows is not None and same.window_mismatch == () and not same.mismatch
-    wide = FrameProcessor(processor_values({"calibration_file": cal, "receptive_fields": [
+    wide = FrameProcessor(processor_values({**ENERGY, "calibration_file": cal, "receptive_fields": [
         "left:90:0:6:8", "right:-90:0:2:8", "other:60:0:2:8"]})).calibration
     assert wide.window_mismatch == (("left", "left:90:0:2:8", "left:90:0:6:8"),)
     assert wide.mismatch and wide.mismatched == ["receptive_fields:left"]
     assert "MISMATCH: fitted on other windows: left (fitted left:90:0:2:8, running " \
         "left:90:0:6:8) (seconds off)" in wide.describe()
     assert wide.uncalibrated == ["other"]                  # no curve: UNKNOWN, not a mismatch
-    wider = FrameProcessor(processor_values({"receptive_fields": [
+    wider = FrameProcessor(processor_values({**ENERGY, "receptive_fields": [
         "looming/ahead:0:0:20:8"], "calibration_file": cal})).calibration
     assert wider.window_mismatch == (("ahead", "looming/ahead:0:0:16:8",
                                       "looming/ahead:0:0:20:8"),)

@@ -121,7 +121,9 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN
 
     fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
-    proc = FrameProcessor(processor_values({"receptive_fields": fields}))
+    assert processor_values()["readout"] == "interpolation"          # #5's default
+    assert processor_values(algorithm=4)["readout"] == "energy"      # the paper's readout
+    proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy"}))
     assert proc.interpolation is None and proc.calibration.geometry == ()
     tex = _texture(contrast=0.4)
     u = 0.1                                 # columns per frame: left approaches, right recedes

@@ -434,12 +434,14 @@ def test_cli_overrides_reach_the_processor(tmp_path, capsys) -> None:
 
     out = tmp_path / "a.json"
     assert main(["accuracy", "--quick", "--worlds", "corridor", "--methods", "tti",
-                 "--derotate", "-p", "level_warning_s:=3.0", "-p", "receptive_fields:=[\"r:-90:0:2:8\"]",
+                 "--derotate", "-p", "level_warning_s:=3.0", "-p", "readout:=energy",
+                 "-p", "receptive_fields:=[\"r:-90:0:2:8\"]",
                  "--calibration", "config/calibration_algorithm4.yaml", "--json", str(out),
                  "--no-progress"]) == 0
     doc = json.loads(out.read_text())
     assert set(doc["methods"]) == {"tti"} and [x["name"] for x in doc["runs"]] == ["corridor"]
     assert doc["settings"]["level_warning_s"] == 3.0 and doc["settings"]["derotate"] is True
+    assert doc["settings"]["readout"] == "energy"
     assert " --derotate" in doc["command"]
     assert doc["settings"]["receptive_fields"] == ["r:-90:0:2:8"]
     assert doc["settings"]["calibration_file"] == "config/calibration_algorithm4.yaml"

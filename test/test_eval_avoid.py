@@ -303,7 +303,8 @@ def test_the_cli_warns_before_it_drives_on_a_calibration_of_other_energies(capsy
     assert main(["avoid", "--quick", "--worlds", "1", "--methods", "tti", "--time-limit", "0.2",
                  "--quiet", "-p", "lmc_gain:=3.0"]) == 0
     err = capsys.readouterr().err
-    assert "ttimpact avoid: warning: calibration: fitted" in err
+    # the ring reads the geometry; the looming field's curve was fitted with another pipeline
+    assert "ttimpact avoid: warning: calibration: 10 ring fields from the geometry" in err
     assert "MISMATCH: fitted with another pipeline: lmc_gain 2.638 (running 3) (seconds off)" in err
     assert main(["avoid", "--quick", "--worlds", "1", "--methods", "tti", "--time-limit", "0.2",
                  "--quiet"]) == 0

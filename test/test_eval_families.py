@@ -170,3 +170,22 @@ def test_table_marks_tuned_on_and_held_out(tiny_eval) -> None:
 def test_unknown_family_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="unknown family 'nope'"):
         F.evaluate_families(5, families=["nope"])
+
+
+def test_the_interpolation_readout_reads_the_rail_seconds_from_the_geometry(tiny_eval) -> None:
+    ro = F.FieldReadout.default()
+    assert ro.receptive_field.spec() == "left:90:0:6:12"   # the processor's default window
+    assert ro.tti(0.5) == pytest.approx(2.0) and ro.tti(0.0) == math.inf
+    ev = F.family_evaluation(_tiny_family(), cache_dir=tiny_eval.store.root.parent,
+                             receptive_fields=(ro.receptive_field,))
+    r = F.evaluate_family(ev, 5, readout=ro)
+    assert r["calibrated"] and r["stationary_frames"] == 4 * 50
+    # the response is the rate 1 / seconds: the nearer target's is higher, and each TTI
+    # group's median peak rate is its inverse time within 25 % -- no curve was fitted
+    assert r["monotonic"] and r["target_medians"][0] > r["target_medians"][1]
+    for t, m in zip(r["tti_groups"], r["target_medians"]):
+        assert 1.0 / m == pytest.approx(t, rel=0.25)
+    assert r["peak_within_25pct"] >= 0.75
+    assert r["within_25pct"] > 0.5
+    with pytest.raises(ValueError, match="no 'nope'"):
+        F.FieldReadout.default(field="nope")

@@ -98,11 +98,13 @@ def test_reestimate_equals_the_processor() -> None:
     save_calibrations(path, cal)
     try:
         values = processor_values({"warmup_s": 0.1, "receptive_fields": specs,
-                                   "calibration_file": str(path)})
+                                   "calibration_file": str(path), "readout": "energy"})
         live = acc.run_closed_loop(spec, values, methods=("tti",))
     finally:
         path.unlink()
     assert live.no_flow == ("front",)
+    with pytest.raises(ValueError, match="readout 'energy', not 'interpolation'"):
+        acc.reestimate([live], {**values, "readout": "interpolation"}, cal)
     redone = acc.reestimate([live], values, cal)[0]
     assert np.array_equal(np.isnan(redone.estimates["tti"]), np.isnan(live.estimates["tti"]))
     ok = ~np.isnan(live.estimates["tti"])

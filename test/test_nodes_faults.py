@@ -683,14 +683,16 @@ def _streaming_processor(probe, params: dict):
 
 @pytest.mark.ros
 def test_processor_node_defaults_are_calibrated_and_say_so(probe):
-    """A processor started with no calibration parameters runs the default algorithm with the
-    fit shipped for it, reports that in /diagnostics and at start-up, and a receptive field
+    """A processor started with no calibration parameters runs the default algorithm: ring
+    fields read from the geometry (the interpolation readout), looming fields through the fit
+    shipped for it. Both are reported in /diagnostics and at start-up, and a looming field
     the fit does not name is reported as uncalibrated (UNKNOWN), never given seconds."""
     from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 
-    # "side" is off the ring (no curve in the file); "front" is at the heading (no estimate
-    # whatever the calibration)
-    params = {"receptive_fields": ["left:90:0:2:8", "side:50:0:4:8", "front:0:0:4:8"]}
+    # "wide" is a looming field the file has no curve for; "front" is at the heading (no
+    # estimate whatever the readout)
+    params = {"receptive_fields": ["left:90:0:2:8", "front:0:0:4:8", "looming/ahead:0:0:16:8",
+                                   "looming/wide:0:0:24:10"]}
     with _streaming_processor(probe, params) as (proc, est, diag):
         assert diag.wait_for(
             lambda ms: any("calibration" in _diag(m) and _diag(m)["frames_processed"]
@@ -698,19 +700,21 @@ def test_processor_node_defaults_are_calibrated_and_say_so(probe):
         log = proc.output()
     d = next(_diag(m) for m in reversed(diag.messages) if "calibration" in _diag(m))
     assert d["algorithm"] == str(DEFAULT_ALGORITHM) and d["calibration_source"] == "file"
+    assert d["calibration"].startswith("1 ring field from the geometry")
     assert f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml" in d["calibration"]
-    assert d["uncalibrated_receptive_fields"] == "side"
+    assert d["uncalibrated_receptive_fields"] == "wide"
     assert d["no_flow_receptive_fields"] == "front"
     assert d["calibration_mismatch"] == ""                # the file's own pipeline
-    assert "uncalibrated (UNKNOWN): side" in log           # said at start-up too
+    assert "uncalibrated (UNKNOWN): wide" in log           # said at start-up too
     assert "heading/tail (UNKNOWN, no translational flow): front" in log
     for m in est.messages:
-        left, side, front = m.estimates
-        assert [left.receptive_field, side.receptive_field, front.receptive_field] == \
-            ["left", "side", "front"]
-        for e in (side, front):
+        left, front, ahead, wide = m.estimates
+        assert [e.receptive_field for e in m.estimates] == ["left", "front", "ahead", "wide"]
+        for e in (front, wide):
             assert math.isnan(e.time_to_impact_s) and e.level == 0 and e.confidence == 0
-        assert not math.isnan(left.time_to_impact_s)        # fitted: seconds or +inf
+        assert not math.isnan(ahead.time_to_impact_s)       # fitted: seconds or +inf
+    # the interpolation readout reports from its first full gap on: seconds or +inf
+    assert not math.isnan(est.messages[-1].estimates[0].time_to_impact_s)
 
 
 @pytest.mark.ros
@@ -719,7 +723,7 @@ def test_processor_node_says_when_its_calibration_was_fitted_for_other_energies(
     log, the diagnostics (level WARN, the parameter named) and a live change back say so."""
     from ttimpact_ros.processing.processor_schema import processor_values
 
-    params = {"receptive_fields": ["left:90:0:2:8"], "emd_tau_s": 0.1}
+    params = {"receptive_fields": ["left:90:0:2:8"], "emd_tau_s": 0.1, "readout": "energy"}
     with _streaming_processor(probe, params) as (proc, est, diag):
         said = "calibration fitted for other parameters (emd_tau_s): seconds off"
         assert diag.wait_for(lambda ms: any(

@@ -20,6 +20,7 @@ from sensor_msgs.msg import Image  # noqa: E402
 from std_msgs.msg import UInt64  # noqa: E402
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray  # noqa: E402
+from ttimpact_ros.core.receptive_field import energy_receptive_field_specs  # noqa: E402
 from ttimpact_ros.core.schema import preset  # noqa: E402
 from ttimpact_ros.nodes import qos  # noqa: E402
 from ttimpact_ros.nodes.harness import (MovingTexture, NodeProcess, Probe,  # noqa: E402
@@ -44,7 +45,9 @@ DEEP_REPLAY = {"qos_overrides./camera/image_raw.publisher.depth": 1000,
 TEST_CALIBRATION = {"calibration.A": 0.0, "calibration.K": 1.0, "calibration.B": -1.5,
                     "calibration.C": 1.0, "calibration.Q": 0.4, "calibration.V": 1.0,
                     "calibration.max_tti_s": 20.0, "warmup_s": 0.5,
-                    "calibration_file": ""}   # the curve above, not the shipped fit
+                    "calibration_file": "",   # the curve above, not the shipped fit ...
+                    "readout": "energy",      # ... for every field of the energy readout's ring
+                    "receptive_fields": energy_receptive_field_specs()}
 #: ... and the pipeline values whose energies it was matched to: the schema defaults of #4
 #: (the tuned preset responds on another scale; this test is about the node, not the tuning)
 UNTUNED_4 = {k: v for k, v in preset(4, tuned=False).items() if v != preset(4)[k]}
@@ -91,7 +94,7 @@ def test_every_frame_estimated_with_stamps_and_falling_tti(approach, probe):
     stamps = np.array([stamp_s(m.header.stamp) for m in msgs])
     np.testing.assert_allclose(stamps, T0 + np.arange(N) / 100.0, atol=2e-9)
     assert {m.header.frame_id for m in msgs} == {"test_cam"}
-    # the default ring: 16 fields and the frontal looming field, in the same order in every message
+    # the ring: 16 fields and the frontal looming field, in the same order in every message
     names = [e.receptive_field for e in msgs[0].estimates]
     assert len(names) == 17 and {"left", "right", "front", "rear", "ahead"} <= set(names)
     assert all([e.receptive_field for e in m.estimates] == names for m in msgs)

@@ -40,7 +40,8 @@ def test_integrator_is_a_first_order_low_pass_on_the_frame_interval() -> None:
 
 def _run(tau: float, n: int = 200) -> list[np.ndarray]:
     """Energies of the two fields over a stream, reading the processor's `motion_energy`."""
-    fp = FrameProcessor(processor_values({"receptive_fields": SPECS, "field_tau_s": tau}))
+    fp = FrameProcessor(processor_values({"receptive_fields": SPECS, "field_tau_s": tau,
+                                          "readout": "energy"}))
     tex = MovingTexture(121, 0.3, 0.3)
     out = []
     for k in range(n):

@@ -20,7 +20,8 @@ from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.processing import FrameProcessor, OfflineProcessor
 from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, LEVEL_UNKNOWN, field_in_flow_gap,
                                                 resolve_calibration)
-from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.core.config_files import find_config
+from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 
 REPO = Path(__file__).resolve().parents[1]
 FIELDS = ["left:90:0:2:8", "right:-90:0:2:8"]
@@ -167,19 +168,35 @@ def test_the_processor_defaults_are_calibrated() -> None:
     assert values["algorithm"] == DEFAULT_ALGORITHM and values["calibration_file"] == "auto"
     rfs = parse_receptive_fields(values["receptive_fields"])
     names = [rf.name for rf in rfs]
-    assert len(names) == 17 and "left:90:0:2:8" in values["receptive_fields"]
+    assert len(names) == 17 and "left:90:0:6:12" in values["receptive_fields"]
     assert "looming/ahead:0:0:16:8" in values["receptive_fields"]
+    assert values["readout"] == "interpolation"
+    # the default: the ring's measured fields read from the geometry, the looming field
+    # through its shipped curve, fitted on its own window with this pipeline
+    said = FrameProcessor(values).calibration
+    gap = values["min_flow_angle_deg"]
+    assert said.geometry == tuple(rf.name for rf in rfs if rf.needs_translational_flow
+                                  and not field_in_flow_gap(rf, gap))
+    assert len(said.geometry) == 10 and set(said.curves) == {"ahead"}
+    assert said.uncalibrated == [] and not said.mismatch, said.describe()
+    assert said.describe().startswith("10 ring fields from the geometry")
+    assert f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml" in said.describe()
+    # the energy readout's preset: the ring of the paper's 2 x 8 windows, every field that
+    # can report seconds with a curve fitted on its window
+    values = processor_values(read_parameter_file(find_config("processor_energy.yaml")))
+    rfs = parse_receptive_fields(values["receptive_fields"])
+    names = [rf.name for rf in rfs]
+    assert len(names) == 17 and "left:90:0:2:8" in values["receptive_fields"]
     choice = resolve_calibration(values, names)
     # every field that reports seconds has a fitted curve (the looming field included); the
     # heading and the tail report UNKNOWN whatever the calibration (field_in_flow_gap)
-    gap = values["min_flow_angle_deg"]
     assert choice.source == "file"
     assert choice.uncalibrated == [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]
     assert {"front", "rear"} <= set(choice.uncalibrated)
     # what the processor reports (diagnostics, start-up log): every field that can report
     # seconds is calibrated; the heading and the tail are said to have no flow
     said = FrameProcessor(values).calibration
-    assert said.uncalibrated == []
+    assert said.uncalibrated == [] and said.geometry == () and not said.mismatch
     assert said.no_flow == ("right157", "right22", "front", "left22", "left157", "rear")
     assert "heading/tail" in said.describe() and "uncalibrated" not in said.describe()
     assert Path(choice.path) == REPO / "config" / f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml"
@@ -198,9 +215,13 @@ def test_the_processor_defaults_are_calibrated() -> None:
 
 
 def test_process_bag_defaults_give_fitted_seconds() -> None:
-    """``ttimpact process-bag`` without options: the same calibrated defaults, fitted seconds
+    """``ttimpact process-bag`` without options: the same defaults (the ring from the
+    geometry, the looming field through its fit); with the energy readout, fitted seconds
     within the calibrated range for an energy inside it, UNKNOWN for an uncalibrated field."""
-    proc = OfflineProcessor({"receptive_fields": [*FIELDS, "front:0:0:4:8"]})
+    default = OfflineProcessor({})
+    assert default.interpolation is not None and len(default.calibration.geometry) == 10
+    assert default.calibration.curves["ahead"] is not None and not default.calibration.mismatch
+    proc = OfflineProcessor({"receptive_fields": [*FIELDS, "front:0:0:4:8"], "readout": "energy"})
     cal = load_calibrations(REPO / "config" / f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml")
     assert proc.algorithm == DEFAULT_ALGORITHM
     assert proc.estimators["left"].calibration.to_mapping() == cal["left"].to_mapping()

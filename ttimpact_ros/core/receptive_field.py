@@ -240,10 +240,28 @@ def ring_specs(n: int = RING_FIELDS, width_px: int = 2, height_px: int = 8,
 AHEAD_LOOMING_SPEC: str = "looming/ahead:0:0:16:8"
 
 
-def default_receptive_field_specs() -> list[str]:
-    """The processor's default ``receptive_fields``: the ring (:func:`ring_specs`) and the
-    frontal looming field (:data:`AHEAD_LOOMING_SPEC`)."""
+#: The window (columns, rows) of the ring the interpolation readout reads, the processor's
+#: default since that readout became the default: chosen on the fit drives of the closed-loop
+#: accuracy runs (6 x 12 scored 0.80-0.82, 10 x 12 0.77; docs/accuracy.md). A wider window
+#: holds more texture for the least squares; the energy readout keeps the paper's 2 x 8.
+INTERPOLATION_WINDOW_PX: tuple[int, int] = (6, 12)
+
+
+def energy_receptive_field_specs() -> list[str]:
+    """The receptive fields of the energy readout's calibration: the ring of the paper's
+    2 x 8 windows (:func:`ring_specs`) and the frontal looming field
+    (:data:`AHEAD_LOOMING_SPEC`) -- the fields ``config/calibration_algorithm5.yaml`` holds
+    curves for (``config/processor_energy.yaml``)."""
     return ring_specs() + [AHEAD_LOOMING_SPEC]
+
+
+def default_receptive_field_specs() -> list[str]:
+    """The processor's default ``receptive_fields``: the ring of
+    :data:`INTERPOLATION_WINDOW_PX` windows, read by the default interpolation readout, and
+    the frontal looming field (:data:`AHEAD_LOOMING_SPEC`), which keeps the energy readout
+    and its shipped curve."""
+    w, h = INTERPOLATION_WINDOW_PX
+    return ring_specs(width_px=w, height_px=h) + [AHEAD_LOOMING_SPEC]
 
 
 @lru_cache(maxsize=1024)      # a pure function of a field's fixed direction, asked per frame

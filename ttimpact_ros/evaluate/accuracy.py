@@ -109,7 +109,7 @@ from ttimpact_ros.core.receptive_field import (BaseReceptiveField, paper_recepti
 from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, LEVEL_UNKNOWN, Estimator,
                                                 field_in_flow_gap, resolve_calibration)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
-from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.processor_schema import INTERPOLATION_KEYS, processor_values
 from ttimpact_ros.sim.motion import StartStop, Trajectory
 from ttimpact_ros.sim.scene import Scene
 from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
@@ -714,6 +714,9 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
     settings: dict[str, Any] = {
         "algorithm": int(values["algorithm"]),
         "receptive_fields": list(values["receptive_fields"]),
+        "readout": values["readout"],
+        "interpolation": {k: values[k] for k in INTERPOLATION_KEYS}
+        if values["readout"] == "interpolation" else None,
         "calibration_file": values["calibration_file"],
         "calibration": {"source": choice.source, "path": choice.path or None,
                         "uncalibrated": choice.uncalibrated, "describe": choice.describe()},
@@ -1100,7 +1103,11 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
     levels and warm-up; NaN for fields in the heading/tail gap of
     ``values["min_flow_angle_deg"]``). The energies do not depend on the calibration, so one
     drive judges many calibrations. Confidence is not recorded, so the direction agreement is
-    not needed. ``method``: whose responses and estimates (``tti`` or ``dis``)."""
+    not needed. ``method``: whose responses and estimates (``tti`` or ``dis``). The ``tti``
+    responses are energies only under ``readout: energy``; anything else raises."""
+    if method == "tti" and values.get("readout") != "energy":
+        raise ValueError("reestimate maps recorded motion energies: drive with readout "
+                         f"'energy', not {values.get('readout')!r}")
     gap = float(values["min_flow_angle_deg"])
     out = []
     for r in results:

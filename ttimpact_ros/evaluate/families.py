@@ -71,9 +71,12 @@ import numpy as np
 
 from ttimpact_ros.core import statistics as st
 from ttimpact_ros.core.calibration import LogisticCalibration, fit_logistic
-from ttimpact_ros.core.receptive_field import ReceptiveField, paper_receptive_field
+from ttimpact_ros.core.interpolation import rate_to_tti
+from ttimpact_ros.core.receptive_field import (BaseReceptiveField, ReceptiveField,
+                                               paper_receptive_field, parse_receptive_fields)
 from ttimpact_ros.core.responses import segment_response
-from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, Estimator, resolve_calibration)
+from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, Estimator, level_of,
+                                                resolve_calibration)
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.experiment import (TABLE3, Background, RailRecording,
                                          background_by_name, quick_grid)
@@ -396,14 +399,83 @@ def _estimator(algorithm: int, curve: LogisticCalibration | None) -> Estimator:
                      level_monitor_s=v["level_monitor_s"], warmup_s=0.0)
 
 
+# ============================================================================ the readout
+@dataclass(frozen=True)
+class FieldReadout:
+    """One receptive field read by the processor's interpolation readout
+    (:mod:`ttimpact_ros.core.interpolation`): seconds from the geometry, no curve. Its
+    traces hold the field's rate ``1 / seconds`` (1/s; 0 for +inf, NaN while unknown), the
+    response the paper's statistics then rank; :meth:`tti` and :meth:`level` read a rate as
+    the processor does."""
+
+    values: Mapping[str, Any]
+    field: str = "left"
+
+    @classmethod
+    def default(cls, algorithm: int = 5, params: Mapping[str, Any] | None = None,
+                field: str = "left") -> "FieldReadout":
+        """The processor's default field ``field`` (its window) read by interpolation, for
+        ``algorithm`` with the pipeline parameters ``params``."""
+        base = processor_values(algorithm=algorithm)
+        spec = next((s for s in base["receptive_fields"]
+                     if parse_receptive_fields([s])[0].name == field), None)
+        if spec is None:
+            raise ValueError(f"the processor's default fields have no {field!r}")
+        ov = {**dict(params or {}), "readout": "interpolation", "receptive_fields": [spec]}
+        return cls(processor_values(ov, algorithm=algorithm), field)
+
+    @property
+    def receptive_field(self) -> BaseReceptiveField:
+        return parse_receptive_fields(self.values["receptive_fields"])[0]
+
+    @property
+    def width_px(self) -> int:
+        return int(self.receptive_field.width_px)
+
+    def tti(self, rate: float) -> float:
+        return rate_to_tti(rate, float(self.values["calibration.max_tti_s"]))
+
+    def level(self, tti: float) -> int:
+        v = self.values
+        return level_of(tti, float(v["level_alert_s"]), float(v["level_warning_s"]),
+                        float(v["level_monitor_s"]))
+
+
+def readout_traces(ev: GridEvaluation, readout: FieldReadout
+                   ) -> dict[tuple[int, str], np.ndarray]:
+    """Per (plan index, segment), ``(T, 1)``: the field's rate frame by frame from a fresh
+    :class:`~ttimpact_ros.processing.frame_processor.FrameProcessor` per segment (stamps
+    ``k * dt``) -- what the processor node reports for these frames."""
+    # lazy: the processor pulls in the estimation and optics stack
+    from ttimpact_ros.processing.frame_processor import FrameProcessor
+
+    out: dict[tuple[int, str], np.ndarray] = {}
+    for i, p in enumerate(ev.plans):
+        for s in SEGMENTS:
+            frames = ev.frames(i, s)
+            proc = FrameProcessor(dict(readout.values))
+            tr = np.empty((frames.shape[0], 1))
+            for k in range(frames.shape[0]):
+                e = proc.process(k * p.dt, np.asarray(frames[k])).estimates[0]
+                t = float(e["time_to_impact_s"])
+                tr[k, 0] = math.nan if math.isnan(t) else (0.0 if math.isinf(t) else 1.0 / t)
+            out[(i, s)] = tr
+    return out
+
+
 # ============================================================================ evaluation
-def _cover_mask(rec: RailRecording, start: int, n: int) -> np.ndarray:
-    """Frames ``start..start+n-1`` in which the target covers the whole receptive field."""
+def _cover_mask(rec: RailRecording, start: int, n: int,
+                width_px: float | None = None) -> np.ndarray:
+    """Frames ``start..start+n-1`` in which the target covers the whole receptive field
+    (the recording's, or one ``width_px`` columns wide at the same azimuth)."""
     k = np.arange(start, start + n)
     x = rec.rail.x_at(rec.capture_time(k))
     az = rec.target_azimuth_deg(x)
     hw = rec.target_half_width_deg(x)
     near, far = rec.rf_azimuth_range_deg
+    if width_px is not None:
+        mid, half = 0.5 * (near + far), 0.5 * (far - near) * float(width_px) / rec.rf_width_px
+        near, far = mid - half, mid + half
     return (az - hw <= near) & (az + hw >= far)
 
 
@@ -416,12 +488,15 @@ def _monotonic(tti: np.ndarray, target: np.ndarray) -> tuple[bool, list[float], 
 
 def seconds_metrics(plans: Sequence[Any], tr: Mapping[tuple[int, str], np.ndarray],
                     target: np.ndarray, algorithm: int,
-                    curve: LogisticCalibration | None) -> dict[str, Any]:
+                    curve: LogisticCalibration | None,
+                    readout: FieldReadout | None = None) -> dict[str, Any]:
     """The calibration-dependent part of a family report: the stationary CLEAR (and +inf)
     rate over the no-motion windows, per-frame accuracy over the frames in which the target
     covers the receptive field, and the estimate at each target peak (module docstring).
-    NaN rates without a calibration."""
-    est = _estimator(algorithm, curve)
+    NaN rates without a calibration. ``readout``: traces of the interpolation readout's
+    rate (:func:`readout_traces`), read through the geometry instead of ``curve``."""
+    est: Any = _estimator(algorithm, curve) if readout is None else readout
+    width = None if readout is None else readout.width_px
     still_levels, still_inf = [], []
     cover_ok = cover_n = 0
     peak_rel = []
@@ -432,7 +507,7 @@ def seconds_metrics(plans: Sequence[Any], tr: Mapping[tuple[int, str], np.ndarra
         still_levels.append(np.array([est.level(x) for x in t]) == LEVEL_CLEAR)
         seg = tr[(i, "target")][:, 0]
         if p.recording is not None:
-            mask = _cover_mask(p.recording, p.segments["target"][0], seg.shape[0])
+            mask = _cover_mask(p.recording, p.segments["target"][0], seg.shape[0], width)
             tt = np.array([est.tti(x) for x in seg[mask]])
             with np.errstate(invalid="ignore"):
                 ok = np.isfinite(tt) & (np.abs(tt - p.tti_s) <= TOLERANCE * p.tti_s)
@@ -443,7 +518,7 @@ def seconds_metrics(plans: Sequence[Any], tr: Mapping[tuple[int, str], np.ndarra
     clear = np.concatenate(still_levels)
     inf = np.concatenate(still_inf)
     pr = np.abs(np.array(peak_rel))
-    cal = curve is not None
+    cal = curve is not None or readout is not None
     nan = math.nan
     return {
         "calibrated": cal,
@@ -459,15 +534,21 @@ def seconds_metrics(plans: Sequence[Any], tr: Mapping[tuple[int, str], np.ndarra
 
 def evaluate_family(ev: GridEvaluation, algorithm: int, params: Mapping[str, Any] | None = None,
                     *, curve: LogisticCalibration | None | str = "auto",
-                    traces: Mapping[tuple[int, str], np.ndarray] | None = None
-                    ) -> dict[str, Any]:
+                    traces: Mapping[tuple[int, str], np.ndarray] | None = None,
+                    readout: FieldReadout | None = None) -> dict[str, Any]:
     """The per-family report of one parameter set (module docstring).
 
     ``curve``: the calibration (``"auto"``: shipped for the algorithm); ``traces``: the
-    receptive-field traces if already computed (:meth:`GridEvaluation.traces`)."""
-    if isinstance(curve, str):
-        curve = calibration_for(algorithm, curve, ev.receptive_fields[0].name)
-    tr = traces if traces is not None else ev.traces(algorithm, params)
+    receptive-field traces if already computed (:meth:`GridEvaluation.traces`). With
+    ``readout`` the traces are its rates (:func:`readout_traces`; computed when not given)
+    and the response of the statistics is that rate, ``1 / seconds``."""
+    if readout is not None:
+        curve = None
+        tr = traces if traces is not None else readout_traces(ev, readout)
+    else:
+        if isinstance(curve, str):
+            curve = calibration_for(algorithm, curve, ev.receptive_fields[0].name)
+        tr = traces if traces is not None else ev.traces(algorithm, params)
     plans = ev.plans
     vals: dict[str, list[float]] = {s: [] for s in SEGMENTS}
     for i, p in enumerate(plans):
@@ -485,7 +566,7 @@ def evaluate_family(ev: GridEvaluation, algorithm: int, params: Mapping[str, Any
                no_motion_median=float(np.median(resp.no_motion)),
                no_motion_max=float(np.max(resp.no_motion)),
                weakest_target_median=med[-1] if med else math.nan)
-    out.update(seconds_metrics(ev.plans, tr, resp.target, algorithm, curve))
+    out.update(seconds_metrics(ev.plans, tr, resp.target, algorithm, curve, readout))
     out["responses"] = {"tti": tti.tolist(), **resp.to_dict()}
     return out
 
@@ -495,7 +576,8 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
                       tuned_on: Sequence[str] = TUNED_ON, calibration: str = "auto",
                       also: Sequence[str] = (), quick: bool = False,
                       cache_dir: str | os.PathLike[str] | None = None,
-                      jobs: int = 1, progress: bool = False) -> dict[str, Any]:
+                      jobs: int = 1, progress: bool = False,
+                      readout: str = "energy") -> dict[str, Any]:
     """Every family's report for one parameter set (``families``: default all).
 
     ``calibration``: ``"auto"`` (the curve shipped for the algorithm), a calibration file, or
@@ -503,10 +585,20 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
     ``families`` (what a tuned parameter set, for which no curve is shipped, is calibrated
     with; never fitted on held-out families). ``also``: more calibrations (same choices)
     whose calibration-dependent metrics are added per family under ``by_calibration`` (the
-    traces are computed once)."""
+    traces are computed once).
+
+    ``readout``: ``"energy"`` (the paper's field ``left``, 2 x 8, through a curve) or
+    ``"interpolation"`` (the processor's default ``left`` field read by the interpolation
+    readout, :class:`FieldReadout`: seconds from the geometry, so ``calibration`` and
+    ``also`` do not apply)."""
     names = list(families) if families is not None else list(FAMILIES)
     for n in names:
         family_by_name(n)
+    if readout not in ("energy", "interpolation"):
+        raise ValueError(f"readout must be 'energy' or 'interpolation', got {readout!r}")
+    if readout == "interpolation":
+        return _interpolation_families(algorithm, params, names, tuned_on, quick, cache_dir,
+                                       jobs, progress, also)
     rf = paper_receptive_field()
     evs = {n: family_evaluation(n, quick=quick, cache_dir=cache_dir, jobs=jobs,
                                 receptive_fields=(rf,), progress=progress) for n in names}
@@ -545,5 +637,30 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
                 desc: seconds_metrics(evs[n].plans, traces[n],
                                       np.asarray(rep["responses"]["target"]), algorithm, c)
                 for c, desc in extra.values()}
+        out["families"][n] = rep
+    return out
+
+
+def _interpolation_families(algorithm: int, params: Mapping[str, Any] | None,
+                            names: Sequence[str], tuned_on: Sequence[str], quick: bool,
+                            cache_dir: str | os.PathLike[str] | None, jobs: int,
+                            progress: bool, also: Sequence[str]) -> dict[str, Any]:
+    """:func:`evaluate_families` with the interpolation readout (its docstring)."""
+    if also:
+        raise ValueError("--also compares calibrations; the interpolation readout has none")
+    ro = FieldReadout.default(algorithm, params)
+    rf = ro.receptive_field
+    out: dict[str, Any] = {"algorithm": algorithm, "readout": "interpolation",
+                           "receptive_field": rf.spec(),
+                           "calibration": "none: seconds from the geometry",
+                           "calibration_curve": None, "also": {}, "quick": quick,
+                           "tuned_on": [n for n in names if n in tuned_on], "families": {}}
+    for n in names:
+        ev = family_evaluation(n, quick=quick, cache_dir=cache_dir, jobs=jobs,
+                               receptive_fields=(rf,), progress=progress)
+        rep = evaluate_family(ev, algorithm, params, readout=ro)
+        fam = FAMILIES[n]
+        rep.update(split="tuned-on" if n in tuned_on else "held-out", axis=fam.axis,
+                   description=fam.description, frames=ev.n_frames)
         out["families"][n] = rep
     return out

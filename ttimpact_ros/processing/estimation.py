@@ -175,10 +175,17 @@ class CalibrationChoice:
         return [n for n, c in self.curves.items() if c is None]
 
     @property
+    def in_use(self) -> bool:
+        """Some field maps its energy through one of the curves: only then can the energies
+        the file was fitted on differ from the running ones (fields read from the geometry
+        or in the heading/tail gap use none)."""
+        return any(c is not None for c in self.curves.values())
+
+    @property
     def pipeline_mismatch(self) -> tuple[tuple[str, Any, Any], ...]:
         """``(name, fitted, running)`` of each recorded pipeline parameter (and the
         algorithm) whose running value differs from the one the file was fitted with."""
-        if self.fitted_pipeline is None or self.pipeline is None:
+        if self.fitted_pipeline is None or self.pipeline is None or not self.in_use:
             return ()
         fitted = as_fitted(self.fitted_pipeline)
         return tuple((k, fitted[k], self.pipeline[k])
@@ -213,7 +220,7 @@ class CalibrationChoice:
     def integration_mismatch(self) -> bool:
         """The file was fitted on energies integrated otherwise than they are now: its
         seconds are off (a long time constant lowers and delays every peak)."""
-        if self.fitted_field_tau_s is None or self.field_tau_s is None:
+        if self.fitted_field_tau_s is None or self.field_tau_s is None or not self.in_use:
             return False
         return not math.isclose(self.fitted_field_tau_s, self.field_tau_s, abs_tol=1e-9)
 
@@ -225,7 +232,8 @@ class CalibrationChoice:
         missing = self.uncalibrated
         out = what + (f"; uncalibrated (UNKNOWN): {', '.join(missing)}" if missing else "")
         if self.geometry:
-            out = (f"{len(self.geometry)} ring fields from the geometry (readout "
+            n = len(self.geometry)
+            out = (f"{n} ring field{'s' if n != 1 else ''} from the geometry (readout "
                    f"'interpolation': 1 / measured rate, no fitted curve); the other fields: "
                    + (out if self.curves else "none"))
         if self.no_flow:

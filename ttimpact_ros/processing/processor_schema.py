@@ -22,8 +22,10 @@ from typing import Any, Mapping
 
 import yaml
 
-from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
-from ttimpact_ros.core.receptive_field import default_receptive_field_specs, parse_receptive_fields
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM, PAPER_ALGORITHMS
+from ttimpact_ros.core.receptive_field import (default_receptive_field_specs,
+                                               energy_receptive_field_specs,
+                                               parse_receptive_fields)
 from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
 from ttimpact_ros.processing.estimation import (AUTO_CALIBRATION, check_level_order, estimators_for,
                                                 parameter_calibration)
@@ -96,6 +98,14 @@ MIN_FLOW_ANGLE_DEG: float = 30.0
 #: by gradient interpolation (:mod:`ttimpact_ros.core.interpolation`).
 READOUTS: tuple[str, ...] = ("energy", "interpolation")
 
+#: The processor's readout defaults for the paper's algorithms (:func:`processor_defaults`).
+PAPER_READOUT: dict[str, Any] = {"readout": "energy",
+                                 "receptive_fields": energy_receptive_field_specs()}
+
+#: The interpolation readout's own parameters (``readout: interpolation``).
+INTERPOLATION_KEYS: tuple[str, ...] = ("interp_gap_frames", "interp_tau_s", "interp_blur_px",
+                                       "interp_min_t")
+
 #: Short names for the tables below (and the camera and replay nodes' tables).
 _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, string_param,
                            string_array_param)
@@ -108,8 +118,10 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _sa("receptive_fields", default_receptive_field_specs(),
         "receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' "
         "(REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the "
-        "ring of 16 2 x 8 windows on the horizon every 22.5 deg (left = the paper's "
-        "left:90:0:2:8) and the frontal looming field looming/ahead:0:0:16:8"),
+        "ring of 16 6 x 12 windows on the horizon every 22.5 deg, read by the interpolation "
+        "readout, and the frontal looming field looming/ahead:0:0:16:8; the energy readout's "
+        "calibration holds the paper's 2 x 8 windows (left:90:0:2:8; "
+        "config/processor_energy.yaml)"),
     _f("min_flow_angle_deg", MIN_FLOW_ANGLE_DEG, 0.0, 90.0, "deg",
        "fields whose azimuth lies within this angle of the heading (0) or the tail (180) "
        "report NaN / UNKNOWN / confidence 0: translational flow ~ sin(angle) vanishes there "
@@ -133,12 +145,13 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "of the energy so that longer times can be told from none; a calibration holds only "
        "for the value it was fitted with (the shipped files: 0; "
        "config/calibration_algorithm5_tau02.yaml: 0.2)"),
-    _c("readout", "energy", READOUTS,
-       "how a receptive field's seconds are read: 'energy' = the pipeline's motion energy "
-       "through the calibration curve (eq. 18/19; the paper's); 'interpolation' = ours: the "
+    _c("readout", "interpolation", READOUTS,
+       "how a receptive field's seconds are read: 'interpolation' (the default; ours) = the "
        "image speed by gradient interpolation on the photoreceptor output, seconds = "
        "|sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; "
-       "the calibration file is then not used)"),
+       "looming fields keep the energy and their curve); 'energy' = the pipeline's motion "
+       "energy through the calibration curve for every field (eq. 18/19; the paper's, and "
+       "the default of the paper's algorithms #1-#4, with the 2 x 8 ring)"),
     _i("interp_gap_frames", 5, 1, 100, "frame",
        "readout 'interpolation': frames between the two images compared"),
     _f("interp_tau_s", 0.2, 0.0, 5.0, "s",
@@ -198,10 +211,16 @@ def param_defaults(params: tuple[Param, ...]) -> dict[str, Any]:
 
 
 def processor_defaults(algorithm: int = DEFAULT_ALGORITHM) -> dict[str, Any]:
-    """Every processor parameter (pipeline schema + node) at its default for ``algorithm``."""
+    """Every processor parameter (pipeline schema + node) at its default for ``algorithm``.
+
+    The paper's algorithms (#1-#4) keep the paper's readout, the motion energy through a
+    calibration curve, on the ring of its 2 x 8 windows (:data:`PAPER_READOUT`); our #5
+    reads the ring by interpolation (the schema's defaults)."""
     values = param_defaults(PROCESSOR_PARAMS)
     values["algorithm"] = int(algorithm)
     values.update(preset(algorithm))
+    if int(algorithm) in PAPER_ALGORITHMS:
+        values.update(PAPER_READOUT)
     return values
 
 

@@ -44,7 +44,8 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calibration_file,
                                           load_calibrations, save_calibrations)
-from ttimpact_ros.core.receptive_field import paper_receptive_field, parse_receptive_fields
+from ttimpact_ros.core.receptive_field import (energy_receptive_field_specs, paper_receptive_field,
+                                               parse_receptive_fields)
 from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.estimation import differing_parameters, pipeline_provenance
 from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
@@ -205,6 +206,10 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
         overrides["receptive_fields"] = list(args.receptive_fields)
     if args.algorithm is not None:
         overrides["algorithm"] = args.algorithm
+    # a calibration maps motion energy, whatever readout the processor later uses for the
+    # ring; its default fields are the energy readout's ring (the 2 x 8 windows)
+    overrides["readout"] = "energy"
+    overrides.setdefault("receptive_fields", energy_receptive_field_specs())
     proc_values = processor_values(overrides)
     # energies do not depend on the calibration nor on the heading/tail rule: record every
     # field's, then apply the rule when estimating

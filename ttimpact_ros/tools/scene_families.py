@@ -7,7 +7,10 @@ adaptation time. Per family: whether the median target response falls monotonica
 Gadj, Spearman rho, the separation of the weakest target from the background, the stationary
 CLEAR rate (the recordings' last 50 frames, standing still, through the processor's estimator
 with ``--calibration``), and accuracy where the ground truth is defined (frames in which the
-target covers the receptive field; the estimate at the target peak).
+target covers the receptive field; the estimate at the target peak). ``--readout
+interpolation`` reads the processor's default ``left`` field by the interpolation readout
+instead (#5's default: seconds from the geometry, no calibration; the statistics then rank
+its rate, 1 / seconds).
 
 Frames are rendered once into the evaluation cache (``--cache``, default ``$TTIMPACT_CACHE`` or
 ``~/.cache/ttimpact``); all eleven families are 358,473 frames per evaluation (about 2
@@ -47,6 +50,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--also", nargs="+", metavar="CAL", default=[],
                         help="more calibrations (auto, fit or files) whose CLEAR rate and "
                              "accuracy are reported beside (same traces)")
+    parser.add_argument("--readout", choices=("energy", "interpolation"), default="energy",
+                        help="'energy': the paper's field left (2 x 8) through a calibration "
+                             "curve; 'interpolation': the processor's default left field "
+                             "(6 x 12) read by the interpolation readout, seconds from the "
+                             "geometry (no calibration; #5's default)")
     parser.add_argument("--quick", action="store_true",
                         help="every other TTI group on black and white (6-8 recordings per "
                              "family)")
@@ -113,11 +121,13 @@ def run(args: argparse.Namespace) -> int:
     report = evaluate_families(args.algorithm, params, families=args.families,
                                tuned_on=tuple(args.tuned_on or TUNED_ON),
                                calibration=calibration, also=args.also, quick=args.quick,
-                               cache_dir=args.cache, jobs=args.jobs, progress=args.progress)
+                               cache_dir=args.cache, jobs=args.jobs, progress=args.progress,
+                               readout=args.readout)
     report["params_file"] = str(args.params) if args.params else None
     report["seconds"] = round(time.perf_counter() - t0, 1)
     print(f"algorithm #{args.algorithm}"
-          f"{' with ' + str(args.params) if args.params else ' (preset)'}; calibration: "
+          f"{' with ' + str(args.params) if args.params else ' (preset)'}; "
+          f"readout: {args.readout}; calibration: "
           f"{report['calibration']}; {'quick' if args.quick else 'full'} families; "
           f"{report['seconds']:.0f} s")
     print(table(report))

@@ -189,3 +189,11 @@ def test_the_interpolation_readout_reads_the_rail_seconds_from_the_geometry(tiny
     assert r["within_25pct"] > 0.5
     with pytest.raises(ValueError, match="no 'nope'"):
         F.FieldReadout.default(field="nope")
+    with pytest.raises(ValueError, match="ring fields, not looming ones"):
+        F.FieldReadout.default(spec="looming/ahead:0:0:16:8")
+    assert F.FieldReadout.default(spec="left:90:0:2:8").width_px == 2
+    with pytest.raises(ValueError, match="passes azimuth 90"):
+        F.evaluate_families(5, families=["grass"], readout="interpolation",
+                            field_spec="right:-90:0:2:8")
+    with pytest.raises(ValueError, match="readout must be"):
+        F.evaluate_families(5, families=["grass"], readout="dis")

@@ -2,8 +2,10 @@
 processor's defaults are calibrated.
 
 The processor runs exactly as the live node (``FrameProcessor`` with the node's defaults: our
-algorithm #5 and the calibration shipped for it) on still scenes rendered by the simulator,
-at three lighting levels and with the sensor model's noise and twice that noise.
+algorithm #5, its ring read by the interpolation readout and its looming field through the
+calibration shipped for it) on still scenes rendered by the simulator, at three lighting
+levels and with the sensor model's noise and twice that noise; #5's energy readout
+(``config/processor_energy.yaml``) and the wide ring's option at the extremes.
 """
 from __future__ import annotations
 
@@ -74,36 +76,77 @@ def _still_run(algorithm: int | None, scene: sim.Scene, pose: sim.Pose2D, exposu
     return out, proc
 
 
+def _measured(proc: FrameProcessor) -> list[str]:
+    gap = proc.values["min_flow_angle_deg"]
+    return [rf.name for rf in proc.receptive_fields if not field_in_flow_gap(rf, gap)]
+
+
+def _assert_energy_margin(run: dict[str, np.ndarray], proc: FrameProcessor, name: str,
+                          label: str) -> None:
+    """The margin the issue asks for: the no-motion energy's 99th percentile below the
+    energy of the field's longest calibrated time to impact."""
+    cal = proc.estimators[name].calibration
+    e_longest = float(cal.tti_to_energy(cal.tti_max))
+    p99 = float(np.percentile(run[f"{name}.energy"], 99))
+    print(f"\n{label} {name}: no-motion energy p99 {p99:.4f} vs E({cal.tti_max:g} s) = "
+          f"{e_longest:.4f} (margin {e_longest / max(p99, 1e-12):.2f}x)")
+    assert p99 < e_longest, name
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("noise", [1.0, 2.0])
 @pytest.mark.parametrize("exposure", [1.0, 0.3, 0.1])
 @pytest.mark.parametrize("scene_name", ["posts", "rail"])
 def test_a_still_camera_reads_clear_on_every_receptive_field(scene_name: str, exposure: float,
                                                              noise: float) -> None:
+    """The processor's defaults: the ring read by interpolation (seconds from the measured
+    image speed), the frontal looming field by its energy through its shipped curve."""
     scene, pose = _scenes()[scene_name]
     run, proc = _still_run(None, scene, pose, exposure, noise)
     assert len(proc.receptive_fields) == 17            # the default ring + the looming field
-    gap = proc.values["min_flow_angle_deg"]
-    measured = [rf.name for rf in proc.receptive_fields if not field_in_flow_gap(rf, gap)]
+    measured = _measured(proc)
     # 16 ring fields, of which those within min_flow_angle_deg (30) of the heading or the tail,
     # front, rear and the four 22.5 deg from them, never report seconds; the frontal looming
     # field (exempt from that rule) must read CLEAR too
     assert {"left", "right", "ahead"} <= set(measured) and len(measured) == 11
+    said = proc.calibration
+    assert set(said.geometry) == set(measured) - {"ahead"} and set(said.curves) == {"ahead"}
     for rf in proc.receptive_fields:
         if rf.name not in measured:   # heading / tail: no estimate at all, never seconds
             assert np.all(run[rf.name] == LEVEL_UNKNOWN), rf.name
+    label = f"{scene_name} exposure {exposure} noise x{noise}"
+    slowest = 1.0 / float(proc.values["calibration.max_tti_s"])    # the slowest rate reported
     for name in measured:
         clear = float(np.mean(run[name] == LEVEL_CLEAR))
-        # the margin the issue asks for: the no-motion energy below the energy of the longest
-        # calibrated time to impact
-        cal = proc.estimators[name].calibration
-        e_longest = float(cal.tti_to_energy(cal.tti_max))
-        p99 = float(np.percentile(run[f"{name}.energy"], 99))
-        print(f"\n{scene_name} exposure {exposure} noise x{noise} {name}: CLEAR {clear:.3f}, "
-              f"no-motion energy p99 {p99:.4f} vs E({cal.tti_max:g} s) = {e_longest:.4f} "
-              f"(margin {e_longest / max(p99, 1e-12):.2f}x)")
+        print(f"\n{label} {name}: CLEAR {clear:.3f}")
         assert clear >= 0.99, f"{name}: only {clear:.1%} of the still frames read CLEAR"
-        assert p99 < e_longest
+        if name == "ahead":
+            _assert_energy_margin(run, proc, name, label)
+        else:
+            # the measured rate (1/s): the t-statistic gate holds it at 0 (+inf s)
+            rate = run[f"{name}.energy"]
+            assert float(np.percentile(rate, 99)) < slowest, name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("exposure,noise", [(0.1, 2.0), (1.0, 1.0)])
+@pytest.mark.parametrize("scene_name", ["posts", "rail"])
+def test_the_energy_readout_reads_a_still_camera_as_clear(scene_name: str, exposure: float,
+                                                          noise: float) -> None:
+    """config/processor_energy.yaml (#5's energy through the ring's closed-loop fit, the
+    default before the interpolation readout): the darkest, noisiest condition and the
+    brightest, cleanest one, with the margin below each field's longest calibrated time."""
+    scene, pose = _scenes()[scene_name]
+    values = read_parameter_file(find_config("processor_energy.yaml"))
+    run, proc = _still_run(None, scene, pose, exposure, noise, overrides=values)
+    said = proc.calibration
+    assert said.geometry == () and not said.mismatch and not said.uncalibrated
+    measured = _measured(proc)
+    assert len(measured) == 11 and proc.receptive_fields[0].width_px == 2
+    for name in measured:
+        clear = float(np.mean(run[name] == LEVEL_CLEAR))
+        assert clear >= 0.99, f"{name}: only {clear:.1%} of the still frames read CLEAR"
+        _assert_energy_margin(run, proc, name, f"{scene_name} exposure {exposure} noise x{noise}")
 
 
 @pytest.mark.slow
@@ -111,9 +154,6 @@ def test_a_still_camera_reads_clear_on_every_receptive_field(scene_name: str, ex
 def test_the_wide_ring_option_reads_a_still_camera_as_clear_too(scene_name: str) -> None:
     """config/processor_ring10x12.yaml (10 x 12 windows and their own fit), in the darkest,
     noisiest of the conditions above."""
-    from ttimpact_ros.core.config_files import find_config
-    from ttimpact_ros.processing.processor_schema import read_parameter_file
-
     scene, pose = _scenes()[scene_name]
     wide = read_parameter_file(find_config("processor_ring10x12.yaml"))
     run, proc = _still_run(None, scene, pose, 0.1, 2.0, overrides=wide)
@@ -123,35 +163,6 @@ def test_the_wide_ring_option_reads_a_still_camera_as_clear_too(scene_name: str)
     assert len(measured) == 11 and proc.receptive_fields[0].width_px == 10
     for name in measured:
         assert float(np.mean(run[name] == LEVEL_CLEAR)) >= 0.99, name
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("exposure,noise", [(0.1, 2.0), (1.0, 1.0)])
-@pytest.mark.parametrize("scene_name", ["posts", "rail"])
-def test_the_interpolation_readout_reads_a_still_camera_as_clear(scene_name: str,
-                                                                 exposure: float,
-                                                                 noise: float) -> None:
-    """config/processor_interpolation.yaml (seconds from the measured image speed, no
-    curve): the darkest, noisiest condition and the brightest, cleanest one."""
-    from ttimpact_ros.core.config_files import find_config
-    from ttimpact_ros.processing.processor_schema import read_parameter_file
-
-    scene, pose = _scenes()[scene_name]
-    values = read_parameter_file(find_config("processor_interpolation.yaml"))
-    run, proc = _still_run(None, scene, pose, exposure, noise, overrides=values)
-    said = proc.calibration
-    # the ring from the geometry, the looming field from its shipped curve
-    assert len(said.geometry) == 10 and set(said.curves) == {"ahead"}, said.describe()
-    assert not said.mismatch and not said.uncalibrated and proc.interpolation is not None
-    gap = proc.values["min_flow_angle_deg"]
-    measured = [rf.name for rf in proc.receptive_fields if not field_in_flow_gap(rf, gap)]
-    assert len(measured) == 11 and proc.receptive_fields[0].width_px == 6
-    for name in measured:
-        clear = float(np.mean(run[name] == LEVEL_CLEAR))
-        rate = run[f"{name}.energy"]           # the measured rate, 1/s
-        print(f"\n{scene_name} exposure {exposure} noise x{noise} {name}: CLEAR {clear:.3f}, "
-              f"rate p99 {np.percentile(rate, 99):.4f} 1/s")
-        assert clear >= 0.99, name
 
 
 def test_the_papers_magnitude_readout_reads_a_still_camera_as_an_obstacle() -> None:

@@ -413,16 +413,21 @@ class FieldReadout:
 
     @classmethod
     def default(cls, algorithm: int = 5, params: Mapping[str, Any] | None = None,
-                field: str = "left") -> "FieldReadout":
-        """The processor's default field ``field`` (its window) read by interpolation, for
-        ``algorithm`` with the pipeline parameters ``params``."""
-        base = processor_values(algorithm=algorithm)
-        spec = next((s for s in base["receptive_fields"]
-                     if parse_receptive_fields([s])[0].name == field), None)
+                field: str = "left", spec: str | None = None) -> "FieldReadout":
+        """The processor's default field ``field`` (its window; ``spec``: another window)
+        read by interpolation, for ``algorithm`` with the pipeline parameters ``params``."""
         if spec is None:
-            raise ValueError(f"the processor's default fields have no {field!r}")
+            base = processor_values(algorithm=algorithm)
+            spec = next((s for s in base["receptive_fields"]
+                         if parse_receptive_fields([s])[0].name == field), None)
+            if spec is None:
+                raise ValueError(f"the processor's default fields have no {field!r}")
+        rf = parse_receptive_fields([spec])[0]
+        if not rf.needs_translational_flow:
+            raise ValueError(f"{spec!r}: the interpolation readout reads ring fields, not "
+                             "looming ones")
         ov = {**dict(params or {}), "readout": "interpolation", "receptive_fields": [spec]}
-        return cls(processor_values(ov, algorithm=algorithm), field)
+        return cls(processor_values(ov, algorithm=algorithm), rf.name)
 
     @property
     def receptive_field(self) -> BaseReceptiveField:
@@ -577,7 +582,8 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
                       also: Sequence[str] = (), quick: bool = False,
                       cache_dir: str | os.PathLike[str] | None = None,
                       jobs: int = 1, progress: bool = False,
-                      readout: str = "energy") -> dict[str, Any]:
+                      readout: str = "energy", field_spec: str | None = None
+                      ) -> dict[str, Any]:
     """Every family's report for one parameter set (``families``: default all).
 
     ``calibration``: ``"auto"`` (the curve shipped for the algorithm), a calibration file, or
@@ -590,7 +596,8 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
     ``readout``: ``"energy"`` (the paper's field ``left``, 2 x 8, through a curve) or
     ``"interpolation"`` (the processor's default ``left`` field read by the interpolation
     readout, :class:`FieldReadout`: seconds from the geometry, so ``calibration`` and
-    ``also`` do not apply)."""
+    ``also`` do not apply; ``field_spec``: another window at the same azimuth, e.g. the
+    paper's ``left:90:0:2:8``, whose covered frames are those of the energy's table)."""
     names = list(families) if families is not None else list(FAMILIES)
     for n in names:
         family_by_name(n)
@@ -598,7 +605,10 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
         raise ValueError(f"readout must be 'energy' or 'interpolation', got {readout!r}")
     if readout == "interpolation":
         return _interpolation_families(algorithm, params, names, tuned_on, quick, cache_dir,
-                                       jobs, progress, also)
+                                       jobs, progress, also, field_spec)
+    if field_spec is not None:
+        raise ValueError("field_spec picks the interpolation readout's window; the energy is "
+                         "read on the paper's field")
     rf = paper_receptive_field()
     evs = {n: family_evaluation(n, quick=quick, cache_dir=cache_dir, jobs=jobs,
                                 receptive_fields=(rf,), progress=progress) for n in names}
@@ -644,12 +654,16 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
 def _interpolation_families(algorithm: int, params: Mapping[str, Any] | None,
                             names: Sequence[str], tuned_on: Sequence[str], quick: bool,
                             cache_dir: str | os.PathLike[str] | None, jobs: int,
-                            progress: bool, also: Sequence[str]) -> dict[str, Any]:
+                            progress: bool, also: Sequence[str],
+                            field_spec: str | None) -> dict[str, Any]:
     """:func:`evaluate_families` with the interpolation readout (its docstring)."""
     if also:
         raise ValueError("--also compares calibrations; the interpolation readout has none")
-    ro = FieldReadout.default(algorithm, params)
+    ro = FieldReadout.default(algorithm, params, spec=field_spec)
     rf = ro.receptive_field
+    if rf.azimuth_deg != paper_receptive_field().azimuth_deg:
+        raise ValueError(f"{rf.spec()!r}: the rail's target passes azimuth "
+                         f"{paper_receptive_field().azimuth_deg:g} deg")
     out: dict[str, Any] = {"algorithm": algorithm, "readout": "interpolation",
                            "receptive_field": rf.spec(),
                            "calibration": "none: seconds from the geometry",

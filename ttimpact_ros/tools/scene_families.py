@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "curve; 'interpolation': the processor's default left field "
                              "(6 x 12) read by the interpolation readout, seconds from the "
                              "geometry (no calibration; #5's default)")
+    parser.add_argument("--field", default=None, metavar="SPEC",
+                        help="with --readout interpolation: the window read instead of the "
+                             "processor's default left field, e.g. the paper's left:90:0:2:8")
     parser.add_argument("--quick", action="store_true",
                         help="every other TTI group on black and white (6-8 recordings per "
                              "family)")
@@ -122,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
                                tuned_on=tuple(args.tuned_on or TUNED_ON),
                                calibration=calibration, also=args.also, quick=args.quick,
                                cache_dir=args.cache, jobs=args.jobs, progress=args.progress,
-                               readout=args.readout)
+                               readout=args.readout, field_spec=args.field)
     report["params_file"] = str(args.params) if args.params else None
     report["seconds"] = round(time.perf_counter() - t0, 1)
     print(f"algorithm #{args.algorithm}"

@@ -182,6 +182,9 @@ def test_the_processor_defaults_are_calibrated() -> None:
     assert len(names) == 17 and "left:90:0:6:12" in values["receptive_fields"]
     assert "looming/ahead:0:0:16:8" in values["receptive_fields"]
     assert values["readout"] == "interpolation"
+    # config/processor_interpolation.yaml spells out exactly these defaults
+    spelled = read_parameter_file(find_config("processor_interpolation.yaml"))
+    assert {k: values[k] for k in spelled} == spelled
     # the default: the ring's measured fields read from the geometry, the looming field
     # through its shipped curve, fitted on its own window with this pipeline
     said = FrameProcessor(values).calibration

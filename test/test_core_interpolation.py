@@ -159,3 +159,14 @@ def test_readout_and_its_parameters_are_validated() -> None:
         processor_values({"interp_gap_frames": 0})
     with pytest.raises(ValueError, match="interp_min_t"):
         processor_values({"interp_min_t": -1.0})
+
+
+def test_the_readout_benchmark_prints_both_readouts() -> None:
+    """``ttimpact bench --suite processor``: figures for both readouts (a smoke test; the
+    figures themselves are never asserted)."""
+    from ttimpact_ros.processing.readout_bench import readout_fps
+
+    r = readout_fps(seconds=0.05)
+    assert r["default_readout"] == "interpolation" and set(r["fps"]) == {"interpolation",
+                                                                         "energy"}
+    assert all(v > 0 for v in r["fps"].values()) and r["ratio_interpolation_to_energy_time"] > 0

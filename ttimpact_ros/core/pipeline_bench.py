@@ -43,7 +43,7 @@ def one_core() -> Iterator[int | None]:
             os.sched_setaffinity(0, old_aff)
 
 
-def _rate(fn: Any, items: Sequence[Any], per_item: int, seconds: float) -> float:
+def cpu_rate(fn: Any, items: Sequence[Any], per_item: int, seconds: float) -> float:
     """Best-of-3 items per second of CPU time (CPU time, not wall time: the figure must not
     depend on what else the shared machine is doing)."""
     best = 0.0
@@ -81,7 +81,7 @@ def pipeline_fps(algorithms: Sequence[int] = ALGORITHMS, batches: Sequence[int] 
                 p = Pipeline(alg, backend=chosen)
                 p.step(items[0], 0.01)
                 row["single" if b == 1 else f"batch{b}"] = round(
-                    _rate(lambda f: p.step(f, 0.01), items, b, seconds), 1)
+                    cpu_rate(lambda f: p.step(f, 0.01), items, b, seconds), 1)
             results[str(alg)] = row
         results["dis_optical_flow"] = round(dis_fps(frames, seconds), 1)
     single4 = results.get("4", {}).get("single")
@@ -107,4 +107,4 @@ def dis_fps(frames: Sequence[np.ndarray], seconds: float = 1.5) -> float:
     dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST)
     u8 = [np.clip(f * 255.0, 0, 255).astype(np.uint8) for f in frames]
     pairs = list(zip(u8[:-1], u8[1:]))
-    return _rate(lambda pr: dis.calc(pr[0], pr[1], None), pairs, 1, seconds)
+    return cpu_rate(lambda pr: dis.calc(pr[0], pr[1], None), pairs, 1, seconds)

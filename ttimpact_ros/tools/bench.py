@@ -23,6 +23,7 @@ HELP = "benchmark the pipeline, optics, simulator and nodes; prints JSON figures
 SUITES: dict[str, tuple[str, str, dict[str, Any]]] = {
     "core": ("ttimpact_ros.core.pipeline_bench", "pipeline_fps",
              {"seconds": 0.5, "batches": (1, 32)}),
+    "processor": ("ttimpact_ros.processing.readout_bench", "readout_fps", {"seconds": 0.5}),
     "optics": ("ttimpact_ros.optics.unwrap_bench", "unwrap_ms", {"n_frames": 50}),
     "sim": ("ttimpact_ros.sim.render_bench", "render_fps", {}),
     "nodes": ("ttimpact_ros.nodes.node_bench", "node_latency_bench", {"duration_s": 3.0}),
@@ -33,7 +34,8 @@ SUITES: dict[str, tuple[str, str, dict[str, Any]]] = {
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--suite", action="append", choices=sorted(SUITES),
-                        help="suite(s) to run (repeatable; default: core, optics, sim; 'nodes' "
+                        help="suite(s) to run (repeatable; default: core, processor, optics, sim; "
+                             "'nodes' "
                              "and 'soak' start ROS processes on loopback)")
     parser.add_argument("--minutes", type=float, default=None,
                         help="soak: minutes of 100 Hz stream (default 60; --quick 0.5)")
@@ -53,7 +55,7 @@ def _suite(name: str) -> Callable[..., Any] | None:
 
 
 def run(args: argparse.Namespace) -> int:
-    names = args.suite or ["core", "optics", "sim"]
+    names = args.suite or ["core", "processor", "optics", "sim"]
     if (args.minutes is not None or args.speed is not None) and "soak" not in names:
         print("ttimpact bench: --minutes and --speed apply to --suite soak only",
               file=sys.stderr)

@@ -113,7 +113,7 @@ from ttimpact_ros.core.statistics import mcnemar_exact, wilson_interval
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, level_of, wrap_deg)
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, field_in_flow_gap,
-                                               resolve_calibration)
+                                               level_thresholds, resolve_calibration)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.camera import PanoramicCamera
@@ -437,8 +437,7 @@ class _OracleSource:
     def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *, lateral: bool) -> None:
         self.scene = world.scene
         self.fields = ring_fields(values)
-        self.levels = (float(values["level_alert_s"]), float(values["level_warning_s"]),
-                       float(values["level_monitor_s"]))
+        self.levels = level_thresholds(values)
         angle = _min_flow_angle(values)
         self.blind = [lateral and _blind(rf.azimuth_deg, angle) for rf in self.fields]
         self.height_mm = float(PanoramicCamera().height_mm)

@@ -76,7 +76,7 @@ from ttimpact_ros.core.receptive_field import (BaseReceptiveField, ReceptiveFiel
                                                paper_receptive_field, parse_receptive_fields)
 from ttimpact_ros.core.responses import segment_response
 from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, Estimator, level_of,
-                                                resolve_calibration)
+                                                level_thresholds, resolve_calibration)
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.experiment import (TABLE3, Background, RailRecording,
                                          background_by_name, quick_grid)
@@ -441,9 +441,7 @@ class FieldReadout:
         return rate_to_tti(rate, float(self.values["calibration.max_tti_s"]))
 
     def level(self, tti: float) -> int:
-        v = self.values
-        return level_of(tti, float(v["level_alert_s"]), float(v["level_warning_s"]),
-                        float(v["level_monitor_s"]))
+        return level_of(tti, *level_thresholds(self.values))
 
 
 def readout_traces(ev: GridEvaluation, readout: FieldReadout

@@ -114,6 +114,13 @@ def check_level_order(alert_s: float, warning_s: float, monitor_s: float) -> Non
                          f"level_monitor_s, got {alert_s:g}, {warning_s:g}, {monitor_s:g}")
 
 
+def level_thresholds(values: Mapping[str, Any]) -> tuple[float, float, float]:
+    """``(alert, warning, monitor)`` seconds of the processor parameters ``level_*_s``, in the
+    order :func:`level_of` takes them."""
+    return (float(values["level_alert_s"]), float(values["level_warning_s"]),
+            float(values["level_monitor_s"]))
+
+
 def level_of(tti: float, alert_s: float, warning_s: float, monitor_s: float) -> int:
     """The level of a time to impact (s) for thresholds already in order
     (:func:`check_level_order`): NaN -> UNKNOWN, ``<= alert_s`` -> ALERT, ``<= warning_s`` ->
@@ -545,9 +552,8 @@ def direction_agreement(measured_deg: float, expected_deg: float) -> float:
 def estimators_for(values: Mapping[str, Any], names: Iterable[str]) -> dict[str, Estimator]:
     """One :class:`Estimator` per receptive-field name for the processor parameters (the
     curves of :func:`resolve_calibration`)."""
-    return {n: Estimator(c, max_tti_s=values["calibration.max_tti_s"],
-                         level_alert_s=values["level_alert_s"],
-                         level_warning_s=values["level_warning_s"],
-                         level_monitor_s=values["level_monitor_s"],
+    alert, warning, monitor = level_thresholds(values)
+    return {n: Estimator(c, max_tti_s=values["calibration.max_tti_s"], level_alert_s=alert,
+                         level_warning_s=warning, level_monitor_s=monitor,
                          warmup_s=values["warmup_s"])
             for n, c in resolve_calibration(values, names).curves.items()}

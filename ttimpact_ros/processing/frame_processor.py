@@ -50,7 +50,9 @@ from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
                                                 FieldIntegrator, calibration_for,
                                                 direction_agreement, estimators_for,
-                                                field_in_flow_gap, level_of, warmup_factor)
+                                                field_in_flow_gap, level_of, level_thresholds,
+                                                warmup_factor)
+from ttimpact_ros.processing.processor_schema import INTERPOLATION_KEYS
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -201,9 +203,9 @@ class FrameProcessor:
         """The interpolation readout when ``readout`` asks for it (else ``None``)."""
         if values.get("readout", "energy") != "interpolation":
             return None
+        # the settings are the schema's interp_* parameters, named without the prefix
         return GradientFlow(rfs, InterpolationSettings(
-            gap_frames=int(values["interp_gap_frames"]), tau_s=float(values["interp_tau_s"]),
-            blur_px=float(values["interp_blur_px"]), min_t=float(values["interp_min_t"])))
+            **{k.removeprefix("interp_"): values[k] for k in INTERPOLATION_KEYS}))
 
     # -- warm start and live parameter changes --------------------------------------------
     @staticmethod
@@ -490,9 +492,7 @@ class FrameProcessor:
         if math.isfinite(tti):
             need = 2.0 * float(v["interp_min_t"])
             conf *= 1.0 if need <= 0 else min(1.0, t_stat / need)
-        level = level_of(tti, float(v["level_alert_s"]), float(v["level_warning_s"]),
-                         float(v["level_monitor_s"]))
-        return tti, conf, level
+        return tti, conf, level_of(tti, *level_thresholds(v))
 
     # -- one frame ---------------------------------------------------------------------------
     def process(self, stamp_s: float, frame: np.ndarray, *, stages: bool = False,

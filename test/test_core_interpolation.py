@@ -124,7 +124,7 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert processor_values()["readout"] == "interpolation"          # #5's default
     assert processor_values(algorithm=4)["readout"] == "energy"      # the paper's readout
     proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy"}))
-    assert proc.interpolation is None and proc.calibration.geometry == ()
+    assert proc.readout.name == "energy" and proc.calibration.geometry == ()
     tex = _texture(contrast=0.4)
     u = 0.1                                 # columns per frame: left approaches, right recedes
     for k in range(50):
@@ -147,7 +147,7 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert all(math.isnan(e[2]["time_to_impact_s"]) for e in out[-50:])    # heading: no flow
     # and back: the calibrated energy again
     proc.commit(proc.prepare({"readout": "energy"}, warm=False))
-    assert proc.interpolation is None and proc.calibration.geometry == ()
+    assert proc.readout.name == "energy" and proc.calibration.geometry == ()
 
 
 def test_readout_and_its_parameters_are_validated() -> None:

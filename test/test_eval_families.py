@@ -195,5 +195,5 @@ def test_the_interpolation_readout_reads_the_rail_seconds_from_the_geometry(tiny
     with pytest.raises(ValueError, match="passes azimuth 90"):
         F.evaluate_families(5, families=["grass"], readout="interpolation",
                             field_spec="right:-90:0:2:8")
-    with pytest.raises(ValueError, match="readout must be"):
+    with pytest.raises(ValueError, match=r"unknown readout .dis. \(choices: energy, interpolation\)"):
         F.evaluate_families(5, families=["grass"], readout="dis")

@@ -98,7 +98,7 @@ def test_calibrate_from_report_writes_a_file_the_processor_uses(report, tmp_path
         assert est == pytest.approx(t, rel=0.25)
     # the processor loads it: an energy far below the curve is "nothing approaching"
     proc = OfflineProcessor({"calibration_file": str(cal_path)})
-    assert math.isinf(proc.estimators["left"].tti(cal.A - 1.0))
+    assert math.isinf(proc.readout.estimators["left"].tti(cal.A - 1.0))
 
 
 def test_calibrate_csv_recovers_a_known_curve(tmp_path, capsys) -> None:

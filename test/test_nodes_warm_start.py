@@ -242,11 +242,11 @@ def test_prepare_touches_nothing_until_commit_and_fails_whole():
     fp = FrameProcessor(processor_values({"receptive_fields": ["left:90:0:2:8"]}, algorithm=4))
     tex = MovingTexture(10)
     fp.process(1.0, tex.mono16(0))
-    before = (dict(fp.values), fp.pipeline.params.values, fp.receptive_fields, fp.estimators)
+    before = (dict(fp.values), fp.pipeline.params.values, fp.receptive_fields, fp.readout.estimators)
     prep = fp.prepare({"receptive_fields": ["a:0:0:4:8", "b:180:0:4:8"], "lmc_gain": 2.0,
                        "level_alert_s": 0.5})
     assert (dict(fp.values), fp.pipeline.params.values, fp.receptive_fields,
-            fp.estimators) == before
+            fp.readout.estimators) == before
     r = fp.process(1.01, tex.mono16(1))
     assert [e["receptive_field"] for e in r.estimates] == ["left"]
     fp.commit(prep)

@@ -85,7 +85,7 @@ def _assert_energy_margin(run: dict[str, np.ndarray], proc: FrameProcessor, name
                           label: str) -> None:
     """The margin the issue asks for: the no-motion energy's 99th percentile below the
     energy of the field's longest calibrated time to impact."""
-    cal = proc.estimators[name].calibration
+    cal = proc.readout.estimators[name].calibration
     e_longest = float(cal.tti_to_energy(cal.tti_max))
     p99 = float(np.percentile(run[f"{name}.energy"], 99))
     print(f"\n{label} {name}: no-motion energy p99 {p99:.4f} vs E({cal.tti_max:g} s) = "
@@ -233,13 +233,13 @@ def test_process_bag_defaults_give_fitted_seconds() -> None:
     geometry, the looming field through its fit); with the energy readout, fitted seconds
     within the calibrated range for an energy inside it, UNKNOWN for an uncalibrated field."""
     default = OfflineProcessor({})
-    assert default.interpolation is not None and len(default.calibration.geometry) == 10
+    assert default.readout.by_geometry and len(default.calibration.geometry) == 10
     assert default.calibration.curves["ahead"] is not None and not default.calibration.mismatch
     proc = OfflineProcessor({"receptive_fields": [*FIELDS, "front:0:0:4:8"], "readout": "energy"})
     cal = load_calibrations(REPO / "config" / f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml")
     assert proc.algorithm == DEFAULT_ALGORITHM
-    assert proc.estimators["left"].calibration.to_mapping() == cal["left"].to_mapping()
+    assert proc.readout.estimators["left"].calibration.to_mapping() == cal["left"].to_mapping()
     mid = float(cal["left"].tti_to_energy(3.0))
-    assert proc.estimators["left"](mid).time_to_impact_s == pytest.approx(3.0, rel=1e-6)
-    assert math.isinf(proc.estimators["left"](0.0).time_to_impact_s)     # no motion
-    assert math.isnan(proc.estimators["front"](mid).time_to_impact_s)    # uncalibrated
+    assert proc.readout.estimators["left"](mid).time_to_impact_s == pytest.approx(3.0, rel=1e-6)
+    assert math.isinf(proc.readout.estimators["left"](0.0).time_to_impact_s)     # no motion
+    assert math.isnan(proc.readout.estimators["front"](mid).time_to_impact_s)    # uncalibrated

@@ -56,12 +56,19 @@ class PipelineOutput:
     flow : receptive-field name -> ``(E_h, E_v)``: the field means of the EMD's horizontal
         (+ towards increasing column) and vertical (+ up) outputs, low-passed as the LPTC
         (:meth:`~ttimpact_ros.core.lptc.LPTC.field_flow`); floats, or ``(B,)`` arrays.
+    photoreceptor : a single stream's photoreceptor output (its input where the stage is off;
+        world-fixed when derotated; the stage's buffer, valid until the next step), what a
+        readout beside the EMD reads (:mod:`.interpolation`); ``None`` for a batch.
+    shift_cols : the columns the stage images are shifted by from the camera's azimuths
+        (0 without a yaw).
     """
 
     lptc: np.ndarray
     receptive_fields: dict[str, Any]
     stages: dict[str, np.ndarray] = field(default_factory=dict)
     flow: dict[str, tuple[Any, Any]] = field(default_factory=dict)
+    photoreceptor: np.ndarray | None = None
+    shift_cols: float = 0.0
 
 
 class Pipeline:
@@ -107,11 +114,6 @@ class Pipeline:
         self._shape: tuple[int, ...] | None = None
         self._chunks: list[Pipeline] = []
         self.frames = 0
-        #: the last single-stream step's photoreceptor output (its input where the stage is
-        #: off; world-fixed when derotated) and the columns it is shifted by from the
-        #: camera's azimuths: what a readout beside the EMD reads (:mod:`.interpolation`)
-        self.last_photoreceptor: np.ndarray | None = None
-        self.last_shift_cols = 0.0
 
     # -- parameters ----------------------------------------------------------------------
     @property
@@ -254,8 +256,6 @@ class Pipeline:
                 out["pr_adaptation"] = adaptation.copy()
         else:
             pr = adaptation = x
-        if pr.ndim == 2:
-            self.last_photoreceptor, self.last_shift_cols = pr, shift
         lmc = self.lamina.step(pr, dt=dt, params=p) if p["lamina_enabled"] else pr
         if record and p["lamina_enabled"]:
             out["lamina"] = lmc.copy()
@@ -300,7 +300,8 @@ class Pipeline:
         flows = {n: ((float(flow[0, i]), float(flow[1, i])) if scalar else
                      (flow[0, i].astype(np.float64), flow[1, i].astype(np.float64)))
                  for i, n in enumerate(names)}
-        return PipelineOutput(lptc=lptc, receptive_fields=rf_values, stages=out, flow=flows)
+        return PipelineOutput(lptc=lptc, receptive_fields=rf_values, stages=out, flow=flows,
+                              photoreceptor=pr if scalar else None, shift_cols=shift)
 
     def run(self, frames: Iterable[np.ndarray], dt: float | Iterable[float]) -> dict[str, np.ndarray]:
         """Convenience: step through ``frames`` and return each receptive field's trace

@@ -109,7 +109,8 @@ from ttimpact_ros.core.receptive_field import (BaseReceptiveField, paper_recepti
 from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, LEVEL_UNKNOWN, Estimator,
                                                 field_in_flow_gap, resolve_calibration)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
-from ttimpact_ros.processing.processor_schema import INTERPOLATION_KEYS, processor_values
+from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.readouts import EnergyReadout, readout_class
 from ttimpact_ros.sim.motion import StartStop, Trajectory
 from ttimpact_ros.sim.scene import Scene
 from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
@@ -715,8 +716,8 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
         "algorithm": int(values["algorithm"]),
         "receptive_fields": list(values["receptive_fields"]),
         "readout": values["readout"],
-        "interpolation": {k: values[k] for k in INTERPOLATION_KEYS}
-        if values["readout"] == "interpolation" else None,
+        # the readout's own parameters (none: null, as the JSONs written before)
+        "interpolation": {k: values[k] for k in readout_class(values["readout"]).keys} or None,
         "calibration_file": values["calibration_file"],
         "calibration": {"source": choice.source, "path": choice.path or None,
                         "uncalibrated": choice.uncalibrated, "describe": choice.describe()},
@@ -1105,9 +1106,9 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
     drive judges many calibrations. Confidence is not recorded, so the direction agreement is
     not needed. ``method``: whose responses and estimates (``tti`` or ``dis``). The ``tti``
     responses are energies only under ``readout: energy``; anything else raises."""
-    if method == "tti" and values.get("readout") != "energy":
+    if method == "tti" and readout_class(values["readout"]).by_geometry:
         raise ValueError("reestimate maps recorded motion energies: drive with readout "
-                         f"'energy', not {values.get('readout')!r}")
+                         f"'{EnergyReadout.name}', not {values['readout']!r}")
     gap = float(values["min_flow_angle_deg"])
     out = []
     for r in results:

@@ -78,6 +78,7 @@ from ttimpact_ros.core.responses import segment_response
 from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, Estimator, level_of,
                                                 level_thresholds, resolve_calibration)
 from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.readouts import InterpolationReadout, readout_class
 from ttimpact_ros.sim.experiment import (TABLE3, Background, RailRecording,
                                          background_by_name, quick_grid)
 from ttimpact_ros.sim.scene import Scene
@@ -426,7 +427,8 @@ class FieldReadout:
         if not rf.needs_translational_flow:
             raise ValueError(f"{spec!r}: the interpolation readout reads ring fields, not "
                              "looming ones")
-        ov = {**dict(params or {}), "readout": "interpolation", "receptive_fields": [spec]}
+        ov = {**dict(params or {}), "readout": InterpolationReadout.name,
+              "receptive_fields": [spec]}
         return cls(processor_values(ov, algorithm=algorithm), rf.name)
 
     @property
@@ -599,9 +601,7 @@ def evaluate_families(algorithm: int, params: Mapping[str, Any] | None = None, *
     names = list(families) if families is not None else list(FAMILIES)
     for n in names:
         family_by_name(n)
-    if readout not in ("energy", "interpolation"):
-        raise ValueError(f"readout must be 'energy' or 'interpolation', got {readout!r}")
-    if readout == "interpolation":
+    if readout_class(readout).by_geometry:
         return _interpolation_families(algorithm, params, names, tuned_on, quick, cache_dir,
                                        jobs, progress, also, field_spec)
     if field_spec is not None:
@@ -662,7 +662,7 @@ def _interpolation_families(algorithm: int, params: Mapping[str, Any] | None,
     if rf.azimuth_deg != paper_receptive_field().azimuth_deg:
         raise ValueError(f"{rf.spec()!r}: the rail's target passes azimuth "
                          f"{paper_receptive_field().azimuth_deg:g} deg")
-    out: dict[str, Any] = {"algorithm": algorithm, "readout": "interpolation",
+    out: dict[str, Any] = {"algorithm": algorithm, "readout": InterpolationReadout.name,
                            "receptive_field": rf.spec(),
                            "calibration": "none: seconds from the geometry",
                            "calibration_curve": None, "also": {}, "quick": quick,

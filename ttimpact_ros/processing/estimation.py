@@ -87,7 +87,6 @@ it existed, or by hand) is not checked.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -97,7 +96,8 @@ from typing import Any, Iterable, Mapping
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibration_file
 from ttimpact_ros.core.config_files import calibration_file_name, find_config
-from ttimpact_ros.core.receptive_field import angle_from_axis_deg, parse_receptive_fields
+from ttimpact_ros.core.receptive_field import (BaseReceptiveField, angle_from_axis_deg,
+                                              parse_receptive_fields)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 
 #: Level constants; equal to ``ttimpact_msgs/msg/TimeToImpact.LEVEL_*`` (tested).
@@ -394,24 +394,6 @@ def resolve_calibration(values: Mapping[str, Any], names: Iterable[str]) -> Cali
                              else dict(fitted.windows), windows=windows)
 
 
-def calibration_for(values: Mapping[str, Any],
-                    receptive_fields: Iterable[Any]) -> CalibrationChoice:
-    """:func:`resolve_calibration` for receptive-field objects: the fields at the heading or
-    the tail (``min_flow_angle_deg``; :func:`field_in_flow_gap`) are left out of the curves and
-    listed as ``no_flow`` -- what the processor reports in its logs and diagnostics."""
-    rfs = list(receptive_fields)
-    gap = float(values["min_flow_angle_deg"])
-    no_flow = tuple(rf.name for rf in rfs if field_in_flow_gap(rf, gap))
-    geometry: tuple[str, ...] = ()
-    if values.get("readout", "energy") == "interpolation":
-        # the ring's seconds come from the geometry; looming fields keep their curves
-        geometry = tuple(rf.name for rf in rfs if rf.name not in no_flow
-                         and getattr(rf, "needs_translational_flow", True))
-    choice = resolve_calibration(values, [rf.name for rf in rfs
-                                          if rf.name not in no_flow and rf.name not in geometry])
-    return dataclasses.replace(choice, no_flow=no_flow, geometry=geometry)
-
-
 @dataclass(frozen=True)
 class Estimate:
     time_to_impact_s: float
@@ -532,10 +514,10 @@ def in_flow_gap(azimuth_deg: float, min_flow_angle_deg: float) -> bool:
     return angle_from_axis_deg(azimuth_deg) < float(min_flow_angle_deg)
 
 
-def field_in_flow_gap(rf: Any, min_flow_angle_deg: float) -> bool:
+def field_in_flow_gap(rf: BaseReceptiveField, min_flow_angle_deg: float) -> bool:
     """:func:`in_flow_gap` for a receptive field: never for a kind that does not measure
     translational flow (``needs_translational_flow`` false, e.g. ``looming``)."""
-    if not getattr(rf, "needs_translational_flow", True):
+    if not rf.needs_translational_flow:
         return False
     return in_flow_gap(rf.azimuth_deg, min_flow_angle_deg)
 

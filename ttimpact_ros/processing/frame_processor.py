@@ -35,10 +35,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ttimpact_ros.core import _kernels
-from ttimpact_ros.core.derotation import shift_columns
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.intensity import intensity_scale
-from ttimpact_ros.core.interpolation import GradientFlow, InterpolationSettings, rate_to_tti
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, flow_direction_deg,
                                               parse_receptive_fields,
@@ -48,11 +46,8 @@ from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
-                                                FieldIntegrator, calibration_for,
-                                                direction_agreement, estimators_for,
-                                                field_in_flow_gap, level_of, level_thresholds,
-                                                warmup_factor)
-from ttimpact_ros.processing.processor_schema import INTERPOLATION_KEYS
+                                                direction_agreement, field_in_flow_gap)
+from ttimpact_ros.processing.readouts import Readout, calibration_for, readout_class
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -119,13 +114,10 @@ class Prepared:
     values: dict[str, Any]
     pipeline_params: ParamSet | None = None
     receptive_fields: list[BaseReceptiveField] | None = None
-    estimators: dict[str, Any] | None = None
+    #: the readout after the change (:meth:`Readout.prepared`; it shares what it keeps)
+    readout: Readout | None = None
     front_end: Any = None
     lens: Any = None
-    #: the interpolation readout rebuilt (``readout``, ``interp_*`` or the fields changed;
-    #: its value ``None`` then means the readout is off)
-    interpolation_changed: bool = False
-    interpolation: GradientFlow | None = None
     warm_s: float = 0.0
     compile_s: float = 0.0
     compile_error: str = ""
@@ -161,7 +153,7 @@ def precompile_out_of_process(values: Mapping[str, Any], *,
 def _precompile_child() -> None:
     """The child of :func:`precompile_out_of_process`: values (JSON) on stdin."""
     fp = FrameProcessor(json.load(sys.stdin))
-    fp._warm_pipeline(fp.pipeline.params, fp.receptive_fields, fp.estimators)
+    fp._warm_pipeline(fp.pipeline.params, fp.receptive_fields, fp.values)
 
 
 # -- the frame processor ---------------------------------------------------------------------
@@ -184,9 +176,8 @@ class FrameProcessor:
         self.receptive_fields = parse_receptive_fields(v["receptive_fields"])
         self.pipeline = Pipeline(self.algorithm, {n: v[n] for n in SCHEMA_BY_NAME},
                                  self.receptive_fields)
-        self.estimators = estimators_for(v, [rf.name for rf in self.receptive_fields])
-        self.integrator = FieldIntegrator(v.get("field_tau_s", 0.0))
-        self.interpolation = self._new_interpolation(v, self.receptive_fields)
+        #: how the fields' seconds are read (``readout``; :mod:`.readouts`), chosen once
+        self.readout: Readout = readout_class(v["readout"])(v, self.receptive_fields)
         self._lens: Any = None
         self._frontend: Any = None
         self._frontend_mode: str | None = None
@@ -196,16 +187,6 @@ class FrameProcessor:
         self.handled: Counter[str] = Counter()
         self.clipped = 0
         self.events: list[tuple[str, str]] = []
-
-    @staticmethod
-    def _new_interpolation(values: Mapping[str, Any], rfs: Sequence[BaseReceptiveField]
-                           ) -> GradientFlow | None:
-        """The interpolation readout when ``readout`` asks for it (else ``None``)."""
-        if values.get("readout", "energy") != "interpolation":
-            return None
-        # the settings are the schema's interp_* parameters, named without the prefix
-        return GradientFlow(rfs, InterpolationSettings(
-            **{k.removeprefix("interp_"): values[k] for k in INTERPOLATION_KEYS}))
 
     # -- warm start and live parameter changes --------------------------------------------
     @staticmethod
@@ -221,7 +202,7 @@ class FrameProcessor:
         ``panoramic``, each fed mono8, mono16 and 32FC1 synthetic frames), and the pipeline's
         kernels (loaded from numba's cache or compiled) and code paths on a scratch pipeline
         of the same algorithm, parameters, receptive fields and backend
-        (:data:`WARMUP_STEPS` steps) followed by the estimators.
+        (:data:`WARMUP_STEPS` steps) followed by a scratch readout.
 
         The live stream state (pipeline states, last stamp, counters) is not touched, so the
         next frame is processed exactly as without the warm-up. Returns the seconds spent.
@@ -232,13 +213,13 @@ class FrameProcessor:
             self._lens = self._load_lens()
         fe = self._front_end()
         self._warm_front_end(fe, self.values["input_mode"], self._lens)
-        self._warm_pipeline(self.pipeline.params, self.receptive_fields, self.estimators)
+        self._warm_pipeline(self.pipeline.params, self.receptive_fields, self.values)
         return time.perf_counter() - t0
 
     def prepare(self, changes: Mapping[str, Any], *, warm: bool = True,
                 out_of_process: bool = False) -> Prepared:
         """Build what accepted parameter ``changes`` (validated against the schema) need,
-        without touching the live state: parsed receptive fields, estimators, the pipeline's
+        without touching the live state: parsed receptive fields, the readout, the pipeline's
         new parameter set, a new front end; with ``warm`` also exercise them on synthetic
         frames (as :meth:`warm_up`). Raises ``ValueError`` (nothing changed) when the
         changes cannot be applied. Safe to call from another thread while :meth:`process`
@@ -265,12 +246,7 @@ class FrameProcessor:
             prep.receptive_fields = parse_receptive_fields(values["receptive_fields"])
         rfs = prep.receptive_fields if prep.receptive_fields is not None else \
             self.receptive_fields
-        if any(k.startswith("calibration") or k.startswith("level_") or k in
-               ("warmup_s", "receptive_fields") for k in changes):
-            prep.estimators = estimators_for(values, [rf.name for rf in rfs])
-        if any(k.startswith("interp_") or k in ("readout", "receptive_fields") for k in changes):
-            prep.interpolation_changed = True
-            prep.interpolation = self._new_interpolation(values, rfs)
+        prep.readout = self.readout.prepared(changes, values, rfs)
         lens = self._lens
         if "input_mode" in changes:
             if lens is None:
@@ -279,8 +255,7 @@ class FrameProcessor:
         if warm:
             if prep.front_end is not None:
                 self._warm_front_end(prep.front_end, values["input_mode"], lens)
-            self._warm_pipeline(prep.pipeline_params or self.pipeline.params, rfs,
-                                prep.estimators or self.estimators)
+            self._warm_pipeline(prep.pipeline_params or self.pipeline.params, rfs, values)
             prep.warm_s = time.perf_counter() - t0
         return prep
 
@@ -291,7 +266,7 @@ class FrameProcessor:
         rfs = parse_receptive_fields(values["receptive_fields"])
         try:
             with _kernels.compiled_only():
-                self._warm_pipeline(params, rfs, estimators_for(values, [r.name for r in rfs]))
+                self._warm_pipeline(params, rfs, values)
         except _kernels.NotCompiled:
             return False
         return True
@@ -306,13 +281,9 @@ class FrameProcessor:
         if prep.receptive_fields is not None:
             self.receptive_fields = prep.receptive_fields
             self.pipeline.receptive_fields = tuple(prep.receptive_fields)
-            self.integrator.reset()
-        if "field_tau_s" in prep.changes:          # the state carries over: no step
-            self.integrator.tau_s = float(prep.changes["field_tau_s"])
-        if prep.estimators is not None:
-            self.estimators = prep.estimators
-        if prep.interpolation_changed:      # a new readout starts empty: NaN for a gap
-            self.interpolation = prep.interpolation
+        if prep.readout is not None:
+            self.readout = prep.readout
+            self.readout.adopt(prep.changes)
         if prep.lens is not None and self._lens is None:
             self._lens = prep.lens
         if prep.front_end is not None:
@@ -338,13 +309,17 @@ class FrameProcessor:
                    scale=intensity_scale(dtype, mono16_bits=self.values["mono16_bits"]))
 
     def _warm_pipeline(self, params: ParamSet, rfs: Sequence[BaseReceptiveField],
-                       estimators: Mapping[str, Any]) -> None:
+                       values: Mapping[str, Any]) -> None:
+        """Exercise a scratch pipeline and a scratch readout of ``values`` (the live ones are
+        not touched)."""
         scratch = Pipeline(self.algorithm, params, rfs, backend=self.pipeline.backend)
+        readout = readout_class(values["readout"])(values, rfs)
         dt = 1.0 / self.values["nominal_rate_hz"]
         for k in range(WARMUP_STEPS):
             out = scratch.step(_synthetic_working(k), dt, stages=k == WARMUP_STEPS - 1)
-            for rf in rfs:
-                estimators[rf.name](float(out.receptive_fields[rf.name]), k * dt)
+            readout.step(out, dt)
+            for j in range(len(rfs)):
+                readout.estimate(j, k * dt, 1.0)
 
     # -- input -----------------------------------------------------------------------------
     @staticmethod
@@ -467,33 +442,6 @@ class FrameProcessor:
             return nominal, True
         return dt, False
 
-    def _read_interpolation(self, dt: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """The interpolation readout's ``(rate, t statistic)`` per field for the frame the
-        pipeline just stepped (``None`` when ``readout`` is ``energy``)."""
-        if self.interpolation is None:
-            return None
-        pr = self.pipeline.last_photoreceptor
-        assert pr is not None
-        shift = self.pipeline.last_shift_cols
-        back = (lambda m: shift_columns(m, -shift)) if shift else None
-        return self.interpolation.step(pr, dt, to_camera=back)
-
-    def _interpolated(self, rate: float, t_stat: float, running_s: float
-                      ) -> tuple[float, float, int]:
-        """Seconds, confidence and level of one field from the interpolation readout:
-        ``1 / rate`` (+inf beyond ``calibration.max_tti_s``), the processor's levels; the
-        confidence ramps over ``warmup_s`` and, for a finite time, with the t statistic
-        (1 from twice ``interp_min_t``)."""
-        v = self.values
-        tti = rate_to_tti(rate, float(v["calibration.max_tti_s"]))
-        if math.isnan(tti):
-            return tti, 0.0, LEVEL_UNKNOWN
-        conf = warmup_factor(running_s, float(v["warmup_s"]))
-        if math.isfinite(tti):
-            need = 2.0 * float(v["interp_min_t"])
-            conf *= 1.0 if need <= 0 else min(1.0, t_stat / need)
-        return tti, conf, level_of(tti, *level_thresholds(v))
-
     # -- one frame ---------------------------------------------------------------------------
     def process(self, stamp_s: float, frame: np.ndarray, *, stages: bool = False,
                 yaw_rad: float | None = None) -> FrameResult:
@@ -506,14 +454,12 @@ class FrameProcessor:
         dt, restart = self.interval(stamp)
         if restart:
             self.pipeline.reset()
-            self.integrator.reset()
-            if self.interpolation is not None:
-                self.interpolation.reset()
+            self.readout.reset()
         try:
             out = self.pipeline.step(work, dt, stages=stages, yaw_rad=yaw_rad)
         except ValueError as exc:
             raise FrameRejected("pipeline_rejected", str(exc)) from None
-        interp = self._read_interpolation(dt)
+        self.readout.step(out, dt)
         if restart:
             self._stream_start = stamp
         self._last_stamp = stamp
@@ -522,26 +468,14 @@ class FrameProcessor:
         estimates = []
         gap = float(self.values["min_flow_angle_deg"])
         for j, rf in enumerate(self.receptive_fields):
-            # the interpolation readout reads the ring; a looming field keeps its energy
-            # and curve (core/interpolation.py says why)
-            by_geometry = interp is not None and rf.needs_translational_flow
-            if by_geometry:
-                energy = float(interp[0][j])
-            else:
-                energy = self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)
+            energy = self.readout.value(j)
             direction = flow_direction_deg(*out.flow[rf.name])
             if field_in_flow_gap(rf, gap):
                 # no translational flow to measure there (estimation module docstring)
                 tti, conf, level, agree = math.nan, 0.0, LEVEL_UNKNOWN, math.nan
-            elif by_geometry:
-                assert interp is not None
-                agree = direction_agreement(direction, _expected_direction(rf))
-                tti, conf, level = self._interpolated(energy, float(interp[1][j]), running_s)
             else:
                 agree = direction_agreement(direction, _expected_direction(rf))
-                # a looming field claims expansion, not one flow direction: not weighted
-                weight = agree if rf.needs_translational_flow else 1.0
-                est = self.estimators[rf.name](energy, running_s, weight)
+                est = self.readout.estimate(j, running_s, agree)
                 tti, conf, level = est.time_to_impact_s, est.confidence, est.level
             estimates.append({
                 "receptive_field": rf.name, "azimuth_deg": float(rf.azimuth_deg),

@@ -29,6 +29,7 @@ from ttimpact_ros.core.receptive_field import (default_receptive_field_specs,
 from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
 from ttimpact_ros.processing.estimation import (AUTO_CALIBRATION, check_level_order, estimators_for,
                                                 parameter_calibration)
+from ttimpact_ros.processing.readouts import READOUTS
 
 
 @dataclass(frozen=True)
@@ -94,17 +95,9 @@ def string_array_param(name: str, default: list[str], description: str, *,
 #: heading and the tail.
 MIN_FLOW_ANGLE_DEG: float = 30.0
 
-#: Values of ``readout``: the calibrated motion energy (the paper's) or ours, the image speed
-#: by gradient interpolation (:mod:`ttimpact_ros.core.interpolation`).
-READOUTS: tuple[str, ...] = ("energy", "interpolation")
-
 #: The processor's readout defaults for the paper's algorithms (:func:`processor_defaults`).
 PAPER_READOUT: dict[str, Any] = {"readout": "energy",
                                  "receptive_fields": energy_receptive_field_specs()}
-
-#: The interpolation readout's own parameters (``readout: interpolation``).
-INTERPOLATION_KEYS: tuple[str, ...] = ("interp_gap_frames", "interp_tau_s", "interp_blur_px",
-                                       "interp_min_t")
 
 #: Short names for the tables below (and the camera and replay nodes' tables).
 _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, string_param,
@@ -145,7 +138,7 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "of the energy so that longer times can be told from none; a calibration holds only "
        "for the value it was fitted with (the shipped files: 0; "
        "config/calibration_algorithm5_tau02.yaml: 0.2)"),
-    _c("readout", "interpolation", READOUTS,
+    _c("readout", "interpolation", tuple(READOUTS),
        "how a receptive field's seconds are read: 'interpolation' (the default; ours) = the "
        "image speed by gradient interpolation on the photoreceptor output, seconds = "
        "|sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; "

@@ -23,7 +23,7 @@ import shlex
 import sys
 from typing import Any
 
-from ttimpact_ros.processing.estimation import calibration_for
+from ttimpact_ros.processing.readouts import calibration_for
 from ttimpact_ros.tools.measure_accuracy import add_evaluation_arguments
 from ttimpact_ros.tools.process_bag import overrides_from_args, warn_untrusted_calibration
 

@@ -209,10 +209,6 @@ class RecordingWriter:
         self._count = 0
         self._last_t = -math.inf
 
-    @property
-    def frames_written(self) -> int:
-        return self._count
-
     def write(self, frame: np.ndarray, timestamp_s: float) -> None:
         """Append one frame with its timestamp (seconds)."""
         if self._f is None:

@@ -9,7 +9,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from ttimpact_ros.core.intensity import ENCODING_DTYPES, intensity_scale, to_float01
+from ttimpact_ros.core.intensity import ENCODING_DTYPES, intensity_scale
 
 
 @dataclass(frozen=True)
@@ -130,10 +130,6 @@ class FrameSource(abc.ABC):
         """Native value -> [0, 1] intensity factor (see
         :func:`ttimpact_ros.core.intensity.intensity_scale`)."""
         return intensity_scale(self._info.encoding, self._info.bit_depth)
-
-    def to_float(self, frame: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
-        """A frame of this source as linear float32 intensities in [0, 1] (not clipped)."""
-        return to_float01(frame, self._info.bit_depth, out=out)
 
     @abc.abstractmethod
     def _iter(self) -> Iterator[tuple[float, np.ndarray]]:

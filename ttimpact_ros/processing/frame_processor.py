@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -81,6 +81,23 @@ class FrameRejected(Exception):
     def __init__(self, reason: str, detail: str) -> None:
         super().__init__(detail)
         self.reason, self.detail = reason, detail
+
+
+@dataclass(frozen=True)
+class StreamSettings:
+    """The processor parameters of the input and timing path, typed once from the complete
+    (schema-validated) values; the processor schema documents each."""
+
+    input_mode: str
+    lens_file: str
+    mono16_bits: int
+    nominal_rate_hz: float
+    max_frame_gap_s: float
+    min_flow_angle_deg: float
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> "StreamSettings":
+        return cls(**{f.name: values[f.name] for f in fields(cls)})
 
 
 @dataclass
@@ -172,6 +189,7 @@ class FrameProcessor:
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)
         v = self.values
+        self.settings = StreamSettings.from_values(v)
         self.algorithm = int(v["algorithm"])
         self.receptive_fields = parse_receptive_fields(v["receptive_fields"])
         self.pipeline = Pipeline(self.algorithm, {n: v[n] for n in SCHEMA_BY_NAME},
@@ -212,7 +230,7 @@ class FrameProcessor:
         if self._lens is None:
             self._lens = self._load_lens()
         fe = self._front_end()
-        self._warm_front_end(fe, self.values["input_mode"], self._lens)
+        self._warm_front_end(fe, self.settings.input_mode, self._lens)
         self._warm_pipeline(self.pipeline.params, self.receptive_fields, self.values)
         return time.perf_counter() - t0
 
@@ -275,6 +293,7 @@ class FrameProcessor:
         """Make a :meth:`prepare` result live (call between frames; nothing in it can fail
         any more, so a frame sees all of the change or none of it)."""
         self.values = prep.values
+        self.settings = StreamSettings.from_values(prep.values)
         if prep.pipeline_params is not None:
             self.pipeline.set_params(**{k: v for k, v in prep.changes.items()
                                         if k in SCHEMA_BY_NAME})
@@ -288,7 +307,7 @@ class FrameProcessor:
             self._lens = prep.lens
         if prep.front_end is not None:
             self._frontend = prep.front_end
-            self._frontend_mode = prep.values["input_mode"]
+            self._frontend_mode = self.settings.input_mode
             self._shapes.clear()
 
     def apply(self, changes: Mapping[str, Any]) -> None:
@@ -305,8 +324,8 @@ class FrameProcessor:
             shapes.append(tuple(lens.shape))
         for shape in shapes:
             for dtype in INPUT_DTYPES:
-                fe(_synthetic_native(shape, dtype, self.values["mono16_bits"]),
-                   scale=intensity_scale(dtype, mono16_bits=self.values["mono16_bits"]))
+                fe(_synthetic_native(shape, dtype, self.settings.mono16_bits),
+                   scale=intensity_scale(dtype, mono16_bits=self.settings.mono16_bits))
 
     def _warm_pipeline(self, params: ParamSet, rfs: Sequence[BaseReceptiveField],
                        values: Mapping[str, Any]) -> None:
@@ -314,7 +333,7 @@ class FrameProcessor:
         not touched)."""
         scratch = Pipeline(self.algorithm, params, rfs, backend=self.pipeline.backend)
         readout = readout_class(values["readout"])(values, rfs)
-        dt = 1.0 / self.values["nominal_rate_hz"]
+        dt = 1.0 / self.settings.nominal_rate_hz
         for k in range(WARMUP_STEPS):
             out = scratch.step(_synthetic_working(k), dt, stages=k == WARMUP_STEPS - 1)
             readout.step(out, dt)
@@ -341,7 +360,7 @@ class FrameProcessor:
             raise FrameRejected("malformed", f"malformed image: {exc}") from None
 
     def _load_lens(self) -> Any:
-        path = self.values["lens_file"]
+        path = self.settings.lens_file
         return LensCalibration.from_yaml(path) if path else LensCalibration.default()
 
     @staticmethod
@@ -349,7 +368,7 @@ class FrameProcessor:
         return FrontEnd(lens, input_kind={"panoramic": "panorama"}.get(mode, mode))
 
     def _front_end(self) -> Any:
-        mode = self.values["input_mode"]
+        mode = self.settings.input_mode
         if self._frontend is None or self._frontend_mode != mode:
             if self._lens is None:
                 self._lens = self._load_lens()
@@ -372,7 +391,7 @@ class FrameProcessor:
             raise FrameRejected("unsupported_encoding", f"unsupported pixel type {arr.dtype} "
                                 "(accepted: mono8, mono16, 32FC1)")
         rows, cols = arr.shape
-        mode = self.values["input_mode"]
+        mode = self.settings.input_mode
         fe = self._front_end()
         lens_shape = tuple(self._lens.shape)
         shape = (rows, cols)
@@ -393,7 +412,7 @@ class FrameProcessor:
                     self._frontend = None
                     fe = self._front_end()
                 self._shapes.add(shape)
-        scale = intensity_scale(arr.dtype, mono16_bits=self.values["mono16_bits"])
+        scale = intensity_scale(arr.dtype, mono16_bits=self.settings.mono16_bits)
         if arr.dtype.kind == "f":
             if arr.size <= 4 * N_ROWS * N_COLS or shape == (N_ROWS, N_COLS):
                 if not np.all(np.isfinite(arr)):
@@ -411,7 +430,7 @@ class FrameProcessor:
                                     f"got [{lo:g}, {hi:g}]")
         elif hi > 1.0 + 1e-6:
             self.clipped += 1
-            self.events.append(("clipped", f"integer data exceed {self.values['mono16_bits']} "
+            self.events.append(("clipped", f"integer data exceed {self.settings.mono16_bits} "
                                 f"bits (max {hi:g} of 1); clipped: check mono16_bits"))
         np.clip(work, 0.0, 1.0, out=work)
         return work
@@ -420,11 +439,11 @@ class FrameProcessor:
     def interval(self, stamp: float) -> tuple[float, bool]:
         """Frame interval for ``stamp`` and whether the stream restarts; or
         :class:`FrameRejected`."""
-        nominal = 1.0 / self.values["nominal_rate_hz"]
+        nominal = 1.0 / self.settings.nominal_rate_hz
         if self._last_stamp is None:
             return nominal, True
         dt = stamp - self._last_stamp
-        gap = self.values["max_frame_gap_s"]
+        gap = self.settings.max_frame_gap_s
         if abs(dt) < MIN_DT_S:
             raise FrameRejected("duplicate_stamp",
                                 f"stamp {stamp:.6f} repeats the previous frame's")
@@ -466,7 +485,7 @@ class FrameProcessor:
         start = self._stream_start if self._stream_start is not None else stamp
         running_s = stamp - start  # a stream may start at stamp 0.0
         estimates = []
-        gap = float(self.values["min_flow_angle_deg"])
+        gap = float(self.settings.min_flow_angle_deg)
         for j, rf in enumerate(self.receptive_fields):
             energy = self.readout.value(j)
             direction = flow_direction_deg(*out.flow[rf.name])

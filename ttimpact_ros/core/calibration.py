@@ -505,6 +505,136 @@ def _group_sigma(groups: Sequence[NDArray[np.float64]]) -> NDArray[np.float64] |
     return np.where(ok, sd, np.median(sd[ok]))
 
 
+def _check_fixed(fixed: Mapping[str, float] | None) -> dict[str, float]:
+    """The fixed parameters (default ``{"C": 1.0}``), rejecting names eq. 18 does not have."""
+    fixed = dict({"C": 1.0} if fixed is None else fixed)
+    unknown = sorted(set(fixed) - set(PARAM_NAMES))
+    if unknown:
+        raise ValueError(f"unknown fixed parameter(s) {unknown}; choose from {PARAM_NAMES}")
+    return fixed
+
+
+def _grouped_responses(tti: ArrayLike, responses: ArrayLike, sigma: ArrayLike | None,
+                       rtol: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                             NDArray[np.int64], NDArray[np.float64] | None]:
+    """(TTI per group, mean response, count, deviation or None) per TTI group."""
+    t_g, groups = group_by_tti(tti, responses, rtol=rtol)
+    for g in groups:
+        if not np.all(np.isfinite(g)):
+            raise ValueError("responses must be finite")
+    mean = np.array([g.mean() for g in groups])
+    n = np.array([g.size for g in groups], dtype=np.int64)
+    if sigma is None:
+        return t_g, mean, n, _group_sigma(groups)
+    sig = np.asarray(sigma, dtype=float).ravel()
+    if sig.size != t_g.size:
+        raise ValueError(f"sigma must have one value per TTI group ({t_g.size}), "
+                         f"got {sig.size}")
+    if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
+        raise ValueError("sigma must be finite and > 0")
+    return t_g, mean, n, sig
+
+
+class _FreeLogistic:
+    """Eq. 18 as a function of the free entries of the internal vector
+    ``z = (A, K, B, ln t0, ln V, C)``, the others taken from ``fixed`` (``Q = t0^B``)."""
+
+    def __init__(self, free: Sequence[str], fixed: Mapping[str, float]) -> None:
+        self.free = list(free)
+        self.fixed = fixed
+
+    def unpack(self, zf: Sequence[float]) -> dict[str, float]:
+        """The eq. 18 parameters for the free entries ``zf``."""
+        fixed = self.fixed
+        z = dict(zip(self.free, zf))
+        A = z.get("A", fixed.get("A"))
+        K = z.get("K", fixed.get("K"))
+        B = z.get("B", fixed.get("B"))
+        C = z.get("C", fixed.get("C"))
+        V = math.exp(z["V"]) if "V" in z else fixed["V"]
+        Q = math.exp(B * z["Q"]) if "Q" in z else fixed["Q"]
+        return dict(A=float(A), K=float(K), B=float(B), C=float(C), Q=float(Q), V=float(V))
+
+    def __call__(self, xx: NDArray[np.float64], *zf: float) -> NDArray[np.float64]:
+        """The curve at ``ln t = xx``; the signature ``curve_fit`` expects."""
+        return generalised_logistic(np.exp(xx), **self.unpack(zf))
+
+
+def _internal_bounds(x: NDArray[np.float64], lo: float, hi: float, scale: float,
+                     sgn: float) -> dict[str, tuple[float, float]]:
+    """Bounds of each internal parameter (:func:`fit_logistic`'s notes)."""
+    return {
+        "A": (lo - 10 * scale, lo + 0.49 * scale),
+        "K": (hi - 0.49 * scale, hi + 10 * scale),
+        "B": (1e-3, 30.0) if sgn > 0 else (-30.0, -1e-3),
+        "Q": (float(x.min()) - 5.0, float(x.max()) + 5.0),      # ln t0
+        "V": (math.log(0.02), math.log(50.0)),                  # ln V
+        "C": (0.05, 20.0),
+    }
+
+
+def _starts(free: Sequence[str], x: NDArray[np.float64], lo: float, hi: float, scale: float,
+            slope: float, sgn: float,
+            bounds_all: Mapping[str, tuple[float, float]]) -> list[list[float]]:
+    """Initial free vectors: asymptotes 10% outside the data, the logistic slope matched to
+    the least-squares slope, ``t0`` the geometric mid-range; V and B scaled per start."""
+    a0, k0 = lo - 0.1 * scale, hi + 0.1 * scale
+    b0 = float(np.clip(abs(4.0 * slope / (k0 - a0)), 0.05, 20.0)) * sgn
+    x0 = float(np.mean(x))
+    starts = []
+    for v0 in (1.0, 0.4, 2.5):
+        for bs in (1.0, 3.0):
+            z0 = {"A": a0, "K": k0, "B": float(np.clip(b0 * bs, *bounds_all["B"])),
+                  "Q": x0, "V": math.log(v0), "C": 1.0}
+            starts.append([z0[p] for p in free])
+    return starts
+
+
+def _best_fit(model: _FreeLogistic, x: NDArray[np.float64], mean: NDArray[np.float64],
+              sig: NDArray[np.float64] | None, starts: Sequence[Sequence[float]],
+              lb: Sequence[float], ub: Sequence[float],
+              max_nfev: int) -> tuple[float, NDArray[np.float64]]:
+    """(weighted cost, free vector) of the best converged start."""
+    # lazy: start-up time -- scipy.optimize costs ~0.4 s, and only fitting needs it (the live
+    # node evaluates the curve with numpy)
+    from scipy.optimize import OptimizeWarning, curve_fit
+
+    best: tuple[float, NDArray[np.float64]] | None = None
+    last_err: Exception | None = None
+    for z0 in starts:
+        z0 = np.clip(z0, np.nextafter(lb, np.inf), np.nextafter(ub, -np.inf))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", OptimizeWarning)
+                warnings.simplefilter("ignore", RuntimeWarning)
+                zf, _ = curve_fit(model, x, mean, p0=z0, sigma=sig, bounds=(lb, ub),
+                                  method="trf", max_nfev=max_nfev)
+        except (RuntimeError, ValueError) as exc:   # a start that does not converge
+            last_err = exc
+            continue
+        res = (mean - model(x, *zf)) / (sig if sig is not None else 1.0)
+        cost = float(np.sum(res ** 2))
+        if math.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, zf)
+    if best is None:
+        raise ValueError(f"the logistic fit did not converge ({last_err})")
+    return best
+
+
+def _table4(cal: LogisticCalibration, t_g: NDArray[np.float64], mean: NDArray[np.float64],
+            n: NDArray[np.int64], sd_rows: NDArray[np.float64]) -> list[Table4Row]:
+    """One Table 4 row per TTI group: the estimates at mean + sigma, mean, mean - sigma."""
+    rows = []
+    for k in range(t_g.size):
+        est = np.asarray(cal.energy_to_tti(np.array([mean[k] + sd_rows[k], mean[k],
+                                                     mean[k] - sd_rows[k]])), dtype=float)
+        rows.append(Table4Row(tti=float(t_g[k]), n=int(n[k]), energy_mean=float(mean[k]),
+                              energy_sigma=float(sd_rows[k]),
+                              estimate_plus_sigma=float(est[0]),
+                              estimate_mean=float(est[1]), estimate_minus_sigma=float(est[2])))
+    return rows
+
+
 def fit_logistic(tti: ArrayLike, responses: ArrayLike, sigma: ArrayLike | None = None, *,
                  fixed: Mapping[str, float] | None = None, name: str | None = None,
                  rtol: float = 0.005, max_nfev: int = 20000) -> LogisticFit:
@@ -549,25 +679,8 @@ def fit_logistic(tti: ArrayLike, responses: ArrayLike, sigma: ArrayLike | None =
     logistic slope matched to the least-squares slope of mean vs ln t, ``t0`` the geometric
     mid-range; several starts (V and B scaled) are tried and the lowest weighted cost kept.
     """
-    fixed = dict({"C": 1.0} if fixed is None else fixed)
-    unknown = sorted(set(fixed) - set(PARAM_NAMES))
-    if unknown:
-        raise ValueError(f"unknown fixed parameter(s) {unknown}; choose from {PARAM_NAMES}")
-    t_g, groups = group_by_tti(tti, responses, rtol=rtol)
-    for g in groups:
-        if not np.all(np.isfinite(g)):
-            raise ValueError("responses must be finite")
-    mean = np.array([g.mean() for g in groups])
-    n = np.array([g.size for g in groups], dtype=np.int64)
-    if sigma is None:
-        sig = _group_sigma(groups)
-    else:
-        sig = np.asarray(sigma, dtype=float).ravel()
-        if sig.size != t_g.size:
-            raise ValueError(f"sigma must have one value per TTI group ({t_g.size}), "
-                             f"got {sig.size}")
-        if not np.all(np.isfinite(sig)) or np.any(sig <= 0):
-            raise ValueError("sigma must be finite and > 0")
+    fixed = _check_fixed(fixed)
+    t_g, mean, n, sig = _grouped_responses(tti, responses, sigma, rtol)
     free = [p for p in ("A", "K", "B", "Q", "V", "C") if p not in fixed]
     if t_g.size < len(free):
         raise ValueError(f"{t_g.size} TTI groups cannot determine {len(free)} free parameters "
@@ -580,79 +693,18 @@ def fit_logistic(tti: ArrayLike, responses: ArrayLike, sigma: ArrayLike | None =
         raise ValueError("the mean response does not vary with TTI; nothing to fit")
     sgn = 1.0 if slope > 0 else -1.0
     scale = r if r > 0 else 1.0
-    # internal vector z = (A, K, B, ln t0, ln V, C); free entries are optimised
-    bounds_all = {
-        "A": (lo - 10 * scale, lo + 0.49 * scale),
-        "K": (hi - 0.49 * scale, hi + 10 * scale),
-        "B": (1e-3, 30.0) if sgn > 0 else (-30.0, -1e-3),
-        "Q": (float(x.min()) - 5.0, float(x.max()) + 5.0),      # ln t0
-        "V": (math.log(0.02), math.log(50.0)),                  # ln V
-        "C": (0.05, 20.0),
-    }
-
-    def unpack(zf: Sequence[float]) -> dict[str, float]:
-        z = dict(zip(free, zf))
-        A = z.get("A", fixed.get("A"))
-        K = z.get("K", fixed.get("K"))
-        B = z.get("B", fixed.get("B"))
-        C = z.get("C", fixed.get("C"))
-        V = math.exp(z["V"]) if "V" in z else fixed["V"]
-        Q = math.exp(B * z["Q"]) if "Q" in z else fixed["Q"]
-        return dict(A=float(A), K=float(K), B=float(B), C=float(C), Q=float(Q), V=float(V))
-
-    def model(xx: NDArray[np.float64], *zf: float) -> NDArray[np.float64]:
-        p = unpack(zf)
-        return generalised_logistic(np.exp(xx), **p)
-
-    a0, k0 = lo - 0.1 * scale, hi + 0.1 * scale
-    b0 = float(np.clip(abs(4.0 * slope / (k0 - a0)), 0.05, 20.0)) * sgn
-    x0 = float(np.mean(x))
-    starts = []
-    for v0 in (1.0, 0.4, 2.5):
-        for bs in (1.0, 3.0):
-            z0 = {"A": a0, "K": k0, "B": float(np.clip(b0 * bs, *bounds_all["B"])),
-                  "Q": x0, "V": math.log(v0), "C": 1.0}
-            starts.append([z0[p] for p in free])
+    bounds_all = _internal_bounds(x, lo, hi, scale, sgn)
+    model = _FreeLogistic(free, fixed)
+    starts = _starts(free, x, lo, hi, scale, slope, sgn, bounds_all)
     lb = [bounds_all[p][0] for p in free]
     ub = [bounds_all[p][1] for p in free]
-    # lazy: start-up time -- scipy.optimize costs ~0.4 s, and only fitting needs it (the live
-    # node evaluates the curve with numpy)
-    from scipy.optimize import OptimizeWarning, curve_fit
-
-    best: tuple[float, NDArray[np.float64]] | None = None
-    last_err: Exception | None = None
-    for z0 in starts:
-        z0 = np.clip(z0, np.nextafter(lb, np.inf), np.nextafter(ub, -np.inf))
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", OptimizeWarning)
-                warnings.simplefilter("ignore", RuntimeWarning)
-                zf, _ = curve_fit(model, x, mean, p0=z0, sigma=sig, bounds=(lb, ub),
-                                  method="trf", max_nfev=max_nfev)
-        except (RuntimeError, ValueError) as exc:   # a start that does not converge
-            last_err = exc
-            continue
-        res = (mean - model(x, *zf)) / (sig if sig is not None else 1.0)
-        cost = float(np.sum(res ** 2))
-        if math.isfinite(cost) and (best is None or cost < best[0]):
-            best = (cost, zf)
-    if best is None:
-        raise ValueError(f"the logistic fit did not converge ({last_err})")
-    p = unpack(best[1])
-    cal = LogisticCalibration(**p, tti_min=float(t_g.min()), tti_max=float(t_g.max()),
-                              name=name)
+    chi2, zf = _best_fit(model, x, mean, sig, starts, lb, ub, max_nfev)
+    cal = LogisticCalibration(**model.unpack(zf), tti_min=float(t_g.min()),
+                              tti_max=float(t_g.max()), name=name)
     fitted = np.asarray(cal.tti_to_energy(t_g), dtype=float)
     resid = mean - fitted
     sd_rows = sig if sig is not None else np.zeros_like(mean)
-    rows = []
-    for k in range(t_g.size):
-        est = np.asarray(cal.energy_to_tti(np.array([mean[k] + sd_rows[k], mean[k],
-                                                     mean[k] - sd_rows[k]])), dtype=float)
-        rows.append(Table4Row(tti=float(t_g[k]), n=int(n[k]), energy_mean=float(mean[k]),
-                              energy_sigma=float(sd_rows[k]),
-                              estimate_plus_sigma=float(est[0]),
-                              estimate_mean=float(est[1]), estimate_minus_sigma=float(est[2])))
     return LogisticFit(calibration=cal, tti=t_g, mean=mean,
                        sigma=sig if sig is not None else np.ones_like(mean), n=n,
-                       fitted=fitted, residuals=resid, chi2=best[0], free=tuple(free),
-                       table4=rows)
+                       fitted=fitted, residuals=resid, chi2=chi2, free=tuple(free),
+                       table4=_table4(cal, t_g, mean, n, sd_rows))

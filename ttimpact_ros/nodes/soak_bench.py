@@ -168,6 +168,108 @@ def _memory(samples: list[tuple[float, dict[str, int]]], t_warm: float) -> dict[
             "measured_over_s": float(t[-1] - t[0])}
 
 
+def _node_params(frames: str, rec: Path, n: int, speed: float
+                 ) -> tuple[dict[str, Any], dict[str, Any], list[str], tuple[str, list[str]]]:
+    """(camera-side parameters, processor parameters, processor ROS arguments, camera-side
+    node and its arguments) for the ``frames`` layout, looping ``rec`` for ``n`` frames."""
+    replay = {"source": str(rec), "pace": "rate", "rate_factor": float(speed),
+              "loop": True, "restamp": True, "max_frames": n, "start_delay_s": 1.0}
+    est_out = {f"qos_overrides.{absolute(ESTIMATE_TOPIC)}.publisher.depth": ESTIMATE_DEPTH,
+               "publish_lptc": False, "diagnostics_period_s": DIAGNOSTICS_PERIOD_S}
+    if frames == "full":
+        image_topic, proc_args = PANORAMA_TOPIC, PANORAMA_REMAP
+        source = ("composed", ["--replay", "--unwrap"])
+    else:
+        image_topic, proc_args = IMAGE_TOPIC, []
+        source = ("replay", [])
+    replay[f"qos_overrides.{absolute(image_topic)}.publisher.depth"] = DEPTH
+    proc_params = {**est_out, **reliable_input(image_topic, DEPTH)}
+    return replay, proc_params, proc_args, source
+
+
+def _wait_for_processor(est_sub: Any, processor: NodeProcess) -> None:
+    """Block until the processor publishes estimates (they must not go to nobody)."""
+    deadline = time.monotonic() + 60
+    while est_sub.get_publisher_count() == 0:
+        if time.monotonic() > deadline or not processor.alive():
+            raise RuntimeError("soak: processor did not start\n"
+                               + processor.output()[-3000:])
+        time.sleep(0.05)
+
+
+def _sample_until_eof(eof: Any, procs: dict[str, NodeProcess],
+                      samples: dict[str, list[tuple[float, dict[str, int]]]], wall_s: float,
+                      estimates: _Estimates, say: Callable[[str], None]) -> float:
+    """Sample the processes' resident memory until the replay's end of file; returns the
+    run's duration (s). Raises when a process exits or the end of file does not come."""
+    t0 = time.monotonic()
+    next_log = t0 + LOG_PERIOD_S
+    timeout = wall_s * 1.5 + 120
+    while not eof.wait_for(1, SAMPLE_PERIOD_S):
+        now = time.monotonic()
+        for name, p in procs.items():
+            if not p.alive():
+                raise RuntimeError(f"soak: the {name} process exited\n"
+                                   + p.output()[-3000:])
+            samples[name].append((now - t0, rss_kb(p.proc.pid)))
+        if now - t0 > timeout:
+            raise RuntimeError(f"soak: no end of file after {timeout:.0f} s\n"
+                               + procs["camera"].output()[-3000:])
+        if now >= next_log:
+            next_log += LOG_PERIOD_S
+            say(f"soak: {(now - t0) / 60:5.1f} min  estimates {len(estimates):>8}  "
+                f"processor RSS {samples['processor'][-1][1].get('VmRSS', 0) / 1024:.1f}"
+                f" MB  load {os.getloadavg()[0]:.2f}")
+    t_end = time.monotonic() - t0
+    for name, p in procs.items():
+        samples[name].append((t_end, rss_kb(p.proc.pid)))
+    return t_end
+
+
+def _drain(eof: Any, estimates: _Estimates) -> tuple[int, tuple[float, float, float]]:
+    """(frames published, load average) once the last estimates and counters are in."""
+    published = int(eof.messages[0].data)
+    deadline = time.monotonic() + 10.0
+    while len(estimates) < published and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(DIAGNOSTICS_PERIOD_S + 1.1)  # the nodes' last counts are published
+    return published, os.getloadavg()
+
+
+def _figures(frames: str, minutes: float, speed: float, estimates: _Estimates,
+             diags: _Diagnostics, samples: dict[str, list[tuple[float, dict[str, int]]]],
+             published: int, t_end: float, load: tuple[float, float, float]
+             ) -> dict[str, Any]:
+    """The soak's figures (module doc) from what the run collected."""
+    stamps, lat = estimates.arrays()
+    distinct = int(np.unique(stamps).size)
+    first = float(stamps.min()) if stamps.size else 0.0
+    t_warm = warmup_s(t_end)
+    # frames per second of stamps (restamped at publication: what the replay achieved)
+    span = float(stamps.max() - stamps.min()) if stamps.size > 1 else 0.0
+    achieved = (stamps.size - 1) / span if span > 0 else float("nan")
+    steady = lat[stamps >= first + t_warm] * 1e3  # restamped: stamps follow the wall clock
+    quarters = [float(np.percentile(q, 99)) for q in np.array_split(steady, 4) if q.size]
+    proc_diag, unwrap_diag = diags.find("pipeline"), diags.find("unwrap")
+    keys = ("frames_received", "frames_processed", "frames_published", "frames_dropped",
+            "frames_rejected", "processing_time_ms_p99", "unwrap_time_ms_p99")
+    return {
+        "frames": frames, "minutes": minutes, "speed": speed, "rate_hz": STREAM_HZ * speed,
+        "wall_s": t_end, "achieved_rate_hz": achieved, "warmup_s": t_warm,
+        "published": published, "estimated": distinct,
+        "drops": published - distinct,
+        "latency_p50_ms": float(np.percentile(steady, 50)) if steady.size else float("nan"),
+        "latency_p99_ms": float(np.percentile(steady, 99)) if steady.size else float("nan"),
+        "latency_max_ms": float(steady.max()) if steady.size else float("nan"),
+        "latency_p99_ms_by_quarter": quarters,
+        "processor": {**_memory(samples["processor"], t_warm),
+                      **{k: proc_diag[k] for k in keys if k in proc_diag}},
+        "camera_process": {**_memory(samples["camera"], t_warm),
+                           **{k: unwrap_diag[k] for k in keys if k in unwrap_diag}},
+        "load_avg": list(load),
+    }
+
+
 def soak(minutes: float = 60.0, *, speed: float = 1.0, frames: str = "full",
          log: Callable[[str], None] | None = print, workdir: str | Path | None = None
          ) -> dict[str, Any]:
@@ -183,18 +285,7 @@ def soak(minutes: float = 60.0, *, speed: float = 1.0, frames: str = "full",
     wall_s = n / (STREAM_HZ * speed)
     with tempfile.TemporaryDirectory(prefix="ttimpact_soak_", dir=workdir) as d:
         rec = Path(d) / f"{frames}.ttrec"
-        replay = {"source": str(rec), "pace": "rate", "rate_factor": float(speed),
-                  "loop": True, "restamp": True, "max_frames": n, "start_delay_s": 1.0}
-        est_out = {f"qos_overrides.{absolute(ESTIMATE_TOPIC)}.publisher.depth": ESTIMATE_DEPTH,
-                   "publish_lptc": False, "diagnostics_period_s": DIAGNOSTICS_PERIOD_S}
-        if frames == "full":
-            image_topic, proc_args = PANORAMA_TOPIC, PANORAMA_REMAP
-            source = ("composed", ["--replay", "--unwrap"])
-        else:
-            image_topic, proc_args = IMAGE_TOPIC, []
-            source = ("replay", [])
-        replay[f"qos_overrides.{absolute(image_topic)}.publisher.depth"] = DEPTH
-        proc_params = {**est_out, **reliable_input(image_topic, DEPTH)}
+        replay, proc_params, proc_args, source = _node_params(frames, rec, n, speed)
         say(f"soak: {minutes:g} min of {STREAM_HZ:g} Hz {frames} frames ({n} frames, "
             f"{wall_s / 60:.1f} min at speed {speed:g}), processor across processes; "
             f"load {os.getloadavg()[0]:.2f}")
@@ -212,72 +303,17 @@ def soak(minutes: float = 60.0, *, speed: float = 1.0, frames: str = "full",
             procs.append(processor)
             # written while the processor starts (both take seconds)
             (full_recording if frames == "full" else small_recording)(rec)
-            deadline = time.monotonic() + 60
-            while est_sub.get_publisher_count() == 0:  # estimates must not go to nobody
-                if time.monotonic() > deadline or not processor.alive():
-                    raise RuntimeError("soak: processor did not start\n"
-                                       + processor.output()[-3000:])
-                time.sleep(0.05)
+            _wait_for_processor(est_sub, processor)
             camera = NodeProcess(source[0], replay, args=source[1]).start()
             procs.append(camera)
-            t0 = time.monotonic()
-            next_log = t0 + LOG_PERIOD_S
-            timeout = wall_s * 1.5 + 120
-            while not eof.wait_for(1, SAMPLE_PERIOD_S):
-                now = time.monotonic()
-                for name, p in (("processor", processor), ("camera", camera)):
-                    if not p.alive():
-                        raise RuntimeError(f"soak: the {name} process exited\n"
-                                           + p.output()[-3000:])
-                    samples[name].append((now - t0, rss_kb(p.proc.pid)))
-                if now - t0 > timeout:
-                    raise RuntimeError(f"soak: no end of file after {timeout:.0f} s\n"
-                                       + camera.output()[-3000:])
-                if now >= next_log:
-                    next_log += LOG_PERIOD_S
-                    say(f"soak: {(now - t0) / 60:5.1f} min  estimates {len(estimates):>8}  "
-                        f"processor RSS {samples['processor'][-1][1].get('VmRSS', 0) / 1024:.1f}"
-                        f" MB  load {os.getloadavg()[0]:.2f}")
-            t_end = time.monotonic() - t0
-            for name, p in (("processor", processor), ("camera", camera)):
-                samples[name].append((t_end, rss_kb(p.proc.pid)))
-            published = int(eof.messages[0].data)
-            deadline = time.monotonic() + 10.0
-            while len(estimates) < published and time.monotonic() < deadline:
-                time.sleep(0.05)
-            time.sleep(DIAGNOSTICS_PERIOD_S + 1.1)  # the nodes' last counts are published
-            load = os.getloadavg()
+            t_end = _sample_until_eof(eof, {"processor": processor, "camera": camera},
+                                      samples, wall_s, estimates, say)
+            published, load = _drain(eof, estimates)
         finally:
             for p in reversed(procs):
                 p.close()
             probe.close()
-    stamps, lat = estimates.arrays()
-    distinct = int(np.unique(stamps).size)
-    first = float(stamps.min()) if stamps.size else 0.0
-    t_warm = warmup_s(t_end)
-    # frames per second of stamps (restamped at publication: what the replay achieved)
-    span = float(stamps.max() - stamps.min()) if stamps.size > 1 else 0.0
-    achieved = (stamps.size - 1) / span if span > 0 else float("nan")
-    steady = lat[stamps >= first + t_warm] * 1e3  # restamped: stamps follow the wall clock
-    quarters = [float(np.percentile(q, 99)) for q in np.array_split(steady, 4) if q.size]
-    proc_diag, unwrap_diag = diags.find("pipeline"), diags.find("unwrap")
-    keys = ("frames_received", "frames_processed", "frames_published", "frames_dropped",
-            "frames_rejected", "processing_time_ms_p99", "unwrap_time_ms_p99")
-    res: dict[str, Any] = {
-        "frames": frames, "minutes": minutes, "speed": speed, "rate_hz": STREAM_HZ * speed,
-        "wall_s": t_end, "achieved_rate_hz": achieved, "warmup_s": t_warm,
-        "published": published, "estimated": distinct,
-        "drops": published - distinct,
-        "latency_p50_ms": float(np.percentile(steady, 50)) if steady.size else float("nan"),
-        "latency_p99_ms": float(np.percentile(steady, 99)) if steady.size else float("nan"),
-        "latency_max_ms": float(steady.max()) if steady.size else float("nan"),
-        "latency_p99_ms_by_quarter": quarters,
-        "processor": {**_memory(samples["processor"], t_warm),
-                      **{k: proc_diag[k] for k in keys if k in proc_diag}},
-        "camera_process": {**_memory(samples["camera"], t_warm),
-                           **{k: unwrap_diag[k] for k in keys if k in unwrap_diag}},
-        "load_avg": list(load),
-    }
+    res = _figures(frames, minutes, speed, estimates, diags, samples, published, t_end, load)
     say(format_result(res))
     return res
 

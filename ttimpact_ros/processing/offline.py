@@ -177,6 +177,81 @@ def _estimate_msg(types: Any, stamp_s: float, frame_id: str, res: FrameResult) -
                estimates=ests)
 
 
+def _output_paths(out: str | os.PathLike[str], storage: str | None,
+                  csv_path: str | os.PathLike[str] | None,
+                  overwrite: bool) -> tuple[Path, str, Path | None]:
+    """(bag path, storage, CSV path or None), refusing existing ones unless ``overwrite``."""
+    target, storage = bag_path_and_storage(out, storage)
+    if target.exists() and not overwrite:
+        raise FileExistsError(f"{target}: exists already; not overwriting (use --overwrite)")
+    csv_target = Path(csv_path) if csv_path is not None else None
+    if csv_target is not None and csv_target.exists() and not overwrite:
+        raise FileExistsError(f"{csv_target}: exists already; not overwriting")
+    return target, storage, csv_target
+
+
+def _write_result(writer: BagWriter, types: Any, rows: Any, res: FrameResult, lptc: bool,
+                  frame_id: str) -> None:
+    """One processed frame's estimate (and LPTC image, CSV rows) into the outputs."""
+    ns = _ns(res.stamp_s)
+    writer.write(BAG_ESTIMATE_TOPIC, _estimate_msg(types, res.stamp_s, frame_id, res), ns)
+    if lptc:
+        msg = writer.image_msg(res.stamp_s, res.lptc, encoding="32FC1", frame_id=frame_id)
+        writer.write(BAG_LPTC_TOPIC, msg, ns)
+    if rows is not None:
+        for e in res.estimates:
+            rows.writerow([repr(res.stamp_s), e["receptive_field"],
+                           repr(float(np.float32(e["time_to_impact_s"]))),
+                           repr(float(np.float32(e["motion_energy"]))),
+                           repr(float(np.float32(e["confidence"]))), e["level"]])
+
+
+def _write_partial(source: Any, proc: OfflineProcessor, bag: Path, storage: str,
+                   csv_file_path: Path | None, summary: ProcessSummary, *, lptc: bool,
+                   frame_id: str, max_frames: int | None,
+                   progress: Callable[[int], None] | None) -> None:
+    """Process ``source`` into the bag at ``bag`` (and the CSV at ``csv_file_path``),
+    counting the input frames in ``summary``; the files are closed once the frames end."""
+    writer = BagWriter(bag, storage=storage, typestore=typestore())
+    types = writer.typestore.types
+    writer.add_topic(BAG_ESTIMATE_TOPIC, ESTIMATE_TYPE)
+    if lptc:
+        writer.add_topic(BAG_LPTC_TOPIC, IMAGE_TYPE)
+    rows = None
+    csv_file = None
+    if csv_file_path is not None:
+        csv_file = open(csv_file_path, "w", newline="")
+        rows = csv.writer(csv_file)
+        rows.writerow(CSV_COLUMNS)
+    try:
+        for t, frame in source:
+            if max_frames is not None and summary.frames_in >= max_frames:
+                break
+            summary.frames_in += 1
+            res = proc.process(t, frame)
+            if progress is not None:
+                progress(1)
+            if isinstance(res, Rejected):
+                continue
+            _write_result(writer, types, rows, res, lptc, frame_id)
+    finally:
+        writer.close()
+        if csv_file is not None:
+            csv_file.close()
+
+
+def _count(summary: ProcessSummary, proc: OfflineProcessor, source: Any) -> None:
+    """The processor's and the source's counts into ``summary``."""
+    summary.processed = proc.processed
+    summary.rejected = dict(proc.rejected)
+    summary.handled = dict(proc.handled)
+    summary.clipped = proc.clipped
+    if getattr(proc, "yaw", None) is not None:
+        summary.uncompensated = proc.uncompensated
+    summary.source_reports = list(getattr(source, "skipped", []) or [])
+    summary.skipped_by_source = len(summary.source_reports)
+
+
 def process_source(source: Any, out: str | os.PathLike[str], *,
                    processor: OfflineProcessor | None = None, storage: str | None = None,
                    csv_path: str | os.PathLike[str] | None = None, lptc: bool = True,
@@ -216,54 +291,14 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
         No frame could be read from ``source`` (nothing is written).
     """
     proc = processor if processor is not None else OfflineProcessor()
-    target, storage = bag_path_and_storage(out, storage)
-    if target.exists() and not overwrite:
-        raise FileExistsError(f"{target}: exists already; not overwriting (use --overwrite)")
-    csv_target = Path(csv_path) if csv_path is not None else None
-    if csv_target is not None and csv_target.exists() and not overwrite:
-        raise FileExistsError(f"{csv_target}: exists already; not overwriting")
+    target, storage, csv_target = _output_paths(out, storage, csv_path, overwrite)
     target.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=target.parent))
     summary = ProcessSummary(path=target, storage=storage, csv=csv_target)
-    csv_file = None
     try:
-        writer = BagWriter(work / target.name, storage=storage, typestore=typestore())
-        types = writer.typestore.types
-        writer.add_topic(BAG_ESTIMATE_TOPIC, ESTIMATE_TYPE)
-        if lptc:
-            writer.add_topic(BAG_LPTC_TOPIC, IMAGE_TYPE)
-        rows = None
-        if csv_target is not None:
-            csv_file = open(work / "estimates.csv", "w", newline="")
-            rows = csv.writer(csv_file)
-            rows.writerow(CSV_COLUMNS)
-        try:
-            for t, frame in source:
-                if max_frames is not None and summary.frames_in >= max_frames:
-                    break
-                summary.frames_in += 1
-                res = proc.process(t, frame)
-                if progress is not None:
-                    progress(1)
-                if isinstance(res, Rejected):
-                    continue
-                ns = _ns(res.stamp_s)
-                writer.write(BAG_ESTIMATE_TOPIC, _estimate_msg(types, res.stamp_s, frame_id, res),
-                             ns)
-                if lptc:
-                    msg = writer.image_msg(res.stamp_s, res.lptc, encoding="32FC1",
-                                           frame_id=frame_id)
-                    writer.write(BAG_LPTC_TOPIC, msg, ns)
-                if rows is not None:
-                    for e in res.estimates:
-                        rows.writerow([repr(res.stamp_s), e["receptive_field"],
-                                       repr(float(np.float32(e["time_to_impact_s"]))),
-                                       repr(float(np.float32(e["motion_energy"]))),
-                                       repr(float(np.float32(e["confidence"]))), e["level"]])
-        finally:
-            writer.close()
-            if csv_file is not None:
-                csv_file.close()
+        _write_partial(source, proc, work / target.name, storage,
+                       work / "estimates.csv" if csv_target is not None else None, summary,
+                       lptc=lptc, frame_id=frame_id, max_frames=max_frames, progress=progress)
         if summary.frames_in == 0:
             reports = list(getattr(source, "skipped", []) or [])
             raise ValueError("no frame could be read from the source" +
@@ -277,14 +312,7 @@ def process_source(source: Any, out: str | os.PathLike[str], *,
         os.replace(work / target.name, target)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    summary.processed = proc.processed
-    summary.rejected = dict(proc.rejected)
-    summary.handled = dict(proc.handled)
-    summary.clipped = proc.clipped
-    if getattr(proc, "yaw", None) is not None:
-        summary.uncompensated = proc.uncompensated
-    summary.source_reports = list(getattr(source, "skipped", []) or [])
-    summary.skipped_by_source = len(summary.source_reports)
+    _count(summary, proc, source)
     return summary
 
 

@@ -246,6 +246,99 @@ def default_plan(lens: LensCalibration, n_rows: int = geometry.N_ROWS,
     return UnwrapPlan(rows, cols, tuple(bands))
 
 
+#: One remap of :class:`Unwrapper`: (pre-reduction factor, raw region read, reduced size
+#: (w, h), intermediate rows written, x map, y map).
+_RemapStep = tuple[int, tuple[slice, slice], tuple[int, int], slice, np.ndarray, np.ndarray]
+
+
+def _check_coverage(lens: LensCalibration) -> None:
+    """Raise unless the lens sees the working image's whole elevation band."""
+    top, bottom = geometry.ELEVATION_TOP_DEG, geometry.ELEVATION_BOTTOM_DEG
+    if lens.elevation_max_deg < top - 1e-9 or lens.elevation_min_deg > bottom + 1e-9:
+        raise ValueError(
+            f"lens field of view {lens.elevation_min_deg:g}..{lens.elevation_max_deg:g} "
+            f"deg does not cover the working image's {bottom:g}..{top:g} deg")
+
+
+def _intermediate_axes(lens: LensCalibration, plan: UnwrapPlan, n_rows: int, n_cols: int,
+                       sigma: float) -> tuple[np.ndarray, float, np.ndarray]:
+    """(lower elevation edge of each row, row height, azimuth of each column centre) of the
+    intermediate panorama, row 0 at the top."""
+    top, bottom = geometry.ELEVATION_TOP_DEG, geometry.ELEVATION_BOTTOM_DEG
+    # Elevation band of the intermediate panorama: the working band plus the Gaussian's
+    # reach where the lens sees beyond it, so edge rows are not truncated needlessly.
+    reach = TRUNCATE_SIGMA * sigma
+    el_hi = min(lens.elevation_max_deg, top + reach)
+    el_lo = max(lens.elevation_min_deg, bottom - reach)
+    deg_row = (top - bottom) / (n_rows - 1)
+    rows = max(2, int(math.ceil((el_hi - el_lo) / deg_row * plan.rows_per_px)))
+    d_el = (el_hi - el_lo) / rows
+    el_lo_edges = el_hi - d_el * (np.arange(rows) + 1.0)
+    cols = int(n_cols * plan.cols_per_px)
+    az_centres = np.asarray(geometry.azimuth_of_column(np.arange(cols), cols), dtype=float)
+    return el_lo_edges, d_el, az_centres
+
+
+def _row_prereduce(lens: LensCalibration, plan: UnwrapPlan, radius: np.ndarray) -> np.ndarray:
+    """Pre-reduction factor of each intermediate row (sampled at ``radius``): its band's,
+    except that rows within reach of a circle fall back to full resolution -- a p-box there
+    would mix in the unlit border around the annulus (bilinear reads reduced pixels up to p
+    raw px away, each averaging raw pixels up to (p - 1)/2 px further: reach 1.5 p - 0.5)."""
+    p_row = np.ones(radius.size, dtype=int)
+    for p, r_from in sorted(plan.bands, key=lambda b: b[1]):
+        p = int(p)
+        reach = 1.5 * p - 0.5
+        ok = ((radius >= r_from) & (radius >= lens.inner_radius_px + reach)
+              & (radius <= lens.outer_radius_px - reach))
+        p_row[radius >= r_from] = 1
+        p_row[ok] = p
+    return p_row
+
+
+def _remap_steps(lens: LensCalibration, plan: UnwrapPlan, el_centres: np.ndarray,
+                 az_centres: np.ndarray) -> list[_RemapStep]:
+    """The remaps that sample the intermediate panorama (rows at ``el_centres``, columns at
+    ``az_centres``) from the raw image."""
+    # Raw region read: the annulus's bounding box.
+    r = lens.outer_radius_px
+    x0 = max(0, int(math.floor(lens.centre_x - r)))
+    y0 = max(0, int(math.floor(lens.centre_y - r)))
+    x1 = min(lens.width, int(math.ceil(lens.centre_x + r)) + 1)
+    y1 = min(lens.height, int(math.ceil(lens.centre_y + r)) + 1)
+    radius = np.asarray(lens.radius_of_elevation(el_centres), dtype=float)
+    if not np.all(np.isfinite(radius)):  # pragma: no cover - coverage checked above
+        raise ValueError("lens model returned no radius for part of the panorama")
+    angle = np.radians(np.asarray(lens.image_angle_of_azimuth(az_centres), dtype=float))
+    cos_a, sin_a = np.cos(angle)[None, :], np.sin(angle)[None, :]
+    # One remap per run of rows sharing a pre-reduction factor: those rows read the raw image
+    # box-reduced by it. Rows are contiguous per factor because radius is monotonic in
+    # elevation.
+    p_row = _row_prereduce(lens, plan, radius)
+    edges = np.flatnonzero(np.diff(p_row)) + 1
+    starts = np.concatenate(([0], edges))
+    stops = np.concatenate((edges, [radius.size]))
+    steps: list[_RemapStep] = []
+    for a, b in zip(starts, stops):
+        p = int(p_row[a])
+        bx1 = x0 + max(p, (x1 - x0) // p * p)
+        by1 = y0 + max(p, (y1 - y0) // p * p)
+        roi = (slice(y0, min(by1, lens.height)), slice(x0, min(bx1, lens.width)))
+        size = ((roi[1].stop - x0) // p, (roi[0].stop - y0) // p)   # cv2 (w, h)
+        rs = slice(int(a), int(b))
+        # Full-resolution bilinear at the circles still reads 1 px across them: clamp
+        # the sample radius by 1 px there (moves the edge cells by < 0.15 deg).
+        rr = np.clip(radius[rs], lens.inner_radius_px + 1.0,
+                     lens.outer_radius_px - 1.0)[:, None]
+        x = lens.centre_x + rr * cos_a
+        y = lens.centre_y - rr * sin_a
+        # A p-reduced pixel (i, j) averages raw pixels p*i .. p*i + p - 1, so its centre
+        # sits at raw coordinate p*i + (p - 1)/2.
+        mx = np.ascontiguousarray((x - x0 - 0.5 * (p - 1)) / p, dtype=np.float32)
+        my = np.ascontiguousarray((y - y0 - 0.5 * (p - 1)) / p, dtype=np.float32)
+        steps.append((p, roi, size, rs, mx, my))
+    return steps
+
+
 class Unwrapper:
     """Precomputed annular raw image -> 36 x 180 float32 working image.
 
@@ -280,30 +373,16 @@ class Unwrapper:
         self.fwhm_deg = float(lens.acceptance_fwhm_deg if fwhm_deg is None else fwhm_deg)
         if not self.fwhm_deg > 0:
             raise ValueError(f"fwhm_deg={self.fwhm_deg} must be > 0")
-        top, bottom = geometry.ELEVATION_TOP_DEG, geometry.ELEVATION_BOTTOM_DEG
-        if lens.elevation_max_deg < top - 1e-9 or lens.elevation_min_deg > bottom + 1e-9:
-            raise ValueError(
-                f"lens field of view {lens.elevation_min_deg:g}..{lens.elevation_max_deg:g} "
-                f"deg does not cover the working image's {bottom:g}..{top:g} deg")
+        _check_coverage(lens)
         self.plan = plan if plan is not None else default_plan(lens, n_rows, n_cols)
         for p, _ in self.plan.bands:
             if not 1 <= int(p) <= 16:
                 raise ValueError(f"plan band prereduce={p} must be in 1..16")
         self.out_shape = (int(n_rows), int(n_cols))
         sigma = self.fwhm_deg * FWHM_TO_SIGMA
-
-        # Elevation band of the intermediate panorama: the working band plus the Gaussian's
-        # reach where the lens sees beyond it, so edge rows are not truncated needlessly.
-        reach = TRUNCATE_SIGMA * sigma
-        el_hi = min(lens.elevation_max_deg, top + reach)
-        el_lo = max(lens.elevation_min_deg, bottom - reach)
-        deg_row = (top - bottom) / (n_rows - 1)
-        rows = max(2, int(math.ceil((el_hi - el_lo) / deg_row * self.plan.rows_per_px)))
-        d_el = (el_hi - el_lo) / rows
-        el_lo_edges = el_hi - d_el * (np.arange(rows) + 1.0)      # row 0 at the top
-        el_centres = el_lo_edges + 0.5 * d_el
-        cols = int(n_cols * self.plan.cols_per_px)
-        az_centres = np.asarray(geometry.azimuth_of_column(np.arange(cols), cols), dtype=float)
+        el_lo_edges, d_el, az_centres = _intermediate_axes(lens, self.plan, n_rows, n_cols,
+                                                           sigma)
+        rows, cols = el_lo_edges.size, az_centres.size
         half_az = 180.0 / cols
         el_out, az_out = _output_axes(n_rows, n_cols)
         row_w = gaussian_cell_weights(el_out, el_lo_edges, el_lo_edges + d_el, sigma)
@@ -311,62 +390,8 @@ class Unwrapper:
                                       wrap=360.0)
         self._reduce = _SeparableReducer(row_w, col_w)
         self.intermediate_shape = (rows, cols)
-
-        # Raw region read: the annulus's bounding box.
-        r = lens.outer_radius_px
-        x0 = max(0, int(math.floor(lens.centre_x - r)))
-        y0 = max(0, int(math.floor(lens.centre_y - r)))
-        x1 = min(lens.width, int(math.ceil(lens.centre_x + r)) + 1)
-        y1 = min(lens.height, int(math.ceil(lens.centre_y + r)) + 1)
-        radius = np.asarray(lens.radius_of_elevation(el_centres), dtype=float)
-        if not np.all(np.isfinite(radius)):  # pragma: no cover - coverage checked above
-            raise ValueError("lens model returned no radius for part of the panorama")
-        angle = np.radians(np.asarray(lens.image_angle_of_azimuth(az_centres), dtype=float))
-        cos_a, sin_a = np.cos(angle)[None, :], np.sin(angle)[None, :]
-        # One remap per band: intermediate rows whose radius falls in the band read the raw
-        # image box-reduced by the band's factor. Rows are contiguous per band because radius
-        # is monotonic in elevation.
-        self._steps: list[tuple[int, tuple[slice, slice], tuple[int, int], slice,
-                                np.ndarray, np.ndarray]] = []
-        # Pre-reduction factor of each intermediate row: its band's, except that rows
-        # within reach of a circle fall back to full resolution -- a p-box there would mix
-        # in the unlit border around the annulus (bilinear reads reduced pixels up to p raw
-        # px away, each averaging raw pixels up to (p - 1)/2 px further: reach 1.5 p - 0.5).
-        p_row = np.ones(rows, dtype=int)
-        for p, r_from in sorted(self.plan.bands, key=lambda b: b[1]):
-            p = int(p)
-            reach = 1.5 * p - 0.5
-            ok = ((radius >= r_from) & (radius >= lens.inner_radius_px + reach)
-                  & (radius <= lens.outer_radius_px - reach))
-            p_row[radius >= r_from] = 1
-            p_row[ok] = p
-        # One remap per run of rows sharing a factor (radius is monotonic in elevation).
-        edges = np.flatnonzero(np.diff(p_row)) + 1
-        starts = np.concatenate(([0], edges))
-        stops = np.concatenate((edges, [rows]))
-        for a, b in zip(starts, stops):
-            p = int(p_row[a])
-            bx1 = x0 + max(p, (x1 - x0) // p * p)
-            by1 = y0 + max(p, (y1 - y0) // p * p)
-            roi = (slice(y0, min(by1, lens.height)), slice(x0, min(bx1, lens.width)))
-            size = ((roi[1].stop - x0) // p, (roi[0].stop - y0) // p)   # cv2 (w, h)
-            rs = slice(int(a), int(b))
-            # Full-resolution bilinear at the circles still reads 1 px across them: clamp
-            # the sample radius by 1 px there (moves the edge cells by < 0.15 deg).
-            rr = np.clip(radius[rs], lens.inner_radius_px + 1.0,
-                         lens.outer_radius_px - 1.0)[:, None]
-            x = lens.centre_x + rr * cos_a
-            y = lens.centre_y - rr * sin_a
-            # A p-reduced pixel (i, j) averages raw pixels p*i .. p*i + p - 1, so its centre
-            # sits at raw coordinate p*i + (p - 1)/2.
-            mx = np.ascontiguousarray((x - x0 - 0.5 * (p - 1)) / p, dtype=np.float32)
-            my = np.ascontiguousarray((y - y0 - 0.5 * (p - 1)) / p, dtype=np.float32)
-            self._steps.append((p, roi, size, rs, mx, my))
+        self._steps = _remap_steps(lens, self.plan, el_lo_edges + 0.5 * d_el, az_centres)
         self._pano: dict[np.dtype, np.ndarray] = {}
-
-    @property
-    def raw_shape(self) -> tuple[int, int]:
-        return self.lens.shape
 
     def panorama(self, frame: np.ndarray) -> np.ndarray:
         """The intermediate (unblurred) panorama, ``intermediate_shape``, in the input dtype.

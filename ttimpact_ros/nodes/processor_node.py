@@ -69,6 +69,7 @@ from sensor_msgs.msg import Image
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
 from ttimpact_ros.io.image_codec import array_to_image_fields
+from ttimpact_ros.processing.estimation import CalibrationChoice
 from ttimpact_ros.processing.frame_processor import (FrameProcessor, FrameRejected, FrameResult,
                                                      Prepared)
 from ttimpact_ros.processing.yaw import YawIntegrator
@@ -175,7 +176,24 @@ class ProcessorNode(Node):
         """``subscribe=False``: no ``camera/image_raw`` subscription; frames come from
         :meth:`submit` (the composed process)."""
         super().__init__(node_name, **kwargs)
-        log = self.get_logger()
+        algorithm = self._declare_params()
+        v = self.params.values
+        # The frame -> estimate logic is shared with offline processing (process-bag).
+        self.frames = FrameProcessor({**v, "algorithm": algorithm})
+        # Everything the first frame would build, built now: before the subscription exists
+        # nothing can queue up behind it.
+        self.warm_up_s = self.frames.warm_up()
+        # What start-up built lives as long as the node: out of the collector's sight, a full
+        # collection walks only newer objects (77 -> 13 ms measured during a rebuild's
+        # compile, where one runs with the GIL held while frames wait).
+        gc.collect()
+        gc.freeze()
+        self._init_state()
+        self._create_io(subscribe, v)
+        self._log_start(algorithm)
+
+    def _declare_params(self) -> int:
+        """Declare the parameters (``self._algo``, ``self.params``); returns the algorithm."""
         # `algorithm` first: its preset supplies the pipeline parameters' defaults.
         algo_param = next(p for p in PROCESSOR_PARAMS if p.name == "algorithm")
         self._algo = ParamBridge(self, [algo_param])
@@ -188,18 +206,10 @@ class ProcessorNode(Node):
                                       {**v, "algorithm": algorithm}),
                                   check_keys=CONSISTENCY_INPUTS,
                                   on_change=self._on_params_accepted)
-        v = self.params.values
-        # The frame -> estimate logic is shared with offline processing (process-bag).
-        self.frames = FrameProcessor({**v, "algorithm": algorithm})
-        rfs = self.frames.receptive_fields
-        # Everything the first frame would build, built now: before the subscription exists
-        # nothing can queue up behind it.
-        self.warm_up_s = self.frames.warm_up()
-        # What start-up built lives as long as the node: out of the collector's sight, a full
-        # collection walks only newer objects (77 -> 13 ms measured during a rebuild's
-        # compile, where one runs with the GIL held while frames wait).
-        gc.collect()
-        gc.freeze()
+        return algorithm
+
+    def _init_state(self) -> None:
+        """The node's bookkeeping: rebuilds, health, input description, counters."""
         self._rebuild: Future[Prepared] | None = None
         self._rebuild_changes: dict[str, Any] = {}
         self._pool: ThreadPoolExecutor | None = None
@@ -214,6 +224,8 @@ class ProcessorNode(Node):
         self._last_frame_id = ""
         self._stats = _Stats()
 
+    def _create_io(self, subscribe: bool, v: Mapping[str, Any]) -> None:
+        """Publishers, the in-process inbox, subscriptions and timers, in that order."""
         self._pub_est = self.create_publisher(TimeToImpactArray, qos.ESTIMATE_TOPIC,
                                               qos.reliable_qos(10),
                                               qos_overriding_options=qos.overridable())
@@ -250,8 +262,13 @@ class ProcessorNode(Node):
         self._diag_timer = self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics,
                                              clock=steady)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._check_health, clock=steady)
+
+    def _log_start(self, algorithm: int) -> None:
+        """The start-up lines: what runs, and how far its seconds can be trusted."""
+        log = self.get_logger()
         log.info(f"algorithm {algorithm}, receptive fields "
-                 f"{[rf.spec() for rf in rfs]}, input '{self._topic}'; warmed up in "
+                 f"{[rf.spec() for rf in self.frames.receptive_fields]}, input "
+                 f"'{self._topic}'; warmed up in "
                  f"{self.warm_up_s:.2f} s (backend {self.pipeline.backend})")
         calibration = self.frames.calibration
         # seconds a robot should not trust are said once, loudly, at start-up
@@ -537,14 +554,24 @@ class ProcessorNode(Node):
         """The current diagnostics status (also published on /diagnostics)."""
         st = self._stats
         now = time.monotonic()
-        period = max(1e-6, now - st.window_start)
-        w = st.window
-        times = np.asarray(st.proc_ms, dtype=float)
+        age = now - st.last_input if st.last_input else float("nan")
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: time-to-impact pipeline"
         status.hardware_id = self._last_frame_id
-        age = now - st.last_input if st.last_input else float("nan")
         calibration = self.frames.calibration
+        values = self._diagnostic_values(max(1e-6, now - st.window_start), age, calibration)
+        status.values = [KeyValue(key=k, value=val) for k, val in values.items()]
+        status.level, status.message = self._diagnostic_level(
+            age, calibration, values["calibration_mismatch"])
+        return status
+
+    def _diagnostic_values(self, period: float, age: float,
+                           calibration: CalibrationChoice) -> dict[str, str]:
+        """The diagnostics' key/values: rates over the window of ``period`` s, counters, the
+        input ``age`` s, parameters and ``calibration``."""
+        st = self._stats
+        w = st.window
+        times = np.asarray(st.proc_ms, dtype=float)
         values = {
             "input_rate_hz": f"{w['received'] / period:.2f}",
             "processed_rate_hz": f"{w['processed'] / period:.2f}",
@@ -587,34 +614,37 @@ class ProcessorNode(Node):
             values[f"rejected.{reason}"] = str(n)
         for reason, n in sorted(st.handled.items()):
             values[f"handled.{reason}"] = str(n)
-        status.values = [KeyValue(key=k, value=val) for k, val in values.items()]
+        return values
+
+    def _diagnostic_level(self, age: float, calibration: CalibrationChoice,
+                          mismatched: str) -> tuple[bytes, str]:
+        """(level, message) of the diagnostics, the worst condition first; ``age`` is the
+        input's age (s), ``mismatched`` the receptive fields fitted for other parameters."""
+        st = self._stats
+        w = st.window
         health = self.health()
         if st.rejected.get("internal_error") and w["rejected"]:
-            status.level, status.message = DiagnosticStatus.ERROR, "frames failing"
-        elif health == "waiting":
-            status.level, status.message = DiagnosticStatus.WARN, "no input images yet"
-        elif health == "input_stale":
-            status.level = DiagnosticStatus.ERROR
-            status.message = (f"input stale: no image for {age:.2f} s (expected every "
-                              f"{self.expected_interval_s() * 1e3:.0f} ms); no estimates")
-        elif health == "output_stale":
-            status.level = DiagnosticStatus.ERROR
-            status.message = (f"no frame processed for {self.stale_after_s():.2f} s; last "
-                              f"rejection: {st.last_rejection}")
-        elif w["rejected"] or w["dropped"]:
-            status.level = DiagnosticStatus.WARN
-            status.message = f"{w['rejected']} rejected, {w['dropped']} dropped frames"
-        elif st.total["parameter_errors"] and st.last_parameter_error and \
+            return DiagnosticStatus.ERROR, "frames failing"
+        if health == "waiting":
+            return DiagnosticStatus.WARN, "no input images yet"
+        if health == "input_stale":
+            return DiagnosticStatus.ERROR, (
+                f"input stale: no image for {age:.2f} s (expected every "
+                f"{self.expected_interval_s() * 1e3:.0f} ms); no estimates")
+        if health == "output_stale":
+            return DiagnosticStatus.ERROR, (f"no frame processed for {self.stale_after_s():.2f}"
+                                            f" s; last rejection: {st.last_rejection}")
+        if w["rejected"] or w["dropped"]:
+            return DiagnosticStatus.WARN, (f"{w['rejected']} rejected, {w['dropped']} dropped "
+                                           "frames")
+        if st.total["parameter_errors"] and st.last_parameter_error and \
                 w["parameter_errors"]:
-            status.level = DiagnosticStatus.WARN
-            status.message = f"parameter change not applied: {st.last_parameter_error}"
-        elif calibration.mismatch:
-            status.level = DiagnosticStatus.WARN
-            status.message = ("calibration fitted for other parameters "
-                              f"({values['calibration_mismatch']}): seconds off")
-        else:
-            status.level, status.message = DiagnosticStatus.OK, "processing"
-        return status
+            return (DiagnosticStatus.WARN,
+                    f"parameter change not applied: {st.last_parameter_error}")
+        if calibration.mismatch:
+            return (DiagnosticStatus.WARN,
+                    f"calibration fitted for other parameters ({mismatched}): seconds off")
+        return DiagnosticStatus.OK, "processing"
 
     def _publish_diagnostics(self, new_window: bool = True,
                              status: DiagnosticStatus | None = None) -> None:

@@ -164,13 +164,26 @@ def _layer_tables(cs: CompiledScene, cx: np.ndarray, cy: np.ndarray, height_mm: 
     n = dx.shape[-1]
     if hits is None:
         hits = _object_hits(cs, cx, cy, dx, dy)
-    t_o, u_o, c_o = hits.t, hits.u, hits.c
-    n_obj = t_o.shape[0]
+    pick = _nearest_objects(hits.t, max_object_layers)
+    sid, t, u, cinc, z0, z1 = _layers(cs, hits, pick, _room_hits(cs, cx, cy, dx, dy))
+    miss = t == np.inf
+    tf = np.where(miss, 1.0, t)
+    prm = _texel_params(cs, sid, tf, u, cinc, z0, height_mm, foot_az, foot_el, lod_bias)
+    inv_t = 1.0 / tf
+    lo = np.where(miss, np.inf, (z0 - height_mm) * inv_t)
+    hi = np.where(miss, -np.inf, (z1 - height_mm) * inv_t)
+    return lo, hi, prm
+
+
+def _nearest_objects(t_o: np.ndarray, max_object_layers: int) -> np.ndarray:
+    """Indices (m, n) of the nearest ``m = min(n_objects, max_object_layers)`` objects along
+    each ray, nearest first, from the objects' hit distances ``t_o`` (n_objects, n)."""
+    n_obj, n = t_o.shape
     m = min(n_obj, max_object_layers)
     if n_obj == 2 and m == 2:             # the paper's scene (pipe, fabric): one comparison
         swap = t_o[1] < t_o[0]
-        pick = np.stack([swap, ~swap]).astype(np.intp)
-    elif n_obj > 1:
+        return np.stack([swap, ~swap]).astype(np.intp)
+    if n_obj > 1:
         if n_obj > m:
             pick = np.argpartition(t_o, m - 1, axis=0)[:m]
         else:
@@ -178,9 +191,17 @@ def _layer_tables(cs: CompiledScene, cx: np.ndarray, cy: np.ndarray, height_mm: 
         if m > 1:
             sub = t_o.ravel()[pick * n + np.arange(n)]
             pick = pick.ravel()[np.argsort(sub, axis=0) * n + np.arange(n)]
-    else:
-        pick = np.zeros((n_obj, n), np.intp)
-    sid_w, t_w, u_w, c_w = _room_hits(cs, cx, cy, dx, dy)
+        return pick
+    return np.zeros((m, n), np.intp)
+
+
+def _layers(cs: CompiledScene, hits: _Hits, pick: np.ndarray,
+            room: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+            ) -> tuple[np.ndarray, ...]:
+    """Surface id, distance, u, cos(incidence), bottom and top height (each (m + 1, n)) of
+    the layers: the objects ``pick`` (nearest first), then the wall (``room``, as
+    :func:`_room_hits` returns it)."""
+    m, n = pick.shape[0], hits.t.shape[-1]
     k = m + 1
     sid = np.empty((k, n), np.intp)
     t = np.empty((k, n))
@@ -191,17 +212,24 @@ def _layer_tables(cs: CompiledScene, cx: np.ndarray, cy: np.ndarray, height_mm: 
     if m:
         flat = pick * n + np.arange(n)
         sid[:m] = pick
-        t[:m] = t_o.ravel()[flat]
-        u[:m] = u_o.ravel()[flat]
-        cinc[:m] = c_o.ravel()[flat]
+        t[:m] = hits.t.ravel()[flat]
+        u[:m] = hits.u.ravel()[flat]
+        cinc[:m] = hits.c.ravel()[flat]
         if cs.n_panels:
             z0[:m] = cs.obj_z0[pick]
         z1[:m] = cs.obj_z1[pick]
-    sid[m], t[m], u[m], cinc[m] = sid_w, t_w, u_w, c_w
+    sid[m], t[m], u[m], cinc[m] = room
     z1[m] = cs.room_box[4]
+    return sid, t, u, cinc, z0, z1
 
-    miss = t == np.inf
-    tf = np.where(miss, 1.0, t)
+
+def _texel_params(cs: CompiledScene, sid: np.ndarray, tf: np.ndarray, u: np.ndarray,
+                  cinc: np.ndarray, z0: np.ndarray, height_mm: float,
+                  foot_az: np.ndarray | float, foot_el: np.ndarray | float,
+                  lod_bias: float) -> np.ndarray:
+    """``prm`` of :func:`_layer_tables` (3, n, n_layers + 1) for layers at (finite) distance
+    ``tf``; the fallback layer's entries stay 0."""
+    k, n = sid.shape
     # Mip level = floor(log2(footprint / texel)) (+ bias): texels no larger than the sample
     # footprint on the surface, so point samples are band-limited without extra blur.
     ratio = np.maximum(tf * foot_az / np.maximum(cinc, _MIN_COS_INC), tf * foot_el)
@@ -225,10 +253,7 @@ def _layer_tables(cs: CompiledScene, cx: np.ndarray, cy: np.ndarray, height_mm: 
     prm[0, :, :k] = (lp[..., 0] + c0 * lp[..., 1] + (height_mm - z0) * inv_tv).T
     prm[1, :, :k] = (tf * inv_tv).T
     prm[2, :, :k] = fu.T
-    inv_t = 1.0 / tf
-    lo = np.where(miss, np.inf, (z0 - height_mm) * inv_t)
-    hi = np.where(miss, -np.inf, (z1 - height_mm) * inv_t)
-    return lo, hi, prm
+    return prm
 
 
 @dataclass(frozen=True)

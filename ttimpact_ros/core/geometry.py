@@ -57,8 +57,3 @@ def row_of_elevation(elevation_deg: np.ndarray | float, n_rows: int = N_ROWS) ->
     span = ELEVATION_TOP_DEG - ELEVATION_BOTTOM_DEG
     row = (ELEVATION_TOP_DEG - np.asarray(elevation_deg, dtype=float)) * (n_rows - 1) / span
     return float(row) if np.ndim(row) == 0 else row
-
-
-def horizon_row(n_rows: int = N_ROWS) -> float:
-    """Fractional row of elevation 0 (25.09 for 36 rows; the paper: "row 25 is the horizon")."""
-    return float(row_of_elevation(0.0, n_rows))

@@ -264,14 +264,6 @@ class Probe:
             time.sleep(0.02)
         return False
 
-    def wait_for_publishers(self, topic: str, n: int = 1, timeout: float = 10.0) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.node.count_publishers(topic) >= n:
-                return True
-            time.sleep(0.02)
-        return False
-
     # -- parameters of another node --------------------------------------------------------
     def _call(self, srv_type: Any, name: str, request: Any, timeout: float) -> Any:
         client = self.node.create_client(srv_type, name)

@@ -379,6 +379,84 @@ def _room_exit(room: Room, x: float, y: float, dx: float, dy: float) -> float:
 
 
 # ====================================================================== compiled form
+#: A lit surface of :class:`CompiledScene`: level-0 radiance (rows = v, cols = u), whether it
+#: wraps along u (cylinders), its size (u, v) in mm.
+_Surface = tuple[np.ndarray, bool, tuple[float, float]]
+
+
+def _cylinder_surfaces(scene: Scene) -> list[_Surface]:
+    """The lit surfaces of the scene's cylinders (u from the seam, v up)."""
+    out: list[_Surface] = []
+    for cyl in scene.cylinders:
+        rad = cyl.radius_mm
+        seam = math.radians(cyl.seam_deg)
+
+        def cyl_points(u, v, cyl=cyl, rad=rad, seam=seam):
+            phi = seam + u / rad
+            n = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=1)
+            p = np.stack([cyl.x_mm + rad * n[:, 0], cyl.y_mm + rad * n[:, 1], v], axis=1)
+            return p + 0.01 * n, n
+        size = (2.0 * math.pi * rad, cyl.height_mm)
+        out.append((scene._lit(cyl.albedo, size, cyl_points, scene.lightmap_mm["cylinder"],
+                               cyl.ambient_gain, exclude=cyl, geometry_key=_cyl_key(cyl)),
+                    True, size))
+    return out
+
+
+def _panel_surfaces(scene: Scene) -> list[_Surface]:
+    """The lit surfaces of the scene's panels (u from p0 to p1, v up from z0)."""
+    out: list[_Surface] = []
+    for pan in scene.panels:
+        ex, ey = pan.x1_mm - pan.x0_mm, pan.y1_mm - pan.y0_mm
+        ln = math.hypot(ex, ey)
+        nx, ny = ey / ln, -ex / ln           # right-hand side of p0 -> p1
+
+        def pan_points(u, v, pan=pan, ex=ex, ey=ey, ln=ln, nx=nx, ny=ny):
+            p = np.stack([pan.x0_mm + u / ln * ex + 0.01 * nx,
+                          pan.y0_mm + u / ln * ey + 0.01 * ny, pan.z0_mm + v], axis=1)
+            n = np.tile([nx, ny, 0.0], (len(u), 1))
+            return p, n
+        size = (ln, pan.z1_mm - pan.z0_mm)
+        out.append((scene._lit(pan.albedo, size, pan_points, scene.lightmap_mm["panel"],
+                               pan.ambient_gain, geometry_key=(
+                                   "panel", pan.x0_mm, pan.y0_mm, pan.x1_mm,
+                                   pan.y1_mm, pan.z0_mm, pan.z1_mm)),
+                    False, size))
+    return out
+
+
+def _room_surfaces(scene: Scene) -> list[_Surface]:
+    """The lit surfaces of the room: the four walls (south, east, north, west), the floor."""
+    room = scene.room
+    out: list[_Surface] = []
+    # Walls: south (y0, u along +x), east (x1, u along +y), north (y1), west (x0).
+    wall_defs = [
+        (lambda u, v: (room.x0_mm + u, np.full_like(u, room.y0_mm), v), (0.0, 1.0)),
+        (lambda u, v: (np.full_like(u, room.x1_mm), room.y0_mm + u, v), (-1.0, 0.0)),
+        (lambda u, v: (room.x0_mm + u, np.full_like(u, room.y1_mm), v), (0.0, -1.0)),
+        (lambda u, v: (np.full_like(u, room.x0_mm), room.y0_mm + u, v), (1.0, 0.0)),
+    ]
+    wx, wy = room.x1_mm - room.x0_mm, room.y1_mm - room.y0_mm
+    box = (room.x0_mm, room.x1_mm, room.y0_mm, room.y1_mm, room.height_mm)
+    for i, (alb, (fn, (nx, ny)), length) in enumerate(zip(room.walls, wall_defs,
+                                                          (wx, wy, wx, wy))):
+        def wall_points(u, v, fn=fn, nx=nx, ny=ny):
+            x, y, z = fn(u, v)
+            return (np.stack([x + nx, y + ny, z], axis=1),
+                    np.tile([nx, ny, 0.0], (len(u), 1)))
+        size = (length, room.height_mm)
+        out.append((scene._lit(alb, size, wall_points, scene.lightmap_mm["wall"], 1.0,
+                               geometry_key=("wall", i) + box), False, size))
+
+    def floor_points(u, v):
+        p = np.stack([room.x0_mm + u, room.y0_mm + v, np.full_like(u, 1.0)], axis=1)
+        return p, np.tile([0.0, 0.0, 1.0], (len(u), 1))
+    size = (wx, wy)
+    out.append((scene._lit(room.floor, size, floor_points, scene.lightmap_mm["floor"], 1.0,
+                           geometry_key=("floor",) + box), False, size))
+    return out
+
+
 #: Number of mip levels kept at most (level k has texels 2**k times the base).
 MAX_LEVELS: int = 12
 
@@ -403,79 +481,15 @@ class CompiledScene:
         # would keep tens of megabytes alive until the cyclic garbage collector runs.
         self.name = scene.name
         self._ceiling = float(scene.room.ceiling_radiance)
-        room = scene.room
-        textures: list[np.ndarray] = []       # level-0 radiance, rows = v, cols = u
         self.n_cylinders = len(scene.cylinders)
         self.n_panels = len(scene.panels)
         self.wall_ids = np.arange(4) + self.n_cylinders + self.n_panels
         self.floor_id = int(self.wall_ids[-1] + 1)
-        wrap_u: list[bool] = []
-        sizes_mm: list[tuple[float, float]] = []
-
-        for cyl in scene.cylinders:
-            rad = cyl.radius_mm
-            seam = math.radians(cyl.seam_deg)
-
-            def cyl_points(u, v, cyl=cyl, rad=rad, seam=seam):
-                phi = seam + u / rad
-                n = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=1)
-                p = np.stack([cyl.x_mm + rad * n[:, 0], cyl.y_mm + rad * n[:, 1], v], axis=1)
-                return p + 0.01 * n, n
-            size = (2.0 * math.pi * rad, cyl.height_mm)
-            textures.append(scene._lit(cyl.albedo, size, cyl_points,
-                                       scene.lightmap_mm["cylinder"], cyl.ambient_gain,
-                                       exclude=cyl, geometry_key=_cyl_key(cyl)))
-            wrap_u.append(True)
-            sizes_mm.append(size)
-
-        for pan in scene.panels:
-            ex, ey = pan.x1_mm - pan.x0_mm, pan.y1_mm - pan.y0_mm
-            ln = math.hypot(ex, ey)
-            nx, ny = ey / ln, -ex / ln           # right-hand side of p0 -> p1
-
-            def pan_points(u, v, pan=pan, ex=ex, ey=ey, ln=ln, nx=nx, ny=ny):
-                p = np.stack([pan.x0_mm + u / ln * ex + 0.01 * nx,
-                              pan.y0_mm + u / ln * ey + 0.01 * ny, pan.z0_mm + v], axis=1)
-                n = np.tile([nx, ny, 0.0], (len(u), 1))
-                return p, n
-            size = (ln, pan.z1_mm - pan.z0_mm)
-            textures.append(scene._lit(pan.albedo, size, pan_points, scene.lightmap_mm["panel"],
-                                       pan.ambient_gain, geometry_key=(
-                                           "panel", pan.x0_mm, pan.y0_mm, pan.x1_mm,
-                                           pan.y1_mm, pan.z0_mm, pan.z1_mm)))
-            wrap_u.append(False)
-            sizes_mm.append(size)
-
-        # Walls: south (y0, u along +x), east (x1, u along +y), north (y1), west (x0).
-        wall_defs = [
-            (lambda u, v: (room.x0_mm + u, np.full_like(u, room.y0_mm), v), (0.0, 1.0)),
-            (lambda u, v: (np.full_like(u, room.x1_mm), room.y0_mm + u, v), (-1.0, 0.0)),
-            (lambda u, v: (room.x0_mm + u, np.full_like(u, room.y1_mm), v), (0.0, -1.0)),
-            (lambda u, v: (np.full_like(u, room.x0_mm), room.y0_mm + u, v), (1.0, 0.0)),
-        ]
-        wx, wy = room.x1_mm - room.x0_mm, room.y1_mm - room.y0_mm
-        box = (room.x0_mm, room.x1_mm, room.y0_mm, room.y1_mm, room.height_mm)
-        for i, (alb, (fn, (nx, ny)), length) in enumerate(zip(room.walls, wall_defs,
-                                                              (wx, wy, wx, wy))):
-            def wall_points(u, v, fn=fn, nx=nx, ny=ny):
-                x, y, z = fn(u, v)
-                return (np.stack([x + nx, y + ny, z], axis=1),
-                        np.tile([nx, ny, 0.0], (len(u), 1)))
-            size = (length, room.height_mm)
-            textures.append(scene._lit(alb, size, wall_points, scene.lightmap_mm["wall"], 1.0,
-                                       geometry_key=("wall", i) + box))
-            wrap_u.append(False)
-            sizes_mm.append(size)
-
-        def floor_points(u, v):
-            p = np.stack([room.x0_mm + u, room.y0_mm + v, np.full_like(u, 1.0)], axis=1)
-            return p, np.tile([0.0, 0.0, 1.0], (len(u), 1))
-        size = (wx, wy)
-        textures.append(scene._lit(room.floor, size, floor_points, scene.lightmap_mm["floor"],
-                                   1.0, geometry_key=("floor",) + box))
-        wrap_u.append(False)
-        sizes_mm.append(size)
-
+        # in surface-id order (lighting them in this order as well)
+        surfaces = _cylinder_surfaces(scene) + _panel_surfaces(scene) + _room_surfaces(scene)
+        textures = [t for t, _, _ in surfaces]
+        wrap_u = [w for _, w, _ in surfaces]
+        sizes_mm = [size for _, _, size in surfaces]
         self._pack(textures, wrap_u, sizes_mm)
         self._tables(scene)
         self.max_radiance = float(max(t.max() for t in textures))

@@ -108,11 +108,6 @@ class SensorModel:
         """Largest raw value (4095 for 12 bits)."""
         return (1 << int(self.bit_depth)) - 1
 
-    @property
-    def full_scale_e(self) -> float:
-        """Electrons at the largest raw value."""
-        return (self.max_dn - self.black_level_dn) * self.gain_e_per_dn
-
     def flicker(self, t_s: float) -> float:
         """Light multiplier at capture time ``t_s`` (s), averaged over the exposure window."""
         if self.flicker_depth == 0.0:

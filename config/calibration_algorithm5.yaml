@@ -153,7 +153,7 @@ metadata:
     ma_cutoff_hz: 0.7619561557226501
     ma_semisat: 0.00015168851065299282
     ma_exponent: 0.43662597101831646
-    mli_readout: opponent
+    mli_output: opponent
     nl_exponent: 0.7625887568775414
     nl_semisat: 0.001
     lptc_fwhm_px: 1.7009166910079512

@@ -386,7 +386,7 @@ metadata:
     ca_normaliser: none, ca_fwhm_px: 3.499571297818436, ca_cutoff_hz: 1.6485207121064385,
     ca_semisat: 0.001312776012484844, ca_exponent: 1.9312464780492389, ma_fwhm_px: 6.221282403106871,
     ma_cutoff_hz: 0.7619561557226501, ma_semisat: 0.00015168851065299282, ma_exponent: 0.43662597101831646,
-    mli_readout: opponent, nl_exponent: 0.7625887568775414, nl_semisat: 0.001, lptc_fwhm_px: 1.7009166910079512,
+    mli_output: opponent, nl_exponent: 0.7625887568775414, nl_semisat: 0.001, lptc_fwhm_px: 1.7009166910079512,
     lptc_cutoff_hz: 4.823322955569277}
   fixed: {V: 1.0, A: no-motion median, C: 1.0}
   source: closed_loop

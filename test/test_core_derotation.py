@@ -96,7 +96,7 @@ def test_a_turn_on_the_spot_reads_as_motion_without_compensation_and_as_none_wit
 
 #: the stages without geometry: optical scaling and the opponent sign belong to directions
 #: relative to the heading, so only without them is the world-fixed map heading-free
-GEOMETRY_FREE = {"optical_scaling_enabled": False, "mli_readout": "magnitude"}
+GEOMETRY_FREE = {"optical_scaling_enabled": False, "mli_output": "magnitude"}
 
 
 def _world_lptc(views, yaws, *, compensate: bool) -> np.ndarray:

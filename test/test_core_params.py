@@ -77,7 +77,7 @@ def test_algorithms_come_from_the_preset_table() -> None:
     assert [p.number for p in PRESETS] == list(P.ALGORITHMS)
     assert PAPER_ALGORITHMS == (1, 2, 3, 4) and DEFAULT_ALGORITHM in P.ALGORITHMS
     # structural settings: the stage switches, and the readout choice of our variant #5
-    structural = {q.name for q in P.SCHEMA if q.name.endswith("_enabled")} | {"mli_readout"}
+    structural = {q.name for q in P.SCHEMA if q.name.endswith("_enabled")} | {"mli_output"}
     for entry in PRESETS:
         assert entry.name and entry.description
         assert set(entry.switches) <= structural
@@ -101,17 +101,17 @@ def test_a_new_preset_is_one_table_entry(monkeypatch: pytest.MonkeyPatch) -> Non
 
 def test_variant_5_runs_4s_tuned_values_with_its_readout_and_override(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """#5 is ours: #4's switches and tuned values, the opponent readout, and the one operating
+    """#5 is ours: #4's switches and tuned values, the opponent output, and the one operating
     point its preset moves -- until it is tuned itself, when its own values win."""
     five, four = P.preset(5), P.preset(4)
-    assert five["mli_readout"] == "opponent" and four["mli_readout"] == "magnitude"
+    assert five["mli_output"] == "opponent" and four["mli_output"] == "magnitude"
     assert not PRESETS_BY_NUMBER[5].paper and PRESETS_BY_NUMBER[5].tuned_from == 4
     differ = {k for k in five if five[k] != four[k]}
-    assert differ == {"mli_readout", *PRESETS_BY_NUMBER[5].overrides}
+    assert differ == {"mli_output", *PRESETS_BY_NUMBER[5].overrides}
     prov = P.tuned_provenance(5)
     assert prov["tuned_for_algorithm"] == 4 and prov["overrides"] == {"nl_semisat": 1e-3}
     with pytest.raises(ValueError, match="change its stage switches"):
-        P.check_tuned(5, {"mli_readout": "magnitude"})      # tuning may not change the readout
+        P.check_tuned(5, {"mli_output": "magnitude"})      # tuning may not change the readout
     monkeypatch.setattr(tuned_mod, "TUNED", {**tuned_mod.TUNED,
                                              5: {"values": {"nl_semisat": 2e-3},
                                                  "provenance": {"gadj": 1.0}}})

@@ -37,7 +37,7 @@ def _steady_response(algorithm: int, texture_name: str, *, contrasts: tuple[floa
 @pytest.mark.parametrize("texture_name", ["gravel", "grass", "brick"])
 def test_contrast_invariance_of_algorithm_4_versus_the_plain_emd(texture_name: str,
                                                                  algorithm: int) -> None:
-    """#4 (the paper's full algorithm) and our #5 (its opponent readout) both keep it."""
+    """#4 (the paper's full algorithm) and our #5 (its opponent output) both keep it."""
     r1 = _steady_response(1, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
     r4 = _steady_response(algorithm, texture_name, contrasts=CONTRASTS, speeds=(0.25,))[:, 0]
     ratio1 = r1.max() / r1.min()

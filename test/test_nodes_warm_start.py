@@ -144,7 +144,7 @@ fp = FrameProcessor(processor_values({}, algorithm=2))
 fp.warm_up()
 frames(fp, 30.0)
 prep = fp.prepare({"contrast_adaptation_enabled": True, "ca_source": 1,
-                   "mli_readout": "opponent"})
+                   "mli_output": "opponent"})
 a, b = loaded(), len(built)
 fp.commit(prep)
 frames(fp, 30.1)
@@ -184,7 +184,7 @@ out = {}
 fp = FrameProcessor(processor_values({}, algorithm=2))
 fp.warm_up()
 a = compiled()
-prep = fp.prepare({"contrast_adaptation_enabled": True, "mli_readout": "opponent"},
+prep = fp.prepare({"contrast_adaptation_enabled": True, "mli_output": "opponent"},
                   out_of_process=sys.argv[1] == "child")
 out["compiled"] = compiled() - a
 out["compile_s"], out["compile_error"] = prep.compile_s, prep.compile_error

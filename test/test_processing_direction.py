@@ -88,7 +88,7 @@ def test_heading_and_tail_never_report_seconds() -> None:
     """Even an energy that the curve maps to seconds gives NaN / UNKNOWN / 0 there."""
     specs = ["front:0:0:2:8", "ahead:25:0:2:8", "left:90:0:2:8", "tail:-175:0:2:8"]
     tex = MovingTexture(120, 0.3, 0.3)
-    # (#4's magnitude readout: energy wherever there is motion, whatever its direction)
+    # (#4's magnitude output: energy wherever there is motion, whatever its direction)
     fp = FrameProcessor(processor_values({**CURVE, "receptive_fields": specs}, algorithm=4))
     assert fp.values["min_flow_angle_deg"] == pytest.approx(30.0)
     for k in range(120):

@@ -65,7 +65,7 @@ def translation_sign(n_cols: int) -> np.ndarray:
     """Per column of a panorama, the sign of the column flow forward translation gives
     (float32, ``(n_cols,)``): points move from the heading towards the tail, to decreasing
     columns on the LEFT half and increasing ones on the RIGHT half -- ``-S_h``, the sign #5's
-    opponent readout uses for the EMD (:func:`~ttimpact_ros.core.mli.horizontal_sign`)."""
+    opponent output uses for the EMD (:func:`~ttimpact_ros.core.mli.horizontal_sign`)."""
     return (-horizontal_sign(n_cols)).astype(np.float32)
 
 

@@ -193,20 +193,20 @@ def _translation_sign(n_cols: int, heading_cols: int = 0) -> np.ndarray:
     return out
 
 
-def readout(r: np.ndarray, e_h: np.ndarray, params: Mapping[str, Any],
-            heading_cols: int = 0) -> np.ndarray:
-    """The MLI output read out as ``params["mli_readout"]`` says (ours, not the paper's).
+def mli_output(r: np.ndarray, e_h: np.ndarray, params: Mapping[str, Any],
+               heading_cols: int = 0) -> np.ndarray:
+    """The MLI's output as ``params["mli_output"]`` says (ours, not the paper's).
 
     ``"magnitude"``: ``r`` unchanged (the paper). ``"opponent"``: ``r`` times the
     sign of ``E_h`` relative to forward translation, ``sign(-S_h E_h)`` (0 where ``E_h = 0``):
-    a direction-opponent readout. The magnitude of uncorrelated noise has a positive mean that
+    a direction-opponent output. The magnitude of uncorrelated noise has a positive mean that
     the LPTC integrates into a floor -- a still camera then reads an obstacle seconds away --
     while its sign is random, so the signed value averages to zero; coherent flow of a
     translation keeps one sign. Only the horizontal component decides: on the horizon the
     translational flow is horizontal, and towards FRONT and REAR, where it vanishes, the sign
     becomes as uncertain as the estimate itself.
     """
-    if params["mli_readout"] == "magnitude":
+    if params["mli_output"] == "magnitude":
         return r
     return r * np.sign(e_h * _translation_sign(e_h.shape[-1], heading_cols))
 
@@ -234,11 +234,11 @@ class MLI(Stage):
              contrast_source: np.ndarray | None = None,
              luminance: np.ndarray | float | None = None) -> np.ndarray:
         """MLI output from the EMD energies: the adapted magnitude (:meth:`magnitude`), signed
-        by :func:`readout` when ``mli_readout`` is ``"opponent"``. Arguments as
+        by :func:`mli_output` when ``mli_output`` is ``"opponent"``. Arguments as
         :meth:`magnitude`."""
         r = self.magnitude(e_h, e_v, dt=dt, params=params, contrast_source=contrast_source,
                            luminance=luminance)
-        return readout(r, e_h, params, self.heading_cols)
+        return mli_output(r, e_h, params, self.heading_cols)
 
     def magnitude(self, e_h: np.ndarray, e_v: np.ndarray, *, dt: float,
                   params: Mapping[str, Any], contrast_source: np.ndarray | None = None,

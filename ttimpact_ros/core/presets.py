@@ -6,11 +6,11 @@ stage switches of the one pipeline, never as other code paths, and our own varia
 (and, once tuned, its values in :mod:`ttimpact_ros.core.tuned`, written by
 ``ttimpact params --adopt``).
 
-#5 is **ours, not the paper's**: #4 with the direction-opponent readout of the MLI
-(``mli_readout = "opponent"``, :func:`ttimpact_ros.core.mli.readout`). The paper's magnitude
-readout integrates uncorrelated sensor noise into a positive floor that sits inside the
+#5 is **ours, not the paper's**: #4 with the direction-opponent output of the MLI
+(``mli_output = "opponent"``, :func:`ttimpact_ros.core.mli.mli_output`). The paper's magnitude
+output integrates uncorrelated sensor noise into a positive floor that sits inside the
 calibrated range -- a still camera reads an obstacle about 3 s away -- while the signed
-readout averages it to zero and leaves the response to translation unchanged (quick grid:
+output averages it to zero and leaves the response to translation unchanged (quick grid:
 no-motion median 0.092 -> 0.002, the 9.4 s targets 0.058 -> 0.052). Until #5 is tuned itself
 it runs #4's tuned values (``tuned_from``) with one operating point moved (``overrides``). It is the processor's default
 (:data:`DEFAULT_ALGORITHM`); #1-#4 stay the paper's, reproduced against its numbers.
@@ -26,7 +26,7 @@ from typing import Any, Mapping
 class AlgorithmPreset:
     """One algorithm: its number (as in the paper), a short name, a one-line description, the
     structural settings it lays over the schema defaults -- the stage switches (schema
-    ``*_enabled`` parameters) and choices such as ``mli_readout`` that make it a different
+    ``*_enabled`` parameters) and choices such as ``mli_output`` that make it a different
     algorithm, so tuning may not change them -- whether it is one of the paper's algorithms
     (reproduced against the paper's numbers) and, for a variant not tuned yet, the algorithm
     whose tuned values it runs."""
@@ -74,10 +74,10 @@ PRESETS: tuple[AlgorithmPreset, ...] = (
              nonlinearity_enabled=True)),
     AlgorithmPreset(
         5, "opponent",
-        "ours: #4 with the direction-opponent readout (a still camera reads no motion)",
+        "ours: #4 with the direction-opponent output (a still camera reads no motion)",
         dict(photoreceptor_enabled=True, lamina_enabled=True, emd_highpass_enabled=True,
              contrast_adaptation_enabled=True, motion_adaptation_enabled=True,
-             nonlinearity_enabled=True, mli_readout="opponent"),
+             nonlinearity_enabled=True, mli_output="opponent"),
         paper=False, tuned_from=4,
         # #4's tuned operating point (2.7e-4) saturates the nonlinearity once the readout is
         # signed: the drifting-texture response stops rising with speed (grass 0.4 -> 0.5

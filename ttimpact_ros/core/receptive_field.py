@@ -180,7 +180,7 @@ class LoomingField(ReceptiveField):
     """Kind ``looming`` (experimental): a window exactly as ``window``, but exempt from the
     heading/tail rule (``min_flow_angle_deg``). Meant for a wide window centred on the
     heading, e.g. ``"looming/ahead:0:0:16:8"``: an obstacle ahead expands away from the
-    heading, which the opponent readout (#5) counts as positive on both halves, so the
+    heading, which the opponent output (#5) counts as positive on both halves, so the
     window's mean energy grows as the obstacle approaches. Its direction agreement is not
     used (the mean flow of a symmetric expansion cancels)."""
 

@@ -202,7 +202,7 @@ SCHEMA: tuple[Param, ...] = (
        "Naka-Rushton semi-saturation of the motion gain (motion above it is attenuated)",
        log=True),
     _f("ma_exponent", 0.5, 0.1, 6.0, "", "mli", "Naka-Rushton exponent of the motion gain"),
-    _c("mli_readout", "magnitude", ("magnitude", "opponent"), "mli",
+    _c("mli_output", "magnitude", ("magnitude", "opponent"), "mli",
        "'magnitude': |(E_h / alpha, E_v / beta)| (eq. 9, the paper); 'opponent' (ours, not "
        "the paper's): that magnitude signed by whether the scaled horizontal motion agrees "
        "with forward translation (flow towards REAR), so uncorrelated sensor noise averages "

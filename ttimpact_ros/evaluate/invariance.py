@@ -53,8 +53,8 @@ def steady_responses(algorithm: int, params: Mapping[str, Any] | None,
             left += out.receptive_fields["left"]
             right += out.receptive_fields["right"]
     # Each field's steady response by its size: a drift of the whole panorama is a rotation,
-    # which the direction-opponent readout (mli_readout "opponent") reads as approach on one
-    # side and as receding (negative) on the other; the magnitude readout is positive anyway.
+    # which the direction-opponent output (mli_output "opponent") reads as approach on one
+    # side and as receding (negative) on the other; the magnitude output is positive anyway.
     return (np.abs(left) + np.abs(right)) / (2 * tail)
 
 

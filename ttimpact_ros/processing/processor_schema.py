@@ -106,7 +106,7 @@ _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, str
 PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _c("algorithm", DEFAULT_ALGORITHM, ALGORITHMS,
        "the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 "
-       "(ALGORITHM.md 3) or our #5 (#4 with the opponent readout; core/presets.py)",
+       "(ALGORITHM.md 3) or our #5 (#4 with the opponent output; core/presets.py)",
        read_only=True),
     _sa("receptive_fields", default_receptive_field_specs(),
         "receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' "

@@ -1,4 +1,4 @@
-# Processor parameters of algorithm #5 -- ours: #4 with the direction-opponent readout (a still camera reads no motion)
+# Processor parameters of algorithm #5 -- ours: #4 with the direction-opponent output (a still camera reads no motion)
 # (core/presets.py; not the paper's). GENERATED from the parameter schema
 # (ttimpact_ros/core/schema.py, ttimpact_ros/processing/processor_schema.py) by
 #   ttimpact params --yaml --algorithm 5
@@ -8,7 +8,7 @@
 processor_node:
   ros__parameters:
     # --- node ---
-    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (ALGORITHM.md 3) or our #5 (#4 with the opponent readout; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
+    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (ALGORITHM.md 3) or our #5 (#4 with the opponent output; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
     algorithm: 5
     # receptive fields 'name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the ring of 16 2 x 8 windows on the horizon every 22.5 deg (left = the paper's left:90:0:2:8); string array
     receptive_fields: ["right157:-157.5:0:2:8", "right135:-135:0:2:8", "right112:-112.5:0:2:8", "right:-90:0:2:8", "right67:-67.5:0:2:8", "right45:-45:0:2:8", "right22:-22.5:0:2:8", "front:0:0:2:8", "left22:22.5:0:2:8", "left45:45:0:2:8", "left67:67.5:0:2:8", "left:90:0:2:8", "left112:112.5:0:2:8", "left135:135:0:2:8", "left157:157.5:0:2:8", "rear:180:0:2:8"]
@@ -124,7 +124,7 @@ processor_node:
     # Naka-Rushton exponent of the motion gain; [0.1, 6]
     ma_exponent: 0.19302230864579567
     # 'magnitude': |(E_h / alpha, E_v / beta)| (eq. 9, the paper); 'opponent' (ours, not the paper's): that magnitude signed by whether the scaled horizontal motion agrees with forward translation (flow towards REAR), so uncorrelated sensor noise averages to zero in the LPTC instead of adding a positive floor, and motion the other way reads as receding; one of magnitude, opponent
-    mli_readout: "opponent"
+    mli_output: "opponent"
     # exponent k of the nonlinearity adjustment (k > 1 per Skelton et al. 2019); [0.1, 6]
     nl_exponent: 1.0077262584410116
     # operating point (semi-saturation) of the nonlinearity adjustment; [1e-09, 1000] (log)

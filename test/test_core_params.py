@@ -12,6 +12,7 @@ from ttimpact_ros.core.backend import STAGE_ORDER
 from ttimpact_ros.core.mli import CONTRAST_SOURCES
 from ttimpact_ros.core.presets import (DEFAULT_ALGORITHM, PAPER_ALGORITHMS, PRESETS,
                                        PRESETS_BY_NUMBER, AlgorithmPreset)
+from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.tools.params import parameters_markdown
 
 
@@ -42,6 +43,16 @@ def test_out_of_range_errors_name_the_parameter_and_its_range() -> None:
         P.SCHEMA_BY_NAME["wrap_columns"].validate(3)
     with pytest.raises(ValueError, match="unknown parameter 'nope'"):
         P.validate({"nope": 1})
+
+
+def test_a_renamed_parameter_is_refused_with_its_new_name() -> None:
+    assert all(new in P.SCHEMA_BY_NAME and old not in P.SCHEMA_BY_NAME
+               for old, new in P.RENAMED.items())
+    with pytest.raises(ValueError, match=r"unknown parameter 'mli_readout' \(renamed: "
+                                         r"'mli_output'\)"):
+        P.validate({"mli_readout": "opponent"})
+    with pytest.raises(ValueError, match=r"'mli_readout' \(renamed: 'mli_output'\), 'zz'"):
+        processor_values({"mli_readout": "opponent", "zz": 1})
 
 
 def test_presets_and_tunables() -> None:

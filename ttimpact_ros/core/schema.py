@@ -301,13 +301,25 @@ def preset(algorithm: int, *, tuned: bool = True) -> dict[str, Any]:
     return values
 
 
+#: Parameters that were renamed: old name -> new name (a file with an old name is refused with
+#: the new one in the message, never silently read).
+RENAMED: dict[str, str] = {"mli_readout": "mli_output"}
+
+
+def unknown_names(names: Iterable[str]) -> str:
+    """The quoted, comma-separated ``names`` for an "unknown parameter" message, each
+    renamed one with its new name."""
+    return ", ".join(f"'{n}'" + (f" (renamed: '{RENAMED[n]}')" if n in RENAMED else "")
+                     for n in names)
+
+
 def validate(values: Mapping[str, Any]) -> dict[str, Any]:
     """Validate a (partial) mapping of parameter values; unknown names raise ``ValueError``."""
     out: dict[str, Any] = {}
     for name, value in values.items():
         p = SCHEMA_BY_NAME.get(name)
         if p is None:
-            raise ValueError(f"unknown parameter '{name}'")
+            raise ValueError(f"unknown parameter {unknown_names([name])}")
         out[name] = p.validate(value)
     return out
 

@@ -17,7 +17,7 @@ from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
-from ttimpact_ros.core.schema import SCHEMA
+from ttimpact_ros.core.schema import SCHEMA, unknown_names
 from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS
 
 from .param_bridge import ros_value
@@ -31,7 +31,7 @@ def live_changes(values: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
     for name, value in values.items():
         p = schema.get(name)
         if p is None:
-            raise ValueError(f"unknown processor parameter '{name}'")
+            raise ValueError(f"unknown processor parameter {unknown_names([name])}")
         if p.read_only:
             skipped.append(name)
             continue

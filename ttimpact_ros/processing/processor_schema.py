@@ -26,7 +26,8 @@ from ttimpact_ros.core.presets import DEFAULT_ALGORITHM, PAPER_ALGORITHMS
 from ttimpact_ros.core.receptive_field import (default_receptive_field_specs,
                                                energy_receptive_field_specs,
                                                parse_receptive_fields)
-from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset, validate
+from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset,
+                                     unknown_names, validate)
 from ttimpact_ros.processing.estimation import (AUTO_CALIBRATION, check_level_order, estimators_for,
                                                 parameter_calibration)
 from ttimpact_ros.processing.readouts import READOUTS
@@ -303,7 +304,7 @@ def processor_values(overrides: Mapping[str, Any] | None = None, *,
     values = processor_defaults(algo)
     unknown = sorted(set(ov) - set(schema))
     if unknown:
-        raise ValueError(f"unknown processor parameter(s): {', '.join(unknown)}")
+        raise ValueError(f"unknown processor parameter(s): {unknown_names(unknown)}")
     for k, v in ov.items():
         values[k] = schema[k].validate(v)
     check_processor_consistency(values)
@@ -319,7 +320,7 @@ def pipeline_parameters(values: Mapping[str, Any], *, algorithm: int | None = No
     check_algorithm_agrees(values.get("algorithm"), algorithm)
     unknown = sorted(k for k in values if k not in SCHEMA_BY_NAME and k not in node)
     if unknown:
-        raise ValueError(f"unknown parameter(s): {', '.join(unknown)}")
+        raise ValueError(f"unknown parameter(s): {unknown_names(unknown)}")
     return validate({k: v for k, v in values.items() if k in SCHEMA_BY_NAME})
 
 

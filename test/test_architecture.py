@@ -7,7 +7,11 @@
   is argparse: command lines are parsed by the ``ttimpact`` tools and the node executables;
 - a function-local import says why it is local (``# lazy: <reason>``: an optional dependency
   or start-up time), so the dependency graph is the module-level imports;
-- module names are distinct across the package.
+- module names are distinct across the package, except that a ``tools/`` subcommand module
+  named after its command (``COMMAND`` with '-' -> '_') may share its name with one module
+  of another layer (``tools/avoid.py``, ``ttimpact avoid``, beside ``evaluate/avoid.py``);
+- a ``tools/`` subcommand module (one that defines ``COMMAND``) imports no other
+  subcommand module: what commands share lives in modules of its own.
 """
 from __future__ import annotations
 
@@ -136,10 +140,106 @@ def test_function_local_imports_say_why() -> None:
                           f"'{LAZY_MARK} <reason>' comment:\n" + "\n".join(unmarked))
 
 
+def _command_of(text: str) -> str | None:
+    """The module-level ``COMMAND = "..."`` of a source (a ``ttimpact`` subcommand's name)."""
+    for node in ast.parse(text).body:
+        if (isinstance(node, ast.Assign) and len(node.targets) == 1
+                and isinstance(node.targets[0], ast.Name) and node.targets[0].id == "COMMAND"
+                and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)):
+            return node.value.value
+    return None
+
+
+def _name_clashes(package_dir: Path) -> list[str]:
+    """Module and sub-package names under ``package_dir`` used more than once, but for a
+    ``tools/`` module named after its command beside one module of another layer."""
+    by_name: dict[str, list[Path]] = {}
+    for p in sorted(package_dir.rglob("*.py")):
+        if p.stem != "__init__":
+            by_name.setdefault(p.stem, []).append(p)
+    names = Counter(p.parent.name for p in package_dir.glob("*/__init__.py"))
+    for name, paths in by_name.items():
+        named_after_command = [p for p in paths if p.parent == package_dir / "tools" and
+                               (_command_of(p.read_text()) or "").replace("-", "_") == name]
+        others = [p for p in paths if p not in named_after_command]
+        pardoned = len(named_after_command) == 1 and len(others) == 1 and name not in names
+        names[name] += 1 if pardoned else len(paths)
+    return sorted(n for n, c in names.items() if c > 1)
+
+
 def test_module_names_are_distinct() -> None:
-    names = Counter(p.stem for p in MODULES.values() if p.stem != "__init__")
-    names.update(p.parent.name for p in PACKAGE_DIR.glob("*/__init__.py"))
-    assert [n for n, c in names.items() if c > 1] == []
+    assert _name_clashes(PACKAGE_DIR) == []
+
+
+def test_only_a_command_named_tool_shares_a_name(tmp_path: Path) -> None:
+    """The one exception of the distinct-names rule is that narrow: a clash is still found
+    for a tools module that is not named after its command, is no command, shares with two
+    modules or with a sub-package, and for two modules outside tools."""
+    def package(files: dict[str, str]) -> Path:
+        root = tmp_path / f"pkg{len(list(tmp_path.iterdir()))}"
+        for sub in ("evaluate", "sim", "nodes", "tools"):
+            (root / sub).mkdir(parents=True)
+            (root / sub / "__init__.py").write_text("")
+        for rel, text in files.items():
+            (root / rel).write_text(text)
+        return root
+
+    command = 'COMMAND = "avoid"\n'
+    assert _name_clashes(package({"tools/avoid.py": command, "evaluate/avoid.py": ""})) == []
+    assert _name_clashes(package({"tools/avoid.py": 'COMMAND = "avoid-bench"\n',
+                                  "evaluate/avoid.py": ""})) == ["avoid"]
+    assert _name_clashes(package({"tools/avoid.py": "", "evaluate/avoid.py": ""})) == ["avoid"]
+    assert _name_clashes(package({"tools/avoid.py": command, "evaluate/avoid.py": "",
+                                  "sim/avoid.py": ""})) == ["avoid"]
+    assert _name_clashes(package({"nodes/avoid.py": "", "evaluate/avoid.py": ""})) == ["avoid"]
+    assert _name_clashes(package({"tools/sim.py": 'COMMAND = "sim"\n'})) == ["sim"]
+
+
+def _imported_modules(module: str, text: str) -> set[str]:
+    """Every module a source may import, wherever the import is (``from P import N`` gives
+    both ``P`` and ``P.N``: ``N`` may be a module)."""
+    package = module.rsplit(".", 1)[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = package.split(".")[:len(package.split(".")) - max(node.level - 1, 0)]
+            parts = (base if node.level else []) + ([node.module] if node.module else [])
+            out.add(".".join(parts))
+            out.update(".".join([*parts, a.name]) for a in node.names)
+    return out
+
+
+def _subcommand_imports(sources: dict[str, str]) -> list[str]:
+    """``A -> B`` for every subcommand module A (a tools module defining ``COMMAND``) that
+    imports another subcommand module B; ``sources``: module name -> source text."""
+    commands = {m for m, text in sources.items()
+                if m.startswith("ttimpact_ros.tools.") and _command_of(text) is not None}
+    return sorted(f"{m} -> {other}" for m in commands
+                  for other in _imported_modules(m, sources[m]) & (commands - {m}))
+
+
+def test_subcommands_do_not_import_each_other() -> None:
+    sources = {m: p.read_text() for m, p in MODULES.items()}
+    assert _subcommand_imports(sources) == []
+
+
+def test_the_subcommand_import_check_sees_every_form() -> None:
+    """Absolute, relative, ``from package import module`` and function-local imports of
+    another subcommand are each found; the shared helpers' module and cli are not commands."""
+    forms = ["from ttimpact_ros.tools.b import x", "import ttimpact_ros.tools.b",
+             "from ttimpact_ros.tools import b", "from . import b", "from .b import x",
+             "def f():\n    from ttimpact_ros.tools.b import x  # lazy: test"]
+    for form in forms:
+        sources = {"ttimpact_ros.tools.a": f'COMMAND = "a"\n{form}\n',
+                   "ttimpact_ros.tools.b": 'COMMAND = "b"\n'}
+        assert _subcommand_imports(sources) == ["ttimpact_ros.tools.a -> ttimpact_ros.tools.b"]
+    shared = {"ttimpact_ros.tools.a": 'COMMAND = "a"\nfrom ttimpact_ros.tools.arguments '
+                                      'import x\nfrom ttimpact_ros.tools.cli import CliError\n',
+              "ttimpact_ros.tools.arguments": "from ttimpact_ros.tools.cli import CliError\n",
+              "ttimpact_ros.tools.cli": "import ttimpact_ros.tools\n"}
+    assert _subcommand_imports(shared) == []
 
 
 def test_the_checker_sees_what_it_checks(tmp_path: Path) -> None:

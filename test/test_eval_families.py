@@ -13,7 +13,7 @@ from ttimpact_ros.evaluate import families as F
 from ttimpact_ros.evaluate.frames import recording_key
 from ttimpact_ros.sim.experiment import background_by_name, rail_velocity
 from ttimpact_ros.sim.sensor import frame_rng
-from ttimpact_ros.tools.scene_families import table
+from ttimpact_ros.tools.families import table
 
 
 def test_every_family_is_small_and_named_uniquely() -> None:

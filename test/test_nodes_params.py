@@ -14,7 +14,7 @@ import yaml
 from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, preset
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_SCHEMA, check_processor_consistency,
                                             processor_defaults, yaml_value)
-from ttimpact_ros.tools.params import processor_yaml
+from ttimpact_ros.tools.parameter_files import processor_yaml
 
 REPO = Path(__file__).resolve().parents[1]
 

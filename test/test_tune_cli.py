@@ -149,7 +149,7 @@ def test_a_run_of_the_wrong_shape_is_not_adopted(tuned: Path, tmp_path: Path,
 
 
 def test_tune_starts_from_a_given_yaml_or_log(tuned: Path, tmp_path: Path) -> None:
-    from ttimpact_ros.tools.tune import start_values
+    from ttimpact_ros.tools.arguments import start_values
 
     log = json.loads((tuned / "log.json").read_text())
     from_log = start_values(4, tuned / "log.json")

@@ -50,8 +50,8 @@ from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.estimation import differing_parameters, pipeline_provenance
 from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
                                                       read_parameter_file)
-from ttimpact_ros.tools.measure_accuracy import int_list
-from ttimpact_ros.tools.reproduce import add_evaluation_arguments, build_evaluation
+from ttimpact_ros.tools.arguments import (add_grid_evaluation_arguments, build_grid_evaluation,
+                                          int_list)
 
 COMMAND = "calibrate"
 HELP = "fit the eq. 18 logistic per receptive field to responses vs ground-truth TTI"
@@ -109,7 +109,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                           "magnitude: the flow vector's length")
     dis.add_argument("--dis-wrap", action=argparse.BooleanOptionalAction, default=True,
                      help="pad the panorama circularly before DIS (default on)")
-    add_evaluation_arguments(parser)
+    add_grid_evaluation_arguments(parser)
 
 
 def _fixed(items: list[str]) -> dict[str, float]:
@@ -365,7 +365,7 @@ def run(args: argparse.Namespace) -> int:
         if args.grid is None and args.manifest is None:
             raise ValueError("give --grid, --manifest or --responses")
         pipe = pipeline_parameters(values, algorithm=algorithm)
-        ev = build_evaluation(args, receptive_fields=rfs)
+        ev = build_grid_evaluation(args, receptive_fields=rfs)
         print(f"ttimpact calibrate: algorithm {algorithm} on {len(ev.plans)} recordings "
               f"({ev.rendered_frames} frames rendered)", file=sys.stderr)
         resp = ev.responses(algorithm, pipe)

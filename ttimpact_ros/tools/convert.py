@@ -14,9 +14,10 @@ import sys
 
 from tqdm import tqdm
 
+from ttimpact_ros.io.bag import one_line
 from ttimpact_ros.io.sinks import DEFAULT_IMAGE_TOPIC, FrameSink
+from ttimpact_ros.tools.arguments import add_source_arguments, open_source_cli
 from ttimpact_ros.tools.cli import CliError
-from ttimpact_ros.tools.info import add_source_arguments, one_line, open_source_cli
 
 COMMAND = "convert"
 HELP = "convert between recordings, raw dumps, bags (sqlite3/MCAP) and video input"

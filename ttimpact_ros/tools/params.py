@@ -20,12 +20,12 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core import tuned as tuned_mod
 from ttimpact_ros.core.config_files import REPO_CONFIG_DIR
-from ttimpact_ros.core.presets import DEFAULT_ALGORITHM, PRESETS_BY_NUMBER
-from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, STAGES, check_tuned,
-                                      markdown_table, tuned_provenance, tuned_values, validate)
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
+from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, check_tuned,
+                                      markdown_table, tuned_values)
 from ttimpact_ros.nodes.node_params import AVOIDANCE_PARAMS, SCAN_PARAMS
-from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, processor_defaults,
-                                                      yaml_value)
+from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS, yaml_value
+from ttimpact_ros.tools.parameter_files import processor_yaml, range_text, tuned_note
 
 COMMAND = "params"
 HELP = "print the processor's parameters (Markdown table, or ROS YAML per algorithm)"
@@ -54,59 +54,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --adopt: the grid of a run whose log does not record it")
 
 
-def _range_text(p: Any) -> str:
-    if p.kind == "choice":
-        return "one of " + ", ".join(map(str, p.choices))
-    if p.kind in ("float", "int"):
-        return f"[{p.low:g}, {p.high:g}]" + (f" {p.unit}" if p.unit else "") + \
-            (" (log)" if p.log else "")
-    return p.kind.replace("_", " ")
-
-
-def processor_yaml(algorithm: int = DEFAULT_ALGORITHM, node: str = "processor_node", *,
-                   overrides: Mapping[str, Any] | None = None, note: str | None = None) -> str:
-    """The parameter file of ``algorithm`` for the processor node (deterministic text).
-
-    ``overrides`` replace defaults (validated against the schema), e.g. a tuner's best values;
-    ``note`` is a comment line saying where they come from (default: the provenance of the
-    algorithm's tuned preset).
-    """
-    if note is None:
-        note = tuned_note(algorithm)
-
-    values = processor_defaults(algorithm)
-    if overrides:
-        values.update(validate(overrides))
-    entry = PRESETS_BY_NUMBER[int(algorithm)]
-    title = ([f"# Processor parameters of the paper's algorithm #{algorithm} (Skelton, Finn &",
-              "# Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema"]
-             if entry.paper else
-             [f"# Processor parameters of algorithm #{algorithm} -- {entry.description}",
-              "# (core/presets.py; not the paper's). GENERATED from the parameter schema"])
-    lines = [
-        *title,
-        "# (ttimpact_ros/core/schema.py, ttimpact_ros/processing/processor_schema.py) by",
-        f"#   ttimpact params --yaml --algorithm {algorithm}",
-        "# Do not edit by hand: change the schema and run `ttimpact params --write-config`.",
-        f"# Use: processor_node --ros-args --params-file config/algorithm{algorithm}.yaml",
-        *([f"# {note}"] if note else []),
-        f"{node}:",
-        "  ros__parameters:",
-    ]
-
-    def block(title: str, params: Any) -> None:
-        lines.append(f"    # --- {title} ---")
-        for p in params:
-            flags = " (read-only)" if p.read_only else ""
-            lines.append(f"    # {p.description}; {_range_text(p)}{flags}")
-            lines.append(f"    {p.name}: {yaml_value(values[p.name])}")
-
-    block("node", PROCESSOR_PARAMS)
-    for stage in STAGES:
-        block(f"pipeline: {stage}", [p for p in SCHEMA if p.stage == stage])
-    return "\n".join(lines) + "\n"
-
-
 def _node_tables() -> dict[str, tuple[str, Any]]:
     """Other nodes with a generated parameter file: title -> (node name, parameters)."""
     return {"Scan node (`scan_node`)": ("scan_node", SCAN_PARAMS),
@@ -122,7 +69,7 @@ def node_yaml(node: str, params: Any) -> str:
              f"{node}:", "  ros__parameters:"]
     for p in params:
         flags = " (read-only)" if p.read_only else ""
-        lines.append(f"    # {p.description}; {_range_text(p)}{flags}")
+        lines.append(f"    # {p.description}; {range_text(p)}{flags}")
         lines.append(f"    {p.name}: {yaml_value(p.default)}")
     return "\n".join(lines) + "\n"
 
@@ -132,7 +79,7 @@ def node_markdown_table(params: Any = PROCESSOR_PARAMS) -> str:
     rows = ["| name | default | range | description |", "|---|---|---|---|"]
     for p in params:
         ro = " (read-only)" if p.read_only else ""
-        rows.append(f"| `{p.name}` | `{yaml_value(p.default)}` | {_range_text(p)}{ro} | "
+        rows.append(f"| `{p.name}` | `{yaml_value(p.default)}` | {range_text(p)}{ro} | "
                     f"{p.description} |")
     return "\n".join(rows)
 
@@ -260,22 +207,6 @@ def write_generated(node: str = "processor_node", *, config_dir: Path = CONFIG_D
         written.append(path)
     docs.write_text(parameters_markdown())
     return [*written, docs]
-
-
-def tuned_note(algorithm: int) -> str:
-    """The config file's comment line saying where its values come from."""
-    prov = tuned_provenance(algorithm)
-    if prov is None:
-        return "Values: schema defaults (not tuned yet)."
-    inherited = ""
-    if "tuned_for_algorithm" in prov:
-        moved = ", ".join(f"{k} {v:g}" for k, v in prov.get("overrides", {}).items())
-        inherited = (f"#{prov['tuned_for_algorithm']}'s tuned values"
-                     + (f" with {moved} (core/presets.py)" if moved else "") + ", ")
-    return (f"Values: {inherited}tuned on the {prov['grid']} grid by `{prov['command']}` "
-            f"({prov['generations']} generations, {prov['evaluations']} evaluations, "
-            f"{prov['elapsed_s'] / 60:.0f} min): Gadj {prov['gadj_start']:.4g} -> "
-            f"{prov['gadj']:.4g}.")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -32,37 +32,19 @@ import argparse
 import sys
 from typing import Any
 
-import yaml
 from tqdm import tqdm
 
-from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
-from ttimpact_ros.core.schema import ALGORITHMS
-from ttimpact_ros.io.bag import BagError, read_yaw_rates
+from ttimpact_ros.io.bag import BagError, one_line, read_yaw_rates
 from ttimpact_ros.processing.offline import OfflineProcessor, process_source
-from ttimpact_ros.processing.processor_schema import read_parameter_file
+from ttimpact_ros.tools.arguments import (add_processor_arguments, add_source_arguments,
+                                          open_source_cli, overrides_from_args,
+                                          warn_untrusted_calibration)
 from ttimpact_ros.tools.cli import CliError
-from ttimpact_ros.tools.info import add_source_arguments, one_line, open_source_cli
 
 COMMAND = "process-bag"
 #: Skip reports printed one per line (the rest are counted).
 MAX_REPORTS = 20
 HELP = "process a bag / recording / video offline into /tti/estimate and /tti/lptc (bag, CSV)"
-
-
-def add_processor_arguments(parser: argparse.ArgumentParser) -> None:
-    """The processor's configuration on a command line (read back by
-    :func:`overrides_from_args`); shared by every tool that runs the processor offline."""
-    parser.add_argument("--params-file", dest="params_file", metavar="YAML",
-                        help="processor parameters (ROS parameter file or flat YAML)")
-    parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME:=VALUE",
-                        help="override one processor parameter (YAML value), repeatable")
-    parser.add_argument("--algorithm", type=int, choices=ALGORITHMS,
-                        help="the algorithm (default: the parameter file's, else the "
-                             f"processor's default, {DEFAULT_ALGORITHM})")
-    parser.add_argument("--calibration", metavar="YAML",
-                        help="calibration file (the processor's calibration_file)")
-    parser.add_argument("--node-name", default="processor_node",
-                        help="section of --params-file to read (default processor_node)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,46 +63,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replace OUT (and the CSV) once the new output is complete")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_source_arguments(parser)
-
-
-def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """``NAME:=VALUE`` (ROS style; ``NAME=VALUE`` also accepted), VALUE parsed as YAML."""
-    out: dict[str, Any] = {}
-    for item in items:
-        sep = ":=" if ":=" in item else "="
-        name, eq, text = item.partition(sep)
-        if not eq or not name.strip():
-            raise ValueError(f"-p {item!r}: expected NAME:=VALUE")
-        try:
-            out[name.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise ValueError(f"-p {item!r}: VALUE is not a YAML scalar") from None
-    return out
-
-
-def overrides_from_args(args: argparse.Namespace) -> tuple[dict[str, Any], int | None]:
-    """Processor overrides and the algorithm from :func:`add_processor_arguments`' options:
-    the parameter file, then ``-p`` items, then ``--calibration``; ``--algorithm`` wins."""
-    values: dict[str, Any] = {}
-    if args.params_file:
-        values.update(read_parameter_file(args.params_file, node=args.node_name))
-    values.update(parse_overrides(args.param))
-    if args.calibration:
-        values["calibration_file"] = args.calibration
-    algorithm = args.algorithm
-    if algorithm is not None and "algorithm" in values and int(values["algorithm"]) != algorithm:
-        values.pop("algorithm")       # --algorithm wins over the file
-    return values, algorithm
-
-
-def warn_untrusted_calibration(command: str, calibration: Any) -> None:
-    """Say on stderr, before any estimate is written, when a run's seconds should not be
-    trusted: a calibration fitted for other energies (``MISMATCH``), the placeholder curve, no
-    shipped fit, or fields without a curve (a
-    :class:`~ttimpact_ros.processing.estimation.CalibrationChoice`)."""
-    if calibration.mismatch or calibration.source != "file" or calibration.uncalibrated:
-        print(f"ttimpact {command}: warning: calibration: {calibration.describe()}",
-              file=sys.stderr)
 
 
 def processor_from_args(args: argparse.Namespace) -> Any:

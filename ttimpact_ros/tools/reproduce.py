@@ -29,6 +29,7 @@ import yaml
 
 from ttimpact_ros.core.schema import ALGORITHMS, preset
 from ttimpact_ros.processing.processor_schema import pipeline_parameters, read_parameter_file
+from ttimpact_ros.tools.arguments import add_grid_evaluation_arguments, build_grid_evaluation
 
 COMMAND = "reproduce"
 HELP = "evaluate algorithms #1-#4 and DIS on the simulated grid; report.json + paper figures"
@@ -41,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--manifest", metavar="DIR",
                      help="recordings of `ttimpact simulate` (full, not --clip)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    add_evaluation_arguments(parser)
+    add_grid_evaluation_arguments(parser)
     methods = ",".join([*map(str, ALGORITHMS), "dis"])
     parser.add_argument("--algorithms", default=methods,
                         help=f"comma-separated subset of {methods} (default all)")
@@ -51,41 +52,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run the schema defaults, not the tuned presets (--params still "
                              "applies on top)")
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-
-
-def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options shared with ``ttimpact calibrate``."""
-    parser.add_argument("--cache", metavar="DIR",
-                        help="frame cache (default $TTIMPACT_CACHE or ~/.cache/ttimpact)")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                        help="worker processes for rendering and evaluation (default: CPUs)")
-    parser.add_argument("--seed", type=int, default=0, help="simulator seed of the grid")
-    parser.add_argument("--warmup-s", type=float, dest="warmup_s", default=None,
-                        help="seconds processed before the no-motion frames (default 5)")
-    parser.add_argument("--lag-s", type=float, dest="lag_s", default=None,
-                        help="target peak searched until this long after the target leaves "
-                        "the receptive field (default 0.3)")
-    parser.add_argument("--preload", action="store_true",
-                        help="hold all frames in memory instead of memory-mapping the cache")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-
-
-def build_evaluation(args: argparse.Namespace, receptive_fields: Any = None) -> Any:
-    # lazy: start-up time -- the CLI imports every subcommand to build its parser, and the
-    # evaluation stack pulls in the simulator
-    from ttimpact_ros.evaluate import GridEvaluation
-    from ttimpact_ros.evaluate.frames import NO_MOTION_WARMUP_S, TARGET_LAG_S
-
-    if args.jobs < 1:
-        raise ValueError(f"--jobs {args.jobs} must be >= 1")
-    source = args.manifest if getattr(args, "manifest", None) else (args.grid or "quick")
-    return GridEvaluation(
-        source, cache_dir=args.cache, jobs=args.jobs, preload=args.preload,
-        warmup_s=NO_MOTION_WARMUP_S if args.warmup_s is None else args.warmup_s,
-        lag_s=TARGET_LAG_S if args.lag_s is None else args.lag_s,
-        receptive_fields=receptive_fields,
-        grid_kw={"seed": args.seed} if source in ("quick", "paper") else None,
-        progress=not args.no_progress and sys.stderr.isatty())
 
 
 def parse_params(items: list[str]) -> dict[str, dict[str, Any]]:
@@ -134,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
             if a != "dis":  # the untuned values as explicit overrides of the tuned preset
                 params[a] = {**preset(int(a), tuned=False), **params.get(a, {})}
     t0 = time.perf_counter()
-    ev = build_evaluation(args)
+    ev = build_grid_evaluation(args)
     render_s = time.perf_counter() - t0
 
     def log(msg: str) -> None:

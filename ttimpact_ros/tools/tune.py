@@ -23,9 +23,9 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
-from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA_BY_NAME, preset, validate
-from ttimpact_ros.processing.processor_schema import read_parameter_file
-from ttimpact_ros.tools.params import processor_yaml
+from ttimpact_ros.core.schema import ALGORITHMS, preset
+from ttimpact_ros.tools.arguments import start_values
+from ttimpact_ros.tools.parameter_files import processor_yaml
 
 COMMAND = "tune"
 HELP = "tune an algorithm's parameters (CMA-ES / DE, local or Ray) to maximise Gadj"
@@ -99,35 +99,6 @@ def command_line(args: argparse.Namespace) -> str:
         parts += ["--racing", "--racing-eta", f"{args.racing_eta:g}", "--racing-fractions",
                   *(f"{f:.6g}" for f in args.racing_fractions)]
     return shlex.join(parts)
-
-
-def start_values(algorithm: int, path: Path | None) -> dict[str, Any]:
-    """The tuner's start point: the algorithm's preset, with the values of ``path`` (a
-    parameter YAML, or a tuner ``log.json`` whose best values are taken) laid over it.
-
-    Stage switches in ``path`` must match the algorithm: a start point from another
-    algorithm would silently search a different pipeline."""
-    values = preset(algorithm)
-    if path is None:
-        return values
-    if path.suffix == ".json":
-        try:
-            log = json.loads(path.read_text())
-            loaded = dict(log["best"]["values"])
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"{path}: not a tuner log with a best candidate ({exc})") from None
-        if log.get("config", {}).get("algorithm", algorithm) != algorithm:
-            raise ValueError(f"{path}: a log of algorithm {log['config']['algorithm']}, "
-                             f"not {algorithm}")
-    else:
-        loaded = read_parameter_file(path)
-    pipeline = {k: v for k, v in loaded.items() if k in SCHEMA_BY_NAME}
-    pipeline = validate(pipeline)
-    for name, v in pipeline.items():
-        if name.endswith("_enabled") and v != values[name]:
-            raise ValueError(f"{path}: {name}={v} does not match algorithm {algorithm}")
-    values.update(pipeline)
-    return values
 
 
 def tuned_yaml(algorithm: int, values: Mapping[str, Any], note: str) -> str:

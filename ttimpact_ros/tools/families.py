@@ -28,6 +28,7 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.tools.arguments import start_values
 
 COMMAND = "families"
 HELP = "evaluate an algorithm on the scene families (tuned-on vs held-out), one row per family"
@@ -114,7 +115,6 @@ def table(report: Mapping[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     # lazy: start-up time -- the evaluation stack (simulator, statistics, scipy)
     from ttimpact_ros.evaluate.families import TUNED_ON, evaluate_families
-    from ttimpact_ros.tools.tune import start_values  # lazy: start-up time
 
     params = None
     if args.params is not None:

@@ -9,9 +9,6 @@ package), ``dis`` (OpenCV DIS optical flow in the same receptive fields), ``orac
 times to impact) and ``none`` (no avoidance), plus the diagnostic ``oracle_lateral`` (true
 times in the fields a flow method can measure). Definitions and the JSON layout:
 :mod:`ttimpact_ros.evaluate.avoid` and docs/avoid.md.
-
-(The module is ``avoid_benchmark`` because module names are distinct across the package and
-``evaluate/avoid.py`` holds the benchmark.)
 """
 from __future__ import annotations
 
@@ -24,8 +21,8 @@ import sys
 from typing import Any
 
 from ttimpact_ros.processing.estimation import calibration_for
-from ttimpact_ros.tools.measure_accuracy import add_evaluation_arguments
-from ttimpact_ros.tools.process_bag import overrides_from_args, warn_untrusted_calibration
+from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, overrides_from_args,
+                                          warn_untrusted_calibration)
 
 COMMAND = "avoid"
 HELP = ("closed-loop obstacle-avoidance benchmark: a robot drives through random worlds on "
@@ -59,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="tti and dis: compensate the robot's own rotation with its "
                              "heading (a perfect gyro) instead of only masking it; combine "
                              "with --gate off")
-    add_evaluation_arguments(parser)
+    add_processor_and_dis_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="no per-world log lines")
     parser.add_argument("--compare", nargs=2, metavar=("A.json[:METHOD]", "B.json[:METHOD]"),
                         help="run nothing: compare two reports' methods world by world (the "

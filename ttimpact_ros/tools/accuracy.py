@@ -16,9 +16,6 @@ how its flow is computed), the closed-loop fit of ``ttimpact calibrate --closed-
 dis``. ``ttimpact accuracy --fit-dis-calibration OUT --grid paper`` fits the original
 reference instead (per-frame flow magnitude, the paper grid's target peaks:
 ``config/calibration_dis.yaml``).
-
-(The module is ``measure_accuracy`` because module names are distinct across the package and
-``evaluate/accuracy.py`` holds the measurement.)
 """
 from __future__ import annotations
 
@@ -32,23 +29,13 @@ import sys
 import time
 from typing import Any
 
-from ttimpact_ros.tools.process_bag import add_processor_arguments, overrides_from_args
+from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, csv_list, int_list,
+                                          overrides_from_args)
 
 COMMAND = "accuracy"
 HELP = ("per-frame time-to-impact accuracy in closed loop (posts, corridor, hall) beside "
         "DIS optical flow; JSON report")
 
-
-
-def add_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
-    """The processor's configuration (as ``ttimpact process-bag`` takes it) and the DIS
-    reference's; shared by ``ttimpact accuracy`` and ``ttimpact avoid``."""
-    add_processor_arguments(parser)
-    parser.add_argument("--dis-calibration", metavar="YAML",
-                        help="DIS calibration (default config/calibration_dis_ring.yaml); "
-                             "its metadata.dis_flow says how the flow is computed")
-    parser.add_argument("--dis-preset", default="medium",
-                        help="OpenCV DIS preset: ultrafast, fast or medium (default medium)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="give both methods the camera's heading with every frame (a "
                              "perfect gyro: the processor's yaw_compensation with odometry), "
                              "so the trajectories' turns are not read as approaches")
-    add_evaluation_arguments(parser)
+    add_processor_and_dis_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     fit = parser.add_argument_group("fitting the DIS calibration")
     fit.add_argument("--fit-dis-calibration", metavar="OUT",
@@ -87,25 +74,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      help="frame cache (default $TTIMPACT_CACHE or ~/.cache/ttimpact)")
     fit.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                      help="processes rendering the grid (default: CPUs)")
-
-
-def _csv_list(text: str | None, what: str) -> list[str] | None:
-    """Comma-separated names (validated where they are used: the evaluation's tables)."""
-    if text is None:
-        return None
-    items = [x.strip() for x in text.split(",") if x.strip()]
-    if not items:
-        raise ValueError(f"--{what} is empty")
-    return items
-
-
-def int_list(text: str | None, what: str, example: str) -> list[int] | None:
-    """Comma-separated integers of option ``--what`` (``None`` when not given)."""
-    try:
-        items = _csv_list(text, what)
-        return None if items is None else [int(x) for x in items]
-    except ValueError:
-        raise ValueError(f"--{what} {text!r}: expected integers like {example}") from None
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -172,7 +140,7 @@ def _fit_dis(args: argparse.Namespace) -> int:
 
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs} must be >= 1")
-    seeds = _csv_list(args.seeds, "seeds") or ["0"]
+    seeds = csv_list(args.seeds, "seeds") or ["0"]
     t0 = time.perf_counter()
     cals, meta = fit_dis_calibration(args.grid, preset=args.dis_preset, cache_dir=args.cache,
                                      jobs=args.jobs, seed=int(seeds[0]),
@@ -201,8 +169,8 @@ def run(args: argparse.Namespace) -> int:
     from ttimpact_ros.evaluate.accuracy import (  # lazy: start-up time
         default_runs, frame_rows, json_safe, measure)
 
-    methods = _csv_list(args.methods, "methods")
-    worlds = _csv_list(args.worlds, "worlds")
+    methods = csv_list(args.methods, "methods")
+    worlds = csv_list(args.worlds, "worlds")
     seeds = int_list(args.seeds, "seeds", "0,1,2") or []
     if not (args.fps > 0 and math.isfinite(args.fps)):
         raise ValueError(f"--fps {args.fps} must be > 0")

@@ -47,7 +47,8 @@ from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calib
 from ttimpact_ros.core.receptive_field import (energy_receptive_field_specs, paper_receptive_field,
                                                parse_receptive_fields)
 from ttimpact_ros.core.schema import ALGORITHMS
-from ttimpact_ros.processing.estimation import differing_parameters, pipeline_provenance
+from ttimpact_ros.processing.estimation import (differing_parameters, field_in_flow_gap,
+                                                pipeline_provenance, resolve_calibration)
 from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
                                                       read_parameter_file)
 from ttimpact_ros.tools.arguments import (add_grid_evaluation_arguments, build_grid_evaluation,
@@ -194,13 +195,9 @@ def _print_comparison(table: dict[str, Any]) -> None:
             print(f"  {label:>10} {sub:>10}: {vals}")
 
 
-def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
-    """``--closed-loop``: drive, fit, judge on held-out worlds, write (module docstring)."""
-    # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate import accuracy as acc
-    from ttimpact_ros.evaluate.dis import DisSettings
-    from ttimpact_ros.processing.estimation import field_in_flow_gap, resolve_calibration
-
+def _closed_loop_values(args: argparse.Namespace, values: dict[str, Any]
+                        ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The processor values the fit is for, and those the drives record with."""
     overrides = dict(values)
     if args.receptive_fields:
         overrides["receptive_fields"] = list(args.receptive_fields)
@@ -214,45 +211,47 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     # energies do not depend on the calibration nor on the heading/tail rule: record every
     # field's, then apply the rule when estimating
     record = processor_values({**overrides, "min_flow_angle_deg": 0.0})
-    fit_seeds = int_list(args.fit_seeds, "fit-seeds", "0,1,2,3")
-    fit_runs, held_runs = acc.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
-    rfs = parse_receptive_fields(proc_values["receptive_fields"])
-    gap = float(proc_values["min_flow_angle_deg"])
-    skip = [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]
-    progress = (lambda s: print(s, file=sys.stderr)) if not args.no_progress else None
-    method = args.method
-    dis_flow = None
+    return proc_values, record
+
+
+def _dis_flow_and_baseline(args: argparse.Namespace) -> tuple[Any, dict[str, Any] | None]:
+    """``--method dis``: the DIS flow fitted and the ``--baseline`` curves (checked to map the
+    same flow); ``(None, None)`` for the processor's energy."""
+    # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
+    from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.dis import DisSettings
+
+    if args.method != "dis":
+        return None, None
+    dis_flow = DisSettings(args.dis_preset, args.dis_gap, args.dis_readout, bool(args.dis_wrap))
     base_cals: dict[str, Any] | None = None
-    if method == "dis":
-        dis_flow = DisSettings(args.dis_preset, args.dis_gap, args.dis_readout,
-                               bool(args.dis_wrap))
-        # a baseline maps the same responses only if it was fitted for the same DIS flow:
-        # checked before the drives, not after them
-        if args.baseline:
-            base_cals, base_flow = acc.load_dis_calibration(args.baseline, dis_flow.preset)
-            if base_flow != dis_flow:
-                raise ValueError(f"--baseline {args.baseline} maps another DIS flow "
-                                 f"({base_flow.describe()}), not {dis_flow.describe()}")
+    # a baseline maps the same responses only if it was fitted for the same DIS flow:
+    # checked before the drives, not after them
+    if args.baseline:
+        base_cals, base_flow = acc.load_dis_calibration(args.baseline, dis_flow.preset)
+        if base_flow != dis_flow:
+            raise ValueError(f"--baseline {args.baseline} maps another DIS flow "
+                             f"({base_flow.describe()}), not {dis_flow.describe()}")
+    return dis_flow, base_cals
 
-    def drive(runs: list[Any]) -> list[Any]:
-        out = []
-        for spec in runs:
-            r = acc.run_closed_loop(spec, record, methods=(method,), dis_calibrations={},
-                                    dis_flow=dis_flow, derotate=args.derotate)
-            out.append(r)
-            if progress is not None:
-                progress(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s")
-        return out
 
-    what = (f"algorithm {proc_values['algorithm']}" if dis_flow is None
-            else dis_flow.describe())
-    print(f"ttimpact calibrate --closed-loop: {what}, "
-          f"{len(rfs)} receptive fields; fitting on {[r.name for r in fit_runs]}",
-          file=sys.stderr)
-    fitted = drive(fit_runs)
-    cals, meta = acc.fit_closed_loop_calibration(
-        fitted, skip=skip, fixed=_fixed(args.fix),
-        azimuths={rf.name: rf.azimuth_deg for rf in rfs}, method=method)
+def _drive(args: argparse.Namespace, runs: list[Any], record: dict[str, Any], dis_flow: Any
+           ) -> list[Any]:
+    """The closed-loop drives of ``runs``, one line each on stderr unless --no-progress."""
+    # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
+    from ttimpact_ros.evaluate import accuracy as acc
+
+    out = []
+    for spec in runs:
+        r = acc.run_closed_loop(spec, record, methods=(args.method,), dis_calibrations={},
+                                dis_flow=dis_flow, derotate=args.derotate)
+        out.append(r)
+        if not args.no_progress:
+            print(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s", file=sys.stderr)
+    return out
+
+
+def _print_closed_loop_fits(cals: dict[str, Any], meta: dict[str, Any]) -> None:
     for name, entry in meta["fits"].items():
         if name in meta["mirrored"]:
             print(f"receptive field {name}: not fitted ({entry.get('failed')}); takes the "
@@ -263,31 +262,38 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                   f"V={c.V:.6g}; {len(entry['bins']['tti'])} bins, {entry['frames']} frames, "
                   f"rms residual {entry['rms_residual']:.3g}")
         else:
-            print(f"receptive field {name}: not fitted ({entry.get('skipped') or entry.get('failed')})")
-    print(f"held out: {[r.name for r in held_runs]}", file=sys.stderr)
-    held = drive(held_runs)
-    names = [rf.name for rf in rfs]
-    candidates = {"closed_loop": {n: cals.get(n) for n in names}}
-    base_label: str | None = None
+            why = entry.get("skipped") or entry.get("failed")
+            print(f"receptive field {name}: not fitted ({why})")
+
+
+def _baseline(args: argparse.Namespace, proc_values: dict[str, Any], names: list[str],
+              dis_flow: Any, base_cals: dict[str, Any] | None
+              ) -> tuple[dict[str, Any] | None, str | None]:
+    """The curves the new fit is compared with on the held-out worlds, and their label
+    (``--baseline``, else the processor's own calibration; with DIS only ``--baseline``)."""
     if dis_flow is not None:
-        if base_cals is not None:
-            candidates["baseline"] = {n: base_cals.get(n) for n in names}
-            base_label = str(args.baseline)
+        if base_cals is None:
+            return None, None
+        return {n: base_cals.get(n) for n in names}, str(args.baseline)
+    if args.baseline:
+        base = load_calibrations(args.baseline)
+        base_label = str(args.baseline)
     else:
-        if args.baseline:
-            base = load_calibrations(args.baseline)
-            base_label = str(args.baseline)
-        else:
-            choice = resolve_calibration(proc_values, names)
-            base = {n: c for n, c in choice.curves.items()}
-            base_label = choice.path or choice.source
-        candidates["baseline"] = {n: base.get(n) for n in names}
-    subsets = {"all": names}
-    if {"left", "right"} <= set(names):
-        subsets["left_right"] = ["left", "right"]
-    table = acc.compare_calibrations(held, proc_values, candidates, subsets=subsets,
-                                     method=method)
-    _print_comparison(table)
+        choice = resolve_calibration(proc_values, names)
+        base = {n: c for n, c in choice.curves.items()}
+        base_label = choice.path or choice.source
+    return {n: base.get(n) for n in names}, base_label
+
+
+def _closed_loop_metadata(args: argparse.Namespace, meta: dict[str, Any],
+                          proc_values: dict[str, Any], dis_flow: Any, rfs: list[Any],
+                          cals: dict[str, Any], held: list[Any], base_label: str | None,
+                          table: dict[str, Any]) -> None:
+    """The calibration file's metadata (in ``meta``): what was fitted, how, and how the
+    curves did on the held-out worlds."""
+    # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
+    from ttimpact_ros.evaluate import accuracy as acc
+
     if dis_flow is not None:
         # "pipeline": a processor given this file by mistake reports the mismatch
         meta.update(algorithm="dis", dis_flow=dis_flow.to_dict(), preset=dis_flow.preset,
@@ -297,12 +303,51 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                     field_tau_s=float(proc_values["field_tau_s"]),
                     pipeline=pipeline_provenance(proc_values))
     meta.update(fixed={"V": 1.0, "A": "no-motion median", **_fixed(args.fix)},
-                source="closed_loop", min_flow_angle_deg=gap, derotate=bool(args.derotate),
+                source="closed_loop", min_flow_angle_deg=float(proc_values["min_flow_angle_deg"]),
+                derotate=bool(args.derotate),
                 receptive_fields={rf.name: rf.spec() for rf in rfs if rf.name in cals},
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
                           "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}
                                             for sub, b in t.items()}
                                       for lab, t in table.items()}})
+
+
+def calibrate_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
+    """``--closed-loop``: drive, fit, judge on held-out worlds, write (module docstring)."""
+    # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
+    from ttimpact_ros.evaluate import accuracy as acc
+
+    proc_values, record = _closed_loop_values(args, values)
+    fit_seeds = int_list(args.fit_seeds, "fit-seeds", "0,1,2,3")
+    fit_runs, held_runs = acc.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
+    rfs = parse_receptive_fields(proc_values["receptive_fields"])
+    gap = float(proc_values["min_flow_angle_deg"])
+    skip = [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]
+    dis_flow, base_cals = _dis_flow_and_baseline(args)
+    what = (f"algorithm {proc_values['algorithm']}" if dis_flow is None
+            else dis_flow.describe())
+    print(f"ttimpact calibrate --closed-loop: {what}, "
+          f"{len(rfs)} receptive fields; fitting on {[r.name for r in fit_runs]}",
+          file=sys.stderr)
+    fitted = _drive(args, fit_runs, record, dis_flow)
+    cals, meta = acc.fit_closed_loop_calibration(
+        fitted, skip=skip, fixed=_fixed(args.fix),
+        azimuths={rf.name: rf.azimuth_deg for rf in rfs}, method=args.method)
+    _print_closed_loop_fits(cals, meta)
+    print(f"held out: {[r.name for r in held_runs]}", file=sys.stderr)
+    held = _drive(args, held_runs, record, dis_flow)
+    names = [rf.name for rf in rfs]
+    candidates = {"closed_loop": {n: cals.get(n) for n in names}}
+    baseline, base_label = _baseline(args, proc_values, names, dis_flow, base_cals)
+    if baseline is not None:
+        candidates["baseline"] = baseline
+    subsets = {"all": names}
+    if {"left", "right"} <= set(names):
+        subsets["left_right"] = ["left", "right"]
+    table = acc.compare_calibrations(held, proc_values, candidates, subsets=subsets,
+                                     method=args.method)
+    _print_comparison(table)
+    _closed_loop_metadata(args, meta, proc_values, dis_flow, rfs, cals, held, base_label, table)
     out = Path(args.out)
     if args.merge and out.exists():
         cals = _merged(out, cals, meta)
@@ -350,7 +395,7 @@ def run(args: argparse.Namespace) -> int:
     rfs = parse_receptive_fields(specs) if specs else None
     meta: dict[str, Any] = {"algorithm": algorithm, "fixed": fixed}
     if args.closed_loop:
-        return run_closed_loop(args, values)
+        return calibrate_closed_loop(args, values)
     if args.responses:
         data = responses_from_file(args.responses, args.algorithm)
         if rfs:

@@ -28,6 +28,7 @@ import argparse
 import math
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -106,21 +107,111 @@ def ring_text(levels: list[int | None]) -> str:
     return "".join("-" if lv is None else LEVEL_CHARS.get(lv, "?") for lv in levels)
 
 
-def run_closed_loop(args: argparse.Namespace) -> int:
-    """camera (cmd_vel robot) -> processor -> avoidance_node -> cmd_vel (module doc)."""
-    # lazy: start-up time (rclpy and the node harness), and ROS only after the loopback check
-    from ttimpact_ros.nodes.node_bench import require_loopback
+@dataclass
+class _DriveLog:
+    """What the closed loop's summary says, gathered from every odometry message (one per
+    frame) and the diagnostics."""
 
-    require_loopback()
-    from diagnostic_msgs.msg import DiagnosticArray  # lazy: see above
-    from geometry_msgs.msg import Twist  # lazy: see above
-    from nav_msgs.msg import Odometry  # lazy: see above
-    from ttimpact_msgs.msg import TimeToImpactArray  # lazy: see above
+    n_odom: int = 0
+    last_xy: tuple[float, float] | None = None
+    distance_m: float = 0.0
+    speeds: list[float] = field(default_factory=list)
+    min_clear: float = math.inf
+    contacts: int = 0          # the camera's bumper: frames whose step was blocked
+    state: str = "-"
+    state_time: dict[str, int] = field(default_factory=dict)
+    yaw_figures: dict[str, str] = field(default_factory=dict)
 
-    from ttimpact_ros.evaluate.avoid_worlds import clearance_mm  # lazy: the simulator, see above
-    from ttimpact_ros.nodes import qos  # lazy: see above
-    from ttimpact_ros.nodes.harness import NodeProcess, Probe, stamp_key  # lazy: see above
-    from ttimpact_ros.sim.worlds import posts_world  # lazy: see above
+    def add_odometry(self, odom: Any, scene: Any, poses: dict[tuple[int, int], Any]) -> None:
+        """The new odometry messages: distance, speed, clearance, time in the current state;
+        each pose kept by its stamp for the estimate of the same frame."""
+        # lazy: the simulator and the node harness, only once the loopback check passed
+        from ttimpact_ros.evaluate.avoid_worlds import clearance_mm
+        from ttimpact_ros.nodes.harness import stamp_key
+
+        for m in odom.messages[self.n_odom:]:
+            pos, tw = m.pose.pose.position, m.twist.twist
+            xy = (pos.x * 1000.0, pos.y * 1000.0)
+            if self.last_xy is not None:
+                self.distance_m += math.hypot(xy[0] - self.last_xy[0],
+                                              xy[1] - self.last_xy[1]) / 1000.0
+            self.last_xy = xy
+            self.speeds.append(tw.linear.x)
+            self.min_clear = min(self.min_clear, clearance_mm(scene, *xy) / 1000.0)
+            self.state_time[self.state] = self.state_time.get(self.state, 0) + 1
+            poses[stamp_key(m.header.stamp)] = m
+        self.n_odom = len(odom.messages)
+        if len(odom) > 2000:
+            odom.trim(200)
+            self.n_odom = len(odom)
+        if len(poses) > 2000:
+            for k in sorted(poses)[:-500]:
+                del poses[k]
+
+    def add_diagnostics(self, diag: Any) -> None:
+        """The controller's state, the processor's rotation figures, the bumper's contacts."""
+        for m in diag.messages[-5:]:
+            for st in m.status:
+                kv = {k.key: k.value for k in st.values}
+                if "avoidance" in st.name:
+                    self.state = kv.get("state", self.state)
+                elif "odometry_received" in kv:
+                    self.yaw_figures = kv
+                elif "sim_contacts" in kv:
+                    self.contacts = max(self.contacts, int(kv["sim_contacts"]))
+        if len(diag) > 500:
+            diag.trim(10)
+
+    def print_summary(self, robot_radius: float) -> None:
+        mean_v = sum(self.speeds) / len(self.speeds) if self.speeds else math.nan
+        frames = max(1, sum(self.state_time.values()))
+        shares = ", ".join(f"{k} {100.0 * v / frames:.0f} %"
+                           for k, v in sorted(self.state_time.items()))
+        print(f"summary: {self.distance_m:.2f} m driven, mean speed {mean_v:.3f} m/s, minimum "
+              f"clearance {self.min_clear:.3f} m, {self.contacts} frame(s) in contact (bumper: "
+              f"clearance < {robot_radius:g} m); time per state: {shares}", flush=True)
+        y = self.yaw_figures
+        if y:
+            print(f"rotation compensation: {y.get('yaw_compensation', '?')}, odometry "
+                  f"received {y.get('odometry_received', '?')}, rejected "
+                  f"{y.get('odometry_rejected', '?')}, frames uncompensated "
+                  f"{y.get('frames_uncompensated', '?')} of "
+                  f"{y.get('frames_processed', '?')}", flush=True)
+
+
+def _ring_lines(now: float, estimate: Any, pose: Any, cmd: Any, scene: Any, state: str,
+                thresholds: tuple[float, float, float]) -> tuple[str, str]:
+    """The closed loop's column header and its line for one estimate and the pose of its
+    frame (module doc)."""
+    # lazy: the simulator, only once the loopback check passed
+    from ttimpact_ros.evaluate.avoid_worlds import clearance_mm
+
+    # from the rear (+180; -180 is the same direction) over the left to the right
+    ordered = sorted(estimate.estimates,
+                     key=lambda x: -(x.azimuth_deg if x.azimuth_deg > -180 else 180.0))
+    pos, tw = pose.pose.pose.position, pose.twist.twist
+    heading = 2.0 * math.atan2(pose.pose.pose.orientation.z, pose.pose.pose.orientation.w)
+    truth = true_levels(scene, pos.x * 1000.0, pos.y * 1000.0, heading, tw.linear.x,
+                        [x.azimuth_deg for x in ordered], thresholds)
+    names = [ring_field_name(x.azimuth_deg) for x in ordered]
+    marks = "".join("L" if n == "left" else "F" if n == "front" else
+                    "R" if n == "right" else " " for n in names)
+    header = (f"{'t [s]':>6}  {'state':<8} {'v [m/s]':>7} {'w [rad/s]':>9} "
+              f"{'clear [m]':>9}  {'est ' + marks:<{len(marks) + 4}}  "
+              f"{'true ' + marks}")
+    line = (f"{now:6.1f}  {state:<8} {cmd.linear.x:7.3f} {cmd.angular.z:9.3f} "
+            f"{clearance_mm(scene, pos.x * 1000.0, pos.y * 1000.0) / 1000.0:9.3f}  "
+            f"est {ring_text([x.level for x in ordered])}  "
+            f"true {ring_text(truth)}")
+    return header, line
+
+
+def _avoidance_loop_nodes(args: argparse.Namespace, odom_topic: str
+                          ) -> tuple[list[Any], tuple[float, float, float]]:
+    """The closed loop's node processes (not started) and the processor's level thresholds;
+    prints what runs."""
+    # lazy: the node harness, only once the loopback check passed
+    from ttimpact_ros.nodes.harness import NodeProcess
 
     pvalues: dict[str, Any] = {}
     if args.calibration:
@@ -129,7 +220,6 @@ def run_closed_loop(args: argparse.Namespace) -> int:
     thresholds = (values["level_alert_s"], values["level_warning_s"], values["level_monitor_s"])
     fields = list(values["receptive_fields"])
     calibration = resolve_calibration(values, [f.split(":")[0] for f in fields])
-    odom_topic = "/odom"
     # the robot's own turns read as approaches unless removed (docs/avoid.md: compensated, the
     # benchmark's collisions fell from 0.44 to 0.38 and its goals rose from 0.12 to 0.48)
     yaw_comp = not args.no_yaw_compensation
@@ -150,8 +240,35 @@ def run_closed_loop(args: argparse.Namespace) -> int:
     print(f"calibration: {calibration.describe()}", flush=True)
     print(f"rotation compensation: {'on (yaw rate of ' + odom_topic + ')' if yaw_comp else 'off'}",
           flush=True)
+    return procs, thresholds
+
+
+def _exited(procs: list[Any]) -> bool:
+    """Whether a node process has exited (its output's tail then printed on stderr)."""
+    dead = next((p for p in procs if not p.alive()), None)
+    if dead is not None:
+        print(f"ttimpact demo: {dead.kind} exited:\n{dead.output()[-2000:]}", file=sys.stderr)
+    return dead is not None
+
+
+def run_avoidance_loop(args: argparse.Namespace) -> int:
+    """camera (cmd_vel robot) -> processor -> avoidance_node -> cmd_vel (module doc)."""
+    # lazy: start-up time (rclpy and the node harness), and ROS only after the loopback check
+    from ttimpact_ros.nodes.node_bench import require_loopback
+
+    require_loopback()
+    from diagnostic_msgs.msg import DiagnosticArray  # lazy: see above
+    from geometry_msgs.msg import Twist  # lazy: see above
+    from nav_msgs.msg import Odometry  # lazy: see above
+    from ttimpact_msgs.msg import TimeToImpactArray  # lazy: see above
+
+    from ttimpact_ros.nodes import qos  # lazy: see above
+    from ttimpact_ros.nodes.harness import Probe, stamp_key  # lazy: see above
+    from ttimpact_ros.sim.worlds import posts_world  # lazy: the simulator, see above
+
+    odom_topic = "/odom"
+    procs, thresholds = _avoidance_loop_nodes(args, odom_topic)
     scene = posts_world(0)
-    yaw_figures: dict[str, str] = {}
     probe = Probe("ttimpact_demo")
     est = probe.subscribe(TimeToImpactArray, qos.ESTIMATE_TOPIC, qos.reliable_qos(10))
     odom = probe.subscribe(Odometry, odom_topic, qos.reliable_qos(50))
@@ -162,52 +279,15 @@ def run_closed_loop(args: argparse.Namespace) -> int:
     start = time.monotonic()
     next_print = 0.0
     poses: dict[tuple[int, int], Any] = {}
-    state = "-"
+    log = _DriveLog()
     header_done = False
-    # summary over every odometry message (one per frame)
-    n_odom = 0
-    last_xy: tuple[float, float] | None = None
-    distance_m = 0.0
-    speeds: list[float] = []
-    min_clear = math.inf
-    contacts = 0          # the camera's bumper: frames whose step was blocked
-    state_time: dict[str, int] = {}
     try:
         while args.duration <= 0 or time.monotonic() - start < args.duration:
             time.sleep(0.02)
-            if any(not p.alive() for p in procs):
-                dead = next(p for p in procs if not p.alive())
-                print(f"ttimpact demo: {dead.kind} exited:\n{dead.output()[-2000:]}",
-                      file=sys.stderr)
+            if _exited(procs):
                 return 1
-            for m in odom.messages[n_odom:]:
-                pos, tw = m.pose.pose.position, m.twist.twist
-                xy = (pos.x * 1000.0, pos.y * 1000.0)
-                if last_xy is not None:
-                    distance_m += math.hypot(xy[0] - last_xy[0], xy[1] - last_xy[1]) / 1000.0
-                last_xy = xy
-                speeds.append(tw.linear.x)
-                min_clear = min(min_clear, clearance_mm(scene, *xy) / 1000.0)
-                state_time[state] = state_time.get(state, 0) + 1
-                poses[stamp_key(m.header.stamp)] = m
-            n_odom = len(odom.messages)
-            if len(odom) > 2000:
-                odom.trim(200)
-                n_odom = len(odom)
-            if len(poses) > 2000:
-                for k in sorted(poses)[:-500]:
-                    del poses[k]
-            for m in diag.messages[-5:]:
-                for st in m.status:
-                    kv = {k.key: k.value for k in st.values}
-                    if "avoidance" in st.name:
-                        state = kv.get("state", state)
-                    elif "odometry_received" in kv:
-                        yaw_figures = kv
-                    elif "sim_contacts" in kv:
-                        contacts = max(contacts, int(kv["sim_contacts"]))
-            if len(diag) > 500:
-                diag.trim(10)
+            log.add_odometry(odom, scene, poses)
+            log.add_diagnostics(diag)
             now = time.monotonic() - start
             if now < next_print or not est.messages:
                 continue
@@ -216,26 +296,12 @@ def run_closed_loop(args: argparse.Namespace) -> int:
             o = poses.get(stamp_key(e.header.stamp))
             if o is None:
                 continue          # the pose of that frame is not in yet: next time
-            # from the rear (+180; -180 is the same direction) over the left to the right
-            ordered = sorted(e.estimates, key=lambda x: -(x.azimuth_deg if x.azimuth_deg > -180
-                                                          else 180.0))
-            pos, tw = o.pose.pose.position, o.twist.twist
-            heading = 2.0 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w)
-            truth = true_levels(scene, pos.x * 1000.0, pos.y * 1000.0, heading, tw.linear.x,
-                                [x.azimuth_deg for x in ordered], thresholds)
             c = cmds.messages[-1] if cmds.messages else Twist()
+            header, line = _ring_lines(now, e, o, c, scene, log.state, thresholds)
             if not header_done:
-                names = [ring_field_name(x.azimuth_deg) for x in ordered]
-                marks = "".join("L" if n == "left" else "F" if n == "front" else
-                                "R" if n == "right" else " " for n in names)
-                print(f"{'t [s]':>6}  {'state':<8} {'v [m/s]':>7} {'w [rad/s]':>9} "
-                      f"{'clear [m]':>9}  {'est ' + marks:<{len(marks) + 4}}  "
-                      f"{'true ' + marks}")
+                print(header)
                 header_done = True
-            print(f"{now:6.1f}  {state:<8} {c.linear.x:7.3f} {c.angular.z:9.3f} "
-                  f"{clearance_mm(scene, pos.x * 1000.0, pos.y * 1000.0) / 1000.0:9.3f}  "
-                  f"est {ring_text([x.level for x in ordered])}  "
-                  f"true {ring_text(truth)}", flush=True)
+            print(line, flush=True)
             if len(est) > 1000:
                 est.trim(10)
             if len(cmds) > 1000:
@@ -249,18 +315,7 @@ def run_closed_loop(args: argparse.Namespace) -> int:
     if not header_done:
         print("ttimpact demo: no estimates received", file=sys.stderr)
         return 1
-    mean_v = sum(speeds) / len(speeds) if speeds else math.nan
-    frames = max(1, sum(state_time.values()))
-    shares = ", ".join(f"{k} {100.0 * v / frames:.0f} %" for k, v in sorted(state_time.items()))
-    print(f"summary: {distance_m:.2f} m driven, mean speed {mean_v:.3f} m/s, minimum "
-          f"clearance {min_clear:.3f} m, {contacts} frame(s) in contact (bumper: clearance < "
-          f"{args.robot_radius:g} m); time per state: {shares}", flush=True)
-    if yaw_figures:
-        print(f"rotation compensation: {yaw_figures.get('yaw_compensation', '?')}, odometry "
-              f"received {yaw_figures.get('odometry_received', '?')}, rejected "
-              f"{yaw_figures.get('odometry_rejected', '?')}, frames uncompensated "
-              f"{yaw_figures.get('frames_uncompensated', '?')} of "
-              f"{yaw_figures.get('frames_processed', '?')}", flush=True)
+    log.print_summary(args.robot_radius)
     return 0
 
 
@@ -268,7 +323,7 @@ def run(args: argparse.Namespace) -> int:
     if args.rate <= 0 or args.print_hz <= 0 or args.duration < 0:
         raise ValueError("--rate and --print-hz must be positive, --duration >= 0")
     if args.closed_loop:
-        return run_closed_loop(args)
+        return run_avoidance_loop(args)
     # lazy: start-up time (rclpy and the node harness), and ROS only after the loopback check
     from ttimpact_ros.nodes.node_bench import require_loopback
 
@@ -306,10 +361,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         while args.duration <= 0 or time.monotonic() - start < args.duration:
             time.sleep(0.02)
-            if any(not p.alive() for p in procs):
-                dead = next(p for p in procs if not p.alive())
-                print(f"ttimpact demo: {dead.kind} exited:\n{dead.output()[-2000:]}",
-                      file=sys.stderr)
+            if _exited(procs):
                 return 1
             now = time.monotonic() - start
             if now < next_print or len(est) == shown:

@@ -149,3 +149,20 @@ def test_calibrate_from_manifest(tiny_manifest, tmp_path) -> None:
                                ["left"])
     assert {"algorithm", "contrast_adaptation_enabled"} <= {k for k, _, _ in
                                                             five.pipeline_mismatch}
+
+
+def test_grid_readout_cli(tiny_manifest, tmp_path, capsys) -> None:
+    """``ttimpact grid-readout`` on the tiny grid: the headline figures on stdout, the whole
+    report in the JSON file."""
+    from ttimpact_ros.evaluate.grid_readout import SUMMARY_KEYS
+
+    out = tmp_path / "readout.json"
+    assert _cli("grid-readout", "--grid", tiny_manifest, "--json", out) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert tuple(printed) == SUMMARY_KEYS
+    assert printed["receptive_field"] == "left:90:0:6:12" and len(printed["tti_groups"]) == 3
+    assert math.isfinite(printed["gadj"]) and 0.0 <= printed["peak_within_25pct"] <= 1.0
+    doc = json.loads(out.read_text())
+    assert doc["grid"] == str(tiny_manifest)
+    same = [k for k in SUMMARY_KEYS if k != "seconds"]    # NaN-safe: compared as JSON text
+    assert json.dumps([doc[k] for k in same]) == json.dumps([printed[k] for k in same])

@@ -133,7 +133,7 @@ def test_the_shipped_calibration_covers_the_ring() -> None:
     measured = [rf.name for rf in ring if not in_flow_gap(rf.azimuth_deg, gap)]
     assert len(measured) == 10 and {"left", "right"} <= set(measured)
     # the ring's measured fields and the frontal looming field (fitted on head-on drives by
-    # scripts/fit_looming_calibration.py, so not in the closed-loop metadata)
+    # ttimpact calibrate-looming, so not in the closed-loop metadata)
     looming = [rf.name for rf in rfs if rf.kind == "looming"]
     assert looming == ["ahead"] and not field_in_flow_gap(rfs[-1], gap)
     assert set(cals) == set(measured) | set(looming)

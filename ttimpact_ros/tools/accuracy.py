@@ -37,7 +37,6 @@ HELP = ("per-frame time-to-impact accuracy in closed loop (posts, corridor, hall
         "DIS optical flow; JSON report")
 
 
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="one short posts run and one short corridor run (~8 s each)")

@@ -3,7 +3,9 @@
 Every module in :mod:`ttimpact_ros.tools` that defines ``COMMAND`` (the subcommand name),
 ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int`` is a subcommand, so a
 new tool is one new file. Modules are imported lazily only to register their arguments; heavy
-imports belong inside ``run``.
+imports belong inside ``run``. A subcommand module imports no other one: options and helpers
+that several commands share are in :mod:`ttimpact_ros.tools.arguments` (and
+:mod:`ttimpact_ros.tools.parameter_files`), which define no ``COMMAND``.
 
 Errors the user can fix (bad files, bad parameters) are raised as :class:`CliError`,
 ``ValueError``, ``OSError`` or ``KeyError`` and printed as one line on stderr with exit code 2;

@@ -28,6 +28,8 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.processing.readouts import READOUTS, EnergyReadout
+from ttimpact_ros.tools.arguments import start_values
 
 COMMAND = "families"
 HELP = "evaluate an algorithm on the scene families (tuned-on vs held-out), one row per family"
@@ -50,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--also", nargs="+", metavar="CAL", default=[],
                         help="more calibrations (auto, fit or files) whose CLEAR rate and "
                              "accuracy are reported beside (same traces)")
-    parser.add_argument("--readout", choices=("energy", "interpolation"), default="energy",
+    parser.add_argument("--readout", choices=tuple(READOUTS), default=EnergyReadout.name,
                         help="'energy': the paper's field left (2 x 8) through a calibration "
                              "curve; 'interpolation': the processor's default left field "
                              "(6 x 12) read by the interpolation readout, seconds from the "
@@ -114,7 +116,6 @@ def table(report: Mapping[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     # lazy: start-up time -- the evaluation stack (simulator, statistics, scipy)
     from ttimpact_ros.evaluate.families import TUNED_ON, evaluate_families
-    from ttimpact_ros.tools.tune import start_values  # lazy: start-up time
 
     params = None
     if args.params is not None:

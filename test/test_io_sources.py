@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttimpact_ros.io.bag import BagError, BagWriter
+from ttimpact_ros.io.bag import BagError, BagWriter, one_line
 from ttimpact_ros.io.image_codec import UnsupportedEncoding
 from ttimpact_ros.io.recording import RecordingWriter
 from ttimpact_ros.io.sources import (BagSource, FrameSource, detect_kind, intensity_scale,
@@ -308,3 +308,14 @@ def test_sim_source_rail_and_wrapped_stream():
     assert [t for t, _ in wrapped] == [0.0, 0.5, 1.0]
     with pytest.raises(ValueError, match="scenario"):
         open_source("sim:nope")
+
+
+def test_one_line_keeps_the_file_name_of_an_os_error(tmp_path):
+    missing = tmp_path / "nope" / "x.ttrec"
+    try:
+        open(missing, "rb")
+    except OSError as exc:
+        text = one_line(exc)
+    assert text == f"[Errno 2] No such file or directory: '{missing}'"
+    assert one_line(ValueError("first line\nsecond")) == "first line"
+    assert one_line(RuntimeError()) == "RuntimeError"

@@ -42,8 +42,12 @@ class BagError(ValueError):
 
 
 def one_line(exc: BaseException) -> str:
-    """The first line of an exception's message (rosbags' can span many)."""
-    text = " ".join(str(a) for a in exc.args) if exc.args else type(exc).__name__
+    """The first line of an exception's message (rosbags' can span many); an ``OSError``
+    as Python words it, with its errno text and file name."""
+    if isinstance(exc, OSError):
+        text = str(exc)
+    else:
+        text = " ".join(str(a) for a in exc.args) if exc.args else type(exc).__name__
     return text.splitlines()[0] if text else type(exc).__name__
 
 

@@ -92,7 +92,7 @@ receptive_fields:
     tti_range: [2.46009213347902, 4.538629758677209]
   ahead:
     # the frontal looming field (looming/ahead:0:0:16:8), fitted on head-on drives by
-    # scripts/fit_looming_calibration.py (seed 200, 40 worlds; held out seed 300)
+    # ttimpact calibrate-looming (seed 200, 40 worlds; held out seed 300)
     A: 0.00014028564203272254
     K: 0.02122291646859314
     B: -2.111983825450475
@@ -117,7 +117,7 @@ metadata:
     ahead: looming/ahead:0:0:16:8
   # metadata.pipeline (the algorithm and pipeline parameters the energies were computed with;
   # processing/estimation.py, "Provenance") was added after the fit: a refit with these values
-  # (`ttimpact calibrate --closed-loop`, scripts/fit_looming_calibration.py) gave the same curves
+  # (`ttimpact calibrate --closed-loop`, ttimpact calibrate-looming) gave the same curves
   # to 1e-4 (1e-2 for left112) and the same held-out figures
   pipeline:
     algorithm: 5

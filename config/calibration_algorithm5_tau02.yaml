@@ -4,7 +4,7 @@
 #       -p calibration_file:=config/calibration_algorithm5_tau02.yaml
 # Ring: ttimpact calibrate --closed-loop --params <field_tau_s: 0.2> --out ring.yaml
 # (posts world x 4 layouts + corridor fitted; posts x 2 + hall held out: metadata.held_out);
-# ahead: scripts/fit_looming_calibration.py --fit-seed 200 --fit-worlds 40 --held-seed 300 \
+# ahead: ttimpact calibrate-looming --fit-seed 200 --fit-worlds 40 --held-seed 300 \
 #     --held-worlds 20 --field-tau-s 0.2 --noise-margin 1.75 --base ring.yaml --out <this file>
 # (metadata.looming_fits). It holds only for field_tau_s = 0.2 (metadata.field_tau_s).
 # ttimpact calibration: generalised logistic E = A + (K-A)/(C + Q t^-B)^(1/V)

@@ -77,7 +77,7 @@ warning).
 
 Provenance: a curve maps the energies of one pipeline -- change a time constant or a gain and
 the same approach gives another energy, so the file's seconds are off. A calibration file
-written by ``ttimpact calibrate`` or ``scripts/fit_looming_calibration.py`` records the
+written by ``ttimpact calibrate`` or ``ttimpact calibrate-looming`` records the
 algorithm and every pipeline parameter its energies were computed with
 (``metadata.pipeline``, :func:`pipeline_provenance`); the processor compares them with its
 running values (:attr:`CalibrationChoice.pipeline_mismatch`) and names each difference in

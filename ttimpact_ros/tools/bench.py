@@ -7,14 +7,24 @@ stream through the processor across processes, default an hour: drops, latency, 
 memory growth), ``tuning`` (fitness evaluations per hour, local vs Ray).
 Each suite is a function of its own layer; this tool only
 collects them.
+
+Regression guard: ``--check BASELINE.json`` runs the ``core`` and ``processor`` suites and
+compares their figures, each divided by OpenCV DIS measured in the same run (so the machine
+cancels out), with a committed baseline; it exits 1 when a figure fell below the baseline
+divided by the tolerance (default the baseline's own, 1.5). A figure that fails is measured
+once more before it counts (a busy moment is not a regression). ``--write-baseline PATH``
+records a new baseline from the same figures (refresh it, with ``--quick`` as CI runs it,
+after a change that makes the pipeline faster or, deliberately, slower).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import json
+import math
 import sys
-from typing import Any, Callable
+from pathlib import Path
+from typing import Any, Callable, Mapping
 
 COMMAND = "bench"
 HELP = "benchmark the pipeline, optics, simulator and nodes; prints JSON figures"
@@ -43,6 +53,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="soak: replay speed, > 1 compresses time (default 1: real time)")
     parser.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
     parser.add_argument("--out", help="also write the JSON to this file")
+    parser.add_argument("--check", metavar="BASELINE", default=None,
+                        help="run the core and processor suites and fail (exit 1) when a "
+                             "DIS-normalised figure is slower than the baseline's by more "
+                             "than the tolerance")
+    parser.add_argument("--tolerance", type=float, default=None,
+                        help="--check: the slowdown factor that fails (> 1; default the "
+                             f"baseline's, else {DEFAULT_TOLERANCE:g})")
+    parser.add_argument("--write-baseline", metavar="PATH", default=None,
+                        help="write the DIS-normalised figures of this run as a baseline")
 
 
 def _suite(name: str) -> Callable[..., Any] | None:
@@ -54,16 +73,61 @@ def _suite(name: str) -> Callable[..., Any] | None:
     return getattr(mod, func, None)
 
 
-def run(args: argparse.Namespace) -> int:
-    names = args.suite or ["core", "processor", "optics", "sim"]
-    if (args.minutes is not None or args.speed is not None) and "soak" not in names:
-        print("ttimpact bench: --minutes and --speed apply to --suite soak only",
-              file=sys.stderr)
-        return 2
-    if (args.minutes is not None and not args.minutes > 0) or \
-            (args.speed is not None and not args.speed > 0):
-        print("ttimpact bench: --minutes and --speed must be > 0", file=sys.stderr)
-        return 2
+#: The suites whose figures the regression guard compares.
+CHECKED_SUITES: tuple[str, ...] = ("core", "processor")
+#: Slowdown factor beyond which ``--check`` fails, unless the baseline or the user says.
+DEFAULT_TOLERANCE: float = 1.5
+
+
+def normalised_figures(report: Mapping[str, Any]) -> dict[str, float]:
+    """Each throughput of a bench report divided by the OpenCV DIS rate of the same run:
+    ``core/<algorithm>/<mode>`` (frames/s of the pipeline) and ``processor/<readout>``
+    (frames/s of the frame processor). ``ValueError`` when the report has no DIS figure."""
+    core = report.get("core") or {}
+    dis = core.get("dis_optical_flow_ultrafast")
+    if not isinstance(dis, (int, float)) or not dis > 0:
+        raise ValueError("the report has no DIS rate (core suite) to normalise by")
+    out = {f"core/{alg}/{mode}": fps / dis
+           for alg, modes in (core.get("algorithms") or {}).items()
+           for mode, fps in modes.items()}
+    out.update({f"processor/{name}": fps / dis
+                for name, fps in ((report.get("processor") or {}).get("fps") or {}).items()})
+    return out
+
+
+def read_baseline(path: str | Path) -> dict[str, Any]:
+    """A baseline file (``figures``: name -> DIS-normalised rate, ``tolerance``); a clear
+    ``ValueError`` for a missing, unreadable or malformed file."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot read bench baseline {path}: {exc}") from None
+    figures = data.get("figures") if isinstance(data, dict) else None
+    if not isinstance(figures, dict) or not figures or not all(
+            isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+            for v in figures.values()):
+        raise ValueError(f"bench baseline {path}: 'figures' must map names to rates > 0")
+    return data
+
+
+def slower_than_baseline(figures: Mapping[str, float], baseline: Mapping[str, float],
+                         tolerance: float) -> list[str]:
+    """The baseline's figures that ``figures`` lacks or that fell below baseline /
+    ``tolerance``, each as one line (empty: no regression)."""
+    if not tolerance > 1:
+        raise ValueError(f"the tolerance must be > 1, got {tolerance!r}")
+    out = []
+    for name, base in baseline.items():
+        now = figures.get(name)
+        if now is None:
+            out.append(f"{name}: not measured (baseline {base:.4f})")
+        elif now * tolerance < base:
+            out.append(f"{name}: {now:.4f} of DIS, {base / now:.2f}x slower than the "
+                       f"baseline's {base:.4f} (tolerance {tolerance:g}x)")
+    return out
+
+
+def _run_suites(names: list[str], args: argparse.Namespace) -> dict[str, Any]:
     report: dict[str, Any] = {}
     for name in names:
         fn = _suite(name)
@@ -80,9 +144,80 @@ def run(args: argparse.Namespace) -> int:
             kwargs["log"] = lambda line: print(line, file=sys.stderr, flush=True)
         print(f"ttimpact bench: running {name} ...", file=sys.stderr, flush=True)
         report[name] = fn(**kwargs)
+    return report
+
+
+def _check(report: dict[str, Any], args: argparse.Namespace) -> int:
+    """The regression guard of ``--check`` (module docstring); 0 or 1."""
+    baseline = read_baseline(args.check)
+    tolerance = args.tolerance if args.tolerance is not None else \
+        float(baseline.get("tolerance", DEFAULT_TOLERANCE))
+    failed = slower_than_baseline(normalised_figures(report), baseline["figures"], tolerance)
+    if failed:
+        print("ttimpact bench: measuring again what fell below the baseline ...",
+              file=sys.stderr, flush=True)
+        report.update(_run_suites(list(CHECKED_SUITES), args))
+        failed = slower_than_baseline(normalised_figures(report), baseline["figures"],
+                                      tolerance)
+    figures = normalised_figures(report)
+    report["check"] = {"baseline": str(args.check), "tolerance": tolerance,
+                       "ratio_to_baseline": {k: round(figures[k] / v, 3)
+                                             for k, v in baseline["figures"].items()
+                                             if k in figures},
+                       "failed": failed}
+    for line in failed:
+        print(f"ttimpact bench: SLOWER {line}", file=sys.stderr)
+    if not failed:
+        print(f"ttimpact bench: {len(baseline['figures'])} figures within {tolerance:g}x of "
+              f"the baseline", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _argument_error(args: argparse.Namespace, names: list[str]) -> str | None:
+    """Why the options cannot run (``None``: they can)."""
+    if args.tolerance is not None and not args.tolerance > 1:
+        return "--tolerance must be > 1"
+    if (args.minutes is not None or args.speed is not None) and "soak" not in names:
+        return "--minutes and --speed apply to --suite soak only"
+    if (args.minutes is not None and not args.minutes > 0) or \
+            (args.speed is not None and not args.speed > 0):
+        return "--minutes and --speed must be > 0"
+    if args.check:
+        try:
+            read_baseline(args.check)
+        except ValueError as exc:
+            return str(exc)
+    return None
+
+
+def _write_baseline(report: Mapping[str, Any], args: argparse.Namespace) -> None:
+    baseline = {"command": "ttimpact bench" + (" --quick" if args.quick else "")
+                + f" --write-baseline {args.write_baseline}",
+                "tolerance": args.tolerance or DEFAULT_TOLERANCE,
+                "unit": "frames/s divided by OpenCV DIS ultrafast in the same run",
+                "figures": {k: round(v, 5) for k, v in normalised_figures(report).items()}}
+    Path(args.write_baseline).write_text(json.dumps(baseline, indent=2) + "\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    names = args.suite or ["core", "processor", "optics", "sim"]
+    if args.check or args.write_baseline:
+        names = list(dict.fromkeys([*CHECKED_SUITES, *(args.suite or [])]))
+    error = _argument_error(args, names)
+    if error:
+        print(f"ttimpact bench: {error}", file=sys.stderr)
+        return 2
+    report = _run_suites(names, args)
+    try:
+        status = _check(report, args) if args.check else 0
+        if args.write_baseline:
+            _write_baseline(report, args)
+    except ValueError as exc:          # a suite that did not run: nothing to compare
+        print(f"ttimpact bench: {exc}", file=sys.stderr)
+        status = 2
     text = json.dumps(report, indent=2, default=str)
     print(text)
     if args.out:
         with open(args.out, "w") as fh:
             fh.write(text + "\n")
-    return 0
+    return status

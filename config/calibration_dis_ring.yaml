@@ -339,7 +339,7 @@ metadata:
         n: []
       failed: no samples to group
   algorithm: dis
-  dis_flow: {preset: medium, gap_frames: 10, readout: signed, wrap: true}
+  dis_flow: {preset: medium, gap_frames: 10, flow_projection: signed, wrap: true}
   preset: medium
   pipeline: {algorithm: dis}
   fixed: {V: 1.0, A: no-motion median, C: 1.0}

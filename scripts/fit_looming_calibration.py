@@ -6,9 +6,10 @@ its drives never head at anything, so L / v along azimuth 0 never falls inside 1
 script makes the drives that do: worlds of `ttimpact avoid` (their straight line always
 collides) on a seed of its own, the robot standing 3 s and then driving straight at
 0.25 m/s until its 150 mm body touches; per frame the looming fields' energy and the truth
-L / v along azimuth 0. The fit is `evaluate.accuracy.fit_closed_loop_calibration` (the same
-bins, C = V = 1, A at the still median, the range cut at `--noise-margin` x the still 99th
-percentile); it is judged on drives of another seed and merged into a copy of `--base` (the
+L / v along azimuth 0. The fit is
+`evaluate.closed_loop.calibration_fit.fit_closed_loop_calibration` (the same bins, C = V = 1,
+A at the still median, the range cut at `--noise-margin` x the still 99th percentile); it is
+judged on drives of another seed and merged into a copy of `--base` (the
 shipped calibration).
 
 The shipped `ahead` entry of config/calibration_algorithm5.yaml came from
@@ -39,15 +40,18 @@ from ttimpact_ros.core.calibration import load_calibration_file, save_calibratio
 from ttimpact_ros.core.config_files import find_config
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import parse_receptive_fields, ring_specs
-from ttimpact_ros.evaluate import accuracy as acc
-from ttimpact_ros.evaluate import avoid as av
-from ttimpact_ros.evaluate.avoid_worlds import clearance_mm, make_world
+from ttimpact_ros.evaluate.closed_loop.calibration_fit import fit_closed_loop_calibration
+from ttimpact_ros.evaluate.closed_loop.episode import Renderer
+from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
 from ttimpact_ros.evaluate.dis import DisFlow, DisSettings, dis_settings_of
+from ttimpact_ros.evaluate.jsonio import json_safe
 from ttimpact_ros.processing.estimation import (Estimator, differing_parameters,
                                                 pipeline_provenance)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import processor_values, read_parameter_file
 from ttimpact_ros.sim.camera import PanoramicCamera
+from ttimpact_ros.sim.clearance import clearance_mm
+from ttimpact_ros.sim.courses import make_world
 
 FPS, STILL_S, CRUISE_M_S, BODY_MM, MAX_FRAMES = 100.0, 3.0, 0.25, 150.0, 4000
 
@@ -70,8 +74,8 @@ def drives(seed: int, n: int, specs: list[str], field_tau_s: float = 0.0,
         w = make_world(seed, i)
         proc = FrameProcessor(values) if dis_flow is None else None
         dis = DisFlow(dis_flow) if dis_flow is not None else None
-        ren = av._Renderer(w)
-        rob = av.Unicycle(w.start.x_mm, w.start.y_mm, w.start.heading_rad, max_accel_m_s2=1.0)
+        ren = Renderer(w)
+        rob = Unicycle(w.start.x_mm, w.start.y_mm, w.start.heading_rad, max_accel_m_s2=1.0)
         t_s, truth, energy = [], [], []
         for k in range(MAX_FRAMES):
             t = k / FPS
@@ -149,7 +153,7 @@ def main() -> int:
     names, fit_runs = drives(a.fit_seed, a.fit_worlds, a.fields, a.field_tau_s, params,
                              dis_flow)
     _, held = drives(a.held_seed, a.held_worlds, a.fields, a.field_tau_s, params, dis_flow)
-    cals, meta = acc.fit_closed_loop_calibration(fit_runs, noise_margin=a.noise_margin,
+    cals, meta = fit_closed_loop_calibration(fit_runs, noise_margin=a.noise_margin,
                                                  method=a.method)
     judged: dict[str, dict[str, Any]] = {}
     for j, nm in enumerate(names):
@@ -176,7 +180,7 @@ def main() -> int:
               f"false alarms (<= 2 s while truth > 3 s) "
               f"{judged[nm]['false_alarms_2s_truth_over_3s']:.3f}")
     ship.update(cals)
-    save_calibrations(a.out, ship, metadata=acc.json_safe(
+    save_calibrations(a.out, ship, metadata=json_safe(
         {**base_meta, "looming_fits": {n: meta["fits"][n] for n in names},
          "fit": {"seed": a.fit_seed, "worlds": a.fit_worlds},
          "field_tau_s": a.field_tau_s, "noise_margin": a.noise_margin,

@@ -1,4 +1,4 @@
-"""``ttimpact accuracy``: per-frame accuracy in closed loop (evaluate/accuracy.py).
+"""``ttimpact accuracy``: per-frame accuracy in closed loop (evaluate/closed_loop/).
 
 The metrics are checked on hand-made series whose answers are known (a perfect estimator, one
 that always says 0.5 s, a step that alarms a known delay late, one that never alarms), the
@@ -19,13 +19,21 @@ import yaml
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibrations
 from ttimpact_ros.core.config_files import find_config
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
-from ttimpact_ros.evaluate import accuracy as acc
+from ttimpact_ros.evaluate.closed_loop.dis_reference import (default_dis_calibration_path,
+                                                             fit_dis_calibration,
+                                                             load_dis_calibration)
+from ttimpact_ros.evaluate.closed_loop.metrics import (METRIC_KEYS, detection_events,
+                                                       goal_checks, series_tally, summarise)
+from ttimpact_ros.evaluate.closed_loop.runs import (RunResult, RunSpec, default_runs,
+                                                    run_closed_loop)
+from ttimpact_ros.evaluate.jsonio import json_safe
 from ttimpact_ros.processing import processor_values
 from ttimpact_ros.processing.estimation import (LEVEL_ALERT, LEVEL_CLEAR, LEVEL_UNKNOWN,
                                                 Estimator)
 from ttimpact_ros.sim import StadiumLoop, StartStop, perpendicular_tti
+from ttimpact_ros.sim.world_table import WORLDS, DriveWorld
 from ttimpact_ros.sim.worlds import (CORRIDOR, HALL_LOOP, HALL_OBSTACLES, corridor_trajectory,
-                                     corridor_world, hall_trajectory, hall_world)
+                                     corridor_world, hall_trajectory, hall_world, posts_world)
 
 W = 2.0                     # the processor's default level_warning_s
 FPS = 100.0
@@ -48,7 +56,7 @@ def _series():
 
 
 def _tally(t, truth, est, stationary):
-    return acc.series_tally(t, truth, est, _levels(est), stationary, warning_s=W)
+    return series_tally(t, truth, est, _levels(est), stationary, warning_s=W)
 
 
 # -------------------------------------------------------------------------------- metrics
@@ -111,7 +119,7 @@ def test_tolerance_edges_and_relative_error() -> None:
     t = np.arange(4) / FPS
     truth = np.array([2.0, 2.0, 2.0, 4.0])
     est = np.array([2.5, 1.5, 2.51, 3.2])            # +25 %, -25 %, +25.5 %, -20 %
-    m = acc.series_tally(t, truth, est, _levels(est), np.zeros(4, bool),
+    m = series_tally(t, truth, est, _levels(est), np.zeros(4, bool),
                          warning_s=W).metrics()
     assert m["counts"]["frames_within_25pct"] == 3 and m["within_25pct"] == 0.75
     assert m["median_relative_error"] == pytest.approx(0.025, abs=1e-9)
@@ -122,9 +130,9 @@ def test_tolerance_edges_and_relative_error() -> None:
 def test_events_censored_when_the_recording_ends_in_the_window() -> None:
     t = np.arange(300) / FPS
     truth = np.where(t >= 2.5, 1.5, 5.0)             # ends in an event: window past the end
-    ev = acc.detection_events(t, truth, np.full(t.size, np.inf), warning_s=W)
+    ev = detection_events(t, truth, np.full(t.size, np.inf), warning_s=W)
     assert [e.status for e in ev] == ["censored"]
-    ev = acc.detection_events(t, truth, np.where(t > 2.7, 1.0, 5.0), warning_s=W)
+    ev = detection_events(t, truth, np.where(t > 2.7, 1.0, 5.0), warning_s=W)
     assert ev[0].status == "detected" and ev[0].latency_s == pytest.approx(0.21)
     # two separate approaches, the second alarmed 0.3 s late, the first missed
     truth = np.full(t.size, 9.0)
@@ -132,7 +140,7 @@ def test_events_censored_when_the_recording_ends_in_the_window() -> None:
     truth[200:230] = 1.0
     est = np.full(t.size, 9.0)
     est[230:240] = 1.9
-    ev = acc.detection_events(t, truth, est, warning_s=W)
+    ev = detection_events(t, truth, est, warning_s=W)
     assert [e.status for e in ev] == ["missed", "detected"]
     assert ev[1].latency_s == pytest.approx(0.3) and ev[1].min_truth_s == 1.0
     assert ev[0].start_s == pytest.approx(0.2) and ev[0].end_s == pytest.approx(0.49)
@@ -148,11 +156,11 @@ def test_tallies_add_and_all_fields_together() -> None:
     assert m["counts"]["frames"] == 2 * t.size and m["counts"]["events"] == 2
     # a run with one clear and one alarming field is clear on no still frame together
     est = np.stack([truth, np.full(t.size, 0.5)], axis=1)
-    run = acc.RunResult(acc.RunSpec("corridor"), ["left", "right"], t,
+    run = RunResult(RunSpec("corridor"), ["left", "right"], t,
                         np.stack([truth, truth], axis=1), ~np.isinf(truth), still,
                         {"tti": est}, {"tti": np.stack([_levels(c) for c in est.T], axis=1)},
                         {"tti": 1.0 / est})
-    block = acc.summarise([run], "tti", warning_s=W)
+    block = summarise([run], "tti", warning_s=W)
     assert block["stationary_clear_rate"] == 0.0
     assert block["receptive_fields"]["left"]["stationary_clear_rate"] == 1.0
     assert block["receptive_fields"]["right"]["stationary_clear_rate"] == 0.0
@@ -168,19 +176,19 @@ def test_tallies_add_and_all_fields_together() -> None:
     assert fields["right"]["within_25pct_constant"] >= best_constant
     assert block["within_25pct_ceiling"] == pytest.approx(
         (1.0 + fields["right"]["within_25pct_ceiling"]) / 2)
-    assert "within_25pct_ceiling" not in acc.summarise([run], "tti", warning_s=W,
+    assert "within_25pct_ceiling" not in summarise([run], "tti", warning_s=W,
                                                        ceiling=False)
     assert set(block["worlds"]) == {"corridor"} and set(block["runs"]) == {"corridor"}
     assert {e["receptive_field"] for e in block["events"]} == {"left", "right"}
 
 
 def test_goal_checks() -> None:
-    g = acc.goal_checks({"within_25pct": 0.8, "false_alarm_rate": 0.011,
+    g = goal_checks({"within_25pct": 0.8, "false_alarm_rate": 0.011,
                          "stationary_clear_rate": math.nan})
     assert g["within_25pct"]["pass"] is True
     assert g["false_alarm_rate"]["pass"] is False and g["false_alarm_rate"]["goal"] == "<= 0.01"
     assert g["stationary_clear_rate"]["pass"] is False      # nothing measured is no pass
-    assert acc.json_safe({"a": [math.nan, np.float64(1.5), math.inf]}) == {"a": [None, 1.5,
+    assert json_safe({"a": [math.nan, np.float64(1.5), math.inf]}) == {"a": [None, 1.5,
                                                                               None]}
 
 
@@ -243,10 +251,10 @@ def test_hall_truth_at_an_obstacle_abeam() -> None:
 
 
 def test_run_closed_loop_series_and_masks() -> None:
-    spec = acc.RunSpec("corridor", seed=1, still_s=0.3, drive_s=0.2, end_still_s=0.1)
+    spec = RunSpec("corridor", seed=1, still_s=0.3, drive_s=0.2, end_still_s=0.1)
     values = processor_values({"warmup_s": 0.1, "receptive_fields": ["left:90:0:2:8",
                                                                          "right:-90:0:2:8"]})
-    r = acc.run_closed_loop(spec, values, methods=("tti",))
+    r = run_closed_loop(spec, values, methods=("tti",))
     assert r.t_s.size == 60 and r.receptive_fields == ["left", "right"]
     assert r.stationary.sum() == 20 and r.stationary[10] and not r.stationary[9]
     assert r.moving.sum() == 20 and r.moving[30] and not r.moving[50]
@@ -259,19 +267,19 @@ def test_run_closed_loop_series_and_masks() -> None:
     assert r.estimates["tti"].shape == (60, 2) and r.rejected == 0
     assert set(np.unique(r.levels["tti"])) <= {0, 1, 2, 3, 4}
     with pytest.raises(ValueError, match="dis_calibrations"):
-        acc.run_closed_loop(spec, values, methods=("dis",))
+        run_closed_loop(spec, values, methods=("dis",))
 
 
 def test_default_runs() -> None:
-    quick = acc.default_runs(quick=True)
+    quick = default_runs(quick=True)
     assert [r.name for r in quick] == ["posts-s0", "corridor"]
     assert all(r.still_s + r.drive_s + r.end_still_s <= 10 for r in quick)
-    full = acc.default_runs(seeds=(4, 5))
+    full = default_runs(seeds=(4, 5))
     assert [r.name for r in full] == ["posts-s4", "posts-s5", "corridor", "hall"]
     assert all(20 <= r.still_s + r.drive_s + r.end_still_s <= 40 for r in full)
-    assert [r.world for r in acc.default_runs(worlds=["hall"])] == ["hall"]
+    assert [r.world for r in default_runs(worlds=["hall"])] == ["hall"]
     with pytest.raises(ValueError, match="unknown world"):
-        acc.default_runs(worlds=["moon"])
+        default_runs(worlds=["moon"])
 
 
 # -------------------------------------------------------------------------------- DIS
@@ -344,7 +352,7 @@ def test_fit_dis_calibration_is_the_calibrate_procedure_on_dis(tiny_manifest) ->
     from ttimpact_ros.evaluate import GridEvaluation
 
     fixed = {"C": 1.0, "V": 1.0, "A": 0.0}             # 3 TTI groups: 3 free parameters
-    cals, meta = acc.fit_dis_calibration(tiny_manifest, fixed=fixed, jobs=1)
+    cals, meta = fit_dis_calibration(tiny_manifest, fixed=fixed, jobs=1)
     ev = GridEvaluation(tiny_manifest)
     target = ev.responses("dis")["left"].target
     direct = fit_logistic([p.tti_s for p in ev.plans], target, fixed=fixed).calibration
@@ -378,7 +386,7 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
     assert r["primary_method"] == "tti"
     assert set(r["methods"]) == {"tti", "dis"}
     for m, block in r["methods"].items():
-        for key in acc.METRIC_KEYS + ("detection_rate", "counts", "goals", "worlds",
+        for key in METRIC_KEYS + ("detection_rate", "counts", "goals", "worlds",
                                       "receptive_fields", "runs", "events"):
             assert key in block, (m, key)
         # what a calibration of the response could reach at best, and a blind constant
@@ -405,7 +413,7 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
         for g in block["goals"].values():
             assert isinstance(g["pass"], bool) and g["goal"][:2] in (">=", "<=")
     # the top level is the tti method's
-    for key in acc.METRIC_KEYS:
+    for key in METRIC_KEYS:
         assert r[key] == r["methods"]["tti"][key]
     assert r["goals"] == r["methods"]["tti"]["goals"]
     s = r["settings"]
@@ -423,7 +431,7 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
     assert s["level_warning_s"] == 2.0 and s["seeds"] == [0] and s["speed_mm_s"] == [250.0]
     assert s["quick"] is True
     assert s["dis"]["calibration_file"].endswith("calibration_dis_ring.yaml")
-    assert s["dis"]["flow"] == {"preset": "medium", "gap_frames": 10, "readout": "signed",
+    assert s["dis"]["flow"] == {"preset": "medium", "gap_frames": 10, "flow_projection": "signed",
                                 "wrap": True}
     assert [x["name"] for x in r["runs"]] == ["posts-s0", "corridor"]
     assert r["frames"] == 1600 and r["command"].startswith("ttimpact accuracy --quick")
@@ -458,17 +466,15 @@ def test_cli_overrides_reach_the_processor(tmp_path, capsys) -> None:
     assert main(["accuracy", "--quick", "-p", "no_such_param:=1"]) == 2
 
 
-def _spin(spec: acc.RunSpec):
-    """The posts world's scene, the camera turning on the spot at 0.6 rad/s (no translation:
+def _spin(speed_mm_s: float):
+    """The camera turning on the spot at the posts loop's start at 0.6 rad/s (no translation:
     truth +inf throughout)."""
     from ttimpact_ros.sim.motion import WaypointTrajectory
-    from ttimpact_ros.sim.worlds import posts_world
 
-    start = acc.WORLDS["posts"](spec)[1].pose(0.0)
+    start = WORLDS["posts"].path(speed_mm_s).pose(0.0)
     t = np.arange(0.0, 10.0, 0.5)       # waypoints closer than half a turn (unwrapping)
-    spin = WaypointTrajectory(t, np.full(t.size, start.x_mm), np.full(t.size, start.y_mm),
+    return WaypointTrajectory(t, np.full(t.size, start.x_mm), np.full(t.size, start.y_mm),
                               start.heading_rad + 0.6 * t)
-    return posts_world(spec.seed), StartStop(spin, spec.still_s, spec.drive_s, spec.end_still_s)
 
 
 def test_derotate_gives_both_methods_the_heading(monkeypatch) -> None:
@@ -478,8 +484,9 @@ def test_derotate_gives_both_methods_the_heading(monkeypatch) -> None:
     from ttimpact_ros.evaluate import dis as dis_mod
     from ttimpact_ros.processing.frame_processor import FrameProcessor
 
-    monkeypatch.setitem(acc.WORLDS, "spin", _spin)
-    spec = acc.RunSpec("spin", still_s=2.5, drive_s=3.0, end_still_s=0.0)
+    # a new world is one function (the path) and one table entry: the posts world's scene
+    monkeypatch.setitem(WORLDS, "spin", DriveWorld(posts_world, _spin, seeded=True))
+    spec = RunSpec("spin", still_s=2.5, drive_s=3.0, end_still_s=0.0)
     yaws: list = []
     shifts: list = []
     process, step = FrameProcessor.process, dis_mod.DisFlow.step
@@ -495,12 +502,12 @@ def test_derotate_gives_both_methods_the_heading(monkeypatch) -> None:
     monkeypatch.setattr(FrameProcessor, "process", spy_process)
     monkeypatch.setattr(dis_mod.DisFlow, "step", spy_step)
     values = processor_values({})
-    dis_cals, dis_flow = acc.load_dis_calibration(acc.default_dis_calibration_path())
+    dis_cals, dis_flow = load_dis_calibration(default_dis_calibration_path())
     alarms = {}
     for derotate in (False, True):
         yaws.clear()
         shifts.clear()
-        r = acc.run_closed_loop(spec, values, dis_calibrations=dis_cals, dis_flow=dis_flow,
+        r = run_closed_loop(spec, values, dis_calibrations=dis_cals, dis_flow=dis_flow,
                                 derotate=derotate)
         assert np.isinf(r.truth_s).all()
         counted = [j for j, n in enumerate(r.receptive_fields) if n not in r.no_flow]
@@ -509,7 +516,7 @@ def test_derotate_gives_both_methods_the_heading(monkeypatch) -> None:
             est = r.estimates[m][spinning][:, counted]
             alarms[m, derotate] = float(np.mean(est <= W))
         if derotate:
-            heading = [_spin(spec)[1].pose(float(t)).heading_rad for t in r.t_s]
+            heading = [spec.build()[1].pose(float(t)).heading_rad for t in r.t_s]
             np.testing.assert_allclose(yaws, heading)
             assert shifts[0] == 0.0
             # 0.6 rad/s at 100 Hz is 0.006 rad per frame: 180 columns per 2 pi

@@ -1,5 +1,6 @@
 """The closed-loop avoidance benchmark (issue 12, item 5): ``ttimpact avoid``,
-:mod:`ttimpact_ros.evaluate.avoid` and its worlds (:mod:`ttimpact_ros.evaluate.avoid_worlds`).
+:mod:`ttimpact_ros.evaluate.closed_loop.benchmark` and its worlds
+(:mod:`ttimpact_ros.sim.courses`).
 """
 from __future__ import annotations
 
@@ -11,9 +12,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttimpact_ros.evaluate import avoid
-from ttimpact_ros.evaluate.avoid_worlds import (WORLD_KINDS, clearance_mm, line_clearance_mm,
-                                                make_world, nearest_surface, post_ahead_world)
+from ttimpact_ros.evaluate.closed_loop.benchmark import (GOALS, ISSUE_METHODS, BenchmarkConfig,
+                                                         benchmark, benchmark_values,
+                                                         paired_comparison, quick_config,
+                                                         summarise_method)
+from ttimpact_ros.evaluate.closed_loop.dis_reference import (default_dis_calibration_path,
+                                                             load_dis_calibration)
+from ttimpact_ros.evaluate.closed_loop.episode import (QUICK_TIME_LIMIT_S, EpisodeConfig,
+                                                       run_episode)
+from ttimpact_ros.evaluate.closed_loop.methods import DisMethod, dis_transfer
+from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
+from ttimpact_ros.evaluate.dis import DisSettings
+from ttimpact_ros.sim.clearance import clearance_mm
+from ttimpact_ros.sim.courses import (WORLD_KINDS, line_clearance_mm, make_world,
+                                      nearest_surface, post_ahead_world)
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.tools.cli import main
@@ -21,7 +33,7 @@ from ttimpact_ros.tools.cli import main
 
 @pytest.fixture(scope="module")
 def values() -> dict:
-    return avoid.benchmark_values()
+    return benchmark_values()
 
 
 # ------------------------------------------------------------------ the CLI's report
@@ -37,8 +49,8 @@ def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
 def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
     report, _ = quick_report
     assert report["worlds"] == 2 and report["complete"] is True
-    assert set(avoid.METHODS) <= set(report["methods"])
-    for m in avoid.METHODS:
+    assert set(ISSUE_METHODS) <= set(report["methods"])
+    for m in ISSUE_METHODS:
         b = report["methods"][m]
         assert b["episodes"] == 2
         assert isinstance(b["collision_rate"], float) and 0.0 <= b["collision_rate"] <= 1.0
@@ -55,8 +67,8 @@ def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
         for rec in w["methods"].values():
             assert rec["outcome"] in ("collision", "goal", "timeout")
             assert rec["collided"] == (rec["outcome"] == "collision")
-    assert set(report["goals"]) == set(avoid.GOALS)
-    for m in avoid.METHODS:
+    assert set(report["goals"]) == set(GOALS)
+    for m in ISSUE_METHODS:
         b = report["methods"][m]
         for key in ("collision_rate", "goal_rate"):
             lo, hi = b[f"{key}_ci95"]
@@ -67,7 +79,7 @@ def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
     tti_hits = sum(w["methods"]["tti"]["collided"] for w in report["per_world"])
     assert c["worlds"] == 2 and c["collided"]["both"] == tti_hits          # none always hits
     assert c["collided"]["only_a"] == 0 and c["collided"]["only_b"] == 2 - tti_hits
-    assert report["settings"]["episode"]["time_limit_s"] == avoid.QUICK_TIME_LIMIT_S
+    assert report["settings"]["episode"]["time_limit_s"] == QUICK_TIME_LIMIT_S
     assert len(report["settings"]["fields"]) >= 16
     assert report["command"].startswith("ttimpact avoid --quick")
 
@@ -109,11 +121,11 @@ def test_bad_world_arguments_are_refused() -> None:
 
 # ------------------------------------------------------------------ robot and geometry
 def test_unicycle_straight_and_quarter_circle() -> None:
-    r = avoid.Unicycle()
+    r = Unicycle()
     for _ in range(100):
         r.step(0.25, 0.0, 0.01)
     assert r.x_mm == pytest.approx(250.0) and r.y_mm == pytest.approx(0.0, abs=1e-9)
-    r = avoid.Unicycle()
+    r = Unicycle()
     for _ in range(100):
         r.step(0.25, math.pi / 2, 0.01)           # 1 s: a quarter circle of radius v / w
     radius = 250.0 / (math.pi / 2)
@@ -123,14 +135,14 @@ def test_unicycle_straight_and_quarter_circle() -> None:
 
 
 def test_unicycle_acceleration_limit_and_no_reversing() -> None:
-    r = avoid.Unicycle(max_accel_m_s2=1.0, max_yaw_accel_rad_s2=2.0)
+    r = Unicycle(max_accel_m_s2=1.0, max_yaw_accel_rad_s2=2.0)
     for _ in range(10):
         r.step(0.25, 1.0, 0.01)
     assert r.v_m_s == pytest.approx(0.1)           # 1 m/s^2 for 0.1 s
     assert r.w_rad_s == pytest.approx(0.2)
     path = 1000.0 * 0.01 * sum(0.01 * k for k in range(1, 11))     # 5.5 mm
     assert math.hypot(r.x_mm, r.y_mm) == pytest.approx(path, rel=1e-3)
-    r = avoid.Unicycle(v_m_s=0.1)
+    r = Unicycle(v_m_s=0.1)
     r.step(-1.0, 0.0, 0.01)
     assert r.v_m_s == 0.0
     with pytest.raises(ValueError, match="dt must be > 0"):
@@ -152,7 +164,7 @@ def test_clearance_to_posts_panels_and_walls() -> None:
 
 def test_collision_detection_ends_the_episode_at_the_post(values: dict) -> None:
     w = post_ahead_world(post_x_mm=1000.0, radius_mm=100.0, goal_mm=3000.0)
-    ep = avoid.run_episode(w, "none", values, episode=avoid.EpisodeConfig(settle_s=0.0))
+    ep = run_episode(w, "none", values, episode=EpisodeConfig(settle_s=0.0))
     assert ep.collided and not ep.reached and ep.outcome == "collision"
     # body radius 150 mm: contact at x = 1000 - 100 - 150, detected within one step
     assert 747.0 <= ep.x_mm[-1] <= 753.0
@@ -161,7 +173,7 @@ def test_collision_detection_ends_the_episode_at_the_post(values: dict) -> None:
     # what it hit, by name and texture family, in the record and the summary
     assert ep.hit == ("post0", "bark") and ep.record()["hit"] == {"surface": "post0",
                                                                    "texture": "bark"}
-    summary = avoid.summarise_method([ep])
+    summary = summarise_method([ep])
     assert summary["collisions_by_texture"] == {"bark": 1, "photo": 0, "fabric": 0,
                                                 "uniform": 0}
 
@@ -179,9 +191,9 @@ def test_nearest_surface_names_the_obstacle_and_its_texture() -> None:
 # ------------------------------------------------------------------ behaviour
 def test_oracle_avoids_a_post_dead_ahead_where_none_collides(values: dict) -> None:
     w = post_ahead_world(post_x_mm=2000.0, radius_mm=120.0, goal_mm=4000.0)
-    cfg = avoid.EpisodeConfig(settle_s=0.0, time_limit_s=30.0)
-    none = avoid.run_episode(w, "none", values, episode=cfg)
-    oracle = avoid.run_episode(w, "oracle", values, episode=cfg)
+    cfg = EpisodeConfig(settle_s=0.0, time_limit_s=30.0)
+    none = run_episode(w, "none", values, episode=cfg)
+    oracle = run_episode(w, "oracle", values, episode=cfg)
     assert none.collided
     assert not oracle.collided and oracle.reached
     assert oracle.min_clearance_mm > 0.0
@@ -194,28 +206,28 @@ def test_oracle_avoids_a_post_dead_ahead_where_none_collides(values: dict) -> No
 
 
 def test_dis_transfer_geometry() -> None:
-    assert avoid.dis_transfer(0.5, 90.0, 0.3) == 0.5
-    assert avoid.dis_transfer(0.4, 30.0, 0.3) == pytest.approx(0.5)     # 0.3 + 0.1 / 0.5
-    assert avoid.dis_transfer(0.2, -30.0, 0.3) == pytest.approx(0.1)    # below the floor
+    assert dis_transfer(0.5, 90.0, 0.3) == 0.5
+    assert dis_transfer(0.4, 30.0, 0.3) == pytest.approx(0.5)     # 0.3 + 0.1 / 0.5
+    assert dis_transfer(0.2, -30.0, 0.3) == pytest.approx(0.1)    # below the floor
 
 
 def test_methods_and_settings_are_checked(values: dict) -> None:
     with pytest.raises(ValueError, match="unknown method 'lidar'"):
-        avoid.run_episode(post_ahead_world(), "lidar", values)
+        run_episode(post_ahead_world(), "lidar", values)
     with pytest.raises(ValueError, match="need at least one world"):
-        avoid.BenchmarkConfig(n_worlds=0)
+        BenchmarkConfig(n_worlds=0)
     with pytest.raises(ValueError, match="methods must be a non-empty subset"):
-        avoid.BenchmarkConfig(methods=("tti", "sonar"))
+        BenchmarkConfig(methods=("tti", "sonar"))
     with pytest.raises(ValueError, match="EpisodeConfig.fps must be > 0"):
-        avoid.EpisodeConfig(fps=0.0)
+        EpisodeConfig(fps=0.0)
     with pytest.raises(ValueError, match="needs dis_calibrations"):
-        avoid.run_episode(post_ahead_world(), "dis", values)
+        run_episode(post_ahead_world(), "dis", values)
 
 
 def test_partial_reports_after_each_world() -> None:
     seen: list[dict] = []
-    cfg = avoid.quick_config(n_worlds=3, methods=("oracle", "none"))
-    final = avoid.benchmark(cfg, partial=seen.append)
+    cfg = quick_config(n_worlds=3, methods=("oracle", "none"))
+    final = benchmark(cfg, partial=seen.append)
     assert [(r["worlds"], r["complete"]) for r in seen] == [(1, False), (2, False)]
     assert final["worlds"] == 3 and final["complete"] is True
     assert final["settings"]["n_worlds"] == 3
@@ -229,15 +241,15 @@ def test_turning_masks_the_estimates(values: dict) -> None:
     """While the robot turns faster than the gate, the controller gets UNKNOWN fields; with
     the gate off it gets the estimates."""
     w = post_ahead_world(post_x_mm=2000.0, radius_mm=120.0, goal_mm=4000.0)
-    cfg = avoid.EpisodeConfig(settle_s=0.0, time_limit_s=30.0)
-    masked = avoid.run_episode(w, "oracle", values, episode=cfg)
-    off = avoid.run_episode(w, "oracle", values,
-                            episode=avoid.EpisodeConfig(settle_s=0.0, time_limit_s=30.0,
+    cfg = EpisodeConfig(settle_s=0.0, time_limit_s=30.0)
+    masked = run_episode(w, "oracle", values, episode=cfg)
+    off = run_episode(w, "oracle", values,
+                            episode=EpisodeConfig(settle_s=0.0, time_limit_s=30.0,
                                                         gate_mode="off"))
     assert masked.masked > 0 and off.masked == 0
     assert masked.record()["masked_steps"] == masked.masked
     with pytest.raises(ValueError, match="gate_mode must be one of all, side, off"):
-        avoid.EpisodeConfig(gate_mode="sometimes")
+        EpisodeConfig(gate_mode="sometimes")
 
 
 def test_derotate_hands_the_robot_heading_to_the_pipeline_with_every_frame(
@@ -255,8 +267,8 @@ def test_derotate_hands_the_robot_heading_to_the_pipeline_with_every_frame(
     # (started off the goal's bearing: goal seeking turns it, so the heading changes)
     w = dataclasses.replace(post_ahead_world(post_x_mm=2000.0, radius_mm=120.0, goal_mm=4000.0),
                             start=Pose2D(0.0, 0.0, 0.3))
-    cfg = avoid.EpisodeConfig(settle_s=0.2, time_limit_s=0.5, derotate=True)
-    ep = avoid.run_episode(w, "tti", values, episode=cfg)
+    cfg = EpisodeConfig(settle_s=0.2, time_limit_s=0.5, derotate=True)
+    ep = run_episode(w, "tti", values, episode=cfg)
     assert len(seen) == 20 + ep.t_s.size
     # the heading when each frame was captured: the start pose, then the robot's
     assert all(isinstance(y, float) for y in seen)
@@ -264,7 +276,7 @@ def test_derotate_hands_the_robot_heading_to_the_pipeline_with_every_frame(
     assert seen[0] == pytest.approx(w.start.heading_rad)
     np.testing.assert_allclose(seen[21:], ep.heading_rad[:-1], atol=1e-12)
     seen.clear()
-    avoid.run_episode(w, "tti", values, episode=avoid.EpisodeConfig(settle_s=0.2,
+    run_episode(w, "tti", values, episode=EpisodeConfig(settle_s=0.2,
                                                                    time_limit_s=0.5))
     assert seen and all(y is None for y in seen)      # off by default
 
@@ -284,16 +296,16 @@ def test_derotate_hands_dis_the_image_shift_of_each_yaw_change(
     monkeypatch.setattr(DisFlow, "step", spy)
     w = dataclasses.replace(post_ahead_world(post_x_mm=2000.0, radius_mm=120.0, goal_mm=4000.0),
                             start=Pose2D(0.0, 0.0, 0.3))
-    cal, flow = avoid.load_dis_calibration(avoid.default_dis_calibration_path())
-    cfg = avoid.EpisodeConfig(settle_s=0.2, time_limit_s=0.5, derotate=True)
-    ep = avoid.run_episode(w, "dis", values, episode=cfg, dis_calibrations=cal, dis_flow=flow)
+    cal, flow = load_dis_calibration(default_dis_calibration_path())
+    cfg = EpisodeConfig(settle_s=0.2, time_limit_s=0.5, derotate=True)
+    ep = run_episode(w, "dis", values, episode=cfg, dis_calibrations=cal, dis_flow=flow)
     assert len(shifts) == 20 + ep.t_s.size and np.ptp(ep.heading_rad) > 0.05
     headings = np.concatenate([[w.start.heading_rad] * 21, ep.heading_rad[:-1]])
     want = [0.0] + [yaw_columns(b - a, 180) for a, b in zip(headings[:-1], headings[1:])]
     np.testing.assert_allclose(shifts, want, atol=1e-9)
     assert any(abs(x) > 0.01 for x in shifts)          # it turned, so some shift was handed
     shifts.clear()
-    avoid.run_episode(w, "dis", values, episode=avoid.EpisodeConfig(settle_s=0.2,
+    run_episode(w, "dis", values, episode=EpisodeConfig(settle_s=0.2,
                                                                    time_limit_s=0.5),
                       dis_calibrations=cal, dis_flow=flow)
     assert shifts and all(x == 0.0 for x in shifts)   # off by default
@@ -315,19 +327,20 @@ def test_dis_reads_its_looming_field_by_the_processors_rule(values: dict) -> Non
     # the looming field sits at the heading, inside min_flow_angle_deg, but measures the
     # expansion there: the processor estimates it, and the DIS reference must too when its
     # file has a curve for it (it was blanked with the ring's heading fields before)
-    cal, flow = avoid.load_dis_calibration(avoid.default_dis_calibration_path())
+    cal, flow = load_dis_calibration(default_dis_calibration_path())
     assert "ahead" in cal
-    src = avoid._DisSource(values, cal, flow)
+    src = DisMethod(values, post_ahead_world(), dis_calibrations=cal, dis_flow=flow)
     plan = {rf.name: est for rf, est, _ in src.plan}
     assert plan["ahead"] is not None and plan["ahead"].calibration is cal["ahead"]
     assert plan["front"] is None and plan["left22"] is None and plan["rear"] is None
     assert plan["left45"] is not None and plan["right135"] is not None
     # a file without a looming curve (the paper-grid one names left and right only): the
     # ring's fields get the left curve through the sine geometry, the looming field nothing
-    paper = avoid.load_dis_calibration(avoid.default_dis_calibration_path().with_name(
+    paper = load_dis_calibration(default_dis_calibration_path().with_name(
         "calibration_dis.yaml"))[0]
     assert "ahead" not in paper
-    src = avoid._DisSource(values, paper, avoid.DisSettings("medium"))
+    src = DisMethod(values, post_ahead_world(), dis_calibrations=paper,
+                    dis_flow=DisSettings("medium"))
     plan = {rf.name: (est, floor) for rf, est, floor in src.plan}
     assert plan["ahead"][0] is None
     assert plan["left67"][0] is not None and plan["left67"][1] is not None
@@ -343,7 +356,7 @@ def test_paired_comparison_counts_the_worlds_where_the_methods_differ() -> None:
          rec("w2", tti=(True, False)), rec("w3", tti=(False, False)), rec("only_a", tti=(1, 0))]
     b = [rec("w0", dis=(True, False)), rec("w1", dis=(True, False)),
          rec("w2", dis=(False, False)), rec("w3", dis=(False, False)), rec("only_b", dis=(1, 0))]
-    c = avoid.paired_comparison(a, "tti", b, "dis")
+    c = paired_comparison(a, "tti", b, "dis")
     assert c["worlds"] == 4                  # joined by name; unmatched worlds left out
     assert c["collided"] == {"both": 1, "only_a": 1, "only_b": 1, "neither": 1, "p_value": 1.0}
     assert c["reached_goal"]["only_a"] == 1 and c["reached_goal"]["only_b"] == 0
@@ -351,7 +364,7 @@ def test_paired_comparison_counts_the_worlds_where_the_methods_differ() -> None:
     # nine worlds where only tti collides, none the other way: exact p = 2 / 2^9
     many_a = [rec(f"w{i}", tti=(True, False)) for i in range(9)]
     many_b = [rec(f"w{i}", dis=(False, False)) for i in range(9)]
-    p = avoid.paired_comparison(many_a, "tti", many_b, "dis")["collided"]["p_value"]
+    p = paired_comparison(many_a, "tti", many_b, "dis")["collided"]["p_value"]
     assert math.isclose(p, 2.0 / 512.0)
 
 

@@ -1,5 +1,5 @@
-"""The monotone ceiling of within_25pct (evaluate/ceiling.py): exact against brute force, the
-bounds it must respect, and its errors."""
+"""The monotone ceiling of within_25pct (evaluate/closed_loop/ceiling.py): exact against brute
+force, the bounds it must respect, and its errors."""
 from __future__ import annotations
 
 import itertools
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ttimpact_ros.evaluate.ceiling import ceiling_counts, monotone_ceiling
+from ttimpact_ros.evaluate.closed_loop.ceiling import ceiling_counts, monotone_ceiling
 
 
 def _brute_force(truth: np.ndarray, response: np.ndarray, tol: float = 0.25) -> int:

@@ -1,5 +1,5 @@
-"""The DIS reference's settings (evaluate/dis.py: ``DisSettings``, gap, signed readout, wrap)
-and their provenance in a calibration file (``metadata.dis_flow``)."""
+"""The DIS reference's settings (evaluate/dis.py: ``DisSettings``, gap, signed flow projection,
+wrap) and their provenance in a calibration file (``metadata.dis_flow``)."""
 from __future__ import annotations
 
 import math
@@ -12,7 +12,8 @@ from ttimpact_ros.core import geometry
 from ttimpact_ros.core.calibration import LogisticCalibration, save_calibrations
 from ttimpact_ros.core.config_files import find_config
 from ttimpact_ros.core.derotation import yaw_columns
-from ttimpact_ros.evaluate import accuracy as acc
+from ttimpact_ros.evaluate.closed_loop.dis_reference import (default_dis_calibration_path,
+                                                             load_dis_calibration)
 from ttimpact_ros.evaluate.dis import (DisFlow, DisSettings, dis_settings_of,
                                        translation_sign)
 
@@ -86,13 +87,13 @@ def test_first_frames_use_the_frames_there_are() -> None:
     assert not f.step(base.astype(np.uint16), scale=SCALE).any()
 
 
-def test_signed_readout_tells_translation_from_rotation() -> None:
-    """A rotation moves every column the same way: the signed readout is + on one side and
+def test_signed_flow_projection_tells_translation_from_rotation() -> None:
+    """A rotation moves every column the same way: the signed projection is + on one side and
     - on the other, the magnitude the same on both. Flow towards the tail on both sides
     (forward translation) reads + everywhere."""
     base = _texture(8)
     frames = [np.roll(base, k, axis=-1).astype(np.uint16) for k in range(4)]
-    signed = DisFlow(DisSettings(readout="signed", wrap=True))
+    signed = DisFlow(DisSettings(flow_projection="signed", wrap=True))
     mag = DisFlow(DisSettings(wrap=True))
     for fr in frames:
         s = signed.step(fr, scale=SCALE)
@@ -150,8 +151,8 @@ def test_gap_subtracts_the_rotation_over_the_gap() -> None:
 
 def test_settings_validate_and_round_trip() -> None:
     for bad, match in (({"preset": "slow"}, "preset"), ({"gap_frames": 0}, "gap_frames"),
-                       ({"gap_frames": 2.5}, "gap_frames"), ({"readout": "abs"}, "readout"),
-                       ({"wrap": "yes"}, "wrap")):
+                       ({"gap_frames": 2.5}, "gap_frames"),
+                       ({"flow_projection": "abs"}, "flow_projection"), ({"wrap": "yes"}, "wrap")):
         with pytest.raises(ValueError, match=match):
             DisSettings(**bad)
     st = DisSettings("fast", 10, "signed", True)
@@ -169,16 +170,16 @@ def test_settings_validate_and_round_trip() -> None:
 def test_load_dis_calibration_reads_its_flow(tmp_path) -> None:
     cal = LogisticCalibration(A=0.0, K=0.2, B=-1.5, C=1.0, Q=0.1, V=1.0, tti_min=1.0,
                               tti_max=8.0, name="left")
-    st = DisSettings(gap_frames=10, readout="signed", wrap=True)
+    st = DisSettings(gap_frames=10, flow_projection="signed", wrap=True)
     path = tmp_path / "dis.yaml"
     save_calibrations(path, {"left": cal}, metadata={"algorithm": "dis", "preset": "medium",
                                                      "dis_flow": st.to_dict()})
-    cals, flow = acc.load_dis_calibration(path, "medium")
+    cals, flow = load_dis_calibration(path, "medium")
     assert set(cals) == {"left"} and flow == st
     with pytest.raises(ValueError, match="preset 'medium', not 'fast'"):
-        acc.load_dis_calibration(path, "fast")
+        load_dis_calibration(path, "fast")
     # the shipped paper-grid file maps the per-frame magnitude
-    _, legacy = acc.load_dis_calibration(find_config("calibration_dis.yaml"), "medium")
+    _, legacy = load_dis_calibration(find_config("calibration_dis.yaml"), "medium")
     assert legacy == DisSettings()
 
 
@@ -190,9 +191,9 @@ def test_shipped_closed_loop_dis_calibration() -> None:
     from ttimpact_ros.processing.estimation import field_in_flow_gap
     from ttimpact_ros.processing.processor_schema import processor_values
 
-    path = acc.default_dis_calibration_path()
+    path = default_dis_calibration_path()
     assert path.name == "calibration_dis_ring.yaml" and path.is_file()
-    cals, flow = acc.load_dis_calibration(path)
+    cals, flow = load_dis_calibration(path)
     assert flow == DisSettings("medium", 10, "signed", True)
     values = processor_values({})
     gap = float(values["min_flow_angle_deg"])
@@ -223,7 +224,7 @@ def test_grid_traces_take_the_settings(tiny_manifest) -> None:
     wins = [rf.window(fr.shape[1], fr.shape[2]) for rf in ev.receptive_fields]
     np.testing.assert_array_equal(plain[(0, SEGMENTS[0])],
                                   dis_stream(fr, wins, scale=float(SCALE_12BIT)))
-    opts = {"gap_frames": 5, "readout": "signed", "wrap": True}
+    opts = {"gap_frames": 5, "flow_projection": "signed", "wrap": True}
     tr = dis_traces(ev, opts)
     flow = DisFlow(DisSettings(**opts))
     want = [float(np.mean(flow.step(f, scale=float(SCALE_12BIT))[wins[0]])) for f in fr]
@@ -240,17 +241,17 @@ def test_reproduce_takes_dis_settings_from_a_file(tmp_path) -> None:
     from ttimpact_ros.tools.reproduce import parse_params
 
     plain = tmp_path / "dis.yaml"
-    plain.write_text("gap_frames: 4\nreadout: signed\n")
+    plain.write_text("gap_frames: 4\nflow_projection: signed\n")
     assert parse_params([f"dis={plain}"])["dis"] == DisSettings(gap_frames=4,
-                                                               readout="signed").to_dict()
-    ring = parse_params([f"dis={acc.default_dis_calibration_path()}"])["dis"]
+                                                               flow_projection="signed").to_dict()
+    ring = parse_params([f"dis={default_dis_calibration_path()}"])["dis"]
     assert ring == DisSettings("medium", 10, "signed", True).to_dict()
     bad = tmp_path / "bad.yaml"
     bad.write_text("gap: 4\n")
     with pytest.raises(ValueError, match="dis="):
         parse_params([f"dis={bad}"])
-    bad.write_text("readout: sideways\n")
-    with pytest.raises(ValueError, match="readout"):
+    bad.write_text("flow_projection: sideways\n")
+    with pytest.raises(ValueError, match="flow_projection"):
         parse_params([f"dis={bad}"])
     with pytest.raises(ValueError, match="or dis"):
         parse_params([f"7={plain}"])
@@ -263,7 +264,7 @@ def test_a_processor_given_the_dis_file_says_mismatch() -> None:
     from ttimpact_ros.processing.processor_schema import processor_values
 
     fp = FrameProcessor(processor_values(
-        {"calibration_file": str(acc.default_dis_calibration_path())}))
+        {"calibration_file": str(default_dis_calibration_path())}))
     choice = fp.calibration
     assert choice.mismatch and "algorithm" in choice.mismatched
     assert "algorithm dis (running 5)" in choice.describe()

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttimpact_ros.evaluate.avoid_worlds import make_world
 from ttimpact_ros.io.bag import BagError, BagWriter, read_yaw_rates, stamp_of_seconds
 from ttimpact_ros.processing.offline import OfflineProcessor, Rejected, iter_estimates
 from ttimpact_ros.sim.camera import PanoramicCamera
+from ttimpact_ros.sim.courses import make_world
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.sensor import SensorModel, frame_rng
 from ttimpact_ros.tools.cli import main

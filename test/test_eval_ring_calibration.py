@@ -13,7 +13,14 @@ import pytest
 
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibrations
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
-from ttimpact_ros.evaluate import accuracy as acc
+from ttimpact_ros.evaluate.closed_loop.calibration_fit import (NOISE_MARGIN, binned_medians,
+                                                               calibration_runs,
+                                                               compare_calibrations,
+                                                               fit_closed_loop_calibration,
+                                                               reestimate)
+from ttimpact_ros.evaluate.closed_loop.dis_reference import load_dis_calibration
+from ttimpact_ros.evaluate.closed_loop.metrics import METRIC_KEYS
+from ttimpact_ros.evaluate.closed_loop.runs import RunResult, RunSpec, run_closed_loop
 from ttimpact_ros.processing.estimation import field_in_flow_gap, in_flow_gap
 from ttimpact_ros.processing.processor_schema import processor_values
 
@@ -23,7 +30,7 @@ TRUE = LogisticCalibration(A=0.01, K=0.06, B=-1.2, C=1.0, Q=0.5, V=1.0, tti_min=
 
 
 def _synthetic_run(seed: int, *, still_energy: float = 0.0, flip: bool = False,
-                   names: tuple[str, ...] = ("left", "flat")) -> acc.RunResult:
+                   names: tuple[str, ...] = ("left", "flat")) -> RunResult:
     """A 40 s run: 5 s still, then truth sweeping 1..10 s; ``left`` follows :data:`TRUE`
     with noise (``flip``: the negated energy, a run whose texture is misread), ``flat`` is
     constant."""
@@ -41,7 +48,7 @@ def _synthetic_run(seed: int, *, still_energy: float = 0.0, flip: bool = False,
     truth2 = np.stack([truth, truth], axis=1)[:, :len(names)]
     stationary = (t >= 2.0) & (t < 5.0)
     shape = truth2.shape
-    return acc.RunResult(acc.RunSpec("corridor", seed), list(names), t, truth2, moving,
+    return RunResult(RunSpec("corridor", seed), list(names), t, truth2, moving,
                          stationary, {"tti": np.full(shape, np.nan)},
                          {"tti": np.zeros(shape, np.int8)}, {"tti": energy})
 
@@ -50,18 +57,18 @@ def test_bin_medians_give_one_vote_per_run() -> None:
     truth = np.concatenate([np.full(300, 4.0), np.full(100, 4.1), np.full(100, 4.05)])
     energy = np.concatenate([np.full(300, -1.0), np.full(100, 1.0), np.full(100, 2.0)])
     runs = np.concatenate([np.zeros(300), np.ones(100), np.full(100, 2)]).astype(int)
-    pooled = acc.binned_medians(truth, energy, min_frames=25)
-    voted = acc.binned_medians(truth, energy, runs, min_frames=25)
+    pooled = binned_medians(truth, energy, min_frames=25)
+    voted = binned_medians(truth, energy, runs, min_frames=25)
     assert pooled["energy"].tolist() == [-1.0]          # the long run outvotes the others
     assert voted["energy"].tolist() == [1.0]            # median of -1, 1, 2
     assert voted["n"].tolist() == [500] and voted["tti"][0] == pytest.approx(4.03, abs=0.02)
     # sparse bins are dropped
-    assert acc.binned_medians(truth[:10], energy[:10], min_frames=25)["tti"].size == 0
+    assert binned_medians(truth[:10], energy[:10], min_frames=25)["tti"].size == 0
 
 
 def test_closed_loop_fit_recovers_the_curve_and_cuts_at_the_noise() -> None:
     runs = [_synthetic_run(s) for s in range(3)] + [_synthetic_run(9, flip=True)]
-    cals, meta = acc.fit_closed_loop_calibration(runs, settle_s=0.0)
+    cals, meta = fit_closed_loop_calibration(runs, settle_s=0.0)
     assert set(cals) == {"left"}                           # flat: nothing to fit
     assert "failed" in meta["fits"]["flat"] or "does not vary" in str(meta["fits"]["flat"])
     left = cals["left"]
@@ -69,27 +76,27 @@ def test_closed_loop_fit_recovers_the_curve_and_cuts_at_the_noise() -> None:
         assert left.energy_to_tti(TRUE.tti_to_energy(tti)) == pytest.approx(tti, rel=0.1)
     # no motion at energy ~0: the whole fitted range is usable
     assert left.tti_max == pytest.approx(meta["fits"]["left"]["fitted_tti_range"][1])
-    assert meta["fits"]["left"]["margin"] > acc.NOISE_MARGIN
+    assert meta["fits"]["left"]["margin"] > NOISE_MARGIN
     # a field whose still energy sits at the curve's 5 s value: its range ends before 5 s,
     # where the curve is NOISE_MARGIN x that energy -- longer times read +inf
     e5 = float(TRUE.tti_to_energy(5.0))
     noisy = [_synthetic_run(s, still_energy=e5) for s in range(3)]
-    cals, meta = acc.fit_closed_loop_calibration(noisy, settle_s=0.0)
+    cals, meta = fit_closed_loop_calibration(noisy, settle_s=0.0)
     cut = cals["left"]
     p99 = meta["fits"]["left"]["no_motion_p99"]
     assert p99 == pytest.approx(e5, rel=0.2)
-    assert float(cut.tti_to_energy(cut.tti_max)) == pytest.approx(acc.NOISE_MARGIN * p99,
+    assert float(cut.tti_to_energy(cut.tti_max)) == pytest.approx(NOISE_MARGIN * p99,
                                                                  rel=1e-6)
     assert cut.tti_max < 5.0
-    assert meta["fits"]["left"]["margin"] == pytest.approx(acc.NOISE_MARGIN)
+    assert meta["fits"]["left"]["margin"] == pytest.approx(NOISE_MARGIN)
     # skipped fields are reported as such
-    _, meta = acc.fit_closed_loop_calibration(runs, skip=["left"], settle_s=0.0)
+    _, meta = fit_closed_loop_calibration(runs, skip=["left"], settle_s=0.0)
     assert "skipped" in meta["fits"]["left"]
 
 
 def test_reestimate_equals_the_processor() -> None:
     """Recorded energies through a calibration give what the processor gave with it."""
-    spec = acc.RunSpec("corridor", seed=1, still_s=0.3, drive_s=0.6, end_still_s=0.1)
+    spec = RunSpec("corridor", seed=1, still_s=0.3, drive_s=0.6, end_still_s=0.1)
     specs = ["left:90:0:2:8", "right:-90:0:2:8", "front:0:0:2:8"]
     cal = {"left": TRUE, "right": TRUE}
     path = REPO / "build" / "test_ring_cal.yaml"
@@ -99,24 +106,24 @@ def test_reestimate_equals_the_processor() -> None:
     try:
         values = processor_values({"warmup_s": 0.1, "receptive_fields": specs,
                                    "calibration_file": str(path), "readout": "energy"})
-        live = acc.run_closed_loop(spec, values, methods=("tti",))
+        live = run_closed_loop(spec, values, methods=("tti",))
     finally:
         path.unlink()
     assert live.no_flow == ("front",)
     with pytest.raises(ValueError, match="readout 'energy', not 'interpolation'"):
-        acc.reestimate([live], {**values, "readout": "interpolation"}, cal)
-    redone = acc.reestimate([live], values, cal)[0]
+        reestimate([live], {**values, "readout": "interpolation"}, cal)
+    redone = reestimate([live], values, cal)[0]
     assert np.array_equal(np.isnan(redone.estimates["tti"]), np.isnan(live.estimates["tti"]))
     ok = ~np.isnan(live.estimates["tti"])
     assert np.array_equal(redone.estimates["tti"][ok], live.estimates["tti"][ok])
     assert np.array_equal(redone.levels["tti"], live.levels["tti"])
     # and through no curve at all: nothing but UNKNOWN
-    none = acc.reestimate([live], values, {})[0]
+    none = reestimate([live], values, {})[0]
     assert np.isnan(none.estimates["tti"]).all() and (none.levels["tti"] == 0).all()
-    table = acc.compare_calibrations([live], values, {"a": cal, "b": {}},
+    table = compare_calibrations([live], values, {"a": cal, "b": {}},
                                      subsets={"all": live.receptive_fields, "l": ["left"]})
     assert set(table) == {"a", "b"} and set(table["a"]) == {"all", "l"}
-    for key in acc.METRIC_KEYS:
+    for key in METRIC_KEYS:
         assert key in table["a"]["all"]
     # the totals leave the heading field out: its UNKNOWN does not spoil "all clear"
     left_right_clear = (redone.levels["tti"][redone.stationary][:, :2] == 1).all(axis=1)
@@ -152,7 +159,7 @@ def test_the_shipped_calibration_covers_the_ring() -> None:
             assert fit["mirrored_from"] == meta["mirrored"][n] and "failed" in fit
             assert fit["margin"] > 1.0
         else:
-            assert fit["margin"] >= acc.NOISE_MARGIN - 1e-9
+            assert fit["margin"] >= NOISE_MARGIN - 1e-9
         assert float(c.tti_to_energy(c.tti_max)) == pytest.approx(
             fit["margin"] * fit["no_motion_p99"], rel=1e-6)
     # it beat the rail-grid calibration on the held-out worlds (why it is the default)
@@ -197,13 +204,13 @@ def test_closed_loop_cli_quick(tmp_path) -> None:
 def test_a_field_without_a_fit_takes_its_mirror_about_the_perpendicular() -> None:
     runs = [_synthetic_run(s, names=("left45", "left135")) for s in range(3)]
     az = {"left45": 45.0, "left135": 135.0}
-    cals, meta = acc.fit_closed_loop_calibration(runs, settle_s=0.0, azimuths=az)
+    cals, meta = fit_closed_loop_calibration(runs, settle_s=0.0, azimuths=az)
     assert meta["mirrored"] == {"left135": "left45"}
     assert "failed" in meta["fits"]["left135"]              # its own energies are flat
     assert cals["left135"].params == cals["left45"].params
     assert cals["left135"].tti_range == cals["left45"].tti_range
     # without azimuths nothing is borrowed
-    cals, meta = acc.fit_closed_loop_calibration(runs, settle_s=0.0)
+    cals, meta = fit_closed_loop_calibration(runs, settle_s=0.0)
     assert set(cals) == {"left45"} and meta["mirrored"] == {}
 
 
@@ -214,20 +221,20 @@ def test_the_fit_and_reestimation_take_the_dis_responses() -> None:
     for s in range(3):
         r = _synthetic_run(s)
         flat = np.full_like(r.responses["tti"], 0.02)
-        runs.append(acc.RunResult(r.spec, r.receptive_fields, r.t_s, r.truth_s, r.moving,
+        runs.append(RunResult(r.spec, r.receptive_fields, r.t_s, r.truth_s, r.moving,
                                   r.stationary, {**r.estimates, "dis": r.estimates["tti"]},
                                   {**r.levels, "dis": r.levels["tti"]},
                                   {"tti": flat, "dis": r.responses["tti"]}))
-    assert not acc.fit_closed_loop_calibration(runs, settle_s=0.0)[0]     # energy: flat
-    cals, meta = acc.fit_closed_loop_calibration(runs, settle_s=0.0, method="dis")
+    assert not fit_closed_loop_calibration(runs, settle_s=0.0)[0]     # energy: flat
+    cals, meta = fit_closed_loop_calibration(runs, settle_s=0.0, method="dis")
     assert set(cals) == {"left"} and meta["responses"] == "dis"
     assert cals["left"].energy_to_tti(TRUE.tti_to_energy(3.0)) == pytest.approx(3.0, rel=0.1)
     values = processor_values({"warmup_s": 0.0,
                                "receptive_fields": ["left:90:0:2:8", "flat:80:0:2:8"]})
-    table = acc.compare_calibrations(runs, values, {"fit": cals}, method="dis",
+    table = compare_calibrations(runs, values, {"fit": cals}, method="dis",
                                      subsets={"left": ["left"]})
     assert table["fit"]["left"]["within_25pct"] > 0.8
-    redone = acc.reestimate(runs, values, cals, method="dis")
+    redone = reestimate(runs, values, cals, method="dis")
     assert np.isfinite(redone[0].estimates["dis"][:, 0]).any()
     assert np.isnan(redone[0].estimates["tti"]).all()       # the other method's untouched
 
@@ -248,10 +255,11 @@ def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
     for name in ("front", "rear"):
         assert "skipped" in doc["fits"][name]
     meta = yaml.safe_load(out.read_text())["metadata"]
-    assert meta["dis_flow"] == DisSettings(gap_frames=5, readout="signed", wrap=True).to_dict()
+    assert meta["dis_flow"] == DisSettings(gap_frames=5, flow_projection="signed",
+                                           wrap=True).to_dict()
     assert meta["pipeline"] == {"algorithm": "dis"} and meta["responses"] == "dis"
     assert meta["derotate"] is True
-    cals, flow = acc.load_dis_calibration(out)
+    cals, flow = load_dis_calibration(out)
     assert flow.gap_frames == 5 and {"left", "right"} <= set(cals)
     # a baseline fitted for another flow cannot be compared on these responses (said before
     # any drive)
@@ -264,14 +272,14 @@ def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
 
 
 def test_calibration_runs_take_other_fit_layouts_but_never_the_held_out_ones() -> None:
-    fit, held = acc.calibration_runs()
+    fit, held = calibration_runs()
     assert [r.name for r in fit] == ["posts-s0", "posts-s1", "posts-s2", "posts-s3", "corridor"]
     assert [r.name for r in held] == ["posts-s4", "posts-s5", "hall"]
-    fit, held = acc.calibration_runs(fit_seeds=[0, 1, 2, 3, 6, 7, 7])
+    fit, held = calibration_runs(fit_seeds=[0, 1, 2, 3, 6, 7, 7])
     assert [r.name for r in fit] == ["posts-s0", "posts-s1", "posts-s2", "posts-s3",
                                      "posts-s6", "posts-s7", "corridor"]
     assert [r.name for r in held] == ["posts-s4", "posts-s5", "hall"]
     with pytest.raises(ValueError, match=r"include held-out posts layouts \[5\]"):
-        acc.calibration_runs(fit_seeds=[0, 5])
+        calibration_runs(fit_seeds=[0, 5])
     with pytest.raises(ValueError, match="fit_seeds is empty"):
-        acc.calibration_runs(fit_seeds=[])
+        calibration_runs(fit_seeds=[])

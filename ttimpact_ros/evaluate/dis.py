@@ -9,8 +9,9 @@ adaptation: the reference shows what a standard dense-flow method gives on the s
 recordings.
 
 :class:`DisFlow` is the same computation one frame at a time, for closed-loop runs
-(:mod:`.accuracy`): ``DisFlow().step(frame, scale=...)`` gives the frame's flow-magnitude map,
-whose receptive-field mean is the response ``dis_stream`` reports for that frame.
+(:mod:`.closed_loop.runs`): ``DisFlow().step(frame, scale=...)`` gives the frame's
+flow-magnitude map, whose receptive-field mean is the response ``dis_stream`` reports for
+that frame.
 
 That per-frame, magnitude-of-flow reference is noise-bound at 100 Hz: standing still its
 99th percentile in a ring field (0.05-0.17 px/frame) lies above the flow of an approach
@@ -24,17 +25,19 @@ closed-loop calibration is fitted for, and the calibration file records it
   a gap of 10 frames (0.1 s) lowers the no-motion 99th percentile of ``left`` from 0.070 to
   0.006 px/frame while an approach reads 0.04 (correlation of the flow with log L / v from
   -0.21 to -0.58).
-* ``readout`` -- ``magnitude`` (noise has a positive mean) or ``signed``: the horizontal
-  flow along the direction forward translation moves each column (towards the tail, on
-  both sides), whose noise has zero mean -- the readout #5 uses for the EMD.
+* ``flow_projection`` -- how a pixel's flow vector becomes its response: ``magnitude``
+  (noise has a positive mean) or ``signed``: the horizontal flow along the direction forward
+  translation moves each column (towards the tail, on both sides), whose noise has zero
+  mean -- the projection #5 uses for the EMD.
 * ``wrap`` -- pad the panorama circularly before DIS, so a field across the image's seam
   (``right``, at azimuth -90 deg) is not at an image border.
 """
 from __future__ import annotations
 
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Iterator, Mapping
 
 import cv2
 import numpy as np
@@ -45,11 +48,11 @@ from .frames import SCALE_12BIT, SEGMENTS
 if TYPE_CHECKING:  # pragma: no cover
     from .fitness import GridEvaluation
 
-__all__ = ["DIS_PRESETS", "DIS_READOUTS", "DisFlow", "DisSettings", "dis_settings_of",
-           "dis_stream", "dis_traces", "translation_sign"]
+__all__ = ["DIS_FLOW_PROJECTIONS", "DIS_PRESETS", "DisFlow", "DisSettings", "dis_settings_of",
+           "dis_stream", "dis_traces", "single_cv2_thread", "translation_sign"]
 
 DIS_PRESETS: tuple[str, ...] = ("ultrafast", "fast", "medium")
-DIS_READOUTS: tuple[str, ...] = ("magnitude", "signed")
+DIS_FLOW_PROJECTIONS: tuple[str, ...] = ("magnitude", "signed")
 #: Columns of circular padding with ``wrap``: DIS's coarsest pyramid level of a 36-row image
 #: spans a few pixels, its patches 8-12; 16 columns keep the seam out of every patch.
 WRAP_COLS = 16
@@ -65,7 +68,7 @@ class DisSettings:
 
     preset: str = "medium"
     gap_frames: int = 1
-    readout: str = "magnitude"
+    flow_projection: str = "magnitude"
     wrap: bool = False
 
     def __post_init__(self) -> None:
@@ -74,9 +77,9 @@ class DisSettings:
         if not (isinstance(self.gap_frames, (int, np.integer)) and 1 <= self.gap_frames <= 100):
             raise ValueError(f"DIS gap_frames must be an integer in [1, 100], got "
                              f"{self.gap_frames!r}")
-        if self.readout not in DIS_READOUTS:
-            raise ValueError(f"DIS readout {self.readout!r} is not one of "
-                             f"{', '.join(DIS_READOUTS)}")
+        if self.flow_projection not in DIS_FLOW_PROJECTIONS:
+            raise ValueError(f"DIS flow_projection {self.flow_projection!r} is not one of "
+                             f"{', '.join(DIS_FLOW_PROJECTIONS)}")
         if not isinstance(self.wrap, (bool, np.bool_)):
             raise ValueError(f"DIS wrap must be true or false, got {self.wrap!r}")
 
@@ -95,7 +98,7 @@ class DisSettings:
 
     def describe(self) -> str:
         return (f"DIS {self.preset}, flow over {self.gap_frames} frame"
-                f"{'s' if self.gap_frames != 1 else ''}, {self.readout}"
+                f"{'s' if self.gap_frames != 1 else ''}, {self.flow_projection}"
                 f"{', wrapped' if self.wrap else ''}")
 
 
@@ -110,6 +113,18 @@ def dis_settings_of(metadata: Mapping[str, Any] | None) -> DisSettings:
     if not isinstance(block, Mapping):
         raise ValueError(f"metadata.dis_flow must be a mapping, got {block!r}")
     return DisSettings.from_mapping(block, "key(s) in metadata.dis_flow")
+
+
+@contextmanager
+def single_cv2_thread() -> Iterator[None]:
+    """OpenCV on one thread inside the block (DIS is then deterministic, and lean on shared
+    CPUs); the caller's thread count is restored after it."""
+    old = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(old)
 
 
 def _make(preset: str) -> Any:
@@ -148,7 +163,7 @@ def dis_stream(frames: np.ndarray, windows: list[tuple[slice, np.ndarray]], *,
 def dis_traces(ev: "GridEvaluation", options: Mapping[str, Any] | None = None
                ) -> dict[tuple[int, str], np.ndarray]:
     """DIS traces per (plan index, segment) of a grid evaluation. ``options``: the
-    :class:`DisSettings` fields (``preset``, ``gap_frames``, ``readout``, ``wrap``); the
+    :class:`DisSettings` fields (``preset``, ``gap_frames``, ``flow_projection``, ``wrap``); the
     defaults give :func:`dis_stream`'s per-frame magnitude, exactly (tested)."""
     settings = DisSettings.from_mapping(options or {}, "DIS option(s)")
     old = cv2.getNumThreads()
@@ -208,7 +223,7 @@ class DisFlow:
         ``shift_cols``: for a panorama (columns = azimuth), the columns the camera's own yaw
         moved the image by since the previous frame (+ = towards larger columns, a left turn:
         :func:`~ttimpact_ros.core.derotation.yaw_columns` of the yaw change). Their sum over
-        the gap is subtracted from the horizontal flow before the readout: the rotation
+        the gap is subtracted from the horizontal flow before its projection: the rotation
         compensation the pipeline's ``yaw_rad`` gives the EMD, for a flow method (exact for a
         camera whose axis is vertical: a yaw moves every pixel by the same number of
         columns)."""
@@ -234,7 +249,7 @@ class DisFlow:
         moved = self._shift - prev_shift
         if moved:
             u = u - np.float32(moved)
-        if st.readout == "signed":
+        if st.flow_projection == "signed":
             if self._sign is None or self._sign.size != n_cols:
                 self._sign = translation_sign(n_cols)
             out = u * self._sign

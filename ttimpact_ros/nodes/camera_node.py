@@ -223,16 +223,17 @@ class SimDevice:
             # lazy: start-up time -- a camera driver with a device never needs the simulator
             from ttimpact_ros.sim.camera import AnnularCamera, PanoramicCamera
             from ttimpact_ros.sim.simulation import Simulation
-            from ttimpact_ros.sim.worlds import posts_trajectory, posts_world
+            from ttimpact_ros.sim.world_table import LIVE_WORLD, drive_world
 
             cam = AnnularCamera() if self.output == "annular" else PanoramicCamera()
-            traj = posts_trajectory()
+            world = drive_world(LIVE_WORLD)
+            traj = world.path()
             if self.robot is not None:
                 # lazy: as above
                 from ttimpact_ros.sim.motion import Pose2D
                 from ttimpact_ros.sim.simulation import SimCamera
 
-                capture = SimCamera(posts_world(0), camera=cam)
+                capture = SimCamera(world.scene(0), camera=cam)
                 dt = 1.0 / self.rate_hz
                 k = 0
                 while True:
@@ -240,7 +241,7 @@ class SimDevice:
                     self.state = st
                     yield capture.capture(Pose2D(st.x_mm, st.y_mm, st.heading_rad), k * dt, k)
                     k += 1
-            sim = Simulation(posts_world(0), traj, n_frames=1 << 40,
+            sim = Simulation(world.scene(0), traj, n_frames=1 << 40,
                              fps=self.rate_hz, camera=cam)
             for f in sim.frames():
                 t, dt = f.capture_t_s, 1.0 / self.rate_hz
@@ -308,11 +309,12 @@ class CameraNode(LifecycleNode):
         self._cmd_sub = self._odom_pub = None
         if not v["device"] and v["sim_motion"] == "cmd_vel":
             # lazy: start-up time -- only the simulator's closed loop needs its world
-            from ttimpact_ros.evaluate.avoid_worlds import clearance_mm
-            from ttimpact_ros.sim.worlds import posts_trajectory, posts_world
+            from ttimpact_ros.sim.clearance import clearance_mm
+            from ttimpact_ros.sim.world_table import LIVE_WORLD, drive_world
 
-            start = posts_trajectory().pose(0.0)
-            scene = posts_world(0)
+            world = drive_world(LIVE_WORLD)
+            start = world.path().pose(0.0)
+            scene = world.scene(0)
             self.robot = UnicycleRobot(start.x_mm, start.y_mm, start.heading_rad,
                                        timeout_s=v["cmd_vel_timeout_s"],
                                        max_speed_m_s=v["sim_max_speed_m_s"],

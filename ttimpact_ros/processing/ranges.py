@@ -3,7 +3,7 @@
 Geometry
 --------
 The processor's time to impact of a receptive field at azimuth ``phi`` is ``tau = L / v``
-(docs interfaces; ``evaluate/accuracy.py``'s ground truth): ``L`` the horizontal range to the
+(docs interfaces; ``evaluate/closed_loop/runs.py``'s ground truth): ``L`` the horizontal range to the
 first surface along ``phi``, ``v`` the camera's forward speed. Its calibration was fitted
 under pure forward translation, where the optic flow at ``phi`` is ``v sin(phi) / L`` and the
 optical scaling (eq. 6-9) divides out the ``sin(phi)``. Hence, with ``v`` from odometry,

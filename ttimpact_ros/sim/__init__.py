@@ -23,9 +23,11 @@ Public API::
     hall = sim.hall_world(); run = sim.hall_trajectory(250.0)  # still, drive, still
     sim.perpendicular_tti(hall, run, t, side_deg=-90.0)  # L / v at RIGHT (inf while still)
 
-Modules: :mod:`.textures`, :mod:`.scene` (primitives, lighting), :mod:`.worlds` (ready-made
-worlds), :mod:`.camera` (renderers), :mod:`.sensor`, :mod:`.motion`, :mod:`.simulation`
-(streaming), :mod:`.experiment` (Tables 1-3, grids), :mod:`.render_bench`.
+Modules: :mod:`.textures`, :mod:`.scene` (primitives, lighting), :mod:`.world_table` (every
+named world: ``WORLDS``), :mod:`.worlds` (ready-made worlds), :mod:`.courses` (the avoidance
+benchmark's random courses), :mod:`.clearance` (distance to the nearest surface),
+:mod:`.camera` (renderers), :mod:`.sensor`, :mod:`.motion`, :mod:`.simulation` (streaming),
+:mod:`.experiment` (Tables 1-3, grids), :mod:`.render_bench`.
 """
 from .camera import AnnularCamera, PanoramicCamera
 from .experiment import (BACKGROUNDS, DATASET_FPS, TABLE3, TTI_VALUES, Background, GridEntry,

@@ -12,10 +12,11 @@ loop past posts of various widths at various distances on both sides.
 
 :func:`corridor_world` / :func:`corridor_trajectory` and :func:`hall_world` /
 :func:`hall_trajectory` are the closed-loop accuracy worlds (``ttimpact accuracy``,
-:mod:`ttimpact_ros.evaluate.accuracy`): a long corridor between two textured walls, driven on
-a slight diagonal so the two perpendicular ranges sweep through the seconds that matter, and
-a large hall with a few obstacles far apart beside a loop. Their trajectories stand still
-first and last (:class:`ttimpact_ros.sim.motion.StartStop`).
+:mod:`ttimpact_ros.evaluate.closed_loop.runs`): a long corridor between two textured walls,
+driven on a slight diagonal so the two perpendicular ranges sweep through the seconds that
+matter, and a large hall with a few obstacles far apart beside a loop. Their trajectories
+stand still first and last (:class:`ttimpact_ros.sim.motion.StartStop`). The world table
+(:mod:`.world_table`) names them for the runs and the camera node.
 
 Background reflectance (Table 2): the relative intensities were measured by the paper's own
 monochrome camera and normalised so black is 0 and white 1. A linear camera sees radiance
@@ -38,8 +39,9 @@ from .textures import bark_skin, fabric_albedo, photo_albedo, uniform_albedo
 __all__ = [
     "CORRIDOR", "FABRIC_BLACK", "FABRIC_WHITE", "HALL_LOOP", "HALL_OBSTACLES", "HALL_SIZE_MM",
     "PAPER_GEOMETRY",
-    "background_reflectance", "corridor_trajectory", "corridor_world", "hall_trajectory",
-    "hall_world", "paper_scene", "posts_trajectory", "posts_world",
+    "background_reflectance", "corridor_line", "corridor_line_s", "corridor_trajectory",
+    "corridor_world", "hall_loop", "hall_trajectory", "hall_world", "paper_scene",
+    "posts_trajectory", "posts_world",
 ]
 
 #: Reflectance of the black and the white fabric (Table 2 intensities 0 and 1).
@@ -293,28 +295,42 @@ def corridor_world() -> Scene:
                  name="corridor")
 
 
-def corridor_trajectory(velocity_mm_s: float = 250.0, *, still_s: float = 5.0,
-                        drive_s: float | None = None, end_still_s: float = 2.0) -> StartStop:
-    """Still, then a straight drive down :func:`corridor_world` drifting left, then still.
+def corridor_line_s(velocity_mm_s: float = 250.0) -> float:
+    """How long (s) the drive along the corridor's line lasts at ``velocity_mm_s``."""
+    c = CORRIDOR
+    return math.hypot(c["sweep_mm"], c["drift_mm"]) / float(velocity_mm_s)
 
-    The drive follows the line of :data:`CORRIDOR` (``sweep_mm`` long from
-    ``(start_x_mm, start_y_mm)``, ``drift_mm`` to the left over it: pure translation) at
-    ``velocity_mm_s`` for ``drive_s`` seconds (default: the whole line, 30 s at 250 mm/s);
-    ``ValueError`` for a drive longer than the line.
-    """
+
+def corridor_line(velocity_mm_s: float = 250.0) -> WaypointTrajectory:
+    """The corridor's line (:data:`CORRIDOR`: ``sweep_mm`` long from ``(start_x_mm,
+    start_y_mm)``, ``drift_mm`` to the left over it: pure translation) at ``velocity_mm_s``,
+    :func:`corridor_line_s` long."""
     c = CORRIDOR
     v = float(velocity_mm_s)
     if not v > 0:
         raise ValueError(f"corridor velocity must be > 0 mm/s, got {velocity_mm_s}")
     heading = math.atan2(c["drift_mm"], c["sweep_mm"])
-    line_s = math.hypot(c["sweep_mm"], c["drift_mm"]) / v
+    return WaypointTrajectory([0.0, corridor_line_s(v)],
+                              [c["start_x_mm"], c["start_x_mm"] + c["sweep_mm"]],
+                              [c["start_y_mm"], c["start_y_mm"] + c["drift_mm"]],
+                              [heading, heading])
+
+
+def corridor_trajectory(velocity_mm_s: float = 250.0, *, still_s: float = 5.0,
+                        drive_s: float | None = None, end_still_s: float = 2.0) -> StartStop:
+    """Still, then a straight drive down :func:`corridor_world` drifting left, then still.
+
+    The drive follows :func:`corridor_line` at ``velocity_mm_s`` for ``drive_s`` seconds
+    (default: the whole line, 30 s at 250 mm/s); ``ValueError`` for a drive longer than the
+    line.
+    """
+    line = corridor_line(velocity_mm_s)
+    v = float(velocity_mm_s)
+    line_s = corridor_line_s(v)
     drive = line_s if drive_s is None else float(drive_s)
     if drive > line_s + 1e-9:
         raise ValueError(f"a {drive:g} s corridor drive at {v:g} mm/s is longer than the "
                          f"corridor's line ({line_s:.1f} s at that speed)")
-    line = WaypointTrajectory([0.0, line_s], [c["start_x_mm"], c["start_x_mm"] + c["sweep_mm"]],
-                              [c["start_y_mm"], c["start_y_mm"] + c["drift_mm"]],
-                              [heading, heading])
     return StartStop(line, still_s=still_s, drive_s=drive, end_still_s=end_still_s)
 
 
@@ -387,11 +403,16 @@ def hall_world(*, shadows: bool = True) -> Scene:
                  name="hall")
 
 
+def hall_loop(velocity_mm_s: float = 250.0) -> StadiumLoop:
+    """:data:`HALL_LOOP` at ``velocity_mm_s``."""
+    loop = HALL_LOOP
+    return StadiumLoop(loop.straight_mm, loop.radius_mm, float(velocity_mm_s), loop.x0_mm,
+                       loop.y0_mm)
+
+
 def hall_trajectory(velocity_mm_s: float = 250.0, *, still_s: float = 5.0,
                     drive_s: float = 30.0, end_still_s: float = 2.0) -> StartStop:
     """Still, then :data:`HALL_LOOP` from its start at ``velocity_mm_s`` for ``drive_s``
     seconds (the first straight, then into the turn), then still."""
-    loop = HALL_LOOP
-    inner = StadiumLoop(loop.straight_mm, loop.radius_mm, float(velocity_mm_s), loop.x0_mm,
-                        loop.y0_mm)
-    return StartStop(inner, still_s=still_s, drive_s=drive_s, end_still_s=end_still_s)
+    return StartStop(hall_loop(velocity_mm_s), still_s=still_s, drive_s=drive_s,
+                     end_still_s=end_still_s)

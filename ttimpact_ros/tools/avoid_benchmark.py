@@ -156,7 +156,7 @@ def _report_method(spec: str) -> tuple[dict[str, Any], str, str]:
 def compare(specs: list[str]) -> str:
     """``--compare``: the paired comparison of two saved reports, as text."""
     # lazy: start-up time -- the benchmark module pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate.avoid import paired_comparison
+    from ttimpact_ros.evaluate.closed_loop.benchmark import paired_comparison
 
     (ra, ma, la), (rb, mb, lb) = (_report_method(s) for s in specs)
     c = paired_comparison(ra["per_world"], ma, rb["per_world"], mb)
@@ -171,9 +171,14 @@ def run(args: argparse.Namespace) -> int:
         print(compare(list(args.compare)))
         return 0
     # the benchmark pulls in the simulator, the processor and OpenCV: only when it runs
-    from ttimpact_ros.evaluate.avoid import (  # lazy: start-up time
-        ALL_METHODS, QUICK_TIME_LIMIT_S, TIME_LIMIT_S, BenchmarkConfig, EpisodeConfig,
-        benchmark, benchmark_values, json_safe, plot_trajectories, ring_fields)
+    # lazy: start-up time
+    from ttimpact_ros.evaluate.closed_loop.benchmark import (BenchmarkConfig, benchmark,
+                                                             benchmark_values)
+    from ttimpact_ros.evaluate.closed_loop.episode import (QUICK_TIME_LIMIT_S, TIME_LIMIT_S,
+                                                           EpisodeConfig)
+    from ttimpact_ros.evaluate.closed_loop.methods import ALL_METHODS, ring_fields
+    from ttimpact_ros.evaluate.closed_loop.trajectory_plots import plot_trajectories
+    from ttimpact_ros.evaluate.jsonio import json_safe
 
     if args.worlds is not None and args.worlds < 1:
         raise ValueError(f"--worlds {args.worlds} must be >= 1")

@@ -18,9 +18,10 @@ come from
   machinery): the posts world with four layouts and the corridor are fitted, one curve per
   receptive field from the per-frame (energy, truth ``L / v``) pairs -- median energy in
   log-spaced truth bins over 1-10 s, weighted by the bins' robust spread
-  (:func:`ttimpact_ros.evaluate.accuracy.fit_closed_loop_calibration`); two more posts
-  layouts and the hall are held out and the per-frame accuracy there is reported for the new
-  curves and for ``--baseline`` (default: the calibration the processor uses now).
+  (:func:`ttimpact_ros.evaluate.closed_loop.calibration_fit.fit_closed_loop_calibration`);
+  two more posts layouts and the hall are held out and the per-frame accuracy there is
+  reported for the new curves and for ``--baseline`` (default: the calibration the processor
+  uses now).
   ``--quick``: shorter and fewer drives. ``--json`` writes the comparison.
   ``--method dis`` fits the conventional baseline the same way: OpenCV DIS optical flow in
   the same receptive fields of the same frames (``--dis-gap``, ``--dis-readout``,
@@ -197,8 +198,10 @@ def _print_comparison(table: dict[str, Any]) -> None:
 def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     """``--closed-loop``: drive, fit, judge on held-out worlds, write (module docstring)."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.closed_loop import calibration_fit, dis_reference, metrics
+    from ttimpact_ros.evaluate.closed_loop import runs as closed_loop
     from ttimpact_ros.evaluate.dis import DisSettings
+    from ttimpact_ros.evaluate.jsonio import json_safe
     from ttimpact_ros.processing.estimation import field_in_flow_gap, resolve_calibration
 
     overrides = dict(values)
@@ -215,7 +218,8 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     # field's, then apply the rule when estimating
     record = processor_values({**overrides, "min_flow_angle_deg": 0.0})
     fit_seeds = int_list(args.fit_seeds, "fit-seeds", "0,1,2,3")
-    fit_runs, held_runs = acc.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
+    fit_runs, held_runs = calibration_fit.calibration_runs(quick=args.quick,
+                                                           fit_seeds=fit_seeds)
     rfs = parse_receptive_fields(proc_values["receptive_fields"])
     gap = float(proc_values["min_flow_angle_deg"])
     skip = [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]
@@ -229,7 +233,8 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
         # a baseline maps the same responses only if it was fitted for the same DIS flow:
         # checked before the drives, not after them
         if args.baseline:
-            base_cals, base_flow = acc.load_dis_calibration(args.baseline, dis_flow.preset)
+            base_cals, base_flow = dis_reference.load_dis_calibration(args.baseline,
+                                                                      dis_flow.preset)
             if base_flow != dis_flow:
                 raise ValueError(f"--baseline {args.baseline} maps another DIS flow "
                                  f"({base_flow.describe()}), not {dis_flow.describe()}")
@@ -237,8 +242,9 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     def drive(runs: list[Any]) -> list[Any]:
         out = []
         for spec in runs:
-            r = acc.run_closed_loop(spec, record, methods=(method,), dis_calibrations={},
-                                    dis_flow=dis_flow, derotate=args.derotate)
+            r = closed_loop.run_closed_loop(spec, record, methods=(method,),
+                                            dis_calibrations={}, dis_flow=dis_flow,
+                                            derotate=args.derotate)
             out.append(r)
             if progress is not None:
                 progress(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s")
@@ -250,7 +256,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
           f"{len(rfs)} receptive fields; fitting on {[r.name for r in fit_runs]}",
           file=sys.stderr)
     fitted = drive(fit_runs)
-    cals, meta = acc.fit_closed_loop_calibration(
+    cals, meta = calibration_fit.fit_closed_loop_calibration(
         fitted, skip=skip, fixed=_fixed(args.fix),
         azimuths={rf.name: rf.azimuth_deg for rf in rfs}, method=method)
     for name, entry in meta["fits"].items():
@@ -285,8 +291,8 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     subsets = {"all": names}
     if {"left", "right"} <= set(names):
         subsets["left_right"] = ["left", "right"]
-    table = acc.compare_calibrations(held, proc_values, candidates, subsets=subsets,
-                                     method=method)
+    table = calibration_fit.compare_calibrations(held, proc_values, candidates,
+                                                 subsets=subsets, method=method)
     _print_comparison(table)
     if dis_flow is not None:
         # "pipeline": a processor given this file by mistake reports the mismatch
@@ -300,7 +306,7 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
                 source="closed_loop", min_flow_angle_deg=gap, derotate=bool(args.derotate),
                 receptive_fields={rf.name: rf.spec() for rf in rfs if rf.name in cals},
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
-                          "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}
+                          "metrics": {lab: {sub: {k: b[k] for k in metrics.METRIC_KEYS}
                                             for sub, b in t.items()}
                                       for lab, t in table.items()}})
     out = Path(args.out)
@@ -308,9 +314,9 @@ def run_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
         cals = _merged(out, cals, meta)
     if not cals:
         raise ValueError("no receptive field could be fitted (see above); nothing written")
-    save_calibrations(out, cals, metadata=acc.json_safe(meta))
+    save_calibrations(out, cals, metadata=json_safe(meta))
     if args.json:
-        Path(args.json).write_text(json.dumps(acc.json_safe(
+        Path(args.json).write_text(json.dumps(json_safe(
             {"baseline": base_label, "held_out": [r.spec.to_dict() for r in held],
              "fit": [r.spec.to_dict() for r in fitted], "comparison": table,
              "fits": meta["fits"]}), indent=1))

@@ -117,9 +117,9 @@ def run_closed_loop(args: argparse.Namespace) -> int:
     from nav_msgs.msg import Odometry  # lazy: see above
     from ttimpact_msgs.msg import TimeToImpactArray  # lazy: see above
 
-    from ttimpact_ros.evaluate.avoid_worlds import clearance_mm  # lazy: the simulator, see above
     from ttimpact_ros.nodes import qos  # lazy: see above
     from ttimpact_ros.nodes.harness import NodeProcess, Probe, stamp_key  # lazy: see above
+    from ttimpact_ros.sim.clearance import clearance_mm  # lazy: the simulator, see above
     from ttimpact_ros.sim.worlds import posts_world  # lazy: see above
 
     pvalues: dict[str, Any] = {}

@@ -168,7 +168,7 @@ def table(report: dict[str, Any]) -> str:
 def _fit_dis(args: argparse.Namespace) -> int:
     # lazy: start-up time -- the evaluation stack pulls in the simulator and the grid
     from ttimpact_ros.core.calibration import save_calibrations
-    from ttimpact_ros.evaluate.accuracy import fit_dis_calibration
+    from ttimpact_ros.evaluate.closed_loop.dis_reference import fit_dis_calibration
 
     if args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs} must be >= 1")
@@ -198,8 +198,9 @@ def run(args: argparse.Namespace) -> int:
         return _fit_dis(args)
     # the simulator, the processor and OpenCV load in seconds: only when measuring
     from tqdm import tqdm  # lazy: start-up time
-    from ttimpact_ros.evaluate.accuracy import (  # lazy: start-up time
-        default_runs, frame_rows, json_safe, measure)
+    from ttimpact_ros.evaluate.closed_loop.metrics import measure  # lazy: start-up time
+    from ttimpact_ros.evaluate.closed_loop.runs import default_runs, frame_rows  # lazy: as above
+    from ttimpact_ros.evaluate.jsonio import json_safe  # lazy: as above
 
     methods = _csv_list(args.methods, "methods")
     worlds = _csv_list(args.worlds, "worlds")

@@ -1,4 +1,5 @@
-"""Random worlds for the closed-loop avoidance benchmark (``ttimpact avoid``, :mod:`.avoid`).
+"""Random courses for the closed-loop avoidance benchmark (``ttimpact avoid``,
+:mod:`ttimpact_ros.evaluate.closed_loop.benchmark`): pure scene generation, no evaluation.
 
 Every world is a rectangular room built from the simulator's primitives
 (:class:`~ttimpact_ros.sim.scene.Room`, :class:`~ttimpact_ros.sim.scene.Cylinder`,
@@ -6,6 +7,7 @@ Every world is a rectangular room built from the simulator's primitives
 start pose at the origin facing ``+x`` and a goal ``goal_mm`` straight ahead. The straight
 line from start to goal always collides (:func:`line_clearance_mm` < 0 for the benchmark's
 robot body, checked when the world is built), so a robot that only drives to its goal crashes.
+The benchmark takes them from the world table (:data:`~.world_table.WORLDS` ``"random"``).
 
 Kinds (``index % 3``, so any 3 consecutive worlds hold one of each):
 
@@ -32,8 +34,6 @@ shot noise changes from world to world.
 Reproducibility: world ``index`` of seed ``seed`` draws everything from
 ``numpy.random.default_rng([seed, index, 12])`` -- a world does not depend on how many
 worlds are made, and the same (seed, index) gives the same world (tested).
-
-Nothing here edits :mod:`ttimpact_ros.sim` (its files key the frame cache).
 """
 from __future__ import annotations
 
@@ -43,15 +43,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ttimpact_ros.sim.motion import Pose2D
-from ttimpact_ros.sim.scene import AreaLight, Cylinder, Panel, Room, Scene, irradiance
-from ttimpact_ros.sim.textures import (PHOTOS, AlbedoMap, bark_skin, fabric_albedo,
-                                       photo_albedo, uniform_albedo)
+from .clearance import clearance_mm, segment_distance, surface_distances
+from .motion import Pose2D
+from .scene import AreaLight, Cylinder, Panel, Room, Scene, irradiance
+from .textures import (PHOTOS, AlbedoMap, bark_skin, fabric_albedo, photo_albedo,
+                       uniform_albedo)
 
 __all__ = [
     "GOAL_MM", "QUICK_GOAL_MM", "TEXTURE_FAMILIES", "TEXTURE_WEIGHTS", "WORLD_KINDS",
-    "AvoidWorld", "clearance_mm", "line_clearance_mm", "make_world", "make_worlds",
-    "nearest_surface",
+    "AvoidWorld", "line_clearance_mm", "make_world", "make_worlds", "nearest_surface",
     "post_ahead_world",
 ]
 
@@ -114,40 +114,13 @@ class AvoidWorld:
         }
 
 
-# ============================================================================ geometry
-def _segment_distance(x: np.ndarray, y: np.ndarray, p: Panel) -> np.ndarray:
-    """Distance (mm) from points to a panel's segment (seen from above)."""
-    ex, ey = p.x1_mm - p.x0_mm, p.y1_mm - p.y0_mm
-    ln2 = ex * ex + ey * ey
-    s = np.clip(((x - p.x0_mm) * ex + (y - p.y0_mm) * ey) / ln2, 0.0, 1.0)
-    return np.hypot(x - (p.x0_mm + s * ex), y - (p.y0_mm + s * ey))
-
-
-def _surface_distances(scene: Scene, x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
-    """Distance (mm) from points to each surface: the room's walls, then the cylinders' sides,
-    then the panels, in the scene's order."""
-    r = scene.room
-    out = [np.minimum.reduce([x - r.x0_mm, r.x1_mm - x, y - r.y0_mm, r.y1_mm - y])]
-    out += [np.hypot(x - c.x_mm, y - c.y_mm) - c.radius_mm for c in scene.cylinders]
-    out += [_segment_distance(x, y, p) for p in scene.panels]
-    return out
-
-
-def clearance_mm(scene: Scene, x_mm: Any, y_mm: Any) -> Any:
-    """Distance (mm) from points (scalars or arrays) to the nearest surface: a cylinder's
-    side, a panel, or the room's walls (a body of radius ``R`` collides where this is
-    ``< R``). Obstacles lower than the camera count too: a robot hits them anyway."""
-    d = np.minimum.reduce(_surface_distances(scene, np.asarray(x_mm, float),
-                                             np.asarray(y_mm, float)))
-    return float(d) if d.ndim == 0 else d
-
-
+# ============================================================================ geometry of a course
 def nearest_surface(world: "AvoidWorld", x_mm: float, y_mm: float) -> tuple[str, str]:
     """``(name, texture family)`` of the surface nearest to a point (what a collision there
     hit): an obstacle's name (``post<i>``, ``panel<i>``) and its family
     (:data:`TEXTURE_FAMILIES`), or ``("room", "photo")`` for the room's walls."""
     s = world.scene
-    d = _surface_distances(s, np.asarray(float(x_mm)), np.asarray(float(y_mm)))
+    d = surface_distances(s, np.asarray(float(x_mm)), np.asarray(float(y_mm)))
     # AvoidWorld.textures: cylinders first, then panels -- the order of the distances after
     # the room's
     labels = [("room", "photo")] + [(o.name, f) for o, f in
@@ -156,7 +129,7 @@ def nearest_surface(world: "AvoidWorld", x_mm: float, y_mm: float) -> tuple[str,
 
 
 def line_clearance_mm(world: "AvoidWorld", *, step_mm: float = 10.0) -> float:
-    """Smallest :func:`clearance_mm` along the straight line from start to goal."""
+    """Smallest :func:`~.clearance.clearance_mm` along the straight line from start to goal."""
     x0, y0 = world.start.x_mm, world.start.y_mm
     gx, gy = world.goal_xy_mm
     n = max(2, int(math.hypot(gx - x0, gy - y0) / step_mm) + 1)
@@ -236,7 +209,7 @@ def _free(x: float, y: float, rad: float, placed: Sequence[tuple[float, float, f
     """Whether a post at (x, y) of radius ``rad`` keeps ``gap_mm`` from the others."""
     if any(math.hypot(x - px, y - py) < rad + pr + gap_mm for px, py, pr in placed):
         return False
-    return all(float(_segment_distance(np.array(x), np.array(y), p)) >= rad + gap_mm
+    return all(float(segment_distance(np.array(x), np.array(y), p)) >= rad + gap_mm
                for p in panels)
 
 

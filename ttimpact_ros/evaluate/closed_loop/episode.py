@@ -1,0 +1,351 @@
+"""One episode of the avoidance benchmark: a method drives the robot from the start to the
+goal of one world (docs/avoid.md, "Episode"). Step ``k`` at ``t = k / fps``: capture at the
+current pose, the method's estimates (masked while turning) -> ``controller.update`` ->
+``controller.command``, held and goal-seeking, applied over ``[t, t + 1/fps]``; the episode
+ends on a collision (the body's clearance below 0,
+:func:`~ttimpact_ros.sim.clearance.clearance_mm`), at the goal, or at the time limit.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from ttimpact_ros.core.calibration import LogisticCalibration
+from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
+                                               DirectionEstimate, wrap_deg)
+from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN
+from ttimpact_ros.sim.camera import PanoramicCamera
+from ttimpact_ros.sim.clearance import clearance_mm
+from ttimpact_ros.sim.courses import AvoidWorld, nearest_surface
+from ttimpact_ros.sim.motion import Pose2D
+from ttimpact_ros.sim.sensor import SensorModel, frame_rng
+
+from ..dis import DisSettings, single_cv2_thread
+from .methods import ALL_METHODS, METHODS, Method
+from .robot import Unicycle
+
+__all__ = ["BENCHMARK_CONTROLLER", "GATE_MODES", "QUICK_TIME_LIMIT_S", "STATES", "TIME_LIMIT_S",
+           "Episode", "EpisodeConfig", "Renderer", "run_episode"]
+
+#: Controller states (``Command.state``) counted in ``state_share``.
+STATES: tuple[str, ...] = ("cruise", "slow", "turn", "stop", "failsafe")
+#: The controller's settings in the benchmark (the same for every method): the example
+#: controller's defaults except that it keeps its speed on MONITOR and WARNING and considers
+#: the fields within 45 deg of the heading. A time to impact ``L / v`` grows as the robot slows
+#: down, so slowing on a level makes the level go away and the robot speed up again (measured
+#: with the oracle on seed 100, 18 worlds: the defaults reached the goal in 6-33 % of the
+#: episodes, mostly timing out while dithering; these settings in 94 %, without a collision);
+#: fields abeam (up to 112.5 deg) answer to walls beside the path, not ahead.
+BENCHMARK_CONTROLLER = AvoidanceConfig(warning_speed_factor=1.0, monitor_speed_factor=1.0,
+                                       field_of_regard_deg=45.0)
+#: Driving time limit of an episode (s): the benchmark's and ``--quick``'s.
+TIME_LIMIT_S: float = 40.0
+QUICK_TIME_LIMIT_S: float = 14.0
+#: How turning masks the estimates (EpisodeConfig.gate_mode).
+GATE_MODES: tuple[str, ...] = ("all", "side", "off")
+#: Index of each controller state in :data:`STATES` (an episode's ``state`` series).
+_STATE_INDEX: dict[str, int] = {s: i for i, s in enumerate(STATES)}
+#: Severity of the manoeuvres a held one yields only to (``failsafe`` overrides both).
+_SEVERITY: dict[str, int] = {"turn": 1, "stop": 2}
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One episode's physics and goal seeking (docs/avoid.md, "Episode")."""
+
+    fps: float = 100.0
+    settle_s: float | None = None          # None: the processor's warmup_s
+    time_limit_s: float = TIME_LIMIT_S
+    body_radius_mm: float = 150.0
+    goal_radius_mm: float = 300.0
+    goal_gain: float = 1.0                 # yaw rate per radian of heading error (1/s)
+    goal_turn_rad_s: float = 0.5           # < gate_yaw_rad_s: goal seeking never masks
+    commit_s: float = 1.0                  # no goal seeking this long after a turn / stop
+    hold_s: float = 0.5                    # a turn / stop manoeuvre lasts at least this long
+    gate_yaw_rad_s: float = 0.6            # estimates masked while |yaw rate| exceeds this
+    gate_settle_s: float = 0.15            # ... and this long after
+    gate_mode: str = "all"                 # "all" fields, the "side" the turn adds flow to, "off"
+    derotate: bool = False                 # tti, dis: the heading with each frame (a perfect gyro)
+    max_accel_m_s2: float = 1.0
+    max_yaw_accel_rad_s2: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ("fps", "time_limit_s", "goal_turn_rad_s", "max_accel_m_s2",
+                     "max_yaw_accel_rad_s2"):
+            v = getattr(self, name)
+            if not v > 0:
+                raise ValueError(f"EpisodeConfig.{name} must be > 0, got {v!r}")
+        for name in ("body_radius_mm", "goal_radius_mm", "goal_gain", "commit_s",
+                     "hold_s", "gate_yaw_rad_s", "gate_settle_s"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ValueError(f"EpisodeConfig.{name} must be finite and >= 0, got {v!r}")
+        if self.gate_mode not in GATE_MODES:
+            raise ValueError(f"EpisodeConfig.gate_mode must be one of {', '.join(GATE_MODES)}, "
+                             f"got {self.gate_mode!r}")
+        if self.settle_s is not None and not self.settle_s >= 0:
+            raise ValueError(f"EpisodeConfig.settle_s must be >= 0, got {self.settle_s!r}")
+        if not math.isfinite(self.fps):
+            raise ValueError("EpisodeConfig.fps must be finite")
+
+
+class Renderer:
+    """The camera of one episode: radiance at a pose (the last pose's reused while standing
+    still), exposed with the sensor model's noise of frame ``k``, as
+    :meth:`ttimpact_ros.sim.SimCamera.capture` does."""
+
+    def __init__(self, world: AvoidWorld) -> None:
+        self.scene = world.scene
+        self.camera = PanoramicCamera()
+        self.sensor = SensorModel()
+        self.seed = world.noise_seed
+        self._pose: Pose2D | None = None
+        self._radiance: np.ndarray | None = None
+        self.seconds = 0.0
+
+    def capture(self, pose: Pose2D, t_s: float, k: int) -> np.ndarray:
+        t0 = time.perf_counter()
+        if self._pose != pose or self._radiance is None:
+            self._radiance = self.camera.render(self.scene, pose)
+            self._pose = pose
+        raw = self.sensor.expose(self._radiance, frame_rng(self.seed, k), t_s=t_s)
+        self.seconds += time.perf_counter() - t0
+        return raw
+
+
+@dataclass
+class Episode:
+    """One method in one world: the per-step series and the outcome."""
+
+    world: str
+    method: str
+    t_s: np.ndarray            # (N,) step times, driving steps only
+    x_mm: np.ndarray
+    y_mm: np.ndarray
+    heading_rad: np.ndarray
+    v_m_s: np.ndarray
+    clearance_mm: np.ndarray   # body clearance (surface distance minus body radius)
+    state: np.ndarray          # index into STATES
+    collided: bool
+    reached: bool
+    goal_distance_mm: float    # at the end
+    start_distance_mm: float
+    rejected: int = 0
+    masked: int = 0            # steps whose estimates were masked while turning
+    seconds: float = 0.0
+    seconds_by_part: dict[str, float] = field(default_factory=dict)
+    fps: float = 100.0
+    #: what a collision hit: (surface name, texture family); None without a collision
+    hit: tuple[str, str] | None = None
+
+    @property
+    def time_s(self) -> float:
+        """Driving time until the end (s)."""
+        return float(self.t_s.size) / self.fps
+
+    @property
+    def path_mm(self) -> float:
+        if self.x_mm.size < 2:
+            return 0.0
+        return float(np.hypot(np.diff(self.x_mm), np.diff(self.y_mm)).sum())
+
+    @property
+    def mean_speed_mm_s(self) -> float:
+        return self.path_mm / self.time_s if self.time_s > 0 else 0.0
+
+    @property
+    def min_clearance_mm(self) -> float:
+        return float(self.clearance_mm.min()) if self.clearance_mm.size else math.nan
+
+    @property
+    def outcome(self) -> str:
+        return "collision" if self.collided else "goal" if self.reached else "timeout"
+
+    def record(self, *, trajectory: bool = False) -> dict[str, Any]:
+        counts = np.bincount(self.state, minlength=len(STATES)) if self.state.size else \
+            np.zeros(len(STATES), int)
+        out: dict[str, Any] = {
+            "outcome": self.outcome, "collided": self.collided, "reached_goal": self.reached,
+            "time_s": round(self.time_s, 3), "mean_speed_mm_s": round(self.mean_speed_mm_s, 2),
+            "min_clearance_mm": round(self.min_clearance_mm, 1),
+            "path_mm": round(self.path_mm, 1),
+            "progress": round(1.0 - self.goal_distance_mm / self.start_distance_mm, 4),
+            "end_mm": [round(float(self.x_mm[-1]), 1), round(float(self.y_mm[-1]), 1)]
+            if self.x_mm.size else None,
+            "state_steps": {s: int(c) for s, c in zip(STATES, counts)},
+            "rejected_frames": self.rejected, "masked_steps": self.masked,
+            "seconds": round(self.seconds, 2),
+            "hit": None if self.hit is None else {"surface": self.hit[0],
+                                                  "texture": self.hit[1]},
+        }
+        if trajectory:
+            stride = max(1, int(round(0.2 * self.fps)))
+            out["trajectory_mm"] = [[round(float(x)), round(float(y))] for x, y in
+                                    zip(self.x_mm[::stride], self.y_mm[::stride])]
+        return out
+
+
+def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
+                episode: EpisodeConfig = EpisodeConfig(),
+                controller: AvoidanceController | None = None,
+                controller_config: AvoidanceConfig | None = None,
+                dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
+                dis_preset: str = "medium", dis_flow: DisSettings | None = None) -> Episode:
+    """Drive one episode of ``method`` in ``world`` (module docstring; docs/avoid.md).
+
+    Parameters
+    ----------
+    world : AvoidWorld
+    method : one of :data:`~.methods.METHODS`
+    values : mapping
+        Complete processor parameters (:func:`~.benchmark.benchmark_values`): receptive
+        fields, levels, warm-up for every method; the processor itself for ``tti``.
+    episode : EpisodeConfig
+    controller : AvoidanceController, optional
+        The controller to drive with (default: a new one with ``controller_config``); it is
+        reset first.
+    dis_calibrations : mapping
+        Receptive-field name -> DIS calibration (needed for ``dis``).
+    dis_flow : DisSettings, optional
+        How the DIS flow is computed (what the calibration maps; default the per-frame
+        magnitude with ``dis_preset``).
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} (known: {', '.join(ALL_METHODS)})")
+    t_wall = time.perf_counter()
+    ep = episode
+    settle = float(values["warmup_s"]) if ep.settle_s is None else float(ep.settle_s)
+    n_settle = int(round(settle * ep.fps))
+    n_drive = int(round(ep.time_limit_s * ep.fps))
+    ctrl = controller if controller is not None else AvoidanceController(
+        controller_config if controller_config is not None else BENCHMARK_CONTROLLER)
+    ctrl.reset()
+    run = _Drive(world, ep, ctrl)
+    start_dist = run.goal_distance_mm()
+    kind = METHODS[method]
+    renderer = Renderer(world) if kind.rendered else None
+    source = kind(values, world, dis_calibrations=dis_calibrations, dis_flow=dis_flow,
+                  dis_preset=dis_preset)
+    dt = 1.0 / ep.fps
+    with single_cv2_thread():
+        for k in range(n_settle + n_drive):
+            t = k * dt
+            cmd = run.observe(source, renderer, t, k) if source.avoids else None
+            if k < n_settle:                  # brakes on while the pipeline settles
+                run.robot.step(0.0, 0.0, dt)
+                continue
+            if run.drive(t, dt, cmd):
+                break
+    parts = {}
+    if renderer is not None:
+        parts["render"] = renderer.seconds
+    if source.avoids:
+        parts[method] = source.seconds
+    return run.episode(method, start_dist, rejected=source.rejected,
+                       seconds=time.perf_counter() - t_wall, parts=parts)
+
+
+class _Drive:
+    """The state of one episode's loop: the robot, the turning mask, the manoeuvre being
+    held, the last avoiding manoeuvre, and the per-step record."""
+
+    def __init__(self, world: AvoidWorld, ep: EpisodeConfig,
+                 ctrl: AvoidanceController) -> None:
+        self.world, self.ep, self.ctrl = world, ep, ctrl
+        self.robot = Unicycle(world.start.x_mm, world.start.y_mm, world.start.heading_rad,
+                              max_accel_m_s2=ep.max_accel_m_s2,
+                              max_yaw_accel_rad_s2=ep.max_yaw_accel_rad_s2)
+        self.rec: dict[str, list[float]] = {k: [] for k in ("t", "x", "y", "h", "v", "c", "s")}
+        self.collided = self.reached = False
+        self.masked = 0
+        self.last_avoid_t = -math.inf        # last step the controller turned or stopped
+        self.held: Command | None = None     # the manoeuvre being held, and since when
+        self.held_t = -math.inf
+        self.fast_yaw_t = -math.inf          # last step the robot turned faster than the gate
+        self.yaw_sign = 0.0                  # and which way (+1 left)
+
+    def goal_distance_mm(self) -> float:
+        gx, gy = self.world.goal_xy_mm
+        return math.hypot(gx - self.robot.x_mm, gy - self.robot.y_mm)
+
+    def observe(self, source: Method, renderer: Renderer | None, t: float, k: int
+                ) -> Command:
+        """The method's estimates of step ``k`` (masked while turning) into the controller;
+        its command."""
+        robot, ep = self.robot, self.ep
+        raw = renderer.capture(robot.pose, t, k) if renderer is not None else None
+        ests = source.estimates(t, raw, robot.heading_rad if ep.derotate else None, robot)
+        if abs(robot.w_rad_s) > ep.gate_yaw_rad_s:
+            self.fast_yaw_t, self.yaw_sign = t, math.copysign(1.0, robot.w_rad_s)
+        if ests is not None and ep.gate_mode != "off" and t - self.fast_yaw_t < ep.gate_settle_s:
+            # turning: rotational flow reads as an approach (an EMD or a flow magnitude
+            # cannot tell them apart), so nothing is known until the turn is over and the
+            # pipeline has settled ("saccadic suppression"). A left turn moves the whole
+            # image towards decreasing azimuth, as forward motion moves the right side's:
+            # "side" masks only that side.
+            ests = [DirectionEstimate(e.azimuth_deg, math.nan, LEVEL_UNKNOWN, 0.0)
+                    if ep.gate_mode == "all" or wrap_deg(e.azimuth_deg) * self.yaw_sign < 0
+                    else e for e in ests]
+            self.masked += 1
+        if ests is not None:
+            self.ctrl.update(t, ests)
+        return self.ctrl.command(t)
+
+    def steer(self, t: float, cmd: Command | None) -> tuple[Command, float]:
+        """The command to apply at ``t`` (a manoeuvre held for ``hold_s``) and its yaw rate
+        (goal seeking while the controller does not steer, ``commit_s`` after the last
+        manoeuvre)."""
+        ep, robot = self.ep, self.robot
+        if cmd is None:                              # "none": no avoidance
+            cmd = Command(self.ctrl.config.cruise_speed_m_s, 0.0, "cruise", "no avoidance")
+        if self.held is not None and t - self.held_t < ep.hold_s and \
+                _SEVERITY.get(cmd.state, 0) <= _SEVERITY[self.held.state] and \
+                cmd.state != "failsafe":
+            cmd = self.held                          # finish the manoeuvre
+        elif cmd.state in _SEVERITY:
+            self.held, self.held_t = cmd, t
+        w = cmd.angular_rad_s
+        if cmd.state in _SEVERITY:
+            self.last_avoid_t = t
+        elif cmd.state in ("cruise", "slow") and t - self.last_avoid_t >= ep.commit_s:
+            # the controller does not steer: seek the goal, once the last avoiding
+            # manoeuvre is commit_s old (else it turns straight back into the obstacle)
+            gx, gy = self.world.goal_xy_mm
+            err = wrap_deg(math.degrees(math.atan2(gy - robot.y_mm, gx - robot.x_mm)
+                                        - robot.heading_rad))
+            w = max(-ep.goal_turn_rad_s, min(ep.goal_turn_rad_s,
+                                             ep.goal_gain * math.radians(err)))
+        return cmd, w
+
+    def drive(self, t: float, dt: float, cmd: Command | None) -> bool:
+        """One driving step from ``t``; True when the episode ends (collision or goal)."""
+        cmd, w = self.steer(t, cmd)
+        robot = self.robot
+        robot.step(cmd.linear_m_s, w, dt)
+        clear = float(clearance_mm(self.world.scene, robot.x_mm, robot.y_mm)) - \
+            self.ep.body_radius_mm
+        for key, val in (("t", t + dt), ("x", robot.x_mm), ("y", robot.y_mm),
+                         ("h", robot.heading_rad), ("v", robot.v_m_s), ("c", clear),
+                         ("s", _STATE_INDEX.get(cmd.state, 0))):
+            self.rec[key].append(val)
+        if clear < 0.0:
+            self.collided = True
+        elif self.goal_distance_mm() <= self.ep.goal_radius_mm:
+            self.reached = True
+        return self.collided or self.reached
+
+    def episode(self, method: str, start_dist: float, *, rejected: int, seconds: float,
+                parts: dict[str, float]) -> Episode:
+        rec, robot = self.rec, self.robot
+        return Episode(self.world.name, method, np.array(rec["t"]), np.array(rec["x"]),
+                       np.array(rec["y"]), np.array(rec["h"]), np.array(rec["v"]),
+                       np.array(rec["c"]), np.array(rec["s"], dtype=int), self.collided,
+                       self.reached, self.goal_distance_mm(), start_dist,
+                       rejected=int(rejected), masked=self.masked, seconds=seconds,
+                       seconds_by_part=parts, fps=self.ep.fps,
+                       hit=nearest_surface(self.world, robot.x_mm, robot.y_mm)
+                       if self.collided else None)

@@ -1,0 +1,225 @@
+"""The avoidance benchmark's methods (:mod:`.benchmark`; docs/avoid.md, "Methods"), one
+class each behind one table, :data:`METHODS` (name -> class).
+
+Every method keeps the same small interface: it is built once per episode as
+``cls(values, world, dis_calibrations=..., dis_flow=..., dis_preset=...)`` (the processor's
+parameters, the :class:`~ttimpact_ros.sim.courses.AvoidWorld`, and what the ``dis`` method
+needs; the others ignore what they do not use); ``rendered`` says whether it needs the
+camera's frame, ``avoids`` whether it feeds the controller at all;
+``estimates(t_s, raw, yaw_rad, robot)`` gives one
+:class:`~ttimpact_ros.processing.avoidance.DirectionEstimate` per field (or None: a rejected
+frame, the controller keeps its last estimates); ``seconds`` and ``rejected`` count its
+time and rejected frames. Adding a method is one class and one entry.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from ttimpact_ros.core.calibration import LogisticCalibration
+from ttimpact_ros.core.derotation import YawSteps
+from ttimpact_ros.core.intensity import intensity_scale
+from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
+from ttimpact_ros.processing.avoidance import DirectionEstimate, level_of, wrap_deg
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, field_in_flow_gap,
+                                                level_thresholds)
+from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
+from ttimpact_ros.sim.camera import PanoramicCamera
+from ttimpact_ros.sim.courses import AvoidWorld
+
+from ..dis import DisFlow, DisSettings
+from .dis_reference import dis_estimator
+from .robot import Unicycle
+
+__all__ = ["ALL_METHODS", "DEFAULT_MIN_FLOW_ANGLE_DEG", "DisMethod", "LateralOracleMethod",
+           "METHODS", "Method", "NoAvoidance", "OracleMethod", "TtiMethod", "dis_transfer",
+           "min_flow_angle", "ring_fields"]
+
+#: Heading/tail exclusion used when the processor has no ``min_flow_angle_deg`` parameter.
+DEFAULT_MIN_FLOW_ANGLE_DEG: float = 15.0
+
+
+def ring_fields(values: Mapping[str, Any]) -> list[BaseReceptiveField]:
+    """The processor's receptive fields (``values["receptive_fields"]``)."""
+    return parse_receptive_fields(values["receptive_fields"])
+
+
+def min_flow_angle(values: Mapping[str, Any]) -> float:
+    """The heading/tail exclusion (deg): ``min_flow_angle_deg``, else the default."""
+    return float(values.get("min_flow_angle_deg", DEFAULT_MIN_FLOW_ANGLE_DEG))
+
+
+def _blind(azimuth_deg: float, min_angle_deg: float) -> bool:
+    """Within ``min_angle_deg`` of the heading or the tail: no translational flow."""
+    a = abs(wrap_deg(azimuth_deg))
+    return a <= min_angle_deg or a >= 180.0 - min_angle_deg
+
+
+def dis_transfer(flow: float, azimuth_deg: float, floor: float) -> float:
+    """A DIS response at ``azimuth_deg`` as the perpendicular's for the same time to impact:
+    ``floor + (flow - floor) / |sin phi|``. For the same time to impact ``d / v`` the flow of
+    forward translation at azimuth ``phi`` is ``|sin phi|`` times the perpendicular's; the
+    transfer applies above DIS's no-motion ``floor`` (the curve's long-TTI asymptote: the flow
+    noise alone gives), as the pipeline's optical scaling (eq. 6-9) does for its energy
+    (docs/avoid.md, "Methods")."""
+    s = abs(math.sin(math.radians(azimuth_deg)))
+    if s >= 1.0 - 1e-12:
+        return float(flow)
+    return float(floor + (flow - floor) / s)
+
+
+class Method:
+    """The interface every method keeps (module docstring); the base does nothing."""
+
+    rendered: ClassVar[bool] = False
+    avoids: ClassVar[bool] = True
+
+    def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
+                 dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
+                 dis_flow: DisSettings | None = None, dis_preset: str = "medium") -> None:
+        self.seconds = 0.0
+        self.rejected = 0
+
+    def estimates(self, t_s: float, raw: np.ndarray | None, yaw_rad: float | None,
+                  robot: Unicycle) -> list[DirectionEstimate] | None:
+        """The fields' estimates at step time ``t_s``: ``raw`` the frame (``rendered``
+        methods), ``yaw_rad`` the heading when rotation is compensated, ``robot`` its state."""
+        return None
+
+
+class TtiMethod(Method):
+    """``tti``: this package -- each frame through the processor (its defaults)."""
+
+    rendered = True
+
+    def __init__(self, values: Mapping[str, Any], world: AvoidWorld, **kw: Any) -> None:
+        super().__init__(values, world)
+        self.proc = FrameProcessor(values)
+        self.proc.warm_up()
+
+    def estimates(self, t_s: float, raw: np.ndarray | None, yaw_rad: float | None,
+                  robot: Unicycle) -> list[DirectionEstimate] | None:
+        t0 = time.perf_counter()
+        try:
+            res = self.proc.process(t_s, raw, yaw_rad=yaw_rad)
+        except FrameRejected:         # counted; the controller keeps (then fails safe on)
+            self.rejected += 1        # the last estimates
+            return None
+        finally:
+            self.seconds += time.perf_counter() - t0
+        return [DirectionEstimate(e["azimuth_deg"], e["time_to_impact_s"], e["level"],
+                                  e["confidence"]) for e in res.estimates]
+
+
+class DisMethod(Method):
+    """``dis``: the DIS reference of ``ttimpact accuracy`` through a DIS calibration file's
+    curves, a field the file does not name through the ``left`` curve and the sine geometry
+    (:func:`dis_transfer`)."""
+
+    rendered = True
+
+    def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
+                 dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
+                 dis_flow: DisSettings | None = None, dis_preset: str = "medium") -> None:
+        super().__init__(values, world)
+        if dis_calibrations is None:
+            raise ValueError("the 'dis' method needs dis_calibrations")
+        calibrations = dis_calibrations
+        self.fields = ring_fields(values)
+        self.dis = DisFlow(dis_flow if dis_flow is not None else DisSettings(dis_preset))
+        self.scale = intensity_scale(np.uint16, mono16_bits=int(values["mono16_bits"]))
+        base = calibrations.get("left") or next(iter(calibrations.values()))
+        min_angle = min_flow_angle(values)
+        self.plan: list[tuple[BaseReceptiveField, Estimator | None, float | None]] = []
+        for rf in self.fields:
+            cal = calibrations.get(rf.name)
+            floor: float | None = None
+            # the processor's rule: a looming field measures at the heading (expansion)
+            if field_in_flow_gap(rf, min_angle):
+                cal = None
+            elif cal is None and getattr(rf, "needs_translational_flow", True):
+                # a looming field the file does not name stays UNKNOWN: the sine transfer of a
+                # translation's flow means nothing for an expansion at the heading
+                cal, floor = base, float(base.energy_asymptotes[0])
+            est = None if cal is None else dis_estimator(values, cal)
+            self.plan.append((rf, est, floor))
+        self._yaw_steps = YawSteps()
+
+    def estimates(self, t_s: float, raw: np.ndarray | None, yaw_rad: float | None,
+                  robot: Unicycle) -> list[DirectionEstimate] | None:
+        t0 = time.perf_counter()
+        # compensated: the image shift of the yaw since the last frame
+        shift = 0.0 if yaw_rad is None else self._yaw_steps.step(yaw_rad, raw.shape[-1])
+        mag = self.dis.step(raw, scale=self.scale, shift_cols=shift)
+        out = []
+        for rf, est, floor in self.plan:
+            if est is None:
+                out.append(DirectionEstimate(rf.azimuth_deg, math.nan, LEVEL_UNKNOWN, 0.0))
+                continue
+            flow = float(rf.mean(mag))
+            if floor is not None:
+                flow = dis_transfer(flow, rf.azimuth_deg, floor)
+            e = est(flow, t_s)
+            out.append(DirectionEstimate(rf.azimuth_deg, e.time_to_impact_s, e.level,
+                                         e.confidence))
+        self.seconds += time.perf_counter() - t0
+        return out
+
+
+class OracleMethod(Method):
+    """``oracle``: the true ``tau = L / v`` of every field of the ring (the upper bound)."""
+
+    #: blank the heading and tail fields, as a flow method must
+    lateral: ClassVar[bool] = False
+
+    def __init__(self, values: Mapping[str, Any], world: AvoidWorld, **kw: Any) -> None:
+        super().__init__(values, world)
+        self.scene = world.scene
+        self.fields = ring_fields(values)
+        self.levels = level_thresholds(values)
+        angle = min_flow_angle(values)
+        self.blind = [self.lateral and _blind(rf.azimuth_deg, angle) for rf in self.fields]
+        self.height_mm = float(PanoramicCamera().height_mm)
+
+    def estimates(self, t_s: float, raw: np.ndarray | None, yaw_rad: float | None,
+                  robot: Unicycle) -> list[DirectionEstimate] | None:
+        t0 = time.perf_counter()
+        v = robot.v_m_s * 1000.0
+        head = math.degrees(robot.heading_rad)
+        out = []
+        for rf, blind in zip(self.fields, self.blind):
+            if blind:
+                out.append(DirectionEstimate(rf.azimuth_deg, math.nan, LEVEL_UNKNOWN, 0.0))
+                continue
+            if v > 0:
+                tau = self.scene.range_at(robot.x_mm, robot.y_mm, head + rf.azimuth_deg,
+                                          self.height_mm) / v
+            else:
+                tau = math.inf
+            out.append(DirectionEstimate(rf.azimuth_deg, tau, level_of(tau, *self.levels), 1.0))
+        self.seconds += time.perf_counter() - t0
+        return out
+
+
+class LateralOracleMethod(OracleMethod):
+    """``oracle_lateral``: the oracle with the heading and tail fields blanked (NaN)."""
+
+    lateral = True
+
+
+class NoAvoidance(Method):
+    """``none``: no avoidance -- cruise speed and goal seeking only."""
+
+    avoids = False
+
+
+#: Method name -> class, in the order the reports and figures list them.
+METHODS: dict[str, type[Method]] = {
+    "tti": TtiMethod, "dis": DisMethod, "oracle": OracleMethod,
+    "oracle_lateral": LateralOracleMethod, "none": NoAvoidance,
+}
+#: The method names, in table order.
+ALL_METHODS: tuple[str, ...] = tuple(METHODS)

@@ -251,3 +251,99 @@ def test_the_checker_sees_what_it_checks(tmp_path: Path) -> None:
     assert "ttimpact_ros.tools" in found and not found["ttimpact_ros.tools"].local
     tune = _imports(MODULES["ttimpact_ros.tools.tune"])
     assert any(i.local and i.lazy_reason for i in tune)
+
+
+# -- function length ---------------------------------------------------------------------
+MAX_FUNCTION_LINES = 80
+LONG_MARK = "# long:"
+
+
+def _long_functions(text: str) -> list[tuple[str, int, int]]:
+    """``(name, line, length)`` of each function over :data:`MAX_FUNCTION_LINES` lines (from
+    its ``def`` to its last line) without a ``# long: <reason>`` comment on the line directly
+    above it (above its decorators, when it has some)."""
+    lines = text.splitlines()
+    out = []
+    for fn in ast.walk(ast.parse(text)):
+        if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        length = fn.end_lineno - fn.lineno + 1
+        top = min([fn.lineno] + [d.lineno for d in fn.decorator_list])
+        above = lines[top - 2].strip() if top >= 2 else ""
+        if length > MAX_FUNCTION_LINES and not above.startswith(LONG_MARK):
+            out.append((fn.name, fn.lineno, length))
+    return out
+
+
+def test_no_function_is_longer_than_the_limit_unless_it_says_why() -> None:
+    offenders = [f"{m}.{name} (line {line}): {n} lines" for m, p in MODULES.items()
+                 for name, line, n in _long_functions(p.read_text())]
+    assert not offenders, (f"functions over {MAX_FUNCTION_LINES} lines without a "
+                           f"'{LONG_MARK} <reason>' comment above them:\n" + "\n".join(offenders))
+
+
+# -- nodes take nothing from the experiments ------------------------------------------------
+def test_nodes_do_not_import_the_experiments() -> None:
+    """The nodes run on a robot: scene geometry, worlds and readouts live below them, the
+    experiments (``evaluate/``) and the tuning above the processing are the tools' business."""
+    offenders = [f"{m} line {i.line}: {i.module}" for m, p in MODULES.items()
+                 if _layer(m) == LAYERS.index("nodes") for i in _imports(p)
+                 if _layer(i.module) in (LAYERS.index("evaluate"), LAYERS.index("tuning"))]
+    assert not offenders
+
+
+# -- the readout is chosen from its table ---------------------------------------------------
+READOUT_TABLE_MODULE = "ttimpact_ros.processing.readouts"
+
+
+def _readout_names() -> frozenset[str]:
+    """The keys of READOUTS, read from the table's source (classes' ``name`` attributes)."""
+    tree = ast.parse(MODULES[READOUT_TABLE_MODULE].read_text())
+    return frozenset(
+        node.value.value for cls in ast.walk(tree) if isinstance(cls, ast.ClassDef)
+        for node in cls.body if isinstance(node, ast.Assign)
+        and any(isinstance(t, ast.Name) and t.id == "name" for t in node.targets)
+        and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str))
+
+
+def _readout_branches(text: str, names: frozenset[str]) -> list[str]:
+    """Places that decide by a readout's name instead of its class: a comparison of a
+    readout name with something called ``*readout*``, a ``.get("readout", default)``
+    fallback, a literal list of the readout names."""
+    out = []
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.Compare):
+            sides = [node.left, *node.comparators]
+            named = any(isinstance(s, ast.Constant) and s.value in names for s in sides)
+            if named and any("readout" in ast.unparse(s) for s in sides):
+                out.append(f"line {node.lineno}: {ast.unparse(node)}")
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) \
+                and node.func.attr == "get" and len(node.args) == 2 \
+                and isinstance(node.args[0], ast.Constant) and node.args[0].value == "readout":
+            out.append(f"line {node.lineno}: {ast.unparse(node)}")
+        elif isinstance(node, (ast.Tuple, ast.List, ast.Set)) and len(node.elts) > 1 and all(
+                isinstance(e, ast.Constant) and e.value in names for e in node.elts):
+            out.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return out
+
+
+def test_the_readout_is_chosen_from_its_table_everywhere() -> None:
+    names = _readout_names()
+    assert {"energy", "interpolation"} <= names
+    offenders = [f"{m} {where}" for m, p in MODULES.items() if m != READOUT_TABLE_MODULE
+                 for where in _readout_branches(p.read_text(), names)]
+    assert not offenders, "decide through processing.readouts.READOUTS:\n" + "\n".join(offenders)
+
+
+def test_the_new_checkers_see_what_they_check() -> None:
+    long_body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
+    assert [n for n, _, _ in _long_functions(f"def f():\n{long_body}\n")] == ["f"]
+    assert _long_functions(f"# long: a numba kernel\n@dec\ndef f():\n{long_body}\n") == []
+    assert _long_functions("def f():\n    return 1\n") == []
+    names = frozenset({"energy", "interpolation"})
+    bad = ('if values["readout"] == "interpolation": pass\n'
+           'r = values.get("readout", "energy")\n'
+           'CHOICES = ("energy", "interpolation")\n')
+    assert len(_readout_branches(bad, names)) == 3
+    assert _readout_branches('if mode == "energy": pass\nx = READOUTS[v["readout"]]\n',
+                             names) == []

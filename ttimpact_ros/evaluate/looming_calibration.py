@@ -6,10 +6,10 @@ its drives never head at anything, so ``L / v`` along azimuth 0 never falls insi
 always collides) on a seed of their own, the robot standing :data:`STILL_S` and then driving
 straight at :data:`CRUISE_M_S` until its :data:`BODY_MM` body touches; per frame the looming
 fields' energy (or DIS flow) and the truth ``L / v`` along azimuth 0. The fit is
-:func:`ttimpact_ros.evaluate.accuracy.fit_closed_loop_calibration` (the same bins, C = V = 1,
-A at the still median, the range cut at ``noise_margin`` x the still 99th percentile); it is
-judged on drives of another seed (:func:`judge_held_out`) and merged into a copy of a base
-calibration (:func:`looming_metadata`). ``ttimpact calibrate-looming`` is the command line.
+:func:`ttimpact_ros.evaluate.closed_loop.calibration_fit.fit_closed_loop_calibration` (the
+same bins, C = V = 1, A at the still median, the range cut at ``noise_margin`` x the still 99th
+percentile); it is judged on drives of another seed (:func:`judge_held_out`) and merged into a
+copy of a base calibration (:func:`looming_metadata`). ``ttimpact calibrate-looming`` is the command line.
 """
 from __future__ import annotations
 
@@ -22,15 +22,18 @@ import numpy as np
 from ttimpact_ros.core.calibration import load_calibration_file
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import parse_receptive_fields, ring_specs
-from ttimpact_ros.evaluate import accuracy as acc
-from ttimpact_ros.evaluate import avoid as av
-from ttimpact_ros.evaluate.avoid_worlds import clearance_mm, make_world
+from ttimpact_ros.evaluate.closed_loop.calibration_fit import fit_closed_loop_calibration
+from ttimpact_ros.evaluate.closed_loop.episode import Renderer
+from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
 from ttimpact_ros.evaluate.dis import DisFlow, DisSettings, dis_settings_of
+from ttimpact_ros.evaluate.jsonio import json_safe
 from ttimpact_ros.processing.estimation import (Estimator, differing_parameters,
                                                 pipeline_provenance)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.camera import PanoramicCamera
+from ttimpact_ros.sim.clearance import clearance_mm
+from ttimpact_ros.sim.courses import make_world
 
 FPS, STILL_S, CRUISE_M_S, BODY_MM, MAX_FRAMES = 100.0, 3.0, 0.25, 150.0, 4000
 
@@ -69,8 +72,8 @@ def _head_on_drive(seed: int, i: int, names: list[str], values: Mapping[str, Any
     w = make_world(seed, i)
     proc = FrameProcessor(values) if dis_flow is None else None
     dis = DisFlow(dis_flow) if dis_flow is not None else None
-    ren = av._Renderer(w)
-    rob = av.Unicycle(w.start.x_mm, w.start.y_mm, w.start.heading_rad, max_accel_m_s2=1.0)
+    ren = Renderer(w)
+    rob = Unicycle(w.start.x_mm, w.start.y_mm, w.start.heading_rad, max_accel_m_s2=1.0)
     t_s, truth, energy = [], [], []
     for k in range(MAX_FRAMES):
         t = k / FPS
@@ -147,8 +150,8 @@ def fit_looming(names: list[str], fit_runs: list[types.SimpleNamespace],
                 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, dict[str, Any]]]:
     """The fits of the looming fields on ``fit_runs`` and their judgement on ``held``:
     (curves, the fit's metadata, field -> held-out metrics); ``log`` gets the results."""
-    cals, meta = acc.fit_closed_loop_calibration(fit_runs, noise_margin=noise_margin,
-                                                 method=method)
+    cals, meta = fit_closed_loop_calibration(fit_runs, noise_margin=noise_margin,
+                                             method=method)
     judged: dict[str, dict[str, Any]] = {}
     for j, nm in enumerate(names):
         if nm not in cals:
@@ -171,7 +174,7 @@ def looming_metadata(base_meta: Mapping[str, Any], meta: Mapping[str, Any], name
     """The merged file's metadata: the base's, with the looming fits, their drives and
     held-out judgement, the pipeline and the fitted fields' windows (JSON-safe).
     ``fit``/``held``: ``{"seed": S, "worlds": N}`` of the fitted and the held-out drives."""
-    return acc.json_safe(
+    return json_safe(
         {**base_meta, "looming_fits": {n: meta["fits"][n] for n in names},
          "fit": dict(fit),
          "field_tau_s": field_tau_s, "noise_margin": noise_margin,

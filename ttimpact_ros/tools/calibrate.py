@@ -18,7 +18,7 @@ come from
   machinery): the posts world with four layouts and the corridor are fitted, one curve per
   receptive field from the per-frame (energy, truth ``L / v``) pairs -- median energy in
   log-spaced truth bins over 1-10 s, weighted by the bins' robust spread
-  (:func:`ttimpact_ros.evaluate.accuracy.fit_closed_loop_calibration`); two more posts
+  (:func:`ttimpact_ros.evaluate.closed_loop.calibration_fit.fit_closed_loop_calibration`); two more posts
   layouts and the hall are held out and the per-frame accuracy there is reported for the new
   curves and for ``--baseline`` (default: the calibration the processor uses now).
   ``--quick``: shorter and fewer drives. ``--json`` writes the comparison.
@@ -219,7 +219,7 @@ def _dis_flow_and_baseline(args: argparse.Namespace) -> tuple[Any, dict[str, Any
     """``--method dis``: the DIS flow fitted and the ``--baseline`` curves (checked to map the
     same flow); ``(None, None)`` for the processor's energy."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.closed_loop import dis_reference
     from ttimpact_ros.evaluate.dis import DisSettings
 
     if args.method != "dis":
@@ -229,7 +229,7 @@ def _dis_flow_and_baseline(args: argparse.Namespace) -> tuple[Any, dict[str, Any
     # a baseline maps the same responses only if it was fitted for the same DIS flow:
     # checked before the drives, not after them
     if args.baseline:
-        base_cals, base_flow = acc.load_dis_calibration(args.baseline, dis_flow.preset)
+        base_cals, base_flow = dis_reference.load_dis_calibration(args.baseline, dis_flow.preset)
         if base_flow != dis_flow:
             raise ValueError(f"--baseline {args.baseline} maps another DIS flow "
                              f"({base_flow.describe()}), not {dis_flow.describe()}")
@@ -240,12 +240,13 @@ def _drive(args: argparse.Namespace, runs: list[Any], record: dict[str, Any], di
            ) -> list[Any]:
     """The closed-loop drives of ``runs``, one line each on stderr unless --no-progress."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.closed_loop import runs as closed_loop_runs
 
     out = []
     for spec in runs:
-        r = acc.run_closed_loop(spec, record, methods=(args.method,), dis_calibrations={},
-                                dis_flow=dis_flow, derotate=args.derotate)
+        r = closed_loop_runs.run_closed_loop(spec, record, methods=(args.method,),
+                                             dis_calibrations={}, dis_flow=dis_flow,
+                                             derotate=args.derotate)
         out.append(r)
         if not args.no_progress:
             print(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s", file=sys.stderr)
@@ -293,7 +294,7 @@ def _closed_loop_metadata(args: argparse.Namespace, meta: dict[str, Any],
     """The calibration file's metadata (in ``meta``): what was fitted, how, and how the
     curves did on the held-out worlds."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.closed_loop import metrics
 
     if dis_flow is not None:
         # "pipeline": a processor given this file by mistake reports the mismatch
@@ -308,7 +309,7 @@ def _closed_loop_metadata(args: argparse.Namespace, meta: dict[str, Any],
                 derotate=bool(args.derotate),
                 receptive_fields={rf.name: rf.spec() for rf in rfs if rf.name in cals},
                 held_out={"runs": [r.spec.to_dict() for r in held], "baseline": base_label,
-                          "metrics": {lab: {sub: {k: b[k] for k in acc.METRIC_KEYS}
+                          "metrics": {lab: {sub: {k: b[k] for k in metrics.METRIC_KEYS}
                                             for sub, b in t.items()}
                                       for lab, t in table.items()}})
 
@@ -316,11 +317,12 @@ def _closed_loop_metadata(args: argparse.Namespace, meta: dict[str, Any],
 def calibrate_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> int:
     """``--closed-loop``: drive, fit, judge on held-out worlds, write (module docstring)."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
-    from ttimpact_ros.evaluate import accuracy as acc
+    from ttimpact_ros.evaluate.closed_loop import calibration_fit
+    from ttimpact_ros.evaluate.jsonio import json_safe
 
     proc_values, record = _closed_loop_values(args, values)
     fit_seeds = int_list(args.fit_seeds, "fit-seeds", "0,1,2,3")
-    fit_runs, held_runs = acc.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
+    fit_runs, held_runs = calibration_fit.calibration_runs(quick=args.quick, fit_seeds=fit_seeds)
     rfs = parse_receptive_fields(proc_values["receptive_fields"])
     gap = float(proc_values["min_flow_angle_deg"])
     skip = [rf.name for rf in rfs if field_in_flow_gap(rf, gap)]
@@ -331,7 +333,7 @@ def calibrate_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> i
           f"{len(rfs)} receptive fields; fitting on {[r.name for r in fit_runs]}",
           file=sys.stderr)
     fitted = _drive(args, fit_runs, record, dis_flow)
-    cals, meta = acc.fit_closed_loop_calibration(
+    cals, meta = calibration_fit.fit_closed_loop_calibration(
         fitted, skip=skip, fixed=_fixed(args.fix),
         azimuths={rf.name: rf.azimuth_deg for rf in rfs}, method=args.method)
     _print_closed_loop_fits(cals, meta)
@@ -345,7 +347,7 @@ def calibrate_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> i
     subsets = {"all": names}
     if {"left", "right"} <= set(names):
         subsets["left_right"] = ["left", "right"]
-    table = acc.compare_calibrations(held, proc_values, candidates, subsets=subsets,
+    table = calibration_fit.compare_calibrations(held, proc_values, candidates, subsets=subsets,
                                      method=args.method)
     _print_comparison(table)
     _closed_loop_metadata(args, meta, proc_values, dis_flow, rfs, cals, held, base_label, table)
@@ -354,9 +356,9 @@ def calibrate_closed_loop(args: argparse.Namespace, values: dict[str, Any]) -> i
         cals = _merged(out, cals, meta)
     if not cals:
         raise ValueError("no receptive field could be fitted (see above); nothing written")
-    save_calibrations(out, cals, metadata=acc.json_safe(meta))
+    save_calibrations(out, cals, metadata=json_safe(meta))
     if args.json:
-        Path(args.json).write_text(json.dumps(acc.json_safe(
+        Path(args.json).write_text(json.dumps(json_safe(
             {"baseline": base_label, "held_out": [r.spec.to_dict() for r in held],
              "fit": [r.spec.to_dict() for r in fitted], "comparison": table,
              "fits": meta["fits"]}), indent=1))

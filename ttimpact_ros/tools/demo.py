@@ -126,7 +126,7 @@ class _DriveLog:
         """The new odometry messages: distance, speed, clearance, time in the current state;
         each pose kept by its stamp for the estimate of the same frame."""
         # lazy: the simulator and the node harness, only once the loopback check passed
-        from ttimpact_ros.evaluate.avoid_worlds import clearance_mm
+        from ttimpact_ros.sim.clearance import clearance_mm
         from ttimpact_ros.nodes.harness import stamp_key
 
         for m in odom.messages[self.n_odom:]:
@@ -184,7 +184,7 @@ def _ring_lines(now: float, estimate: Any, pose: Any, cmd: Any, scene: Any, stat
     """The closed loop's column header and its line for one estimate and the pose of its
     frame (module doc)."""
     # lazy: the simulator, only once the loopback check passed
-    from ttimpact_ros.evaluate.avoid_worlds import clearance_mm
+    from ttimpact_ros.sim.clearance import clearance_mm
 
     # from the rear (+180; -180 is the same direction) over the left to the right
     ordered = sorted(estimate.estimates,

@@ -54,13 +54,6 @@ FALLBACK_RING: tuple[str, ...] = tuple(
         "left" if a == 90 else "right" if a == -90
         else ("azm" if a < 0 else "az") + f"{abs(a):g}".replace(".", "_"), a)
     for a in (i * 22.5 if i <= 8 else i * 22.5 - 360.0 for i in range(16)))
-#: Used only while the processor's default receptive fields are not a ring (fewer than 8):
-#: 16 windows every 22.5 deg, 2 x 8 px, ``left`` / ``right`` at +/-90 (interfaces.md).
-FALLBACK_RING: tuple[str, ...] = tuple(
-    "{}:{:g}:0:2:8".format(
-        "left" if a == 90 else "right" if a == -90
-        else ("azm" if a < 0 else "az") + f"{abs(a):g}".replace(".", "_"), a)
-    for a in (i * 22.5 if i <= 8 else i * 22.5 - 360.0 for i in range(16)))
 
 
 @dataclass(frozen=True)

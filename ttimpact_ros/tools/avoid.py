@@ -57,6 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "heading (a perfect gyro) instead of only masking it; combine "
                              "with --gate off")
     add_processor_and_dis_arguments(parser)
+    parser.add_argument("--explain", action="store_true",
+                        help="one row per collision: the surface, the field that should have "
+                             "warned and what it reported in the 2 s before contact, the "
+                             "controller's state, a cause class (JSON collisions_explained)")
     parser.add_argument("--quiet", action="store_true", help="no per-world log lines")
     parser.add_argument("--compare", nargs=2, metavar=("A.json[:METHOD]", "B.json[:METHOD]"),
                         help="run nothing: compare two reports' methods world by world (the "
@@ -71,7 +75,7 @@ def _fmt(x: Any, spec: str = ".3f") -> str:
 def table(report: dict[str, Any]) -> str:
     """The stdout summary: one row per method, then the goals."""
     head = (f"{'method':15} {'collision':>9} {'goal':>6} {'timeout':>7} {'speed_mm_s':>10} "
-            f"{'min_clr_mm':>10} {'med_clr_mm':>10} {'time_s':>7}")
+            f"{'min_clr_mm':>10} {'med_clr_mm':>10} {'time_s':>7} {'spl':>5}")
     done = "" if report.get("complete", True) else \
         f" (incomplete: {report['worlds']} of {report['settings']['n_worlds']})"
     lines = [f"{report['worlds']} worlds{done}", head, "-" * len(head)]
@@ -81,7 +85,7 @@ def table(report: dict[str, Any]) -> str:
                      f"{_fmt(b['mean_speed_mm_s'], '.0f'):>10} "
                      f"{_fmt(b['min_clearance_mm'], '.0f'):>10} "
                      f"{_fmt(b['median_min_clearance_mm'], '.0f'):>10} "
-                     f"{_fmt(b['time_s'], '.1f'):>7}")
+                     f"{_fmt(b['time_s'], '.1f'):>7} {_fmt(b.get('spl'), '.2f'):>5}")
     for m, b in report["methods"].items():
         if "collision_rate_ci95" not in b:          # a report written before they existed
             continue
@@ -95,6 +99,31 @@ def table(report: dict[str, Any]) -> str:
     for k, g in report["goals"].items():
         verdict = "n/a" if g["pass"] is None else "pass" if g["pass"] else "FAIL"
         lines.append(f"goal {k} ({g['goal']}): {verdict}")
+    return "\n".join(lines)
+
+
+#: Columns of the --explain table: (row key, header, width).
+_EXPLAIN_COLUMNS: tuple[tuple[str, str, int], ...] = (
+    ("world", "world", 16), ("method", "method", 6), ("texture", "texture", 8),
+    ("surface", "surface", 8), ("contact_bearing_deg", "bearing", 7), ("field", "field", 9),
+    ("reported_min_s", "min_s", 6), ("first_warning_before_contact_s", "warn_ago", 8),
+    ("true_s_at_first_warning", "true_s", 6), ("masked_share", "masked", 6),
+    ("state_at_contact", "state", 8), ("heading_turn_deg", "turn", 6), ("cause", "cause", 0))
+
+
+def explain_table(rows: list[dict[str, Any]]) -> str:
+    """``--explain``: one line per collision, then the count of each cause."""
+    def cell(v: Any, width: int) -> str:
+        text = _fmt(v, ".2f") if isinstance(v, float) or v is None else str(v)
+        return f"{text:>{width}}" if width else text
+
+    head = " ".join(f"{h:>{w}}" if w else h for _, h, w in _EXPLAIN_COLUMNS)
+    lines = ["collisions explained:", head, "-" * len(head)]
+    lines += [" ".join(cell(r.get(k), w) for k, _, w in _EXPLAIN_COLUMNS) for r in rows]
+    causes: dict[str, int] = {}
+    for r in rows:
+        causes[r["cause"]] = causes.get(r["cause"], 0) + 1
+    lines.append("causes: " + (", ".join(f"{c} {n}" for c, n in causes.items()) or "none"))
     return "\n".join(lines)
 
 
@@ -118,6 +147,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--trajectories")
     if args.derotate:
         parts.append("--derotate")
+    if args.explain:
+        parts.append("--explain")
     for item in args.param:
         parts += ["-p", item]
     return " ".join(shlex.quote(p) for p in parts)
@@ -194,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = BenchmarkConfig(n_worlds=n, seed=args.seed, quick=args.quick, methods=methods,
                           episode=episode, overrides=overrides, algorithm=algorithm,
                           dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
-                          keep_trajectories=args.trajectories)
+                          keep_trajectories=args.trajectories, explain=args.explain)
 
     def log(msg: str) -> None:
         if not args.quiet:
@@ -213,6 +244,8 @@ def run(args: argparse.Namespace) -> int:
     report = benchmark(cfg, log=log, keep=kept, partial=write if args.json else None)
     report["command"] = command_line(args)
     print(table(report))
+    if args.explain:
+        print(explain_table(report["collisions_explained"]))
     if args.json:
         write(report)
         log(f"wrote {args.json}")

@@ -32,11 +32,12 @@ from ..dis import DIS_PRESETS, DisSettings
 from .dis_reference import default_dis_calibration_path, load_dis_calibration
 from .episode import (BENCHMARK_CONTROLLER, QUICK_TIME_LIMIT_S, STATES, Episode, EpisodeConfig,
                       run_episode)
-from .methods import ALL_METHODS, min_flow_angle, ring_fields
+from .explain import FieldView, explain_collision
+from .methods import ALL_METHODS, METHODS, min_flow_angle, ring_fields
 
 __all__ = ["FALLBACK_RING", "GOALS", "ISSUE_METHODS", "PAIRED_OUTCOMES", "BenchmarkConfig",
-           "benchmark", "benchmark_values", "goal_checks", "paired_comparison", "quick_config",
-           "summarise_method"]
+           "benchmark", "benchmark_values", "explain_collisions", "goal_checks",
+           "paired_comparison", "quick_config", "spl_of", "summarise_method"]
 
 #: The issue's methods (the JSON's ``methods`` keys; :data:`~.methods.METHODS` has one more,
 #: the diagnostic ``oracle_lateral``).
@@ -74,6 +75,7 @@ class BenchmarkConfig:
     dis_preset: str = "medium"
     goal_mm: float | None = None           # None: GOAL_MM (QUICK_GOAL_MM when quick)
     keep_trajectories: bool = False        # per-world trajectories (0.2 s steps) in the JSON
+    explain: bool = False                  # one row per collision: collisions_explained
 
     def __post_init__(self) -> None:
         if self.n_worlds < 1:
@@ -128,8 +130,31 @@ def _by_texture(episodes: Sequence[Episode]) -> dict[str, int]:
     return out
 
 
-def summarise_method(episodes: Sequence[Episode]) -> dict[str, Any]:
-    """One method's metrics over its episodes (docs/avoid.md, "Metrics")."""
+def spl_of(episodes: Sequence[Episode], goal_radius_mm: float) -> float:
+    """Success weighted by path length (Anderson et al. 2018): the mean over episodes of
+    ``S l / max(p, l)``, ``S`` success, ``p`` the path driven, ``l`` the straight distance from
+    the start to the goal circle -- shorter than the shortest free path (the straight line
+    collides by construction), so the figure is a lower bound, for every method alike."""
+    terms = [(e.start_distance_mm - goal_radius_mm) / max(e.path_mm, e.start_distance_mm
+                                                           - goal_radius_mm)
+             if e.reached else 0.0 for e in episodes]
+    return float(np.mean(terms)) if terms else math.nan
+
+
+def _by_kind(episodes: Sequence[Episode], kinds: Mapping[str, str]) -> dict[str, Any]:
+    """Success and collisions per world kind (``kinds``: world name -> kind)."""
+    out: dict[str, Any] = {}
+    for kind in dict.fromkeys(kinds.get(e.world, "?") for e in episodes):
+        mine = [e for e in episodes if kinds.get(e.world, "?") == kind]
+        out[kind] = {"episodes": len(mine), "success": sum(e.reached for e in mine),
+                     "collisions": sum(e.collided for e in mine)}
+    return out
+
+
+def summarise_method(episodes: Sequence[Episode], *, goal_radius_mm: float = 300.0,
+                     kinds: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """One method's metrics over its episodes (docs/avoid.md, "Metrics"); ``kinds`` (world
+    name -> kind) adds the split by world kind."""
     if not episodes:
         raise ValueError("no episodes to summarise")
     n = len(episodes)
@@ -148,6 +173,12 @@ def summarise_method(episodes: Sequence[Episode]) -> dict[str, Any]:
         "goal_rate": len(reached) / n,
         "goal_rate_ci95": list(wilson_interval(len(reached), n)),
         "timeout_rate": sum(not e.collided and not e.reached for e in episodes) / n,
+        "timeout_rate_ci95": list(wilson_interval(
+            sum(not e.collided and not e.reached for e in episodes), n)),
+        # the goal within the time limit without a collision (an episode ends at one)
+        "success_rate": len(reached) / n,
+        "success_rate_ci95": list(wilson_interval(len(reached), n)),
+        "spl": spl_of(episodes, goal_radius_mm),
         "mean_speed_mm_s": _mean([e.mean_speed_mm_s for e in episodes]),
         "min_clearance_mm": float(np.min(mins)),
         "median_min_clearance_mm": float(np.median(mins)),
@@ -161,6 +192,7 @@ def summarise_method(episodes: Sequence[Episode]) -> dict[str, Any]:
         # what was hit: a flow method cannot see a surface without texture at its resolution
         # (fabric's 2 % ripples, uniform), so the rate is split by the family hit
         "collisions_by_texture": _by_texture(episodes),
+        "by_kind": _by_kind(episodes, kinds or {}),
         "rejected_frames": sum(e.rejected for e in episodes),
         "masked_share": sum(e.masked for e in episodes)
         / max(1, sum(e.t_s.size for e in episodes)),
@@ -253,8 +285,11 @@ def benchmark(cfg: BenchmarkConfig, *, log: Callable[[str], Any] | None = None,
     ctrl = AvoidanceController(cfg.controller)
     episodes: dict[str, list[Episode]] = {m: [] for m in cfg.methods}
     per_world: list[dict[str, Any]] = []
+    worlds: dict[str, AvoidWorld] = {}        # kept to explain their collisions
     for i in range(cfg.n_worlds):
         world = courses.course(cfg.seed, i, goal_mm=cfg.world_goal_mm)
+        if cfg.explain:
+            worlds[world.name] = world
         got: dict[str, Episode] = {}
         for m in cfg.methods:
             e = run_episode(world, m, values, episode=cfg.episode, controller=ctrl,
@@ -273,15 +308,19 @@ def benchmark(cfg: BenchmarkConfig, *, log: Callable[[str], Any] | None = None,
                 f"clr {e.min_clearance_mm:.0f}" for m, e in got.items())
                 + f" ({sum(e.seconds for e in got.values()):.0f} s)")
         if partial is not None and i + 1 < cfg.n_worlds:
-            partial(_report(cfg, values, episodes, per_world, dis_cals, dis_path, t0, dis_flow))
-    return _report(cfg, values, episodes, per_world, dis_cals, dis_path, t0, dis_flow)
+            partial(_report(cfg, values, episodes, per_world, dis_cals, dis_path, t0, dis_flow,
+                            worlds))
+    return _report(cfg, values, episodes, per_world, dis_cals, dis_path, t0, dis_flow, worlds)
 
 
 def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
             episodes: Mapping[str, Sequence[Episode]], per_world: Sequence[dict[str, Any]],
             dis_cals: Mapping[str, LogisticCalibration] | None, dis_path: Path | None,
-            t0: float, dis_flow: DisSettings) -> dict[str, Any]:
-    blocks = {m: summarise_method(eps) for m, eps in episodes.items()}
+            t0: float, dis_flow: DisSettings,
+            worlds: Mapping[str, AvoidWorld]) -> dict[str, Any]:
+    kinds = {w["name"]: w["kind"] for w in per_world}
+    blocks = {m: summarise_method(eps, goal_radius_mm=cfg.episode.goal_radius_mm, kinds=kinds)
+              for m, eps in episodes.items()}
     rfs = ring_fields(values)
     choice = resolve_calibration(values, [rf.name for rf in rfs])
     settle = float(values["warmup_s"]) if cfg.episode.settle_s is None else cfg.episode.settle_s
@@ -314,7 +353,30 @@ def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
     # tti against every other method measured, on the same worlds
     paired = {f"tti_vs_{m}": paired_comparison(per_world, "tti", per_world, m)
               for m in blocks if m != "tti" and "tti" in blocks}
-    return {"worlds": len(per_world), "complete": len(per_world) == cfg.n_worlds,
-            "methods": blocks, "goals": goal_checks(blocks), "paired": paired,
-            "settings": settings, "per_world": list(per_world),
-            "seconds": time.perf_counter() - t0}
+    out = {"worlds": len(per_world), "complete": len(per_world) == cfg.n_worlds,
+           "methods": blocks, "goals": goal_checks(blocks), "paired": paired,
+           "settings": settings, "per_world": list(per_world),
+           "seconds": time.perf_counter() - t0}
+    if cfg.explain:
+        out["collisions_explained"] = explain_collisions(cfg, values, worlds, episodes)
+    return out
+
+
+def explain_collisions(cfg: BenchmarkConfig, values: Mapping[str, Any],
+                       worlds: Mapping[str, AvoidWorld],
+                       episodes: Mapping[str, Sequence[Episode]]) -> list[dict[str, Any]]:
+    """One :func:`~.explain.explain_collision` row per collision of a method that avoids."""
+    fields = [FieldView(rf.name, float(rf.azimuth_deg), rf.needs_translational_flow)
+              for rf in ring_fields(values)]
+    rows = []
+    for m, eps in episodes.items():
+        if not METHODS[m].avoids:
+            continue
+        for e in eps:
+            if e.collided and e.window is not None and e.hit is not None:
+                rows.append(explain_collision(
+                    worlds[e.world], m, e.hit, e.window, fields,
+                    warning_s=float(values["level_warning_s"]),
+                    min_flow_angle_deg=min_flow_angle(values),
+                    field_of_regard_deg=cfg.controller.field_of_regard_deg))
+    return rows

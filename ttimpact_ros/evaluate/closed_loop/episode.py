@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -25,6 +26,7 @@ from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.sensor import SensorModel, frame_rng
 
 from ..dis import DisSettings, single_cv2_thread
+from .explain import WINDOW_S, StepWindow
 from .methods import ALL_METHODS, METHODS, Method
 from .robot import Unicycle
 
@@ -141,6 +143,9 @@ class Episode:
     fps: float = 100.0
     #: what a collision hit: (surface name, texture family); None without a collision
     hit: tuple[str, str] | None = None
+    #: the last WINDOW_S s before a collision, with the estimates the controller got (for
+    #: :func:`~.explain.explain_collision`); None without a collision or estimates
+    window: StepWindow | None = None
 
     @property
     def time_s(self) -> float:
@@ -267,6 +272,12 @@ class _Drive:
         self.held_t = -math.inf
         self.fast_yaw_t = -math.inf          # last step the robot turned faster than the gate
         self.yaw_sign = 0.0                  # and which way (+1 left)
+        # the estimates the controller holds (the last it got) and whether the gate masked
+        # this step's, kept over the last WINDOW_S s with the poses to explain a collision
+        self.seen: list[DirectionEstimate] | None = None
+        self.seen_masked = False
+        self.recent: deque[tuple[Any, ...]] = deque(maxlen=max(1, int(round(WINDOW_S *
+                                                                            ep.fps))))
 
     def goal_distance_mm(self) -> float:
         gx, gy = self.world.goal_xy_mm
@@ -291,8 +302,12 @@ class _Drive:
                     if ep.gate_mode == "all" or wrap_deg(e.azimuth_deg) * self.yaw_sign < 0
                     else e for e in ests]
             self.masked += 1
+            self.seen_masked = True
+        else:
+            self.seen_masked = False
         if ests is not None:
             self.ctrl.update(t, ests)
+            self.seen = ests
         return self.ctrl.command(t)
 
     def steer(self, t: float, cmd: Command | None) -> tuple[Command, float]:
@@ -332,6 +347,9 @@ class _Drive:
                          ("h", robot.heading_rad), ("v", robot.v_m_s), ("c", clear),
                          ("s", _STATE_INDEX.get(cmd.state, 0))):
             self.rec[key].append(val)
+        if self.seen is not None:
+            self.recent.append((t + dt, robot.x_mm, robot.y_mm, robot.heading_rad, robot.v_m_s,
+                                cmd.state, self.seen, self.seen_masked))
         if clear < 0.0:
             self.collided = True
         elif self.goal_distance_mm() <= self.ep.goal_radius_mm:
@@ -348,4 +366,15 @@ class _Drive:
                        rejected=int(rejected), masked=self.masked, seconds=seconds,
                        seconds_by_part=parts, fps=self.ep.fps,
                        hit=nearest_surface(self.world, robot.x_mm, robot.y_mm)
-                       if self.collided else None)
+                       if self.collided else None,
+                       window=self._window() if self.collided and self.recent else None)
+
+    def _window(self) -> StepWindow:
+        rows = list(self.recent)
+        cols = list(zip(*rows))
+        est = [[(e.time_to_impact_s, e.level, e.confidence) for e in ests] for ests in cols[6]]
+        arr = np.asarray(est, float)                       # (steps, fields, 3)
+        return StepWindow(np.asarray(cols[0]), np.asarray(cols[1]), np.asarray(cols[2]),
+                          np.asarray(cols[3]), np.asarray(cols[4]), list(cols[5]),
+                          arr[:, :, 0], arr[:, :, 1].astype(int), arr[:, :, 2],
+                          np.asarray(cols[7], bool))

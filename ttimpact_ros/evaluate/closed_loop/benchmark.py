@@ -21,6 +21,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration
+from ttimpact_ros.core.geometry import N_COLS
 from ttimpact_ros.core.statistics import mcnemar_exact, wilson_interval
 from ttimpact_ros.processing.avoidance import AvoidanceConfig, AvoidanceController
 from ttimpact_ros.processing.estimation import resolve_calibration
@@ -366,7 +367,9 @@ def explain_collisions(cfg: BenchmarkConfig, values: Mapping[str, Any],
                        worlds: Mapping[str, AvoidWorld],
                        episodes: Mapping[str, Sequence[Episode]]) -> list[dict[str, Any]]:
     """One :func:`~.explain.explain_collision` row per collision of a method that avoids."""
-    fields = [FieldView(rf.name, float(rf.azimuth_deg), rf.needs_translational_flow)
+    # a working-image column spans 360 / N_COLS deg of azimuth
+    fields = [FieldView(rf.name, float(rf.azimuth_deg), rf.needs_translational_flow,
+                        float(getattr(rf, "width_px", 0)) * 360.0 / N_COLS)
               for rf in ring_fields(values)]
     rows = []
     for m, eps in episodes.items():

@@ -9,7 +9,7 @@ For a collision the row names:
   the field that should have warned -- the one the method reads closest to that bearing
   (a looming field for the frontal cone, never a field it blanks at the heading or tail);
 * what that field reported in the window: the shortest seconds, the first WARNING (or
-  ALERT) and how long before contact it came, the true ``L / v`` along the field then, the
+  ALERT) and how long before contact it came, the true ``L / v`` in its window then, the
   share of frames it was UNKNOWN and the share masked by the turning gate, its mean
   confidence;
 * the controller: the share of each state in the window, the state at the first warning and
@@ -66,12 +66,14 @@ _SCAN_STEP_DEG: float = 1.0
 
 @dataclass(frozen=True)
 class FieldView:
-    """One field as the method reads it: its name, azimuth (deg from the heading) and
-    whether it measures translational flow (a ring field) or expansion (a looming one)."""
+    """One field as the method reads it: its name, azimuth (deg from the heading), whether
+    it measures translational flow (a ring field) or expansion (a looming one), and its
+    window's width (deg of azimuth)."""
 
     name: str
     azimuth_deg: float
     translational: bool
+    width_deg: float = 0.0
 
 
 @dataclass
@@ -118,16 +120,19 @@ def _field_for(bearing_deg: float, fields: Sequence[FieldView],
     return min(pool, key=lambda j: abs(wrap_deg(fields[j].azimuth_deg - bearing_deg)))
 
 
-def _true_s(world: AvoidWorld, w: StepWindow, azimuth_deg: float, height_mm: float
-            ) -> np.ndarray:
-    """``L / v`` along a field's azimuth at each step of the window (+inf when not moving)."""
+def _true_s(world: AvoidWorld, w: StepWindow, f: FieldView, height_mm: float) -> np.ndarray:
+    """``L / v`` of the nearest surface inside a field's window (its azimuth span, sampled
+    every :data:`_SCAN_STEP_DEG`) at each step of the window; +inf when not moving. The
+    window, not the centre ray: a post can pass through a window beside its centre."""
+    half = 0.5 * f.width_deg
+    offsets = np.arange(-half, half + 1e-9, _SCAN_STEP_DEG) if half > 0 else np.zeros(1)
     out = np.full(w.t_s.size, math.inf)
     for k in range(w.t_s.size):
         v = float(w.v_m_s[k]) * 1000.0
         if v > 0:
-            out[k] = world.scene.range_at(float(w.x_mm[k]), float(w.y_mm[k]),
-                                          math.degrees(float(w.heading_rad[k])) + azimuth_deg,
-                                          height_mm) / v
+            h = math.degrees(float(w.heading_rad[k])) + f.azimuth_deg
+            out[k] = min(world.scene.range_at(float(w.x_mm[k]), float(w.y_mm[k]), h + o,
+                                              height_mm) for o in offsets) / v
     return out
 
 
@@ -161,7 +166,7 @@ def explain_collision(world: AvoidWorld, method: str, hit: tuple[str, str], wind
     tti, level = window.tti_s[:, j], window.level[:, j]
     warned = np.flatnonzero((level != LEVEL_UNKNOWN) & (tti <= warning_s))
     first = int(warned[0]) if warned.size else None
-    truth = _true_s(world, window, f.azimuth_deg, height)
+    truth = _true_s(world, window, f, height)
     t_contact = float(window.t_s[last])
     # where the contact point lay when the window opened, and how the robot turned since
     start_bearing = wrap_deg(math.degrees(math.atan2(point[1] - float(window.y_mm[0]),

@@ -23,7 +23,7 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
-from ttimpact_ros.processing.avoidance import DirectionEstimate, level_of, wrap_deg
+from ttimpact_ros.processing.avoidance import DirectionEstimate, level_of
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, field_in_flow_gap,
                                                 level_thresholds)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
@@ -47,12 +47,6 @@ def ring_fields(values: Mapping[str, Any]) -> list[BaseReceptiveField]:
 def min_flow_angle(values: Mapping[str, Any]) -> float:
     """The heading/tail exclusion (deg): the processor's ``min_flow_angle_deg``."""
     return float(values["min_flow_angle_deg"])
-
-
-def _blind(azimuth_deg: float, min_angle_deg: float) -> bool:
-    """Within ``min_angle_deg`` of the heading or the tail: no translational flow."""
-    a = abs(wrap_deg(azimuth_deg))
-    return a <= min_angle_deg or a >= 180.0 - min_angle_deg
 
 
 def dis_transfer(flow: float, azimuth_deg: float, floor: float) -> float:
@@ -178,7 +172,9 @@ class OracleMethod(Method):
         self.fields = ring_fields(values)
         self.levels = level_thresholds(values)
         angle = min_flow_angle(values)
-        self.blind = [self.lateral and _blind(rf.azimuth_deg, angle) for rf in self.fields]
+        # the processor's rule: a ring field in the heading/tail gap has no translational
+        # flow to measure, a looming field measures expansion there and keeps its truth
+        self.blind = [self.lateral and field_in_flow_gap(rf, angle) for rf in self.fields]
         self.height_mm = float(PanoramicCamera().height_mm)
 
     def estimates(self, t_s: float, raw: np.ndarray | None, yaw_rad: float | None,
@@ -202,7 +198,9 @@ class OracleMethod(Method):
 
 
 class LateralOracleMethod(OracleMethod):
-    """``oracle_lateral``: the oracle with the heading and tail fields blanked (NaN)."""
+    """``oracle_lateral``: the oracle in the fields a flow method reads -- the ring fields
+    at the heading and the tail blanked (NaN), as the processor blanks them; the looming
+    field keeps its truth."""
 
     lateral = True
 

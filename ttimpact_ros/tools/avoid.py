@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="tti and dis: compensate the robot's own rotation with its "
                              "heading (a perfect gyro) instead of only masking it; combine "
                              "with --gate off")
+    parser.add_argument("--memory", action="store_true",
+                        help="the controller also considers an obstacle memory (what the "
+                             "fields saw, moved by the robot's odometry; "
+                             "processing/obstacle_memory.py) read ahead within +/-45 deg")
     add_processor_and_dis_arguments(parser)
     parser.add_argument("--explain", action="store_true",
                         help="one row per collision: the surface, the field that should have "
@@ -149,6 +153,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--derotate")
     if args.explain:
         parts.append("--explain")
+    if args.memory:
+        parts.append("--memory")
     for item in args.param:
         parts += ["-p", item]
     return " ".join(shlex.quote(p) for p in parts)
@@ -216,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
     limit = args.time_limit if args.time_limit is not None else (
         QUICK_TIME_LIMIT_S if args.quick else TIME_LIMIT_S)
     episode = EpisodeConfig(fps=args.fps, time_limit_s=limit, body_radius_mm=args.body_radius,
-                            gate_mode=args.gate, derotate=args.derotate)
+                            gate_mode=args.gate, derotate=args.derotate, memory=args.memory)
     overrides, algorithm = overrides_from_args(args)
     if "tti" in methods:
         values = benchmark_values(overrides, algorithm)

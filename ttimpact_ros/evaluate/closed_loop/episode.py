@@ -18,7 +18,8 @@ import numpy as np
 from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, wrap_deg)
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN
+from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, level_thresholds
+from ttimpact_ros.processing.obstacle_memory import ObstacleMemory
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.clearance import clearance_mm
 from ttimpact_ros.sim.courses import AvoidWorld, nearest_surface
@@ -53,6 +54,9 @@ GATE_MODES: tuple[str, ...] = ("all", "side", "off")
 _STATE_INDEX: dict[str, int] = {s: i for i, s in enumerate(STATES)}
 #: Severity of the manoeuvres a held one yields only to (``failsafe`` overrides both).
 _SEVERITY: dict[str, int] = {"turn": 1, "stop": 2}
+#: Directions the obstacle memory is read in (``EpisodeConfig.memory``): the benchmark
+#: controller's field of regard, every 11.25 deg (each reads a sector as wide).
+MEMORY_AZIMUTHS_DEG: tuple[float, ...] = tuple(-45.0 + 11.25 * k for k in range(9))
 
 
 @dataclass(frozen=True)
@@ -72,6 +76,7 @@ class EpisodeConfig:
     gate_settle_s: float = 0.15            # ... and this long after
     gate_mode: str = "all"                 # "all" fields, the "side" the turn adds flow to, "off"
     derotate: bool = False                 # tti, dis: the heading with each frame (a perfect gyro)
+    memory: bool = False                   # an obstacle memory on the robot's (perfect) odometry
     max_accel_m_s2: float = 1.0
     max_yaw_accel_rad_s2: float = 4.0
 
@@ -229,7 +234,7 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
     ctrl = controller if controller is not None else AvoidanceController(
         controller_config if controller_config is not None else BENCHMARK_CONTROLLER)
     ctrl.reset()
-    run = _Drive(world, ep, ctrl)
+    run = _Drive(world, ep, ctrl, level_thresholds(values))
     start_dist = run.goal_distance_mm()
     kind = METHODS[method]
     renderer = Renderer(world) if kind.rendered else None
@@ -258,9 +263,10 @@ class _Drive:
     """The state of one episode's loop: the robot, the turning mask, the manoeuvre being
     held, the last avoiding manoeuvre, and the per-step record."""
 
-    def __init__(self, world: AvoidWorld, ep: EpisodeConfig,
-                 ctrl: AvoidanceController) -> None:
-        self.world, self.ep, self.ctrl = world, ep, ctrl
+    def __init__(self, world: AvoidWorld, ep: EpisodeConfig, ctrl: AvoidanceController,
+                 levels: tuple[float, float, float]) -> None:
+        self.world, self.ep, self.ctrl, self.levels = world, ep, ctrl, levels
+        self.memory = ObstacleMemory() if ep.memory else None
         self.robot = Unicycle(world.start.x_mm, world.start.y_mm, world.start.heading_rad,
                               max_accel_m_s2=ep.max_accel_m_s2,
                               max_yaw_accel_rad_s2=ep.max_yaw_accel_rad_s2)
@@ -306,9 +312,21 @@ class _Drive:
         else:
             self.seen_masked = False
         if ests is not None:
+            if self.memory is not None:
+                ests = self._with_memory(t, ests)
             self.ctrl.update(t, ests)
             self.seen = ests
         return self.ctrl.command(t)
+
+    def _with_memory(self, t: float, ests: list[DirectionEstimate]
+                     ) -> list[DirectionEstimate]:
+        """The live estimates and, after them, the memory's in :data:`MEMORY_AZIMUTHS_DEG`
+        (the memory moved by the odometry of step ``t``, then given the live ones)."""
+        mem, robot = self.memory, self.robot
+        assert mem is not None
+        mem.move(t, robot.x_mm / 1000.0, robot.y_mm / 1000.0, robot.heading_rad)
+        mem.add(t, ests, robot.v_m_s)
+        return list(ests) + mem.estimates(t, robot.v_m_s, MEMORY_AZIMUTHS_DEG, self.levels)
 
     def steer(self, t: float, cmd: Command | None) -> tuple[Command, float]:
         """The command to apply at ``t`` (a manoeuvre held for ``hold_s``) and its yaw rate

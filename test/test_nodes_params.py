@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 import yaml
 
 from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, preset
+from ttimpact_ros.nodes.node_params import REPLAY_PARAMS, ReplaySettings
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_SCHEMA, check_processor_consistency,
                                             processor_defaults, yaml_value)
 from ttimpact_ros.tools.parameter_files import processor_yaml
@@ -242,3 +244,9 @@ def test_debug_stage_images_switch_on_live(live, feeder):
     m = stage.messages[-1]
     assert (m.encoding, m.width, m.height) == ("32FC1", 180, 36)
     assert probe.set_parameters(NODE, {"publish_stages": False})[0].successful
+
+
+def test_the_replay_settings_mirror_the_replay_parameters() -> None:
+    assert [f.name for f in fields(ReplaySettings)] == [p.name for p in REPLAY_PARAMS]
+    s = ReplaySettings.from_values({p.name: p.default for p in REPLAY_PARAMS})
+    assert s.pace == "rate" and s.rate_factor == 1.0 and s.wait_for_subscriber is True

@@ -4,6 +4,9 @@ import). The processor's are :mod:`ttimpact_ros.processing.processor_schema`; al
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
+
 from ttimpact_ros.io.topics import ESTIMATE_TOPIC, ODOM_TOPIC
 from ttimpact_ros.processing.avoidance import AvoidanceConfig
 from ttimpact_ros.processing.processor_schema import NodeParam
@@ -87,6 +90,34 @@ REPLAY_PARAMS: tuple[NodeParam, ...] = (
     _b("shutdown_on_end", False, "exit (code 0) at the end of the source instead of idling",
        read_only=True),
 )
+
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    """The replay node's parameters (:data:`REPLAY_PARAMS`, one field each, same names),
+    typed; the node takes a new snapshot when a live change arrives, so a frame is published
+    with one consistent set."""
+
+    source: str
+    bag_topic: str
+    frame_id: str
+    pace: str
+    rate_factor: float
+    lockstep_topic: str
+    lockstep_timeout_s: float
+    loop: bool
+    max_frames: int
+    restamp: bool
+    publish_clock: bool
+    start_delay_s: float
+    wait_for_subscriber: bool
+    shutdown_on_end: bool
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> "ReplaySettings":
+        return cls(**{f.name: values[f.name] for f in fields(cls)})
+
 
 UNWRAP_PARAMS: tuple[NodeParam, ...] = (
     _s("lens_file", "", "lens calibration YAML of the annular frames ('' = config/lens.yaml); "

@@ -42,7 +42,7 @@ from ttimpact_ros.io.image_codec import array_to_image_fields
 from ttimpact_ros.io.sources import open_source
 
 from . import qos
-from .node_params import REPLAY_PARAMS
+from .node_params import REPLAY_PARAMS, ReplaySettings
 from .param_bridge import ParamBridge
 from .spin import run_node
 
@@ -119,19 +119,20 @@ class ReplayNode(Node):
         super().__init__(node_name, **kwargs)
         self._sink = sink
         self.params = ParamBridge(self, REPLAY_PARAMS)
-        v = self.params.values
-        self._frames = frames if frames is not None else open_frames(v["source"],
-                                                                     v["bag_topic"])
+        #: the parameters in force (a new snapshot after each live change)
+        self.settings = ReplaySettings.from_values(self.params.values)
+        v = self.settings
+        self._frames = frames if frames is not None else open_frames(v.source, v.bag_topic)
         self._pub = self.create_publisher(Image, qos.IMAGE_TOPIC, qos.reliable_qos(10),
                                           qos_overriding_options=qos.overridable())
         self._pub_clock = (self.create_publisher(Clock, "/clock", qos.reliable_qos(10),
                                                  qos_overriding_options=qos.overridable())
-                           if v["publish_clock"] else None)
+                           if v.publish_clock else None)
         self._pub_eof = self.create_publisher(UInt64, EOF_TOPIC, qos.latched_qos())
         self._ack = threading.Condition()
         self._acked_stamp: tuple[int, int] | None = None
         # always subscribed: ``pace`` may change to lockstep live
-        self.create_subscription(TimeToImpactArray, v["lockstep_topic"], self._on_ack,
+        self.create_subscription(TimeToImpactArray, v.lockstep_topic, self._on_ack,
                                  qos.reliable_qos(10))
         self.published = 0
         self.ack_timeouts = 0
@@ -157,16 +158,17 @@ class ReplayNode(Node):
         return True
 
     def _limit_reached(self) -> bool:
-        limit = self.params["max_frames"]
+        limit = self.settings.max_frames
         return bool(limit) and self.published >= limit
 
     def _lockstep(self, stamp: Any) -> None:
-        if not self._wait_ack(stamp, self.params["lockstep_timeout_s"]):
+        s = self.settings
+        if not self._wait_ack(stamp, s.lockstep_timeout_s):
             self.ack_timeouts += 1
             self.get_logger().warning(
-                f"lockstep: no estimate on '{self.params['lockstep_topic']}' for the frame "
+                f"lockstep: no estimate on '{s.lockstep_topic}' for the frame "
                 f"stamped {stamp.sec}.{stamp.nanosec:09d} within "
-                f"{self.params['lockstep_timeout_s']:g} s ({self.ack_timeouts} so far); "
+                f"{s.lockstep_timeout_s:g} s ({self.ack_timeouts} so far); "
                 "sending the next frame", throttle_duration_sec=5.0)
 
     def _sleep_until(self, deadline: float) -> None:
@@ -178,10 +180,10 @@ class ReplayNode(Node):
 
     def _run(self) -> None:
         log = self.get_logger()
-        v = self.params.values
+        v = self.settings          # the read-only parameters: a later snapshot keeps them
         try:
-            self._sleep_until(time.perf_counter() + v["start_delay_s"])
-            if v["wait_for_subscriber"] and self._sink is None:
+            self._sleep_until(time.perf_counter() + v.start_delay_s)
+            if v.wait_for_subscriber and self._sink is None:
                 while not self._stop.is_set() and self._pub.get_subscription_count() == 0:
                     time.sleep(0.02)
             offset = 0.0
@@ -189,21 +191,21 @@ class ReplayNode(Node):
             while not self._stop.is_set() and not self._limit_reached():
                 n, t_first, t_last, period = self._play_once(offset)
                 if n == 0:
-                    log.error(f"source '{v['source']}' holds no frames")
+                    log.error(f"source '{v.source}' holds no frames")
                     break
                 loops += 1
-                if not self.params["loop"]:
+                if not self.settings.loop:
                     break
                 offset += (t_last - t_first) + period
             if not self._stop.is_set():
-                log.info(f"end of file: '{v['source']}' ({self.published} frames published, "
+                log.info(f"end of file: '{v.source}' ({self.published} frames published, "
                          f"{loops} pass{'es' if loops != 1 else ''})")
                 self._pub_eof.publish(UInt64(data=self.published))
         except Exception as exc:  # noqa: BLE001 - report, do not hang silently
             log.error(f"replay failed: {exc!r}")
         finally:
             self.finished.set()
-            if v["shutdown_on_end"] and not self._stop.is_set():
+            if v.shutdown_on_end and not self._stop.is_set():
                 time.sleep(0.5)  # let reliable delivery finish
                 try:
                     self.context.try_shutdown()
@@ -219,26 +221,27 @@ class ReplayNode(Node):
         for t, frame in self._frames():
             if self._stop.is_set() or self._limit_reached():
                 break
-            p = self.params
-            if p.has_pending:
-                p.take_pending()
+            if self.params.has_pending:
+                self.params.take_pending()
+                self.settings = ReplaySettings.from_values(self.params.values)
+            p = self.settings
             t = float(t)
             if n == 0:
                 t_first = t
             elif t > t_last:
                 period = t - t_last
             t_last = t
-            pace = p["pace"]
+            pace = p.pace
             if pace == "rate":
                 now = time.perf_counter()
                 if wall0 is None or (rec0 is not None and
-                                     now - (wall0 + (t - rec0) / p["rate_factor"]) > 1.0):
+                                     now - (wall0 + (t - rec0) / p.rate_factor) > 1.0):
                     wall0, rec0 = now, t
-                self._sleep_until(wall0 + (t - rec0) / p["rate_factor"])
+                self._sleep_until(wall0 + (t - rec0) / p.rate_factor)
             elif pace == "lockstep" and last_stamp is not None:
                 self._lockstep(last_stamp)
-            header = Header(frame_id=p["frame_id"] or DEFAULT_FRAME_ID,
-                            stamp=to_stamp(time.time()) if p["restamp"]
+            header = Header(frame_id=p.frame_id or DEFAULT_FRAME_ID,
+                            stamp=to_stamp(time.time()) if p.restamp
                             else to_stamp(t + offset))
             if self._pub_clock is not None:
                 self._pub_clock.publish(Clock(clock=to_stamp(t + offset)))
@@ -246,7 +249,7 @@ class ReplayNode(Node):
             last_stamp = header.stamp
             n += 1
             self.published += 1
-        if self.params["pace"] == "lockstep" and last_stamp is not None:
+        if self.settings.pace == "lockstep" and last_stamp is not None:
             self._lockstep(last_stamp)
         return n, t_first, t_last, period
 

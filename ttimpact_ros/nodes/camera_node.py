@@ -53,7 +53,7 @@ from ttimpact_ros.io.sources import open_source
 from ttimpact_ros.io.topics import CMD_VEL_TOPIC
 
 from . import qos
-from .node_params import CAMERA_PARAMS
+from .node_params import CAMERA_PARAMS, CameraSettings
 from .param_bridge import ParamBridge
 from .replay_node import publish_image, to_stamp
 from .spin import run_node
@@ -291,6 +291,8 @@ class CameraNode(LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._sink = sink
         self.params = ParamBridge(self, CAMERA_PARAMS)
+        #: the parameters in force (a new snapshot at the frame boundary after a live change)
+        self.settings = CameraSettings.from_values(self.params.values)
         self._device: Any = None
         self._pub: Any = None
         self._thread: threading.Thread | None = None
@@ -304,10 +306,10 @@ class CameraNode(LifecycleNode):
                                            qos.reliable_qos(10))
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         self._window = (time.monotonic(), 0)
-        v = self.params.values
+        v = self.settings
         self.robot: UnicycleRobot | None = None
         self._cmd_sub = self._odom_pub = None
-        if not v["device"] and v["sim_motion"] == "cmd_vel":
+        if not v.device and v.sim_motion == "cmd_vel":
             # lazy: start-up time -- only the simulator's closed loop needs its world
             from ttimpact_ros.sim.clearance import clearance_mm
             from ttimpact_ros.sim.world_table import LIVE_WORLD, drive_world
@@ -316,17 +318,17 @@ class CameraNode(LifecycleNode):
             start = world.path().pose(0.0)
             scene = world.scene(0)
             self.robot = UnicycleRobot(start.x_mm, start.y_mm, start.heading_rad,
-                                       timeout_s=v["cmd_vel_timeout_s"],
-                                       max_speed_m_s=v["sim_max_speed_m_s"],
-                                       max_yaw_rate_rad_s=v["sim_max_yaw_rate_rad_s"],
+                                       timeout_s=v.cmd_vel_timeout_s,
+                                       max_speed_m_s=v.sim_max_speed_m_s,
+                                       max_yaw_rate_rad_s=v.sim_max_yaw_rate_rad_s,
                                        clearance_mm=lambda x, y: clearance_mm(scene, x, y),
-                                       radius_mm=v["sim_robot_radius_m"] * 1000.0)
+                                       radius_mm=v.sim_robot_radius_m * 1000.0)
             self._cmd_sub = self.create_subscription(Twist, CMD_VEL_TOPIC, self._on_cmd_vel,
                                                      qos.reliable_qos(10))
-        if not v["device"] and v["sim_odom_topic"]:
-            self._odom_pub = self.create_publisher(Odometry, v["sim_odom_topic"],
+        if not v.device and v.sim_odom_topic:
+            self._odom_pub = self.create_publisher(Odometry, v.sim_odom_topic,
                                                    qos.reliable_qos(10))
-        if self.params["autostart"]:
+        if v.autostart:
             self.trigger_configure()
             self.trigger_activate()
 
@@ -368,24 +370,24 @@ class CameraNode(LifecycleNode):
 
     # -- device ----------------------------------------------------------------------------
     def _open_device(self) -> bool:
-        v = self.params.values
+        v = self.settings
         with self._lock:
             if self._device is not None:
                 return True
             try:
-                if v["device"]:
-                    self._device = OpenCVDevice(v["device"], width=v["width"],
-                                                height=v["height"], fps=v["rate_hz"],
-                                                bits=v["bits"])
+                if v.device:
+                    self._device = OpenCVDevice(v.device, width=v.width,
+                                                height=v.height, fps=v.rate_hz,
+                                                bits=v.bits)
                 else:
-                    self._device = SimDevice(v["sim_spec"], rate_hz=v["rate_hz"],
-                                             bits=v["bits"], output=v["sim_output"],
+                    self._device = SimDevice(v.sim_spec, rate_hz=v.rate_hz,
+                                             bits=v.bits, output=v.sim_output,
                                              robot=self.robot)
-                self.get_logger().info(f"camera opened: {v['device'] or v['sim_spec']}")
+                self.get_logger().info(f"camera opened: {v.device or v.sim_spec}")
                 self._last_error = ""
                 return True
             except (DeviceError, OSError, ValueError) as exc:
-                self._report(f"{exc}; retrying every {v['retry_period_s']:g} s")
+                self._report(f"{exc}; retrying every {v.retry_period_s:g} s")
                 return False
 
     def _close_device(self) -> None:
@@ -412,7 +414,7 @@ class CameraNode(LifecycleNode):
         while self._run.is_set():
             if self._device is None and not self._open_device():
                 self._run.wait(0)  # allow a prompt stop
-                deadline = time.monotonic() + self.params["retry_period_s"]
+                deadline = time.monotonic() + self.settings.retry_period_s
                 while self._run.is_set() and time.monotonic() < deadline:
                     time.sleep(0.02)
                 continue
@@ -422,7 +424,7 @@ class CameraNode(LifecycleNode):
                 self._report(f"camera lost: {exc}")
                 self._close_device()
                 continue
-            header = Header(stamp=to_stamp(t), frame_id=self.params["frame_id"])
+            header = Header(stamp=to_stamp(t), frame_id=self.settings.frame_id)
             pub = self._pub
             if pub is not None and self._run.is_set():
                 publish_image(pub, self._sink, header, frame)
@@ -430,6 +432,7 @@ class CameraNode(LifecycleNode):
                 self._publish_odometry(header)
             if self.params.has_pending:
                 self.params.take_pending()
+                self.settings = CameraSettings.from_values(self.params.values)
 
     # -- simulated robot -------------------------------------------------------------------
     def _on_cmd_vel(self, msg: Twist) -> None:
@@ -459,7 +462,7 @@ class CameraNode(LifecycleNode):
         rate = (self.published - n0) / max(1e-6, now - t0)
         self._window = (now, self.published)
         st = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: camera",
-                              hardware_id=self.params["device"] or "simulator")
+                              hardware_id=self.settings.device or "simulator")
         if self._last_error:
             st.level, st.message = DiagnosticStatus.ERROR, self._last_error
         elif self._state != "active":

@@ -60,6 +60,35 @@ CAMERA_PARAMS: tuple[NodeParam, ...] = (
        read_only=True),
 )
 
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    """The camera node's parameters (:data:`CAMERA_PARAMS`, one field each, same names),
+    typed; a new snapshot is taken at the frame boundary after a live change."""
+
+    device: str
+    frame_id: str
+    rate_hz: float
+    width: int
+    height: int
+    bits: int
+    retry_period_s: float
+    autostart: bool
+    sim_output: str
+    sim_spec: str
+    sim_motion: str
+    cmd_vel_timeout_s: float
+    sim_max_speed_m_s: float
+    sim_max_yaw_rate_rad_s: float
+    sim_robot_radius_m: float
+    sim_odom_topic: str
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> "CameraSettings":
+        return cls(**{f.name: values[f.name] for f in fields(cls)})
+
+
 REPLAY_PARAMS: tuple[NodeParam, ...] = (
     _s("source", "", "frame source: binary recording, bag directory/file or video",
        read_only=True),

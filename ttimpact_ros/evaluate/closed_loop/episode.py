@@ -321,7 +321,9 @@ class _Drive:
     def _with_memory(self, t: float, ests: list[DirectionEstimate]
                      ) -> list[DirectionEstimate]:
         """The live estimates and, after them, the memory's in :data:`MEMORY_AZIMUTHS_DEG`
-        (the memory moved by the odometry of step ``t``, then given the live ones)."""
+        (the memory moved by the odometry of step ``t``, then given the live ones), its times
+        at the current speed like the live ones' (docs/avoid.md, "The obstacle memory": not
+        the default, and why)."""
         mem, robot = self.memory, self.robot
         assert mem is not None
         mem.move(t, robot.x_mm / 1000.0, robot.y_mm / 1000.0, robot.heading_rad)

@@ -73,13 +73,28 @@ def test_reproduce_cli(tiny_manifest, tmp_path, capsys) -> None:
     assert (untuned["gadj"] == doc["algorithms"]["2"]["gadj"]) == \
         (preset(2) == preset(2, tuned=False))
     assert "- #2: untuned schema defaults" in (tmp_path / "u" / "report.md").read_text()
-    assert _cli("reproduce", "--grid", "quick", "--out", tmp_path / "x",
-                "--algorithms", "5") == 2
+    assert _cli("reproduce", "--manifest", tiny_manifest, "--out", tmp_path / "x",
+                "--algorithms", "7") == 2
+    assert "--algorithms: 7 not in 1, 2, 3, 4, 5, dis" in capsys.readouterr().err
     bad = tmp_path / "bad.yaml"
     bad.write_text("lmc_gain: 5.0\nnot_a_param: 1\n")
     assert _cli("reproduce", "--manifest", tiny_manifest, "--out", tmp_path / "y",
                 "--params", f"4={bad}") == 2
     assert "not_a_param" in capsys.readouterr().err
+
+
+def test_reproduce_runs_its_default_algorithm_set(tiny_manifest, tmp_path, capsys) -> None:
+    """Every method of the report (the paper's #1-#4, our #5 -- the processor's default --
+    and DIS), as ``ttimpact reproduce`` runs them without --algorithms."""
+    from ttimpact_ros.evaluate.report import METHODS
+
+    out = tmp_path / "all"
+    assert _cli("reproduce", "--manifest", tiny_manifest, "--out", out, "--no-figures",
+                "--jobs", "1", "--warmup-s", "1", "--no-progress") == 0
+    doc = json.loads((out / "report.json").read_text())
+    assert set(doc["algorithms"]) == set(METHODS) and "5" in METHODS
+    assert all(math.isfinite(r["gadj"]) for r in doc["algorithms"].values())
+    assert "| #5 |" in capsys.readouterr().out
 
 
 def test_calibrate_from_report_writes_a_file_the_processor_uses(report, tmp_path) -> None:

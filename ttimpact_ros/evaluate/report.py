@@ -71,6 +71,10 @@ PAPER_TABLE4: dict[float, dict[str, tuple[float, float, float]]] = {
 FIG11_BACKGROUNDS: tuple[str, ...] = ("black", "orange", "white")
 
 
+#: Evaluation order, slowest first (measured on the quick grid: #3 and #4/#5 run every stage).
+_SLOWEST_FIRST: dict[str, int] = {"3": 0, "4": 1, "5": 1, DIS: 2, "2": 3, "1": 4}
+
+
 def _evaluate_one(job: tuple[GridEvaluation, str, Mapping[str, Any] | None]) -> dict[str, Any]:
     ev, algo, params = job
     cv2.setNumThreads(1)  # one process per evaluation: OpenCV threads would oversubscribe
@@ -152,8 +156,8 @@ def reproduce(ev: GridEvaluation, out_dir: str | os.PathLike[str], *,
         raise ValueError(f"unknown algorithm(s) {unknown}; choose from {', '.join(METHODS)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    # slowest first, so two workers finish together
-    order = sorted(algos, key=lambda a: {"3": 0, "4": 1, DIS: 2, "2": 3, "1": 4}[a])
+    # slowest first, so two workers finish together (a method not ranked: first)
+    order = sorted(algos, key=lambda a: _SLOWEST_FIRST.get(a, -1))
     jobs_list = [(ev, a, params.get(a)) for a in order]
     results: dict[str, dict[str, Any]] = {}
     if jobs > 1 and len(jobs_list) > 1:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, preset
+from ttimpact_ros.core.schema import ALGORITHMS, SCHEMA, preset, typed_settings
 from ttimpact_ros.nodes.node_params import (CAMERA_PARAMS, REPLAY_PARAMS, CameraSettings,
                                             ReplaySettings)
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_SCHEMA, check_processor_consistency,
@@ -249,10 +249,10 @@ def test_debug_stage_images_switch_on_live(live, feeder):
 
 def test_the_node_settings_mirror_the_node_parameters() -> None:
     assert [f.name for f in fields(ReplaySettings)] == [p.name for p in REPLAY_PARAMS]
-    s = ReplaySettings.from_values({p.name: p.default for p in REPLAY_PARAMS})
+    s = typed_settings(ReplaySettings, {p.name: p.default for p in REPLAY_PARAMS})
     assert s.pace == "rate" and s.rate_factor == 1.0 and s.wait_for_subscriber is True
     assert [f.name for f in fields(CameraSettings)] == [p.name for p in CAMERA_PARAMS]
-    c = CameraSettings.from_values({p.name: p.default for p in CAMERA_PARAMS})
+    c = typed_settings(CameraSettings, {p.name: p.default for p in CAMERA_PARAMS})
     assert c.rate_hz == 100.0 and c.sim_spec == "posts" and c.autostart is True
     with pytest.raises(KeyError):
-        CameraSettings.from_values({})
+        typed_settings(CameraSettings, {})

@@ -23,8 +23,8 @@ parameters, ``reproduce`` and the docs all follow from the same place.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, Iterable, Iterator, Mapping, TypeVar
 
 from . import tuned as tuned_module
 from .backend import STAGE_ORDER
@@ -299,6 +299,16 @@ def preset(algorithm: int, *, tuned: bool = True) -> dict[str, Any]:
     if tuned:
         values.update(tuned_values(algorithm))
     return values
+
+
+_Settings = TypeVar("_Settings")
+
+
+def typed_settings(cls: type[_Settings], values: Mapping[str, Any]) -> _Settings:
+    """The frozen dataclass ``cls`` with each field read from ``values`` under its own name:
+    typed settings built once from (validated) parameter values; ``KeyError`` names a
+    parameter the values lack."""
+    return cls(**{f.name: values[f.name] for f in fields(cls)})  # type: ignore[arg-type]
 
 
 #: Parameters that were renamed: old name -> new name (a file with an old name is refused with

@@ -49,6 +49,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
+from ttimpact_ros.core.schema import typed_settings
 from ttimpact_ros.io.sources import open_source
 from ttimpact_ros.io.topics import CMD_VEL_TOPIC
 
@@ -292,7 +293,7 @@ class CameraNode(LifecycleNode):
         self._sink = sink
         self.params = ParamBridge(self, CAMERA_PARAMS)
         #: the parameters in force (a new snapshot at the frame boundary after a live change)
-        self.settings = CameraSettings.from_values(self.params.values)
+        self.settings = typed_settings(CameraSettings, self.params.values)
         self._device: Any = None
         self._pub: Any = None
         self._thread: threading.Thread | None = None
@@ -432,7 +433,7 @@ class CameraNode(LifecycleNode):
                 self._publish_odometry(header)
             if self.params.has_pending:
                 self.params.take_pending()
-                self.settings = CameraSettings.from_values(self.params.values)
+                self.settings = typed_settings(CameraSettings, self.params.values)
 
     # -- simulated robot -------------------------------------------------------------------
     def _on_cmd_vel(self, msg: Twist) -> None:

@@ -4,8 +4,7 @@ import). The processor's are :mod:`ttimpact_ros.processing.processor_schema`; al
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-from typing import Any, Mapping
+from dataclasses import dataclass
 
 from ttimpact_ros.io.topics import ESTIMATE_TOPIC, ODOM_TOPIC
 from ttimpact_ros.processing.avoidance import AvoidanceConfig
@@ -84,10 +83,6 @@ class CameraSettings:
     sim_robot_radius_m: float
     sim_odom_topic: str
 
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any]) -> "CameraSettings":
-        return cls(**{f.name: values[f.name] for f in fields(cls)})
-
 
 REPLAY_PARAMS: tuple[NodeParam, ...] = (
     _s("source", "", "frame source: binary recording, bag directory/file or video",
@@ -142,10 +137,6 @@ class ReplaySettings:
     start_delay_s: float
     wait_for_subscriber: bool
     shutdown_on_end: bool
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any]) -> "ReplaySettings":
-        return cls(**{f.name: values[f.name] for f in fields(cls)})
 
 
 UNWRAP_PARAMS: tuple[NodeParam, ...] = (

@@ -38,6 +38,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header, UInt64
 
 from ttimpact_msgs.msg import TimeToImpactArray
+from ttimpact_ros.core.schema import typed_settings
 from ttimpact_ros.io.image_codec import array_to_image_fields
 from ttimpact_ros.io.sources import open_source
 
@@ -120,7 +121,7 @@ class ReplayNode(Node):
         self._sink = sink
         self.params = ParamBridge(self, REPLAY_PARAMS)
         #: the parameters in force (a new snapshot after each live change)
-        self.settings = ReplaySettings.from_values(self.params.values)
+        self.settings = typed_settings(ReplaySettings, self.params.values)
         v = self.settings
         self._frames = frames if frames is not None else open_frames(v.source, v.bag_topic)
         self._pub = self.create_publisher(Image, qos.IMAGE_TOPIC, qos.reliable_qos(10),
@@ -223,7 +224,7 @@ class ReplayNode(Node):
                 break
             if self.params.has_pending:
                 self.params.take_pending()
-                self.settings = ReplaySettings.from_values(self.params.values)
+                self.settings = typed_settings(ReplaySettings, self.params.values)
             p = self.settings
             t = float(t)
             if n == 0:

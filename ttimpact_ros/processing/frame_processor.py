@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -41,7 +41,7 @@ from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, flow_direction_deg,
                                               parse_receptive_fields,
                                               translation_flow_direction_deg)
-from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet
+from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
 from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
@@ -94,10 +94,6 @@ class StreamSettings:
     nominal_rate_hz: float
     max_frame_gap_s: float
     min_flow_angle_deg: float
-
-    @classmethod
-    def from_values(cls, values: Mapping[str, Any]) -> "StreamSettings":
-        return cls(**{f.name: values[f.name] for f in fields(cls)})
 
 
 @dataclass
@@ -189,7 +185,7 @@ class FrameProcessor:
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)
         v = self.values
-        self.settings = StreamSettings.from_values(v)
+        self.settings = typed_settings(StreamSettings, v)
         self.algorithm = int(v["algorithm"])
         self.receptive_fields = parse_receptive_fields(v["receptive_fields"])
         self.pipeline = Pipeline(self.algorithm, {n: v[n] for n in SCHEMA_BY_NAME},
@@ -293,7 +289,7 @@ class FrameProcessor:
         """Make a :meth:`prepare` result live (call between frames; nothing in it can fail
         any more, so a frame sees all of the change or none of it)."""
         self.values = prep.values
-        self.settings = StreamSettings.from_values(prep.values)
+        self.settings = typed_settings(StreamSettings, prep.values)
         if prep.pipeline_params is not None:
             self.pipeline.set_params(**{k: v for k, v in prep.changes.items()
                                         if k in SCHEMA_BY_NAME})

@@ -3,6 +3,7 @@ robust bin medians, one eq. 18 curve per receptive field, a calibrated range tha
 no-motion energy, re-estimation of recorded runs through other curves, and the shipped file."""
 from __future__ import annotations
 
+import argparse
 import json
 import math
 from pathlib import Path
@@ -23,6 +24,7 @@ from ttimpact_ros.evaluate.closed_loop.metrics import METRIC_KEYS
 from ttimpact_ros.evaluate.closed_loop.runs import RunResult, RunSpec, run_closed_loop
 from ttimpact_ros.processing.estimation import field_in_flow_gap, in_flow_gap
 from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.tools import calibrate
 
 REPO = Path(__file__).resolve().parents[1]
 TRUE = LogisticCalibration(A=0.01, K=0.06, B=-1.2, C=1.0, Q=0.5, V=1.0, tti_min=1.0,
@@ -283,3 +285,15 @@ def test_calibration_runs_take_other_fit_layouts_but_never_the_held_out_ones() -
         calibration_runs(fit_seeds=[0, 5])
     with pytest.raises(ValueError, match="fit_seeds is empty"):
         calibration_runs(fit_seeds=[])
+
+
+def test_the_dis_flow_projection_option_keeps_its_old_spelling() -> None:
+    parser = argparse.ArgumentParser()
+    calibrate.add_arguments(parser)
+    base = ["--closed-loop", "-o", "x.yaml"]
+    new = parser.parse_args(base + ["--dis-flow-projection", "magnitude"])
+    old = parser.parse_args(base + ["--dis-readout", "magnitude"])
+    assert new.dis_flow_projection == old.dis_flow_projection == "magnitude"
+    assert parser.parse_args(base).dis_flow_projection == "signed"
+    with pytest.raises(SystemExit):
+        parser.parse_args(base + ["--dis-flow-projection", "sideways"])

@@ -23,7 +23,7 @@ come from
   curves and for ``--baseline`` (default: the calibration the processor uses now).
   ``--quick``: shorter and fewer drives. ``--json`` writes the comparison.
   ``--method dis`` fits the conventional baseline the same way: OpenCV DIS optical flow in
-  the same receptive fields of the same frames (``--dis-gap``, ``--dis-readout``,
+  the same receptive fields of the same frames (``--dis-gap``, ``--dis-flow-projection``,
   ``--dis-preset``, ``--dis-wrap``: :class:`ttimpact_ros.evaluate.dis.DisSettings`, recorded
   in the file's ``metadata.dis_flow`` so that ``ttimpact accuracy`` and ``ttimpact avoid``
   compute the flow the curves map).
@@ -106,9 +106,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     dis.add_argument("--dis-preset", default="medium", help="DIS preset (default medium)")
     dis.add_argument("--dis-gap", type=int, default=10, metavar="FRAMES",
                      help="flow from the frame this many back (default 10: 0.1 s at 100 Hz)")
-    dis.add_argument("--dis-readout", choices=("signed", "magnitude"), default="signed",
+    # --dis-readout: its name before "readout" came to mean the processor's readout only
+    dis.add_argument("--dis-flow-projection", "--dis-readout", dest="dis_flow_projection",
+                     choices=("signed", "magnitude"), default="signed",
                      help="signed: the flow along forward translation's direction (default); "
-                          "magnitude: the flow vector's length")
+                          "magnitude: the flow vector's length (DisSettings.flow_projection)")
     dis.add_argument("--dis-wrap", action=argparse.BooleanOptionalAction, default=True,
                      help="pad the panorama circularly before DIS (default on)")
     add_grid_evaluation_arguments(parser)
@@ -224,7 +226,8 @@ def _dis_flow_and_baseline(args: argparse.Namespace) -> tuple[Any, dict[str, Any
 
     if args.method != "dis":
         return None, None
-    dis_flow = DisSettings(args.dis_preset, args.dis_gap, args.dis_readout, bool(args.dis_wrap))
+    dis_flow = DisSettings(args.dis_preset, args.dis_gap, args.dis_flow_projection,
+                           bool(args.dis_wrap))
     base_cals: dict[str, Any] | None = None
     # a baseline maps the same responses only if it was fitted for the same DIS flow:
     # checked before the drives, not after them

@@ -51,8 +51,18 @@ def test_a_renamed_parameter_is_refused_with_its_new_name() -> None:
     with pytest.raises(ValueError, match=r"unknown parameter 'mli_readout' \(renamed: "
                                          r"'mli_output'\)"):
         P.validate({"mli_readout": "opponent"})
-    with pytest.raises(ValueError, match=r"'mli_readout' \(renamed: 'mli_output'\), 'zz'"):
+    with pytest.raises(ValueError, match=r"'mli_readout' \(renamed: 'mli_output'\), 'zz'$"):
         processor_values({"mli_readout": "opponent", "zz": 1})
+
+
+def test_a_misspelt_parameter_gets_a_suggestion() -> None:
+    with pytest.raises(ValueError, match=r"unknown parameter 'lmc_gian' \(did you mean "
+                                         r"'lmc_gain'\?\)"):
+        P.validate({"lmc_gian": 5.0})
+    with pytest.raises(ValueError, match=r"'readuot' \(did you mean 'readout'\?\)"):
+        processor_values({"readuot": "energy"})
+    with pytest.raises(ValueError, match=r"unknown processor parameter\(s\): 'xyzzy'$"):
+        processor_values({"xyzzy": 1})                   # nothing close: no guess
 
 
 def test_presets_and_tunables() -> None:

@@ -22,6 +22,7 @@ parameters, ``reproduce`` and the docs all follow from the same place.
 """
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Iterable, Iterator, Mapping, TypeVar
@@ -316,11 +317,18 @@ def typed_settings(cls: type[_Settings], values: Mapping[str, Any]) -> _Settings
 RENAMED: dict[str, str] = {"mli_readout": "mli_output"}
 
 
-def unknown_names(names: Iterable[str]) -> str:
-    """The quoted, comma-separated ``names`` for an "unknown parameter" message, each
-    renamed one with its new name."""
-    return ", ".join(f"'{n}'" + (f" (renamed: '{RENAMED[n]}')" if n in RENAMED else "")
-                     for n in names)
+def unknown_names(names: Iterable[str], known: Iterable[str] = ()) -> str:
+    """The quoted, comma-separated ``names`` for an "unknown parameter" message: a renamed one
+    with its new name, a misspelt one with the closest of the ``known`` names."""
+    pool = list(known)
+
+    def hint(n: str) -> str:
+        if n in RENAMED:
+            return f" (renamed: '{RENAMED[n]}')"
+        close = difflib.get_close_matches(n, pool, n=1, cutoff=0.75)
+        return f" (did you mean '{close[0]}'?)" if close else ""
+
+    return ", ".join(f"'{n}'{hint(n)}" for n in names)
 
 
 def validate(values: Mapping[str, Any]) -> dict[str, Any]:
@@ -329,7 +337,7 @@ def validate(values: Mapping[str, Any]) -> dict[str, Any]:
     for name, value in values.items():
         p = SCHEMA_BY_NAME.get(name)
         if p is None:
-            raise ValueError(f"unknown parameter {unknown_names([name])}")
+            raise ValueError(f"unknown parameter {unknown_names([name], SCHEMA_BY_NAME)}")
         out[name] = p.validate(value)
     return out
 

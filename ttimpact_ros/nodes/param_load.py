@@ -31,7 +31,7 @@ def live_changes(values: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
     for name, value in values.items():
         p = schema.get(name)
         if p is None:
-            raise ValueError(f"unknown processor parameter {unknown_names([name])}")
+            raise ValueError(f"unknown processor parameter {unknown_names([name], schema)}")
         if p.read_only:
             skipped.append(name)
             continue

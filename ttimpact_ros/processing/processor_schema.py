@@ -304,7 +304,7 @@ def processor_values(overrides: Mapping[str, Any] | None = None, *,
     values = processor_defaults(algo)
     unknown = sorted(set(ov) - set(schema))
     if unknown:
-        raise ValueError(f"unknown processor parameter(s): {unknown_names(unknown)}")
+        raise ValueError(f"unknown processor parameter(s): {unknown_names(unknown, schema)}")
     for k, v in ov.items():
         values[k] = schema[k].validate(v)
     check_processor_consistency(values)
@@ -320,7 +320,8 @@ def pipeline_parameters(values: Mapping[str, Any], *, algorithm: int | None = No
     check_algorithm_agrees(values.get("algorithm"), algorithm)
     unknown = sorted(k for k in values if k not in SCHEMA_BY_NAME and k not in node)
     if unknown:
-        raise ValueError(f"unknown parameter(s): {unknown_names(unknown)}")
+        known = [*SCHEMA_BY_NAME, *node]
+        raise ValueError(f"unknown parameter(s): {unknown_names(unknown, known)}")
     return validate({k: v for k, v in values.items() if k in SCHEMA_BY_NAME})
 
 

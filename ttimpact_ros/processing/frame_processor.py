@@ -166,7 +166,7 @@ def precompile_out_of_process(values: Mapping[str, Any], *,
 def _precompile_child() -> None:
     """The child of :func:`precompile_out_of_process`: values (JSON) on stdin."""
     fp = FrameProcessor(json.load(sys.stdin))
-    fp._warm_pipeline(fp.pipeline.params, fp.receptive_fields, fp.values)
+    fp._warm_pipeline(fp.pipeline.params, fp.receptive_fields, fp.values, fp.readout.estimators)
 
 
 # -- the frame processor ---------------------------------------------------------------------
@@ -227,7 +227,8 @@ class FrameProcessor:
             self._lens = self._load_lens()
         fe = self._front_end()
         self._warm_front_end(fe, self.settings.input_mode, self._lens)
-        self._warm_pipeline(self.pipeline.params, self.receptive_fields, self.values)
+        self._warm_pipeline(self.pipeline.params, self.receptive_fields, self.values,
+                            self.readout.estimators)
         return time.perf_counter() - t0
 
     def prepare(self, changes: Mapping[str, Any], *, warm: bool = True,
@@ -269,7 +270,8 @@ class FrameProcessor:
         if warm:
             if prep.front_end is not None:
                 self._warm_front_end(prep.front_end, values["input_mode"], lens)
-            self._warm_pipeline(prep.pipeline_params or self.pipeline.params, rfs, values)
+            self._warm_pipeline(prep.pipeline_params or self.pipeline.params, rfs, values,
+                                prep.readout.estimators)
             prep.warm_s = time.perf_counter() - t0
         return prep
 
@@ -324,11 +326,13 @@ class FrameProcessor:
                    scale=intensity_scale(dtype, mono16_bits=self.settings.mono16_bits))
 
     def _warm_pipeline(self, params: ParamSet, rfs: Sequence[BaseReceptiveField],
-                       values: Mapping[str, Any]) -> None:
+                       values: Mapping[str, Any],
+                       estimators: Mapping[str, Any] | None = None) -> None:
         """Exercise a scratch pipeline and a scratch readout of ``values`` (the live ones are
-        not touched)."""
+        not touched); ``estimators``: the curves already built for ``values`` (stateless, so
+        shared), else built."""
         scratch = Pipeline(self.algorithm, params, rfs, backend=self.pipeline.backend)
-        readout = readout_class(values["readout"])(values, rfs)
+        readout = readout_class(values["readout"])(values, rfs, estimators=estimators)
         dt = 1.0 / self.settings.nominal_rate_hz
         for k in range(WARMUP_STEPS):
             out = scratch.step(_synthetic_working(k), dt, stages=k == WARMUP_STEPS - 1)

@@ -177,7 +177,6 @@ class InterpolationReadout(EnergyReadout):
             InterpolationSettings(**{k.removeprefix("interp_"): values[k] for k in self.keys}))
         self.max_tti_s = float(values["calibration.max_tti_s"])
         self.warmup_s = float(values["warmup_s"])
-        self.min_t = float(values["interp_min_t"])
         self.thresholds = level_thresholds(values)
         self._geometry = np.array([self.reads_geometry(rf) for rf in self.receptive_fields],
                                   bool)
@@ -215,7 +214,7 @@ class InterpolationReadout(EnergyReadout):
             return Estimate(tti, 0.0, LEVEL_UNKNOWN)
         conf = warmup_factor(running_s, self.warmup_s)
         if math.isfinite(tti):
-            need = 2.0 * self.min_t
+            need = 2.0 * self.flow.settings.min_t
             conf *= 1.0 if need <= 0 else min(1.0, float(self._t_stat[j]) / need)
         return Estimate(tti, conf, level_of(tti, *self.thresholds))
 

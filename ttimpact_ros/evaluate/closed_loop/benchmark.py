@@ -136,10 +136,11 @@ def spl_of(episodes: Sequence[Episode], goal_radius_mm: float) -> float:
     ``S l / max(p, l)``, ``S`` success, ``p`` the path driven, ``l`` the straight distance from
     the start to the goal circle -- shorter than the shortest free path (the straight line
     collides by construction), so the figure is a lower bound, for every method alike."""
-    terms = [(e.start_distance_mm - goal_radius_mm) / max(e.path_mm, e.start_distance_mm
-                                                           - goal_radius_mm)
-             if e.reached else 0.0 for e in episodes]
-    return float(np.mean(terms)) if terms else math.nan
+    def term(e: Episode) -> float:
+        shortest = e.start_distance_mm - goal_radius_mm
+        return shortest / max(e.path_mm, shortest) if e.reached else 0.0
+
+    return float(np.mean([term(e) for e in episodes])) if episodes else math.nan
 
 
 def _by_kind(episodes: Sequence[Episode], kinds: Mapping[str, str]) -> dict[str, Any]:
@@ -166,6 +167,7 @@ def summarise_method(episodes: Sequence[Episode], *, goal_radius_mm: float = 300
             steps += np.bincount(e.state, minlength=len(STATES))
     mins = [e.min_clearance_mm for e in episodes]
     collided = sum(e.collided for e in episodes)
+    timeouts = n - collided - len(reached)        # an episode that reached the goal ended there
     return {
         "episodes": n,
         "collision_rate": collided / n,
@@ -173,9 +175,8 @@ def summarise_method(episodes: Sequence[Episode], *, goal_radius_mm: float = 300
         "collision_rate_ci95": list(wilson_interval(collided, n)),
         "goal_rate": len(reached) / n,
         "goal_rate_ci95": list(wilson_interval(len(reached), n)),
-        "timeout_rate": sum(not e.collided and not e.reached for e in episodes) / n,
-        "timeout_rate_ci95": list(wilson_interval(
-            sum(not e.collided and not e.reached for e in episodes), n)),
+        "timeout_rate": timeouts / n,
+        "timeout_rate_ci95": list(wilson_interval(timeouts, n)),
         # the goal within the time limit without a collision (an episode ends at one)
         "success_rate": len(reached) / n,
         "success_rate_ci95": list(wilson_interval(len(reached), n)),

@@ -279,11 +279,12 @@ class _Drive:
         self.fast_yaw_t = -math.inf          # last step the robot turned faster than the gate
         self.yaw_sign = 0.0                  # and which way (+1 left)
         # the estimates the controller holds (the last it got) and whether the gate masked
-        # this step's, kept over the last WINDOW_S s with the poses to explain a collision
+        # this step's, kept over the last WINDOW_S s of driving steps to explain a collision
+        # (the poses of those steps are the record's last ones)
         self.seen: list[DirectionEstimate] | None = None
         self.seen_masked = False
-        self.recent: deque[tuple[Any, ...]] = deque(maxlen=max(1, int(round(WINDOW_S *
-                                                                            ep.fps))))
+        self.recent: deque[tuple[list[DirectionEstimate], bool]] = deque(
+            maxlen=max(1, int(round(WINDOW_S * ep.fps))))
 
     def goal_distance_mm(self) -> float:
         gx, gy = self.world.goal_xy_mm
@@ -368,8 +369,7 @@ class _Drive:
                          ("s", _STATE_INDEX.get(cmd.state, 0))):
             self.rec[key].append(val)
         if self.seen is not None:
-            self.recent.append((t + dt, robot.x_mm, robot.y_mm, robot.heading_rad, robot.v_m_s,
-                                cmd.state, self.seen, self.seen_masked))
+            self.recent.append((self.seen, self.seen_masked))
         if clear < 0.0:
             self.collided = True
         elif self.goal_distance_mm() <= self.ep.goal_radius_mm:
@@ -390,11 +390,13 @@ class _Drive:
                        window=self._window() if self.collided and self.recent else None)
 
     def _window(self) -> StepWindow:
-        rows = list(self.recent)
-        cols = list(zip(*rows))
-        est = [[(e.time_to_impact_s, e.level, e.confidence) for e in ests] for ests in cols[6]]
-        arr = np.asarray(est, float)                       # (steps, fields, 3)
-        return StepWindow(np.asarray(cols[0]), np.asarray(cols[1]), np.asarray(cols[2]),
-                          np.asarray(cols[3]), np.asarray(cols[4]), list(cols[5]),
-                          arr[:, :, 0], arr[:, :, 1].astype(int), arr[:, :, 2],
-                          np.asarray(cols[7], bool))
+        """The kept estimates beside the record's poses of the same (last) steps: once the
+        controller had estimates, every driving step appended to both."""
+        n = len(self.recent)
+        tail = {k: np.asarray(v[-n:]) for k, v in self.rec.items()}
+        est = np.asarray([[(e.time_to_impact_s, e.level, e.confidence) for e in ests]
+                          for ests, _ in self.recent], float)      # (steps, fields, 3)
+        return StepWindow(tail["t"], tail["x"], tail["y"], tail["h"], tail["v"],
+                          [STATES[int(s)] for s in tail["s"]], est[:, :, 0],
+                          est[:, :, 1].astype(int), est[:, :, 2],
+                          np.asarray([m for _, m in self.recent], bool))

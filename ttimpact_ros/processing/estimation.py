@@ -531,11 +531,19 @@ def direction_agreement(measured_deg: float, expected_deg: float) -> float:
     return max(-1.0, min(1.0, math.cos(math.radians(m - e))))
 
 
+def estimator_for(values: Mapping[str, Any], calibration: LogisticCalibration | None
+                  ) -> Estimator:
+    """An :class:`Estimator` of ``calibration`` (None: an uncalibrated field, its estimates
+    NaN) with the processor's range limit, levels and warm-up from its parameters
+    ``values``."""
+    alert, warning, monitor = level_thresholds(values)
+    return Estimator(calibration, max_tti_s=values["calibration.max_tti_s"],
+                     level_alert_s=alert, level_warning_s=warning, level_monitor_s=monitor,
+                     warmup_s=values["warmup_s"])
+
+
 def estimators_for(values: Mapping[str, Any], names: Iterable[str]) -> dict[str, Estimator]:
     """One :class:`Estimator` per receptive-field name for the processor parameters (the
     curves of :func:`resolve_calibration`)."""
-    alert, warning, monitor = level_thresholds(values)
-    return {n: Estimator(c, max_tti_s=values["calibration.max_tti_s"], level_alert_s=alert,
-                         level_warning_s=warning, level_monitor_s=monitor,
-                         warmup_s=values["warmup_s"])
+    return {n: estimator_for(values, c)
             for n, c in resolve_calibration(values, names).curves.items()}

@@ -15,12 +15,11 @@ from ttimpact_ros.core.calibration import (LogisticCalibration, fit_logistic,
                                            load_calibration_file)
 from ttimpact_ros.core.config_files import REPO_CONFIG_DIR, find_config
 from ttimpact_ros.core.receptive_field import paper_receptive_field
-from ttimpact_ros.processing.estimation import Estimator
 
 from ..dis import DisSettings, dis_settings_of
 
-__all__ = ["DIS_CALIBRATION_NAME", "default_dis_calibration_path", "dis_estimator",
-           "fit_dis_calibration", "load_dis_calibration"]
+__all__ = ["DIS_CALIBRATION_NAME", "default_dis_calibration_path", "fit_dis_calibration",
+           "load_dis_calibration"]
 
 #: File name of the shipped DIS calibration (``config/``): the closed-loop fit of the ring
 #: and the looming field, the procedure the processor's own calibration was made with
@@ -47,17 +46,6 @@ def load_dis_calibration(path: str | os.PathLike[str], preset: str = "medium"
     if flow.preset != preset:
         raise ValueError(f"{path} was fitted for DIS preset {flow.preset!r}, not {preset!r}")
     return cals, flow
-
-
-def dis_estimator(values: Mapping[str, Any], calibration: LogisticCalibration | None
-                  ) -> Estimator:
-    """A DIS response's estimator by the processor's rules: ``calibration`` (None: an
-    uncalibrated field, its estimates NaN) with the processor's range limit, levels and
-    warm-up from its parameters ``values``."""
-    return Estimator(calibration, max_tti_s=values["calibration.max_tti_s"],
-                     level_alert_s=values["level_alert_s"],
-                     level_warning_s=values["level_warning_s"],
-                     level_monitor_s=values["level_monitor_s"], warmup_s=values["warmup_s"])
 
 
 def fit_dis_calibration(grid: str | os.PathLike[str] = "paper", *, preset: str = "medium",

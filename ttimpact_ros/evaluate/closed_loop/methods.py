@@ -24,14 +24,13 @@ from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
 from ttimpact_ros.processing.avoidance import DirectionEstimate, level_of
-from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, field_in_flow_gap,
-                                                level_thresholds)
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, estimator_for,
+                                                field_in_flow_gap, level_thresholds)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.courses import AvoidWorld
 
 from ..dis import DisFlow, DisSettings
-from .dis_reference import dis_estimator
 from .robot import Unicycle
 
 __all__ = ["ALL_METHODS", "DisMethod", "LateralOracleMethod", "METHODS", "Method",
@@ -135,7 +134,7 @@ class DisMethod(Method):
                 # a looming field the file does not name stays UNKNOWN: the sine transfer of a
                 # translation's flow means nothing for an expansion at the heading
                 cal, floor = base, float(base.energy_asymptotes[0])
-            est = None if cal is None else dis_estimator(values, cal)
+            est = None if cal is None else estimator_for(values, cal)
             self.plan.append((rf, est, floor))
         self._yaw_steps = YawSteps()
 

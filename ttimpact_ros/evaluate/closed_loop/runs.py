@@ -68,7 +68,8 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, Estimator, field_in_flow_gap
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, estimator_for,
+                                                field_in_flow_gap)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
 from ttimpact_ros.sim.motion import StartStop, Trajectory
 from ttimpact_ros.sim.scene import Scene
@@ -76,7 +77,6 @@ from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
 from ttimpact_ros.sim.world_table import drive_world, world_kinds
 
 from ..dis import DisFlow, DisSettings, single_cv2_thread
-from .dis_reference import dis_estimator
 
 __all__ = ["DEFAULT_SEEDS", "RUN_METHODS", "RunResult", "RunSpec", "default_runs",
            "dis_estimators", "frame_rows", "no_flow_fields", "run_closed_loop"]
@@ -183,9 +183,9 @@ def dis_estimators(values: Mapping[str, Any], names: Sequence[str],
                    calibrations: Mapping[str, LogisticCalibration | None]
                    ) -> dict[str, Estimator]:
     """One estimator per receptive field from the DIS calibrations
-    (:func:`~.dis_reference.dis_estimator`); a field the file does not name is uncalibrated
+    (:func:`~ttimpact_ros.processing.estimation.estimator_for`); a field the file does not name is uncalibrated
     (its estimates NaN), the processor's rule for its own calibration file."""
-    return {n: dis_estimator(values, calibrations.get(n)) for n in names}
+    return {n: estimator_for(values, calibrations.get(n)) for n in names}
 
 
 def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,

@@ -67,3 +67,22 @@ def test_closed_loop_demo_drives_the_robot_by_cmd_vel():
     received = int(words[words.index("received") + 1])
     late, of = int(words[words.index("uncompensated") + 1]), int(words[-1])
     assert received > 100 and of > 100 and late <= 0.05 * of, comp
+
+
+@pytest.mark.parametrize("algorithm", [4, 5])
+def test_demo_calibration_line_is_what_the_processor_uses(algorithm):
+    """The demo's calibration line describes the processor's own choice (its readout's
+    geometry fields, the flow gap, the file's curves), never a hand-parsed field list."""
+    from ttimpact_ros.processing.frame_processor import FrameProcessor
+    from ttimpact_ros.processing.processor_schema import processor_values
+    from ttimpact_ros.tools.demo import processor_calibration
+
+    values = processor_values({}, algorithm=algorithm)
+    shown = processor_calibration(values)
+    assert shown == FrameProcessor(values).calibration
+    text = shown.describe()
+    assert "MISMATCH" not in text
+    assert "looming/" not in text  # the processor's field names, not the spec's prefix
+    if algorithm == 5:
+        assert shown.geometry and "from the geometry" in text
+        assert "uncalibrated" not in text

@@ -33,14 +33,15 @@ from pathlib import Path
 from typing import Any
 
 from ttimpact_ros.core.config_files import REPO_CONFIG_DIR
-from ttimpact_ros.core.receptive_field import ring_field_name
+from ttimpact_ros.core.receptive_field import parse_receptive_fields, ring_field_name
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.avoidance import level_of
 from ttimpact_ros.processing.estimation import (LEVEL_ALERT, LEVEL_CLEAR, LEVEL_MONITOR,
                                                 LEVEL_NAMES, LEVEL_UNKNOWN, LEVEL_WARNING,
-                                                resolve_calibration)
+                                                CalibrationChoice)
 from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.readouts import calibration_for
 
 COMMAND = "demo"
 HELP = "run the simulated camera through the processor and print live time-to-impact estimates"
@@ -72,6 +73,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot-radius", type=float, default=0.1,
                         help="closed loop: the simulated robot's radius (m); a clearance "
                              "below it is a contact, where the robot's bumper stops it")
+
+
+def processor_calibration(values: dict[str, Any]) -> CalibrationChoice:
+    """What the processor with ``values`` uses for each receptive field: its readout's curves,
+    the fields it reads from the geometry and those in the flow gap (the processor's own
+    :attr:`~ttimpact_ros.processing.frame_processor.FrameProcessor.calibration`)."""
+    return calibration_for(values, parse_receptive_fields(values["receptive_fields"]))
 
 
 def _fmt_tti(t: float) -> str:
@@ -219,7 +227,7 @@ def _avoidance_loop_nodes(args: argparse.Namespace, odom_topic: str
     values = processor_values(pvalues, algorithm=args.algorithm)
     thresholds = (values["level_alert_s"], values["level_warning_s"], values["level_monitor_s"])
     fields = list(values["receptive_fields"])
-    calibration = resolve_calibration(values, [f.split(":")[0] for f in fields])
+    calibration = processor_calibration(values)
     # the robot's own turns read as approaches unless removed (docs/avoid.md: compensated, the
     # benchmark's collisions fell from 0.44 to 0.38 and its goals rose from 0.12 to 0.48)
     yaw_comp = not args.no_yaw_compensation
@@ -336,9 +344,9 @@ def run(args: argparse.Namespace) -> int:
     if args.calibration:
         params["calibration_file"] = str(args.calibration.resolve())
     # what the processor will use (the shipped fit of the algorithm unless --calibration)
-    calibration = resolve_calibration(
+    calibration = processor_calibration(
         processor_values({k: v for k, v in params.items() if k != "rate_hz"},
-                         algorithm=args.algorithm), [s.split(":")[0] for s in RECEPTIVE_FIELDS])
+                         algorithm=args.algorithm))
     pfile = CONFIG_DIR / f"algorithm{args.algorithm}.yaml"
     if args.processes:
         procs = [NodeProcess("processor", {k: v for k, v in params.items() if k != "rate_hz"},

@@ -1,5 +1,5 @@
-# Algorithm #5's shipped calibration: one closed-loop fit per field of the default ring
-# (issue 12), made by
+# Algorithm #5's shipped calibration: one closed-loop fit per field of the default ring,
+# made by
 #   ttimpact calibrate --closed-loop --out config/calibration_algorithm5.yaml \
 #       --baseline config/calibration_algorithm5_rail.yaml
 # (posts world x 4 layouts + corridor fitted; posts x 2 + hall held out: metadata.held_out).

@@ -1,9 +1,9 @@
-# The rail-grid calibration of algorithm #5 (issue 11), kept for provenance and for
+# The rail-grid calibration of algorithm #5, kept for provenance and for
 # `calibration_file: config/calibration_algorithm5_rail.yaml`: fitted with
 # `ttimpact reproduce --grid paper` + `ttimpact calibrate --responses report.json --mirror left=right`
 # (the paper's experiment: target peaks of the left receptive field vs TTI, section 4.2;
-# `right` mirrors `left`). Until issue 12 it was config/calibration_algorithm5.yaml; the
-# ring's closed-loop fit replaced it as the default (docs/accuracy.md, "The ring").
+# `right` mirrors `left`). The ring's closed-loop fit
+# (config/calibration_algorithm5.yaml) is the default instead (docs/accuracy.md, "The ring").
 # ttimpact calibration: generalised logistic E = A + (K-A)/(C + Q t^-B)^(1/V)
 # (Skelton et al. 2022, eq. 18) per receptive field; TTI in seconds.
 format: ttimpact_calibration

@@ -1,4 +1,4 @@
-"""The ring of receptive fields (issue 12): its specs, the vectorised field means (the same
+"""The ring of receptive fields: its specs, the vectorised field means (the same
 numbers as each field's own mean) and the field-mean flow the pipeline reports for the
 direction of motion, in both backends."""
 from __future__ import annotations

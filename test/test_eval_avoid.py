@@ -1,4 +1,4 @@
-"""The closed-loop avoidance benchmark (issue 12, item 5): ``ttimpact avoid``,
+"""The closed-loop avoidance benchmark: ``ttimpact avoid``,
 :mod:`ttimpact_ros.evaluate.closed_loop.benchmark` and its worlds
 (:mod:`ttimpact_ros.sim.courses`).
 """

@@ -1,4 +1,4 @@
-"""Scene families (issue 11, item 3): definitions, textures, sensor, cache keys, and the
+"""Scene families: definitions, textures, sensor, cache keys, and the
 per-family evaluation on a small rendered family (#5 reads a still camera as CLEAR, #4 does
 not)."""
 from __future__ import annotations

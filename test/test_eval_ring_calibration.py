@@ -1,4 +1,4 @@
-"""The ring's closed-loop calibration (issue 12): per-frame (energy, truth) pairs reduced to
+"""The ring's closed-loop calibration: per-frame (energy, truth) pairs reduced to
 robust bin medians, one eq. 18 curve per receptive field, a calibrated range that ends at the
 no-motion energy, re-estimation of recorded runs through other curves, and the shipped file."""
 from __future__ import annotations

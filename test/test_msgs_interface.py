@@ -34,7 +34,7 @@ def _generated_hash(name: str) -> str:
     pytest.fail(f"generated type description of {name} not found")
 
 
-#: The fields of the first release, in order; issue 12 appended the direction fields after
+#: The fields of the first release, in order; the direction fields were appended after
 #: them (a compatible extension: none removed, renamed, retyped or moved).
 ORIGINAL_FIELDS = {
     "receptive_field": "string", "azimuth_deg": "float", "elevation_deg": "float",

@@ -1,4 +1,4 @@
-"""Fault tests (issue 14, item 4): a real ``processor_node`` in another process, driven and
+"""Fault tests: a real ``processor_node`` in another process, driven and
 observed by a real rclpy client (DDS on loopback), and ``ttimpact process-bag`` on damaged bags.
 
 - ``test_camera_stops_for_2_s``: /diagnostics goes to ERROR ("input stale") within 0.5 s of
@@ -655,7 +655,7 @@ def test_salvage_reads_compressed_chunks_and_reads_through_a_checksum_mismatch(t
     assert any("fails its checksum" in s for s in src.skipped), src.skipped
 
 
-# -- calibrated defaults (issue 11) ------------------------------------------------------------
+# -- calibrated defaults ------------------------------------------------------------
 @contextlib.contextmanager
 def _streaming_processor(probe, params: dict):
     """A processor node with ``params`` (its estimates latched), matched to the probe and fed

@@ -1,4 +1,4 @@
-"""Warm start (issue 14, item 1): the processor builds and warms its pipeline before it
+"""Warm start: the processor builds and warms its pipeline before it
 subscribes, and again on a parameter change that rebuilds state, so a 100 Hz stream is
 answered from its first frame and right after such a change.
 
@@ -340,7 +340,7 @@ def test_fresh_processor_answers_a_100hz_stream_from_its_first_frame_and_after_a
           f"{len(before)} from the first frame, {len(after) - len(lost_after)} of "
           f"{len(after)} after the change")
     assert len(before) >= 150 and len(after) >= 100
-    # >= 99 %: before issue 14 frames 2 to 13-35 were lost (the first frame's 0.25-0.35 s)
+    # >= 99 %: building state on the first frame lost frames 2 to 13-35 (the first frame's 0.25-0.35 s)
     assert len(lost_before) <= 0.01 * len(before), f"lost frames {lost_before}"
     assert len(lost_after) <= 0.01 * len(after), f"lost frames {lost_after}"
     # the change is all or nothing, and in order: the default ring's estimates, then "front"

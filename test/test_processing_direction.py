@@ -1,4 +1,4 @@
-"""Direction and the heading/tail rule of the processor (issue 12): every estimate carries the
+"""Direction and the heading/tail rule of the processor: every estimate carries the
 measured flow direction and its agreement with forward translation; the confidence uses the
 agreement; fields near the heading and the tail never report seconds."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Trustworthy seconds (issue 11): a still camera reads "nothing approaching", and the
+"""Trustworthy seconds: a still camera reads "nothing approaching", and the
 processor's defaults are calibrated.
 
 The processor runs exactly as the live node (``FrameProcessor`` with the node's defaults: our
@@ -166,7 +166,7 @@ def test_the_wide_ring_option_reads_a_still_camera_as_clear_too(scene_name: str)
 
 
 def test_the_papers_magnitude_readout_reads_a_still_camera_as_an_obstacle() -> None:
-    """Why #5 exists: #4's noise floor sits inside its calibrated range (issue 11 measured
+    """Why #5 exists: #4's noise floor sits inside its calibrated range (measured:
     3.0-3.9 s on 100 % of still frames), so the test above fails for the paper's algorithm."""
     scene, pose = _scenes()["posts"]
     run, proc = _still_run(4, scene, pose, 1.0, 1.0, fields=FIELDS)

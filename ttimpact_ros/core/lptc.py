@@ -4,8 +4,8 @@ which the receptive fields are read.
 
 Ours, not the paper's: :meth:`LPTC.field_flow` pools the EMD's horizontal and vertical
 outputs (the MLI's inputs ``E_h``, ``E_v``) over each receptive field with the same temporal
-low-pass, so every field also reports the direction of its mean local motion (issue 12:
-``TimeToImpact.flow_direction_deg``). The LPTC map itself is unchanged by it.
+low-pass, so every field also reports the direction of its mean local motion
+(``TimeToImpact.flow_direction_deg``). The LPTC map itself is unchanged by it.
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Throughput benchmark of the pipeline (``ttimpact bench``; prints figures, never a unit test).
 
-Targets (issue 2), one core of the 2-core development machine: algorithm #4 single stream
+Targets, one core of the 2-core development machine: algorithm #4 single stream
 >= 2000 frames/s; batches >= 5000 frames/s aggregate. OpenCV's DIS optical flow (ultrafast
 preset) on the same frames is the conventional-vision reference. The figures are those of one
 backend (:data:`ttimpact_ros.core.backend.BACKENDS`; default as ``Pipeline()`` chooses), which

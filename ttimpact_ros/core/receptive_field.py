@@ -234,7 +234,7 @@ def ring_specs(n: int = RING_FIELDS, width_px: int = 2, height_px: int = 8,
     return [rf.spec() for rf in ring_receptive_fields(n, width_px, height_px, elevation_deg)]
 
 
-#: The frontal looming field of the processor's default (issue 12): 16 columns (32 deg) x 8 rows
+#: The frontal looming field of the processor's default: 16 columns (32 deg) x 8 rows
 #: centred on the heading, where the ring's fields report nothing. Its width was chosen on the
 #: closed-loop benchmark's seed-100 worlds (docs/avoid.md); calibrated on head-on drives.
 AHEAD_LOOMING_SPEC: str = "looming/ahead:0:0:16:8"

@@ -9,7 +9,7 @@ descriptor; the tuner searches every ``tunable`` entry within its range (log sca
 
 Defaults: values marked "literature" come from the paper or the work it cites; values marked
 "to be tuned" are engineering starting points chosen so the stages operate in range on the
-simulated experiment, until ``ttimpact tune`` replaces them (issue 7). The paper does not
+simulated experiment, until ``ttimpact tune`` replaces them. The paper does not
 publish its tuned values.
 
 Presets: :func:`preset` returns the parameter set of one of the paper's four algorithms
@@ -209,7 +209,7 @@ SCHEMA: tuple[Param, ...] = (
        "with forward translation (flow towards REAR), so uncorrelated sensor noise averages "
        "to zero in the LPTC instead of adding a positive floor, and motion the other way "
        "reads as receding",
-       source="ours: the magnitude's noise floor made a still camera read 3-4 s (issue 11)"),
+       source="ours: the magnitude's noise floor made a still camera read 3-4 s"),
     _f("nl_exponent", 1.5, 0.1, 6.0, "", "mli",
        "exponent k of the nonlinearity adjustment (k > 1 per Skelton et al. 2019)",
        source="literature: k > 1 (Skelton et al. 2019); value to be tuned"),

@@ -1,5 +1,5 @@
 """Scene families: small rail-recording grids that differ from the paper's in what matters
-for generalisation (issue 11, item 3), and their per-family evaluation.
+for generalisation, and their per-family evaluation.
 
 A *family* is the paper's rail experiment (:class:`ttimpact_ros.sim.experiment.RailRecording`:
 the same geometry, rail profile, clip, ground truth ``t_I = L / v`` and three Table 2

@@ -28,7 +28,7 @@ service calls and frames never interleave). Bad input (unsupported encoding, mal
 wrong-size images, NaN/inf, out-of-range data, stamps going backwards, repeated or jumping)
 is rejected or handled, logged (throttled per reason) and counted; it never stops the node.
 
-Reliability (issue 14):
+Reliability:
 
 - warm start: the pipeline, its kernels and the front end are built and exercised
   (:meth:`FrameProcessor.warm_up`) before the image subscription exists, so the first frame

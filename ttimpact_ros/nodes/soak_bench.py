@@ -1,4 +1,4 @@
-"""Soak benchmark (issue 14): a long 100 Hz stream through the processor across processes --
+"""Soak benchmark: a long 100 Hz stream through the processor across processes --
 drops, latency and resident-memory growth, what hours on a robot would show.
 
 Layouts (``frames``):

@@ -1,6 +1,6 @@
 """Benchmark of the optics front end (wired into ``ttimpact bench``; not a unit test).
 
-The requirement (issue 4): a 1936 x 1216 mono16 frame to the 36 x 180 float working image in
+The requirement: a 1936 x 1216 mono16 frame to the 36 x 180 float working image in
 <= 2 ms on one core.
 """
 from __future__ import annotations

@@ -42,7 +42,7 @@ Rules (documented in ``TimeToImpact.msg``):
   (1 mid-curve; towards 0 near an asymptote, where a small change in energy is a large change
   in seconds), and ``max(0, direction agreement)`` (below).
 
-Direction (issue 12): each field also reports the direction of its mean local motion
+Direction: each field also reports the direction of its mean local motion
 (:func:`~ttimpact_ros.core.receptive_field.flow_direction_deg` of the pipeline's
 ``PipelineOutput.flow``) and its *agreement* with the direction forward translation gives at
 the field (:func:`~ttimpact_ros.core.receptive_field.translation_flow_direction_deg`): the

@@ -11,7 +11,7 @@ each receptive field's energy becomes seconds, confidence and level
 (:mod:`.estimation`). A rejected frame raises :class:`FrameRejected` with the diagnostics
 reason and leaves the stream state unchanged.
 
-Start-up and rebuilds (issue 14): the first frame used to build the pipeline's state, load or
+Start-up and rebuilds: the first frame used to build the pipeline's state, load or
 compile the numba kernels and build the unwrap tables -- 0.3 s with the kernels in numba's
 disk cache, 3 s without -- while a 100 Hz stream overflowed the subscription queue.
 :meth:`FrameProcessor.warm_up` does all of that before the first frame, on a scratch

@@ -86,8 +86,8 @@ def string_array_param(name: str, default: list[str], description: str, *,
                      tunable=False, read_only=read_only, source="design")
 
 
-#: Default of ``min_flow_angle_deg``, from the ring's closed-loop calibration (issue 12,
-#: ``ttimpact calibrate --closed-loop``): translational flow falls with sin(angle from the
+#: Default of ``min_flow_angle_deg``, from the ring's closed-loop calibration
+#: (``ttimpact calibrate --closed-loop``): translational flow falls with sin(angle from the
 #: line of travel) -- 0.38 of the perpendicular's at 22.5 deg -- while the optical scaling
 #: divides by no less than its offset ``os_offset``; of the four fields 22.5 deg from the
 #: heading or the tail one kept 0.24 s of calibrated range above 1.5x its no-motion energy

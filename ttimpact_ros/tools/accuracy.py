@@ -1,5 +1,5 @@
 """``ttimpact accuracy [--quick] [--json OUT]``: per-frame accuracy of the processor in closed
-loop, beside an OpenCV DIS optical-flow estimate (issue 11, item 4).
+loop, beside an OpenCV DIS optical-flow estimate.
 
 The simulated robot stands still, drives and stands still again in the posts world (one
 layout per ``--seeds`` entry), a corridor and an open hall; every frame goes through the

@@ -1,5 +1,5 @@
 """``ttimpact avoid [--worlds N] [--seed S] [--quick] [--json OUT] [--plot DIR]``: the
-closed-loop obstacle-avoidance benchmark (issue 12, item 5); ``ttimpact avoid --compare A B``
+closed-loop obstacle-avoidance benchmark; ``ttimpact avoid --compare A B``
 compares two saved reports world by world.
 
 A unicycle robot drives towards a goal through randomly generated worlds whose straight line

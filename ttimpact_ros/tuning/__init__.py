@@ -1,4 +1,4 @@
-"""Evolutionary tuning of the pipeline's parameter set (paper section 3.9; issue 7).
+"""Evolutionary tuning of the pipeline's parameter set (paper section 3.9).
 
 ``space`` maps the schema's tunable parameters to the unit cube (log scale where a range spans
 decades), ``engines`` evaluate candidates in local processes or on a Ray cluster, ``tuner``

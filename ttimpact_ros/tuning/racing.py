@@ -1,5 +1,5 @@
 """Racing (successive halving) over recordings: rank a generation's candidates on a cheap
-subset of the grid first and give the full evaluation only to the best (issue 11, item 5).
+subset of the grid first and give the full evaluation only to the best.
 
 One tuner generation of ``n`` candidates runs through *rungs* (:class:`Rung`): every
 candidate is scored on a rung of recordings, only their *target* segments (Gadj needs no

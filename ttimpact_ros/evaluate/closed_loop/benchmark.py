@@ -1,4 +1,4 @@
-"""The closed-loop obstacle avoidance benchmark (issue 12, item 5; ``ttimpact avoid``):
+"""The closed-loop obstacle avoidance benchmark (``ttimpact avoid``):
 every method of :data:`~.methods.METHODS` drives an :mod:`.episode` in each of the benchmark's
 random courses (:data:`~ttimpact_ros.sim.world_table.WORLDS` ``"random"``), with the same
 controller and goal seeking; the report sums them up per method and pairs them world by

@@ -34,7 +34,7 @@ CLOSED_LOOP_SETTLE_S: float = 1.0
 #: The calibrated range of a closed-loop curve ends where the curve's energy falls to this
 #: multiple of the field's no-motion energy (99th percentile of the still frames): longer
 #: times cannot be told from no motion, and read +inf. The drives have the sensor model's
-#: noise; at twice that noise (issue 11's still-camera test) the no-motion p99 rises by
+#: noise; at twice that noise (the still-camera test's doubled noise) the no-motion p99 rises by
 #: about 1.2-1.3x, so 1.25 left the 45 deg fields at 98 % CLEAR there, and 1.5 keeps it.
 NOISE_MARGIN: float = 1.5
 #: ``|B|`` bounds of :func:`~ttimpact_ros.core.calibration.fit_logistic`: a fit that ends on

@@ -1,5 +1,5 @@
 """Closed-loop runs: the processor's seconds (and the DIS reference's) frame by frame while a
-simulated robot drives a scripted path (issue 11, item 4; ``ttimpact accuracy``, scored by
+simulated robot drives a scripted path (``ttimpact accuracy``, scored by
 :mod:`.metrics`).
 
 ::

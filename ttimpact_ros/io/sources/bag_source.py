@@ -7,7 +7,7 @@ than the first, is skipped and reported in ``skipped`` (the first readable messa
 unsupported encoding there raises :class:`~ttimpact_ros.io.image_codec.UnsupportedEncoding`
 naming topic and encoding).
 
-Damaged bags (issue 14): a message that cannot be deserialised or decoded is skipped and
+Damaged bags: a message that cannot be deserialised or decoded is skipped and
 reported; a bag rosbags cannot open (a recording cut short, a truncated last chunk) is read
 through :class:`~ttimpact_ros.io.bag.SalvagedBag`, whose damage reports become
 ``info.warnings``; when rosbags fails part-way through a bag, the rest is read through the

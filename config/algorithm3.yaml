@@ -1,5 +1,5 @@
 # Processor parameters of the paper's algorithm #3 (Skelton, Finn &
-# Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema
+# Brinkworth 2022; docs/algorithm.md 3). GENERATED from the parameter schema
 # (ttimpact_ros/core/schema.py, ttimpact_ros/processing/processor_schema.py) by
 #   ttimpact params --yaml --algorithm 3
 # Do not edit by hand: change the schema and run `ttimpact params --write-config`.
@@ -8,7 +8,7 @@
 processor_node:
   ros__parameters:
     # --- node ---
-    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (ALGORITHM.md 3) or our #5 (#4 with the opponent output; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
+    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (docs/algorithm.md section 3) or our #5 (#4 with the opponent output; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
     algorithm: 3
     # receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the ring of 16 6 x 12 windows on the horizon every 22.5 deg, read by the interpolation readout, and the frontal looming field looming/ahead:0:0:16:8; the energy readout's calibration holds the paper's 2 x 8 windows (left:90:0:2:8; config/processor_energy.yaml); string array
     receptive_fields: ["right157:-157.5:0:2:8", "right135:-135:0:2:8", "right112:-112.5:0:2:8", "right:-90:0:2:8", "right67:-67.5:0:2:8", "right45:-45:0:2:8", "right22:-22.5:0:2:8", "front:0:0:2:8", "left22:22.5:0:2:8", "left45:45:0:2:8", "left67:67.5:0:2:8", "left:90:0:2:8", "left112:112.5:0:2:8", "left135:135:0:2:8", "left157:157.5:0:2:8", "rear:180:0:2:8", "looming/ahead:0:0:16:8"]

@@ -8,7 +8,7 @@
 processor_node:
   ros__parameters:
     # --- node ---
-    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (ALGORITHM.md 3) or our #5 (#4 with the opponent output; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
+    # the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 (docs/algorithm.md section 3) or our #5 (#4 with the opponent output; core/presets.py); one of 1, 2, 3, 4, 5 (read-only)
     algorithm: 5
     # receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the ring of 16 6 x 12 windows on the horizon every 22.5 deg, read by the interpolation readout, and the frontal looming field looming/ahead:0:0:16:8; the energy readout's calibration holds the paper's 2 x 8 windows (left:90:0:2:8; config/processor_energy.yaml); string array
     receptive_fields: ["right157:-157.5:0:6:12", "right135:-135:0:6:12", "right112:-112.5:0:6:12", "right:-90:0:6:12", "right67:-67.5:0:6:12", "right45:-45:0:6:12", "right22:-22.5:0:6:12", "front:0:0:6:12", "left22:22.5:0:6:12", "left45:45:0:6:12", "left67:67.5:0:6:12", "left:90:0:6:12", "left112:112.5:0:6:12", "left135:135:0:6:12", "left157:157.5:0:6:12", "rear:180:0:6:12", "looming/ahead:0:0:16:8"]

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS profile that binds every socket to 127.0.0.1 (../shared/ROS.md, network rule). -->
+<!-- Fast DDS profile that binds every socket to 127.0.0.1. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>

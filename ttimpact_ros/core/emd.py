@@ -6,7 +6,7 @@ the undelayed arm. ``R`` is positive for a pattern moving from p towards q. The 
 vertical energies are the weighted sums of ``R`` projected on each direction's unit vector:
 ``E_h = sum_d w_d cos(theta_d) R_d``, ``E_v = sum_d w_d sin(theta_d) R_d``.
 
-Design decisions (ALGORITHM.md section 2.3 leaves them open):
+Design decisions where the paper is silent (docs/algorithm.md section 7):
 
 * The extra spatial high-pass is "ideal" (zero DC): ``h = x - G_s(x)`` with a normalised
   Gaussian, so a uniform image gives exactly 0. It sits before the delay arm's low-pass.

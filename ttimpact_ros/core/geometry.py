@@ -1,4 +1,4 @@
-"""Image geometry of the panoramic working image (ALGORITHM.md section 1).
+"""Image geometry of the panoramic working image (docs/algorithm.md section 1).
 
 The working image has ``N_ROWS`` x ``N_COLS`` = 36 x 180 pixels: 2 deg per column over 360 deg
 of azimuth, rows from elevation +38 deg (row 0) to -15 deg (row 35). Azimuth follows REP-103:

@@ -1,5 +1,5 @@
 """The complete pipeline (paper Fig. 3): photoreceptor -> lamina -> EMD -> MLI -> LPTC ->
-receptive fields. The paper's four algorithms (ALGORITHM.md section 3) are presets of this one
+receptive fields. The paper's four algorithms (docs/algorithm.md section 3) are presets of this one
 pipeline: stages are switched off by parameters, never replaced by other code paths.
 
 The implementation of the stages (the backend: numpy reference or fused numba kernels) is

@@ -1,4 +1,4 @@
-"""The algorithm presets: the paper's four algorithms (section 3.3; ALGORITHM.md section 3) as
+"""The algorithm presets: the paper's four algorithms (section 3.3; docs/algorithm.md 3) as
 stage switches of the one pipeline, never as other code paths, and our own variant #5.
 
 :data:`PRESETS` is the one table of them; :data:`ttimpact_ros.core.schema.ALGORITHMS` and

@@ -10,7 +10,7 @@ A *group* is the 1-D sample of responses (one value per recording) at one ground
 impact. Groups are passed with their TTIs; functions sort them by increasing TTI, so the
 expected response *decreases* from one group to the next (the paper's rearranged metric).
 
-Reading of the paper where it is silent (also in ALGORITHM.md section 5)
+Reading of the paper where it is silent (also in docs/algorithm.md section 5)
 ---------------------------------------------------------------------------
 * **G_U / G_L** (eq. 23): "the upper (95%) and lower (5%) geometric confidence intervals"
   computed "using a natural logarithm transform". We read these as the one-sided 95% and 5%

@@ -1,4 +1,4 @@
-"""Evaluation of the pipeline on the paper's experiment (ALGORITHM.md sections 4-5): the
+"""Evaluation of the pipeline on the paper's experiment (docs/algorithm.md sections 4-5): the
 frames each response needs (:mod:`.frames`), batched response sampling and statistics
 (:mod:`.fitness`), the DIS optical-flow reference (:mod:`.dis`), small grids for tests
 (:mod:`.grids`), the reproduction report and figures (:mod:`.report`, :mod:`.figures`) and

@@ -1,5 +1,5 @@
 """Contrast invariance of a parameter set on drifting natural textures: the property the
-elaborated pipeline exists for (paper sections 1 and 3.2.4; ALGORITHM.md section 3).
+elaborated pipeline exists for (paper sections 1 and 3.2.4; docs/algorithm.md section 3).
 
 Gadj on the simulated experiment only sees the contrasts that grid contains (one target
 texture against its backgrounds), so a tuner maximising it alone can reach a point that

@@ -1,6 +1,6 @@
 """Motion energy -> time to impact, alert level and confidence (no rclpy).
 
-The calibration is the generalised logistic of ALGORITHM.md section 4 (eq. 18/19),
+The calibration is the generalised logistic of docs/algorithm.md section 4 (eq. 18/19),
 :class:`ttimpact_ros.core.calibration.LogisticCalibration`, one per receptive field, chosen by
 the processor's ``calibration_file`` (:func:`resolve_calibration`):
 

@@ -107,7 +107,7 @@ _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, str
 PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _c("algorithm", DEFAULT_ALGORITHM, ALGORITHMS,
        "the algorithm whose preset supplies the pipeline defaults: the paper's #1-#4 "
-       "(ALGORITHM.md 3) or our #5 (#4 with the opponent output; core/presets.py)",
+       "(docs/algorithm.md section 3) or our #5 (#4 with the opponent output; core/presets.py)",
        read_only=True),
     _sa("receptive_fields", default_receptive_field_specs(),
         "receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' "
@@ -169,7 +169,7 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "(config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the "
        "calibration.* parameters (a placeholder unless set to a fit); receptive fields the "
        "file does not name report UNKNOWN"),
-    # The calibration curve (ALGORITHM.md section 4, eq. 18/19):
+    # The calibration curve (docs/algorithm.md section 4, eq. 18/19):
     # E = A + (K - A) / (C + Q * t^-B)^(1/V). The defaults are a placeholder curve (energy
     # falling with time to impact, mid-curve at 3 s) until calibration_file or fitted values
     # are given; they are *not* a fit of any algorithm.

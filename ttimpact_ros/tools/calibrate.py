@@ -1,6 +1,6 @@
 """``ttimpact calibrate --out calibration.yaml``: fit eq. 18 per receptive field.
 
-The generalised logistic ``E = A + (K - A) / (C + Q t^-B)^(1/V)`` (ALGORITHM.md section 4)
+The generalised logistic ``E = A + (K - A) / (C + Q t^-B)^(1/V)`` (docs/algorithm.md section 4)
 is fitted to each receptive field's target responses (the peak while the target is in the
 receptive field) against ground-truth time to impact: sigma-weighted non-linear least squares
 on the mean response per TTI (:func:`ttimpact_ros.core.calibration.fit_logistic`; bounds and

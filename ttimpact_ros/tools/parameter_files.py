@@ -40,7 +40,7 @@ def processor_yaml(algorithm: int = DEFAULT_ALGORITHM, node: str = "processor_no
         values.update(validate(overrides))
     entry = PRESETS_BY_NUMBER[int(algorithm)]
     title = ([f"# Processor parameters of the paper's algorithm #{algorithm} (Skelton, Finn &",
-              "# Brinkworth 2022; ALGORITHM.md section 3). GENERATED from the parameter schema"]
+              "# Brinkworth 2022; docs/algorithm.md 3). GENERATED from the parameter schema"]
              if entry.paper else
              [f"# Processor parameters of algorithm #{algorithm} -- {entry.description}",
               "# (core/presets.py; not the paper's). GENERATED from the parameter schema"])

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ttimpact_ros.evaluate.closed_loop.benchmark import (GOALS, ISSUE_METHODS, BenchmarkConfig,
+from ttimpact_ros.evaluate.closed_loop.benchmark import (GOALS, REPORTED_METHODS, BenchmarkConfig,
                                                          benchmark, benchmark_values,
                                                          paired_comparison, quick_config,
                                                          summarise_method)
@@ -49,8 +49,8 @@ def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
 def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
     report, _ = quick_report
     assert report["worlds"] == 2 and report["complete"] is True
-    assert set(ISSUE_METHODS) <= set(report["methods"])
-    for m in ISSUE_METHODS:
+    assert set(REPORTED_METHODS) <= set(report["methods"])
+    for m in REPORTED_METHODS:
         b = report["methods"][m]
         assert b["episodes"] == 2
         assert isinstance(b["collision_rate"], float) and 0.0 <= b["collision_rate"] <= 1.0
@@ -68,7 +68,16 @@ def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
             assert rec["outcome"] in ("collision", "goal", "timeout")
             assert rec["collided"] == (rec["outcome"] == "collision")
     assert set(report["goals"]) == set(GOALS)
-    for m in ISSUE_METHODS:
+    # the oracle's seconds are the truth: it never warns falsely; counts cover every texture
+    # the fields looked at and the looming field, standing still at the start included
+    ora = report["methods"]["oracle"]
+    assert ora["false_warning_frame_rate"] == 0.0 and ora["false_warning_rate_looming"] == 0.0
+    assert set(ora["false_warning_rate_by_texture"]) >= {"photo"}
+    frames = ora["false_warning_counts"]["frames"][1]
+    assert frames >= 2 * 200                 # 2 worlds x at least the 2 s standing still
+    assert ora["false_warning_counts"]["looming"][1] == frames
+    assert report["methods"]["none"]["false_warning_frame_rate"] is None
+    for m in REPORTED_METHODS:
         b = report["methods"][m]
         for key in ("collision_rate", "goal_rate"):
             lo, hi = b[f"{key}_ci95"]
@@ -398,3 +407,57 @@ def test_cli_compare_pairs_two_saved_reports(tmp_path: Path, capsys) -> None:
     (tmp_path / "bad.json").write_text("[1, 2]")
     assert main(["avoid", "--compare", str(a), str(tmp_path / "bad.json")]) == 2
     assert "not a ttimpact avoid report" in capsys.readouterr().err
+
+
+def test_dis_geometry_reads_dis_flow_through_the_geometric_readout(values: dict) -> None:
+    """The fair DIS reference: standing still its ring reads nothing approaching; driving past
+    a post 0.5 m to the left, ``left`` reads the pass within a factor of two of the truth's
+    shortest time, and the room's wall 2.5 m away as far (the same readout as ``tti``:
+    ``|sin azimuth| / omega``, gated by the t statistic)."""
+    from ttimpact_ros.evaluate.closed_loop.episode import Renderer
+    from ttimpact_ros.evaluate.closed_loop.methods import DisGeometryMethod, OracleMethod
+
+    cal, flow = load_dis_calibration(default_dis_calibration_path(), "medium")
+    world = post_ahead_world(post_x_mm=1000.0, post_y_mm=500.0)
+    geo = DisGeometryMethod(values, world, dis_calibrations=cal, dis_flow=flow)
+    oracle = OracleMethod(values, world)
+    assert geo.geo_dis is geo.dis          # the shipped file's flow is signed and wrapped
+    renderer, robot = Renderer(world), Unicycle(0.0, 0.0, 0.0)
+    j = [rf.name for rf in geo.fields].index("left")
+    ring = [k for k, g in enumerate(geo.geometric) if g]
+    still, est, truth = [], [], []
+    for k in range(800):
+        t = k / 100.0
+        robot.step(0.0 if t < 2.0 else 0.25, 0.0, 0.01)
+        got = geo.estimates(t, renderer.capture(robot.pose, t, k), robot.heading_rad, robot)
+        if 0.5 <= t < 2.0:
+            still += [got[i].time_to_impact_s for i in ring]
+        est.append(got[j].time_to_impact_s)
+        truth.append(oracle.estimates(t, None, None, robot)[j].time_to_impact_s)
+    assert np.mean(np.isinf(still)) >= 0.9
+    est, truth = np.array(est), np.array(truth)
+    k_min = int(np.argmin(truth))
+    assert truth[k_min] < 2.0
+    near = est[max(0, k_min - 50):k_min + 50]
+    assert np.isfinite(near).any() and 0.5 * truth[k_min] <= np.nanmin(near) <= 2.0 * truth[k_min]
+    wall = est[250:450]                    # driving, the post still ahead: the wall at 10 s
+    assert np.all(~np.isfinite(wall) | (wall > 5.0))
+
+
+def test_false_warnings_count_warnings_the_truth_does_not_back() -> None:
+    """A WARNING while standing still (truth +inf) is false; the same WARNING driving at a
+    post 1 s away is not; a CLEAR is never counted; counts go to the texture seen."""
+    from ttimpact_ros.evaluate.closed_loop.episode import FalseWarnings
+    from ttimpact_ros.processing.avoidance import DirectionEstimate
+    from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_WARNING
+
+    world = post_ahead_world(post_x_mm=400.0, post_y_mm=0.0)
+    fw = FalseWarnings(world, 2.0, [True])
+    robot = Unicycle(0.0, 0.0, 0.0)
+    warn = [DirectionEstimate(0.0, 1.5, LEVEL_WARNING, 1.0)]
+    fw.observe(robot, warn)                                  # still: false
+    fw.observe(robot, [DirectionEstimate(0.0, math.inf, LEVEL_CLEAR, 1.0)])
+    robot.v_m_s = 0.25                                       # the post 300 mm ahead: 1.2 s
+    fw.observe(robot, warn)
+    assert fw.frames == [1, 3]
+    assert fw.counts["looming"] == [1, 3] and fw.counts["bark"] == [1, 3]

@@ -327,18 +327,25 @@ class Scene:
         """Horizontal distance (mm) from ``(x, y)`` to the first surface hit at height ``z``
         in a world direction (deg from ``+x`` towards ``+y``): the ground-truth ``L`` of
         eq. (15) for a camera looking that way at its horizon."""
+        return self.hit_at(x_mm, y_mm, azimuth_world_deg, z_mm)[0]
+
+    def hit_at(self, x_mm: float, y_mm: float, azimuth_world_deg: float,
+               z_mm: float) -> tuple[float, int]:
+        """:meth:`range_at` and which surface it hits: -1 the room's walls, then the
+        cylinders (0 ...) and the panels (after the cylinders), in the scene's order."""
         a = math.radians(azimuth_world_deg)
         dx, dy = math.cos(a), math.sin(a)
-        best = _room_exit(self.room, x_mm, y_mm, dx, dy)
-        for c in self.cylinders:
+        best, which = _room_exit(self.room, x_mm, y_mm, dx, dy), -1
+        for i, c in enumerate(self.cylinders):
             t = _ray_circle(x_mm, y_mm, dx, dy, c.x_mm, c.y_mm, c.radius_mm)
             if t < best and z_mm <= c.height_mm:
-                best = t
-        for p in self.panels:
+                best, which = t, i
+        n = len(self.cylinders)
+        for i, p in enumerate(self.panels):
             t = _ray_segment(x_mm, y_mm, dx, dy, p)
             if t < best and p.z0_mm <= z_mm <= p.z1_mm:
-                best = t
-        return best
+                best, which = t, n + i
+        return best, which
 
 
 #: Light maps by geometry (see Scene._lit); bounded, oldest dropped first.

@@ -36,19 +36,27 @@ from .episode import (BENCHMARK_CONTROLLER, QUICK_TIME_LIMIT_S, STATES, Episode,
 from .explain import FieldView, explain_collision
 from .methods import ALL_METHODS, METHODS, min_flow_angle, ring_fields
 
-__all__ = ["FALLBACK_RING", "GOALS", "ISSUE_METHODS", "PAIRED_OUTCOMES", "BenchmarkConfig",
-           "benchmark", "benchmark_values", "explain_collisions", "goal_checks",
+__all__ = ["FALLBACK_RING", "GOALS", "TEXTURED", "REPORTED_METHODS", "PAIRED_OUTCOMES", "BenchmarkConfig",
+           "benchmark", "benchmark_values", "explain_collisions", "false_warning_summary", "goal_checks",
            "paired_comparison", "quick_config", "spl_of", "summarise_method"]
 
-#: The issue's methods (the JSON's ``methods`` keys; :data:`~.methods.METHODS` has one more,
-#: the diagnostic ``oracle_lateral``).
-ISSUE_METHODS: tuple[str, ...] = ("tti", "dis", "oracle", "none")
-#: The issue's goals (checked in the report's ``goals``).
+#: The methods every report compares (the JSON's ``methods`` keys; :data:`~.methods.METHODS`
+#: has one more, the diagnostic ``oracle_lateral``).
+REPORTED_METHODS: tuple[str, ...] = ("tti", "dis", "dis_geometry", "oracle", "none")
+#: The closed-loop goals (checked in the report's ``goals``, docs/avoid.md "Goals"): what a
+#: robot driving on the estimates needs, beside the oracle and the fair DIS reference.
 GOALS: dict[str, str] = {
-    "tti_collision_rate": "<= 0.05",
-    "tti_collision_below_dis": "tti collision_rate < dis collision_rate",
-    "tti_speed_within_20pct_of_oracle": "|tti - oracle| / oracle <= 0.2 (mean_speed_mm_s)",
+    "tti_success_rate": ">= 0.85",
+    "tti_collision_rate": "<= 0.10",
+    "tti_collision_rate_textured": "<= 0.05 (collisions into bark and photo surfaces)",
+    "tti_false_warning_rate": "<= 0.01 of the field-frames on every texture and the looming "
+                              "fields",
+    "tti_spl_vs_oracle": "tti spl >= 0.8 x oracle spl",
+    "tti_success_above_dis_geometry": "tti success > dis_geometry success, paired p < 0.05",
 }
+#: Texture families with texture a flow method can see (the collisions the textured goal
+#: counts).
+TEXTURED: tuple[str, ...] = ("bark", "photo")
 #: Used only while the processor's default receptive fields are not a ring (fewer than 8):
 #: 16 windows every 22.5 deg, 2 x 8 px, ``left`` / ``right`` at +/-90 (interfaces.md).
 FALLBACK_RING: tuple[str, ...] = tuple(
@@ -143,6 +151,28 @@ def spl_of(episodes: Sequence[Episode], goal_radius_mm: float) -> float:
     return float(np.mean([term(e) for e in episodes])) if episodes else math.nan
 
 
+def false_warning_summary(episodes: Sequence[Episode]) -> dict[str, Any]:
+    """The episodes' :class:`~.episode.FalseWarnings` pooled: the share of frames with a false
+    warning, and of field-frames per texture seen and for the looming fields (None where no
+    frame was counted)."""
+    total: dict[str, list[int]] = {}
+    for e in episodes:
+        for key, (bad, n) in e.false_warnings.items():
+            t = total.setdefault(key, [0, 0])
+            t[0] += bad
+            t[1] += n
+
+    def rate(key: str) -> float | None:
+        bad, n = total.get(key, (0, 0))
+        return bad / n if n else None
+
+    textures = sorted(k for k in total if k not in ("frames", "looming"))
+    return {"false_warning_frame_rate": rate("frames"),
+            "false_warning_rate_looming": rate("looming"),
+            "false_warning_rate_by_texture": {k: rate(k) for k in textures},
+            "false_warning_counts": {k: list(v) for k, v in sorted(total.items())}}
+
+
 def _by_kind(episodes: Sequence[Episode], kinds: Mapping[str, str]) -> dict[str, Any]:
     """Success and collisions per world kind (``kinds``: world name -> kind)."""
     out: dict[str, Any] = {}
@@ -195,6 +225,7 @@ def summarise_method(episodes: Sequence[Episode], *, goal_radius_mm: float = 300
         # (fabric's 2 % ripples, uniform), so the rate is split by the family hit
         "collisions_by_texture": _by_texture(episodes),
         "by_kind": _by_kind(episodes, kinds or {}),
+        **false_warning_summary(episodes),
         "rejected_frames": sum(e.rejected for e in episodes),
         "masked_share": sum(e.masked for e in episodes)
         / max(1, sum(e.t_s.size for e in episodes)),
@@ -237,25 +268,39 @@ def paired_comparison(per_world_a: Sequence[Mapping[str, Any]], method_a: str,
     return out
 
 
-def goal_checks(methods: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """The issue's goals (:data:`GOALS`) for the measured methods; ``pass`` is None where a
-    method it needs was not run."""
-    def get(m: str, k: str) -> float | None:
-        return float(methods[m][k]) if m in methods else None
+def goal_checks(methods: Mapping[str, Mapping[str, Any]],
+                paired: Mapping[str, Mapping[str, Any]] | None = None
+                ) -> dict[str, dict[str, Any]]:
+    """The goals (:data:`GOALS`) for the measured methods; ``pass`` is None where a method it
+    needs was not run."""
+    def get(m: str, k: str) -> Any:
+        return methods[m][k] if m in methods else None
 
-    tti_c, dis_c = get("tti", "collision_rate"), get("dis", "collision_rate")
-    tti_v, ora_v = get("tti", "mean_speed_mm_s"), get("oracle", "mean_speed_mm_s")
-    out: dict[str, dict[str, Any]] = {
-        "tti_collision_rate": {"goal": GOALS["tti_collision_rate"], "value": tti_c,
-                               "pass": None if tti_c is None else tti_c <= 0.05},
-        "tti_collision_below_dis": {
-            "goal": GOALS["tti_collision_below_dis"], "value": [tti_c, dis_c],
-            "pass": None if tti_c is None or dis_c is None else tti_c < dis_c},
-    }
-    ratio = None if tti_v is None or not ora_v else tti_v / ora_v
-    out["tti_speed_within_20pct_of_oracle"] = {
-        "goal": GOALS["tti_speed_within_20pct_of_oracle"], "value": ratio,
-        "pass": None if ratio is None else abs(ratio - 1.0) <= 0.2}
+    out: dict[str, dict[str, Any]] = {}
+
+    def check(name: str, value: Any, ok: bool | None) -> None:
+        out[name] = {"goal": GOALS[name], "value": value, "pass": ok}
+
+    success, coll = get("tti", "success_rate"), get("tti", "collision_rate")
+    check("tti_success_rate", success, None if success is None else success >= 0.85)
+    check("tti_collision_rate", coll, None if coll is None else coll <= 0.10)
+    by_tex, n = get("tti", "collisions_by_texture"), get("tti", "episodes")
+    textured = None if by_tex is None else sum(by_tex.get(t, 0) for t in TEXTURED) / n
+    check("tti_collision_rate_textured", textured, None if textured is None else
+          textured <= 0.05)
+    rates = [] if "tti" not in methods else [
+        r for r in [get("tti", "false_warning_rate_looming"),
+                    *get("tti", "false_warning_rate_by_texture").values()] if r is not None]
+    worst = max(rates) if rates else None
+    check("tti_false_warning_rate", worst, None if worst is None else worst <= 0.01)
+    spl, ora = get("tti", "spl"), get("oracle", "spl")
+    ratio = None if spl is None or not ora else spl / ora
+    check("tti_spl_vs_oracle", ratio, None if ratio is None else ratio >= 0.8)
+    pair = (paired or {}).get("tti_vs_dis_geometry", {}).get("reached_goal")
+    d_success = get("dis_geometry", "success_rate")
+    check("tti_success_above_dis_geometry",
+          None if pair is None else [success, d_success, pair.get("p_value")],
+          None if pair is None else bool(success > d_success and pair["p_value"] < 0.05))
     return out
 
 
@@ -279,7 +324,7 @@ def benchmark(cfg: BenchmarkConfig, *, log: Callable[[str], Any] | None = None,
     dis_cals = None
     dis_path = None
     dis_flow = DisSettings(cfg.dis_preset)
-    if "dis" in cfg.methods:
+    if any(METHODS[m].needs_dis for m in cfg.methods):
         dis_path = Path(cfg.dis_calibration) if cfg.dis_calibration else \
             default_dis_calibration_path()
         dis_cals, dis_flow = load_dis_calibration(dis_path, cfg.dis_preset)
@@ -356,7 +401,7 @@ def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
     paired = {f"tti_vs_{m}": paired_comparison(per_world, "tti", per_world, m)
               for m in blocks if m != "tti" and "tti" in blocks}
     out = {"worlds": len(per_world), "complete": len(per_world) == cfg.n_worlds,
-           "methods": blocks, "goals": goal_checks(blocks), "paired": paired,
+           "methods": blocks, "goals": goal_checks(blocks, paired), "paired": paired,
            "settings": settings, "per_world": list(per_world),
            "seconds": time.perf_counter() - t0}
     if cfg.explain:

@@ -18,7 +18,7 @@ import numpy as np
 from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, wrap_deg)
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, level_thresholds
+from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LEVEL_WARNING, level_thresholds
 from ttimpact_ros.processing.obstacle_memory import ObstacleMemory
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.clearance import clearance_mm
@@ -28,7 +28,7 @@ from ttimpact_ros.sim.sensor import SensorModel, frame_rng
 
 from ..dis import DisSettings, single_cv2_thread
 from .explain import WINDOW_S, StepWindow
-from .methods import ALL_METHODS, METHODS, Method
+from .methods import ALL_METHODS, METHODS, Method, ring_fields
 from .robot import Unicycle
 
 __all__ = ["BENCHMARK_CONTROLLER", "GATE_MODES", "QUICK_TIME_LIMIT_S", "STATES", "TIME_LIMIT_S",
@@ -124,6 +124,45 @@ class Renderer:
         return raw
 
 
+class FalseWarnings:
+    """Per frame, the warnings (level WARNING or ALERT) whose truth is more than twice the
+    warning level away -- a robot braking or turning for nothing -- counted per texture of
+    the surface the field looks at, for the frontal looming field and per frame.
+
+    ``counts[key] = [false warnings, field-frames]`` with ``key`` a texture family, or
+    ``"looming"`` for the looming fields; ``frames = [frames with a false warning, frames]``.
+    Every observed frame counts, the ones standing still after the start included (the truth
+    is then +inf, so any warning is false).
+    """
+
+    def __init__(self, world: AvoidWorld, warning_s: float, looming: list[bool]) -> None:
+        self.world, self.limit_s, self.looming = world, 2.0 * float(warning_s), looming
+        self.height_mm = float(PanoramicCamera().height_mm)
+        self.counts: dict[str, list[int]] = {}
+        self.frames = [0, 0]
+
+    def observe(self, robot: Unicycle, ests: list[DirectionEstimate]) -> None:
+        """One frame's estimates (what the controller got) at the robot's pose."""
+        v = robot.v_m_s * 1000.0
+        head = math.degrees(robot.heading_rad)
+        textures = self.world.textures
+        any_false = False
+        for e, loom in zip(ests, self.looming):
+            dist, which = self.world.scene.hit_at(robot.x_mm, robot.y_mm, head + e.azimuth_deg,
+                                                  self.height_mm)
+            truth = dist / v if v > 0 else math.inf
+            false = e.level >= LEVEL_WARNING and truth > self.limit_s
+            for key in ("looming" if loom else None,
+                        "photo" if which < 0 else textures[which]):
+                if key is not None:
+                    c = self.counts.setdefault(key, [0, 0])
+                    c[0] += int(false)
+                    c[1] += 1
+            any_false |= false
+        self.frames[0] += int(any_false)
+        self.frames[1] += 1
+
+
 @dataclass
 class Episode:
     """One method in one world: the per-step series and the outcome."""
@@ -151,6 +190,9 @@ class Episode:
     #: the last WINDOW_S s before a collision, with the estimates the controller got (for
     #: :func:`~.explain.explain_collision`); None without a collision or estimates
     window: StepWindow | None = None
+    #: :class:`FalseWarnings`' counts (``counts``, and ``frames`` under the key "frames");
+    #: empty for a method that gives no estimates
+    false_warnings: dict[str, list[int]] = field(default_factory=dict)
 
     @property
     def time_s(self) -> float:
@@ -240,6 +282,10 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
     renderer = Renderer(world) if kind.rendered else None
     source = kind(values, world, dis_calibrations=dis_calibrations, dis_flow=dis_flow,
                   dis_preset=dis_preset)
+    if source.avoids:
+        run.false_warnings = FalseWarnings(
+            world, level_thresholds(values)[1],
+            [not rf.needs_translational_flow for rf in ring_fields(values)])
     dt = 1.0 / ep.fps
     with single_cv2_thread():
         for k in range(n_settle + n_drive):
@@ -285,6 +331,7 @@ class _Drive:
         self.seen_masked = False
         self.recent: deque[tuple[list[DirectionEstimate], bool]] = deque(
             maxlen=max(1, int(round(WINDOW_S * ep.fps))))
+        self.false_warnings: FalseWarnings | None = None
 
     def goal_distance_mm(self) -> float:
         gx, gy = self.world.goal_xy_mm
@@ -313,6 +360,8 @@ class _Drive:
         else:
             self.seen_masked = False
         if ests is not None:
+            if self.false_warnings is not None:
+                self.false_warnings.observe(robot, ests)
             if self.memory is not None:
                 ests = self._with_memory(t, ests)
             self.ctrl.update(t, ests)
@@ -387,7 +436,9 @@ class _Drive:
                        seconds_by_part=parts, fps=self.ep.fps,
                        hit=nearest_surface(self.world, robot.x_mm, robot.y_mm)
                        if self.collided else None,
-                       window=self._window() if self.collided and self.recent else None)
+                       window=self._window() if self.collided and self.recent else None,
+                       false_warnings={} if self.false_warnings is None else
+                       {**self.false_warnings.counts, "frames": self.false_warnings.frames})
 
     def _window(self) -> StepWindow:
         """The kept estimates beside the record's poses of the same (last) steps: once the

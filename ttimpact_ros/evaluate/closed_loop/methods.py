@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
@@ -33,7 +34,7 @@ from ttimpact_ros.sim.courses import AvoidWorld
 from ..dis import DisFlow, DisSettings
 from .robot import Unicycle
 
-__all__ = ["ALL_METHODS", "DisMethod", "LateralOracleMethod", "METHODS", "Method",
+__all__ = ["ALL_METHODS", "DisGeometryMethod", "DisMethod", "LateralOracleMethod", "METHODS", "Method",
            "NoAvoidance", "OracleMethod", "TtiMethod", "dis_transfer", "min_flow_angle",
            "ring_fields"]
 
@@ -66,6 +67,8 @@ class Method:
 
     rendered: ClassVar[bool] = False
     avoids: ClassVar[bool] = True
+    #: whether it reads the DIS reference's calibration file (``dis_calibrations``)
+    needs_dis: ClassVar[bool] = False
 
     def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
                  dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
@@ -110,6 +113,7 @@ class DisMethod(Method):
     (:func:`dis_transfer`)."""
 
     rendered = True
+    needs_dis = True
 
     def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
                  dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
@@ -143,7 +147,16 @@ class DisMethod(Method):
         t0 = time.perf_counter()
         # compensated: the image shift of the yaw since the last frame
         shift = 0.0 if yaw_rad is None else self._yaw_steps.step(yaw_rad, raw.shape[-1])
-        mag = self.dis.step(raw, scale=self.scale, shift_cols=shift)
+        out = self._read(raw, shift, t_s)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+    def _read(self, raw: np.ndarray, shift: float, t_s: float) -> list[DirectionEstimate]:
+        """Every field through the file's curves."""
+        return self._curves(self.dis.step(raw, scale=self.scale, shift_cols=shift), t_s)
+
+    def _curves(self, mag: np.ndarray, t_s: float) -> list[DirectionEstimate]:
+        """Every field of the plan through its curve, from this frame's flow map ``mag``."""
         out = []
         for rf, est, floor in self.plan:
             if est is None:
@@ -155,8 +168,79 @@ class DisMethod(Method):
             e = est(flow, t_s)
             out.append(DirectionEstimate(rf.azimuth_deg, e.time_to_impact_s, e.level,
                                          e.confidence))
-        self.seconds += time.perf_counter() - t0
         return out
+
+
+class DisGeometryMethod(DisMethod):
+    """``dis_geometry``: the fair DIS reference -- DIS flow through the processor's own
+    geometric readout, so that ``tti`` against it compares front ends, not readouts.
+
+    Each ring field takes DIS's horizontal flow (the DIS file's gap, signed along forward
+    translation, wrapped, rotation compensated like ``dis``) and reads it exactly as the
+    interpolation readout reads its gradient estimate: the window's mean and mean square,
+    low-passed with ``interp_tau_s``, gated by the t statistic ``|mean| / se >= interp_min_t``
+    (below it +inf, nothing approaching), then ``|sin azimuth| / omega`` seconds. A looming
+    field keeps the DIS file's curve, as the processor's keeps its energy curve.
+    """
+
+    def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
+                 dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
+                 dis_flow: DisSettings | None = None, dis_preset: str = "medium") -> None:
+        super().__init__(values, world, dis_calibrations=dis_calibrations, dis_flow=dis_flow,
+                         dis_preset=dis_preset)
+        st = self.dis.settings
+        # one DIS run per frame when the file's flow is already the signed, wrapped one
+        self.geo_dis = (self.dis if st.flow_projection == "signed" and st.wrap else
+                        DisFlow(replace(st, flow_projection="signed", wrap=True)))
+        self.tau_s = float(values["interp_tau_s"])
+        self.min_t = float(values["interp_min_t"])
+        self.levels = level_thresholds(values)
+        angle = min_flow_angle(values)
+        self.geometric = [rf.needs_translational_flow and not field_in_flow_gap(rf, angle)
+                          for rf in self.fields]
+        # the geometric fields leave the curve plan: their curve is not read at all
+        self.plan = [(rf, None if g else est, floor)
+                     for (rf, est, floor), g in zip(self.plan, self.geometric)]
+        n = len(self.fields)
+        self._mean, self._square = np.zeros(n), np.zeros(n)
+        self._index: list[np.ndarray | None] | None = None
+        self._last_t: float | None = None
+
+    def _read(self, raw: np.ndarray, shift: float, t_s: float) -> list[DirectionEstimate]:
+        mag = self.dis.step(raw, scale=self.scale, shift_cols=shift)
+        out = self._curves(mag, t_s)
+        flow = (mag if self.geo_dis is self.dis else
+                self.geo_dis.step(raw, scale=self.scale, shift_cols=shift))
+        dt = None if self._last_t is None else t_s - self._last_t
+        self._last_t = t_s
+        if dt is None or dt <= 0:
+            self._mean[:], self._square[:] = 0.0, 0.0
+        if self._index is None:
+            rows, cols = flow.shape
+            self._index = [rf.flat_indices(rows, cols) if g else None
+                           for rf, g in zip(self.fields, self.geometric)]
+        a = 1.0 if not dt or dt <= 0 or self.tau_s <= 0 else 1.0 - math.exp(-dt / self.tau_s)
+        flat = flow.ravel()
+        for j, idx in enumerate(self._index):
+            if idx is not None:
+                out[j] = self._geometric(j, flat[idx], a, dt, flow.shape[1])
+        return out
+
+    def _geometric(self, j: int, u: np.ndarray, a: float, dt: float | None,
+                   n_cols: int) -> DirectionEstimate:
+        """Field ``j``'s estimate from its pixels' flows ``u`` (px/frame, + = approach)."""
+        self._mean[j] += a * (float(u.mean()) - self._mean[j])
+        self._square[j] += a * (float(np.mean(u * u)) - self._square[j])
+        m = self._mean[j]
+        se = math.sqrt(max(self._square[j] - m * m, 0.0) / u.size)
+        t_stat = abs(m) / se if se > 0 else (math.inf if m else 0.0)
+        rf = self.fields[j]
+        tau = math.inf
+        if dt and dt > 0 and t_stat >= self.min_t and m > 0:
+            omega = m * (2.0 * math.pi / n_cols) / dt                   # rad/s
+            tau = abs(math.sin(math.radians(rf.azimuth_deg))) / omega
+        return DirectionEstimate(rf.azimuth_deg, tau, level_of(tau, *self.levels),
+                                 min(1.0, t_stat / (2.0 * self.min_t)))
 
 
 class OracleMethod(Method):
@@ -212,7 +296,8 @@ class NoAvoidance(Method):
 
 #: Method name -> class, in the order the reports and figures list them.
 METHODS: dict[str, type[Method]] = {
-    "tti": TtiMethod, "dis": DisMethod, "oracle": OracleMethod,
+    "tti": TtiMethod, "dis": DisMethod, "dis_geometry": DisGeometryMethod,
+    "oracle": OracleMethod,
     "oracle_lateral": LateralOracleMethod, "none": NoAvoidance,
 }
 #: The method names, in table order.

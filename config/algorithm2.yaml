@@ -18,7 +18,9 @@ processor_node:
     input_mode: "auto"
     # lens calibration YAML for annular input ('' = config/lens.yaml); string (read-only)
     lens_file: ""
-    # significant bits of mono16 input (12: data in 0..4095, as the paper's sensor); [8, 16] bit
+    # image_transport name of the input: 'raw' = sensor_msgs/Image on camera/image_raw; 'compressed' = sensor_msgs/CompressedImage (JPEG, PNG) on camera/image_raw/compressed; one of raw, compressed (read-only)
+    image_transport: "raw"
+    # significant bits of 16-bit input (mono16, rgb16, bayer_*16, 16-bit PNG, ...; 12: data in 0..4095, as the paper's sensor); [8, 16] bit
     mono16_bits: 12
     # frame rate assumed for the first frame after a (re)start, when no interval is known; [1, 10000] Hz
     nominal_rate_hz: 100.0

@@ -111,7 +111,7 @@ def _case(rig, name):
     if name == "unsupported_encoding":
         rgb = np.repeat(good[:, :, None].astype(np.uint8), 3, axis=2)
         m = _img(rig, good, "mono16")
-        m.encoding, m.step = "rgb8", 180 * 3
+        m.encoding, m.step = "8UC3", 180 * 3     # no channel order: not read as bgr8
         m.data = array.array("B", rgb.tobytes())
         return m, "rejected.unsupported_encoding"
     if name == "wrong_size":

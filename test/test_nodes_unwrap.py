@@ -211,7 +211,7 @@ def test_standalone_unwrap_node_republishes_and_counts_bad_input(raw_frames) -> 
                 time.sleep(0.05)
                 if i == 1:   # bad input between good frames
                     bad = image(np.zeros((36, 180), np.uint8), "mono8", 600.0)
-                    bad.encoding = "rgb8"
+                    bad.encoding = "8UC3"
                     pub.publish(bad)
                     pub.publish(image(np.zeros((100, 100), np.uint16), "mono16", 601.0))
             assert pano.wait_for(len(good), 20), node.output()

@@ -450,7 +450,8 @@ def stamp_key(stamp: Any) -> tuple[int, int]:
 
 def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "ttimpact_camera"
           ) -> Any:
-    """A ``sensor_msgs/Image`` of ``arr`` stamped ``stamp_s`` (little-endian, packed rows)."""
+    """A ``sensor_msgs/Image`` of ``arr`` (height, width[, channels]) stamped ``stamp_s``
+    (little-endian, packed rows)."""
     arr = np.ascontiguousarray(arr)
     msg = Image()
     msg.header.frame_id = frame_id
@@ -458,7 +459,7 @@ def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "ttimp
     msg.height, msg.width = int(arr.shape[0]), int(arr.shape[1])
     msg.encoding = encoding
     msg.is_bigendian = 0
-    msg.step = int(arr.shape[1] * arr.itemsize)
+    msg.step = int(arr[0].nbytes)     # one row: width x channels x value size
     msg.data = array.array("B", arr.astype(arr.dtype.newbyteorder("<"), copy=False).tobytes())
     return msg
 

@@ -1,9 +1,14 @@
 """``processor_node``: camera images -> the time-to-impact pipeline -> estimates.
 
-Subscribes ``camera/image_raw`` (sensor-data QoS by default; ``qos_overrides.*`` parameters
-override it), accepts mono8 / mono16 (``mono16_bits`` significant bits) / 32FC1 images that
-are full-resolution annular sensor frames (unwrapped with the lens calibration), panoramas of
-any size (resampled) or 36 x 180 working images, and publishes for every processed frame:
+Subscribes ``camera/image_raw`` (``sensor_msgs/Image``), or with ``image_transport:
+compressed`` its ``camera/image_raw/compressed`` (``sensor_msgs/CompressedImage``, JPEG or
+PNG), sensor-data QoS by default (``qos_overrides.*`` parameters override it). It accepts
+mono8 / mono16 / 32FC1 and the colour, YUV 4:2:2 and Bayer encodings, 8 and 16 bit
+(:data:`~ttimpact_ros.io.image_codec.LUMINANCE_ENCODINGS`, converted to their BT.601
+luminance by :mod:`ttimpact_ros.io.image_codec`; 16-bit data hold ``mono16_bits``
+significant bits), of full-resolution annular sensor frames (unwrapped with the lens
+calibration), panoramas of any size (resampled) or 36 x 180 working images, and publishes
+for every processed frame:
 
 - ``tti/estimate`` (``ttimpact_msgs/TimeToImpactArray``): one entry per receptive field, the
   input image's header (stamp, frame_id);
@@ -64,11 +69,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
-from ttimpact_ros.io.image_codec import array_to_image_fields
+from ttimpact_ros.io.image_codec import array_to_image_fields, payload_codec
 from ttimpact_ros.processing.estimation import CalibrationChoice
 from ttimpact_ros.processing.frame_processor import (FrameProcessor, FrameRejected, FrameResult,
                                                      Prepared)
@@ -154,6 +159,7 @@ class _Stats:
         self.window: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.handled: Counter[str] = Counter()
+        self.by_encoding: Counter[str] = Counter()   # frames decoded, per input encoding
         self.proc_ms: deque[float] = deque(maxlen=2000)
         self.intervals: deque[float] = deque(maxlen=INTERVAL_WINDOW)
         self.window_start = time.monotonic()
@@ -241,9 +247,7 @@ class ProcessorNode(Node):
         self._param_guard = self.create_guard_condition(self._update_params)
         self._sub = None
         if subscribe:
-            self._sub = self.create_subscription(Image, qos.IMAGE_TOPIC, self._on_image,
-                                                 qos.sensor_qos(IMAGE_QUEUE_DEPTH),
-                                                 qos_overriding_options=qos.overridable())
+            self._sub = self._subscribe_images(v["image_transport"])
         self._topic = self._sub.topic_name if self._sub is not None else "(in-process)"
         # rotation compensation: the yaw rate of odometry, integrated (processing/yaw.py)
         self._yaw: YawIntegrator | None = None
@@ -262,6 +266,18 @@ class ProcessorNode(Node):
         self._diag_timer = self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics,
                                              clock=steady)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._check_health, clock=steady)
+
+    def _subscribe_images(self, transport: str) -> Any:
+        """The image subscription, named as image_transport names its transports: ``raw``
+        is ``camera/image_raw`` (``sensor_msgs/Image``), ``compressed`` the ``/compressed``
+        subtopic of its remapped name (``sensor_msgs/CompressedImage``)."""
+        kind, topic = Image, qos.IMAGE_TOPIC
+        if transport == "compressed":
+            kind, topic = CompressedImage, self.resolve_topic_name(qos.IMAGE_TOPIC) + \
+                "/compressed"
+        return self.create_subscription(kind, topic, self._on_image,
+                                        qos.sensor_qos(IMAGE_QUEUE_DEPTH),
+                                        qos_overriding_options=qos.overridable())
 
     def _log_start(self, algorithm: int) -> None:
         """The start-up lines: what runs, and how far its seconds can be trusted."""
@@ -349,12 +365,19 @@ class ProcessorNode(Node):
         return self.frames.pipeline
 
     # -- input -----------------------------------------------------------------------------
-    def _decode(self, msg: Image) -> np.ndarray:
-        """The native array of ``msg`` (or of an in-process frame), or :class:`FrameRejected`."""
-        arr = msg.array if isinstance(msg, InProcessImage) else \
-            self.frames.decode(msg, topic=self._topic)
+    def _decode(self, msg: Image | CompressedImage | InProcessImage) -> np.ndarray:
+        """The luminance of ``msg`` (the array of an in-process frame), counted by its
+        encoding (a compressed one by its codec), or :class:`FrameRejected`."""
+        if isinstance(msg, CompressedImage):
+            arr = self.frames.decode_compressed(msg, topic=self._topic)
+            encoding, label = msg.format, str(payload_codec(msg.data))  # jpeg / png
+        else:
+            arr = msg.array if isinstance(msg, InProcessImage) else \
+                self.frames.decode(msg, topic=self._topic)
+            encoding = label = msg.encoding
         if arr.ndim == 2:
-            self._last_encoding, self._last_size = msg.encoding, f"{arr.shape[1]}x{arr.shape[0]}"
+            self._last_encoding, self._last_size = encoding, f"{arr.shape[1]}x{arr.shape[0]}"
+            self._stats.by_encoding[label] += 1
         return arr
 
     # -- per frame -------------------------------------------------------------------------
@@ -610,6 +633,8 @@ class ProcessorNode(Node):
             "no_flow_receptive_fields": ",".join(calibration.no_flow),
             "calibration_mismatch": ",".join(calibration.mismatched),
         }
+        for encoding, n in sorted(st.by_encoding.items()):
+            values[f"frames.{encoding}"] = str(n)
         for reason, n in sorted(st.rejected.items()):
             values[f"rejected.{reason}"] = str(n)
         for reason, n in sorted(st.handled.items()):

@@ -24,8 +24,9 @@ unwraps a raw frame itself or receives this panorama (tested); mono16 would requ
 blurred image to 12 bits and make the processor's ``mono16_bits`` a second place to get the
 scaling right.
 
-Input: mono8 / mono16 (``mono16_bits`` significant bits) / 32FC1, as the processor's ``auto``
-input mode takes them: a frame of the lens calibration's size is unwrapped, 36 x 180 is
+Input: every encoding the processor takes (mono8, mono16 with ``mono16_bits`` significant
+bits, 32FC1, and the colour, YUV 4:2:2 and Bayer encodings, decoded to their luminance by the
+same code), as the processor's ``auto`` input mode takes them: a frame of the lens calibration's size is unwrapped, 36 x 180 is
 converted, another panorama (width / height 3..12) is resampled; other sizes, encodings and
 malformed images are rejected, counted by reason and logged (throttled). Integer data beyond
 ``mono16_bits`` are counted and clipped, as the processor does with raw frames; float data

@@ -42,7 +42,8 @@ from ttimpact_ros.core.receptive_field import (BaseReceptiveField, flow_directio
                                               parse_receptive_fields,
                                               translation_flow_direction_deg)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
-from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
+from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, UnsupportedEncoding,
+                                         compressed_to_luminance, image_to_luminance)
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
@@ -343,21 +344,38 @@ class FrameProcessor:
     # -- input -----------------------------------------------------------------------------
     @staticmethod
     def decode(msg: Any, *, topic: str = "") -> np.ndarray:
-        """The native array of an Image-like message (``height``, ``width``, ``encoding``,
-        ``step``, ``is_bigendian``, ``data``: a ``sensor_msgs/Image`` or a rosbags one);
-        raises :class:`FrameRejected` (``empty``, ``unsupported_encoding``, ``malformed``).
-        The unsupported-encoding message follows image_pipeline's wording."""
+        """The luminance of an Image-like message (``height``, ``width``, ``encoding``,
+        ``step``, ``is_bigendian``, ``data``: a ``sensor_msgs/Image`` or a rosbags one) in
+        any encoding of :data:`~ttimpact_ros.io.image_codec.LUMINANCE_ENCODINGS`
+        (:func:`~ttimpact_ros.io.image_codec.image_to_luminance`); raises
+        :class:`FrameRejected` (``empty``, ``unsupported_encoding``, ``malformed``). The
+        unsupported-encoding message follows image_pipeline's wording."""
         if msg.height == 0 or msg.width == 0 or len(msg.data) == 0:
             raise FrameRejected("empty", f"zero-sized image {msg.width} x {msg.height} "
                                 f"({len(msg.data)} bytes)")
         try:
-            return image_to_array(msg, topic=topic)
+            return image_to_luminance(msg, topic=topic)
         except UnsupportedEncoding:
             raise FrameRejected("unsupported_encoding",
                                 f"Raw image topic '{topic}' has unsupported encoding "
-                                f"'{msg.encoding}' (accepted: mono8, mono16, 32FC1)") from None
+                                f"'{msg.encoding}' (accepted: "
+                                f"{', '.join(LUMINANCE_ENCODINGS)})") from None
         except ValueError as exc:
             raise FrameRejected("malformed", f"malformed image: {exc}") from None
+
+    @staticmethod
+    def decode_compressed(msg: Any, *, topic: str = "") -> np.ndarray:
+        """The luminance of a CompressedImage-like message (``format``, ``data``; JPEG or
+        PNG, :func:`~ttimpact_ros.io.image_codec.compressed_to_luminance`); raises
+        :class:`FrameRejected` (``empty``, ``unsupported_encoding``, ``corrupt``)."""
+        if len(msg.data) == 0:
+            raise FrameRejected("empty", f"empty compressed image (format '{msg.format}')")
+        try:
+            return compressed_to_luminance(msg, topic=topic)
+        except UnsupportedEncoding as exc:
+            raise FrameRejected("unsupported_encoding", str(exc)) from None
+        except CorruptImage as exc:
+            raise FrameRejected("corrupt", str(exc)) from None
 
     def _load_lens(self) -> Any:
         path = self.settings.lens_file

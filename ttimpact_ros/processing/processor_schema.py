@@ -126,8 +126,13 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "the size matches the lens calibration"),
     _s("lens_file", "", "lens calibration YAML for annular input ('' = config/lens.yaml)",
        read_only=True),
+    _c("image_transport", "raw", ("raw", "compressed"),
+       "image_transport name of the input: 'raw' = sensor_msgs/Image on camera/image_raw; "
+       "'compressed' = sensor_msgs/CompressedImage (JPEG, PNG) on camera/image_raw/compressed",
+       read_only=True),
     _i("mono16_bits", 12, 8, 16, "bit",
-       "significant bits of mono16 input (12: data in 0..4095, as the paper's sensor)"),
+       "significant bits of 16-bit input (mono16, rgb16, bayer_*16, 16-bit PNG, ...; 12: data "
+       "in 0..4095, as the paper's sensor)"),
     _f("nominal_rate_hz", 100.0, 1.0, 10000.0, "Hz",
        "frame rate assumed for the first frame after a (re)start, when no interval is known"),
     _f("max_frame_gap_s", 0.5, 0.01, 10.0, "s",

@@ -12,7 +12,8 @@ Modules:
 - :mod:`.recording` -- the ``.ttrec`` format: reader, writer, and ``write_simulation``;
 - :mod:`.bag` -- rosbag2 bags through ``rosbags``: reader opening, topics, generic writer;
 - :mod:`.salvage` -- the complete messages of a damaged bag, from its MCAP or SQLite files;
-- :mod:`.image_codec` -- ``sensor_msgs/Image`` <-> numpy (mono8, mono16, 32FC1);
+- :mod:`.image_codec` -- ``sensor_msgs/Image`` <-> numpy (mono8, mono16, 32FC1), and the
+  luminance of colour, YUV 4:2:2, Bayer and compressed (JPEG, PNG) images;
 - :mod:`.topics` -- the interface's topic names (nodes, bags, tools);
 - :mod:`.typestore` -- the ``ttimpact_msgs`` types for rosbags' typestore.
 

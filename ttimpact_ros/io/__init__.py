@@ -20,10 +20,12 @@ Modules:
 Pixel scaling to [0, 1] is :mod:`ttimpact_ros.core.intensity` (re-exported here).
 """
 from ttimpact_ros.io.image_codec import (UnsupportedEncoding, array_to_image_fields,
-                                         image_to_array)
+                                         compressed_to_luminance, image_to_array,
+                                         image_to_luminance)
 from ttimpact_ros.io.sources import (KINDS, FrameSource, SourceInfo, detect_kind,
                                      intensity_scale, open_source, to_float01)
 
 __all__ = ["KINDS", "FrameSource", "SourceInfo", "UnsupportedEncoding",
-           "array_to_image_fields", "detect_kind", "image_to_array", "intensity_scale",
+           "array_to_image_fields", "compressed_to_luminance", "detect_kind", "image_to_array",
+           "image_to_luminance", "intensity_scale",
            "open_source", "to_float01"]

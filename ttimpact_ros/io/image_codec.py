@@ -53,8 +53,8 @@ def _colour_encodings() -> dict[str, tuple[np.dtype, int, int]]:
                                     ("bgr", cv2.COLOR_BGR2GRAY, cv2.COLOR_BGRA2GRAY)):
             table[f"{order}{bits}"] = (dtype, 3, code3)
             table[f"{order}a{bits}"] = (dtype, 4, code4)
-        # OpenCV names a mosaic by the 2 x 2 block starting at the second row and column:
-        # ROS' RGGB is OpenCV's BG (cv_bridge's table).
+        # OpenCV names a mosaic by the second and third pixels of its second row, ROS by the
+        # first 2 x 2 block: ROS' RGGB is OpenCV's BG (cv_bridge's table; tested).
         for ros, cv in (("rggb", cv2.COLOR_BayerBG2GRAY), ("bggr", cv2.COLOR_BayerRG2GRAY),
                         ("gbrg", cv2.COLOR_BayerGR2GRAY), ("grbg", cv2.COLOR_BayerGB2GRAY)):
             table[f"bayer_{ros}{bits}"] = (dtype, 1, cv)
@@ -77,8 +77,9 @@ LUMINANCE_ENCODINGS: tuple[str, ...] = (*ENCODING_DTYPES, *COLOUR_ENCODINGS)
 COMPRESSED_CODECS: tuple[str, ...] = ("jpeg", "png")
 
 #: ``cv2.imdecode`` flags per codec, without EXIF rotation. A JPEG is decoded straight to
-#: its Y plane, the BT.601 luma its encoder computed (4-5x faster than decoding colour and
-#: converting, measured at 1936 x 1216); a PNG as it is (depth kept), its colour then
+#: its Y plane, the BT.601 luma its encoder computed: no chroma to upsample (a textured
+#: 1936 x 1216 frame: 29 ms against 45 ms to decode colour and convert, both 1.13 counts
+#: RMS from the original's luma). A PNG is decoded as it is (depth kept) and its colour
 #: converted by ``cv2.cvtColor`` as raw bgr8 / bgr16 is (libpng's own gray conversion
 #: rounds differently).
 _DECODE_FLAGS = {"jpeg": cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION,

@@ -25,6 +25,10 @@ avoidance_node:
     min_confidence: 0.0
     # cmd_vel publication rate; [0.5, 1000] Hz (read-only)
     rate_hz: 20.0
+    # publish geometry_msgs/TwistStamped instead of Twist on cmd_vel (Jazzy's diff_drive_controller takes only TwistStamped; Nav2's parameter of the same name); bool (read-only)
+    enable_stamped_cmd_vel: false
+    # enable_stamped_cmd_vel: header.frame_id of the commands, the base frame the twist is in (REP-105); string
+    cmd_vel_frame_id: "base_link"
     # nav_msgs/Odometry input ('' = none): its speed is reported in the diagnostics; with require_odometry, stale odometry stops the robot; string (read-only)
     odom_topic: ""
     # fail safe also when odometry is older than max_odom_age_s (needs odom_topic); bool

@@ -15,9 +15,11 @@ scan_node:
     max_odom_age_s: 0.5
     # forward speed below which every range is NaN (no translational flow); [0.0001, 100] m/s
     min_speed_m_s: 0.05
-    # the processor's calibrated range (min(calibration.max_tti_s, the file's tti_range)): range_max = speed x this; longer estimates are +inf; [0.01, 10000] s
+    # range_max of every scan, whatever the speed (consumers key a sensor by it): a range speed x seconds beyond it is +inf; choose <= cruise speed x max_tti_s; [0.01, 600] m
+    range_max_m: 2.5
+    # the processor's calibrated range (min(calibration.max_tti_s, the file's tti_range)): a longer or +inf estimate is +inf while speed x this >= range_max_m, else NaN; [0.01, 10000] s
     max_tti_s: 10.0
-    # range_min = speed x this; shorter estimates are -inf (0: none; consumers drop readings below range_min); [0, 10000] s
+    # shorter estimates are -inf, too close to measure (0: none; range_min is 0); [0, 10000] s
     min_tti_s: 0.0
     # lateral motion turning the direction of travel by more than this gives NaN ranges; [0, 90] deg
     max_sideslip_deg: 10.0

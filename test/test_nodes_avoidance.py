@@ -13,7 +13,7 @@ import pytest
 pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import Twist  # noqa: E402
+from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from sensor_msgs.msg import LaserScan  # noqa: E402
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray  # noqa: E402
@@ -59,8 +59,17 @@ def _beam(scan: LaserScan, az_deg: float) -> float:
     return float(scan.ranges[k % len(scan.ranges)])
 
 
+def _hardware_id(diag, name: str) -> str | None:
+    for m in reversed(diag.messages):
+        for st in m.status:
+            if name in st.name:
+                return st.hardware_id
+    return None
+
+
 def test_scan_node_ranges_nan_inf_and_stale_odometry(probe):
     scans = probe.subscribe(LaserScan, "tti/scan", qos.reliable_qos(50))
+    diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
     est_pub = probe.publisher(TimeToImpactArray, "tti/estimate", qos.reliable_qos(10))
     odom_pub = probe.publisher(Odometry, "/odom", qos.reliable_qos(10))
     with NodeProcess("scan") as node:
@@ -75,7 +84,7 @@ def test_scan_node_ranges_nan_inf_and_stale_odometry(probe):
         assert scans.wait_for(1, 10), node.output()
         s = scans.messages[-1]
         assert len(s.ranges) == 16 and np.isnan(np.array(s.ranges)).all()
-        assert (s.range_min, s.range_max) == (0.0, 0.0)
+        assert (s.range_min, s.range_max) == (0.0, 2.5)     # range_max_m, whatever the speed
 
         # odometry at the image's time: range = 0.5 m/s x seconds
         odom_pub.publish(odometry(t0 + 0.98, 0.5))
@@ -89,7 +98,7 @@ def test_scan_node_ranges_nan_inf_and_stale_odometry(probe):
         assert s.angle_increment == pytest.approx(math.radians(22.5), rel=1e-6)
         assert s.angle_max == pytest.approx(math.pi - math.radians(22.5), rel=1e-6)
         assert s.time_increment == 0.0 and s.scan_time == pytest.approx(1.0, abs=1e-6)
-        assert (s.range_min, s.range_max) == (0.0, pytest.approx(5.0))
+        assert (s.range_min, s.range_max) == (0.0, 2.5)     # not 0.5 m/s x 10 s
         assert _beam(s, 90.0) == pytest.approx(1.0)       # left, 2 s
         assert _beam(s, -45.0) == pytest.approx(0.75)     # 1.5 s
         assert _beam(s, -90.0) == math.inf                # nothing approaching
@@ -102,7 +111,7 @@ def test_scan_node_ranges_nan_inf_and_stale_odometry(probe):
         est_pub.publish(estimates(t0 + 2.5, ring))
         assert scans.wait_for(3, 10), node.output()
         s = scans.messages[-1]
-        assert np.isnan(np.array(s.ranges)).all() and s.range_max == 0.0
+        assert np.isnan(np.array(s.ranges)).all() and s.range_max == 2.5
 
         # fresh odometry below the speed threshold -> NaN
         odom_pub.publish(odometry(t0 + 3.0, 0.01))
@@ -110,6 +119,10 @@ def test_scan_node_ranges_nan_inf_and_stale_odometry(probe):
         est_pub.publish(estimates(t0 + 3.0, ring))
         assert scans.wait_for(4, 10), node.output()
         assert np.isnan(np.array(scans.messages[-1].ranges)).all()
+        assert scans.messages[-1].range_max == 2.5
+        # the diagnostics name the sensor: the scans' frame
+        assert diag.wait_for(lambda ms: _hardware_id(diag, "tti scan") == "cam", 5), \
+            node.output()
         assert node.alive()
 
 
@@ -170,6 +183,39 @@ def test_avoidance_node_commands_and_fail_safe(probe):
         # live parameter change is validated by the controller's own rule
         res = probe.set_parameters("avoidance_node", {"warning_speed_factor": 0.9})
         assert not res[0].successful and "monitor_speed_factor" in res[0].reason
+        assert node.alive()
+
+
+def test_avoidance_node_publishes_twist_stamped_with_stamp_and_frame(probe):
+    """enable_stamped_cmd_vel: TwistStamped (Jazzy's diff_drive_controller), stamped with the
+    node's clock and cmd_vel_frame_id; the diagnostics name the estimates' frame."""
+    cmds = probe.subscribe(TwistStamped, "/test_stamped/cmd_vel", qos.reliable_qos(200))
+    diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
+    est_pub = probe.publisher(TimeToImpactArray, "/test_stamped/tti/estimate",
+                              qos.reliable_qos(10))
+    params = {"enable_stamped_cmd_vel": True, "cmd_vel_frame_id": "base_footprint",
+              "cruise_speed_m_s": 0.4}
+    with NodeProcess("avoidance", params, extra_ros_args=["-r", "__ns:=/test_stamped"]) as node:
+        assert probe.wait_for_subscribers(est_pub, timeout=20), node.output()
+        assert probe.wait_matched(cmds), node.output()
+        assert cmds.wait_for(3, 10), node.output()
+        first = cmds.messages[-1]
+        assert (first.twist.linear.x, first.twist.angular.z) == (0.0, 0.0)   # fail safe
+        assert diag.wait_for(lambda ms: _hardware_id(diag, "test_stamped/avoidance_node")
+                             == "/test_stamped/avoidance_node", 5), node.output()
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            est_pub.publish(estimates(time.time(), {90.0: math.inf, -90.0: math.inf}))
+            time.sleep(0.05)
+        c = cmds.messages[-1]
+        received = cmds.times[-1]
+        assert c.header.frame_id == "base_footprint"
+        assert c.twist.linear.x == pytest.approx(0.4) and c.twist.angular.z == 0.0
+        assert abs(stamp_s(c.header.stamp) - received) < 0.5     # stamped at publication
+        stamps = [stamp_s(m.header.stamp) for m in cmds.messages]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        assert diag.wait_for(lambda ms: _hardware_id(diag, "test_stamped/avoidance_node")
+                             == "cam", 5), node.output()
         assert node.alive()
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID
 from ttimpact_ros.nodes.harness import MovingTexture
 
 NODE = "processor_node"
@@ -496,7 +497,7 @@ def _corrupt(f: Path, msg: bytes) -> None:
     stamp, frame_id, height, width, then it) with 2**31 - 1: it cannot be deserialised."""
     buf = bytearray(f.read_bytes())
     off = _offset(bytes(buf), msg)
-    fid = len("camera_optical_frame") + 1
+    fid = len(DEFAULT_FRAME_ID) + 1             # the writer's default frame_id
     enc = 4 + 8 + 4 + fid
     enc += (-enc) % 4
     enc += 8

@@ -32,6 +32,7 @@ import yaml
 
 from ttimpact_ros.io.image_codec import array_to_image_fields
 from ttimpact_ros.io.salvage import scan_mcap, scan_sqlite
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID
 
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 STORAGES: tuple[str, ...] = ("sqlite3", "mcap")
@@ -184,7 +185,7 @@ class BagWriter:
         self.counts[topic] += 1
 
     def image_msg(self, timestamp_s: float, frame: np.ndarray, *, encoding: str | None = None,
-                  frame_id: str = "camera_optical_frame") -> Any:
+                  frame_id: str = DEFAULT_FRAME_ID) -> Any:
         """A rosbags sensor_msgs/msg/Image of ``frame`` stamped ``timestamp_s``."""
         types = self.typestore.types
         Image, Header, Time = (types["sensor_msgs/msg/Image"], types["std_msgs/msg/Header"],
@@ -196,7 +197,7 @@ class BagWriter:
 
     def write_image(self, topic: str, timestamp_s: float, frame: np.ndarray, *,
                     encoding: str | None = None,
-                    frame_id: str = "camera_optical_frame") -> None:
+                    frame_id: str = DEFAULT_FRAME_ID) -> None:
         """Write ``frame`` as a sensor_msgs/Image stamped ``timestamp_s`` (header stamp and
         bag time alike)."""
         self.add_topic(topic, IMAGE_TYPE)

@@ -12,7 +12,7 @@ import numpy as np
 from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage
 from ttimpact_ros.io.image_codec import DTYPE_ENCODINGS
 from ttimpact_ros.io.recording import RecordingWriter
-from ttimpact_ros.io.topics import IMAGE_TOPIC, absolute
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID, IMAGE_TOPIC, absolute
 
 SINK_KINDS: tuple[str, ...] = ("binary", "raw", "bag")
 DEFAULT_IMAGE_TOPIC = absolute(IMAGE_TOPIC)
@@ -56,7 +56,7 @@ class FrameSink:
     def __init__(self, path: str | Path, *, width: int, height: int, encoding: str,
                  bit_depth: int, fps: float | None, kind: str | None = None,
                  topic: str = DEFAULT_IMAGE_TOPIC, storage: str | None = None,
-                 frame_id: str = "camera_optical_frame") -> None:
+                 frame_id: str = DEFAULT_FRAME_ID) -> None:
         self.kind = kind or sink_kind_of(path)
         if self.kind not in SINK_KINDS:
             raise ValueError(f"cannot write kind {self.kind!r} (one of {', '.join(SINK_KINDS)})")

@@ -1,6 +1,6 @@
-"""The topic names of the ttimpact interface: one definition for the nodes (relative names,
-so a node's namespace applies), offline bags and the conversion tools (absolute names, as a
-bag recorded from a node in the root namespace holds them)."""
+"""The topic names and the default frame of the ttimpact interface: one definition for the
+nodes (relative names, so a node's namespace applies), offline bags and the conversion tools
+(absolute names, as a bag recorded from a node in the root namespace holds them)."""
 from __future__ import annotations
 
 #: Images in: the camera driver's or the replay node's output, the processor's input.
@@ -23,9 +23,18 @@ SCAN_TOPIC = "tti/scan"
 #: ``nav_msgs/Odometry`` in (``scan_node``, ``avoidance_node``; their ``odom_topic``
 #: parameter): absolute, Nav2's default ``odom_topic``.
 ODOM_TOPIC = "/odom"
-#: ``geometry_msgs/Twist`` out of ``avoidance_node``, into the base (or the simulated robot
+#: ``geometry_msgs/Twist`` (or ``TwistStamped``, ``enable_stamped_cmd_vel``) out of
+#: ``avoidance_node``, into the base (or the simulated robot
 #: of ``camera_node`` with ``sim_motion: cmd_vel``); relative, as Nav2's controller_server.
 CMD_VEL_TOPIC = "cmd_vel"
+
+#: The default ``header.frame_id`` of everything the package publishes or writes: images,
+#: estimates and scans. A body-like frame at the lens's centre (REP-103): x along azimuth 0
+#: (the heading), y along azimuth +90 deg (left), z up (elevation +90 deg). Not an
+#: ``_optical`` frame: a panorama's pixels are azimuth and elevation about z, which this frame
+#: describes directly, and a LaserScan's angles are about its z from its x. On a robot it is
+#: a child of ``base_link`` (REP-105), by a static transform (docs/ros.md, Frames).
+DEFAULT_FRAME_ID = "ttimpact_camera"
 
 
 def absolute(topic: str) -> str:

@@ -1,5 +1,8 @@
 """``avoidance_node``: an example controller, ``tti/estimate`` -> ``geometry_msgs/Twist`` on
-``cmd_vel`` through :class:`ttimpact_ros.processing.avoidance.AvoidanceController`.
+``cmd_vel`` through :class:`ttimpact_ros.processing.avoidance.AvoidanceController`; with
+``enable_stamped_cmd_vel`` (Nav2's name for the same choice) ``geometry_msgs/TwistStamped``
+instead, stamped with the node's clock at publication and ``cmd_vel_frame_id`` in the header,
+as Jazzy's diff_drive_controller takes on ``~/cmd_vel``.
 
 Slows on MONITOR, turns away from the side with the shortest time on WARNING, stops (and
 turns in place) on ALERT. A command is published at ``rate_hz`` whatever arrives -- a zero
@@ -22,7 +25,7 @@ from collections import Counter
 from typing import Any, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -66,7 +69,10 @@ class AvoidanceNode(Node):
         self.rejected = 0
         self._odom_t: float | None = None
         self._odom_speed = math.nan
-        self._pub = self.create_publisher(Twist, CMD_VEL_TOPIC, qos.reliable_qos(10),
+        self._stamped = bool(v["enable_stamped_cmd_vel"])
+        self._last_frame_id = ""
+        self._pub = self.create_publisher(TwistStamped if self._stamped else Twist,
+                                          CMD_VEL_TOPIC, qos.reliable_qos(10),
                                           qos_overriding_options=qos.overridable())
         self._diag = self.create_publisher(DiagnosticArray, qos.DIAGNOSTICS_TOPIC,
                                            qos.reliable_qos(10))
@@ -95,6 +101,7 @@ class AvoidanceNode(Node):
         stamp = float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
         self.controller.update(stamp, ests, received_s=time.monotonic())
         self.received += 1
+        self._last_frame_id = msg.header.frame_id
 
     def _on_odom(self, msg: Odometry) -> None:
         self._odom_t = time.monotonic()
@@ -112,9 +119,7 @@ class AvoidanceNode(Node):
             age = math.inf if self._odom_t is None else now - self._odom_t
             if age > self.params["max_odom_age_s"]:
                 cmd = Command(0.0, 0.0, "failsafe", f"odometry stale ({age:.2f} s)")
-        tw = Twist()
-        tw.linear.x, tw.angular.z = float(cmd.linear_m_s), float(cmd.angular_rad_s)
-        self._pub.publish(tw)
+        self._pub.publish(self.command_msg(cmd.linear_m_s, cmd.angular_rad_s))
         self.counts[cmd.state] += 1
         changed = cmd.state != self.last_command.state
         self.last_command = cmd
@@ -125,9 +130,23 @@ class AvoidanceNode(Node):
                 self.get_logger().info(f"{cmd.state}: {cmd.reason}")
             self._publish_diagnostics()
 
+    def command_msg(self, linear_m_s: float, angular_rad_s: float) -> Twist | TwistStamped:
+        """The command as the configured type: ``Twist``, or ``TwistStamped`` stamped now (the
+        node's clock: ROS time, or ``/clock`` under ``use_sim_time``, as the base's)."""
+        tw = Twist()
+        tw.linear.x, tw.angular.z = float(linear_m_s), float(angular_rad_s)
+        if not self._stamped:
+            return tw
+        out = TwistStamped(twist=tw)
+        out.header.stamp = self.get_clock().now().to_msg()
+        out.header.frame_id = self.params["cmd_vel_frame_id"]
+        return out
+
     def diagnostics(self) -> DiagnosticStatus:
         cmd = self.last_command
-        st = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: avoidance")
+        # the sensor the commands rest on: the estimates' frame (the node's name before any)
+        st = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: avoidance",
+                              hardware_id=self._last_frame_id or self.get_fully_qualified_name())
         st.level = {"failsafe": DiagnosticStatus.ERROR, "stop": DiagnosticStatus.WARN}.get(
             cmd.state, DiagnosticStatus.OK)
         st.message = f"{cmd.state}: {cmd.reason}"
@@ -151,7 +170,7 @@ class AvoidanceNode(Node):
 
     def destroy_node(self) -> None:
         try:   # a last zero command: a node that goes away must not leave the robot moving
-            self._pub.publish(Twist())
+            self._pub.publish(self.command_msg(0.0, 0.0))
         except Exception:  # noqa: BLE001 - the context may be shutting down
             pass
         super().destroy_node()

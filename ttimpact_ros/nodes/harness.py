@@ -38,6 +38,7 @@ from scipy.ndimage import gaussian_filter1d, map_coordinates
 from sensor_msgs.msg import Image
 
 from ttimpact_ros.io.recording import RecordingWriter
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID
 from ttimpact_ros.processing.processor_schema import yaml_value
 
 REPO = Path(__file__).resolve().parents[2]
@@ -387,7 +388,7 @@ class ImageStream:
     time.time() at publication)``, ``stamp_key`` being ``(sec, nanosec)`` of the stamp."""
 
     def __init__(self, pub: Any, frame: Callable[[int], np.ndarray], *, rate_hz: float = 100.0,
-                 encoding: str = "mono16", frame_id: str = "ttimpact_camera") -> None:
+                 encoding: str = "mono16", frame_id: str = DEFAULT_FRAME_ID) -> None:
         self._pub, self._frame, self.period = pub, frame, 1.0 / rate_hz
         self.encoding, self.frame_id = encoding, frame_id
         self.sent: list[tuple[tuple[int, int], float]] = []
@@ -448,7 +449,7 @@ def stamp_key(stamp: Any) -> tuple[int, int]:
     return int(stamp.sec), int(stamp.nanosec)
 
 
-def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = "ttimpact_camera"
+def image(arr: np.ndarray, encoding: str, stamp_s: float, frame_id: str = DEFAULT_FRAME_ID
           ) -> Any:
     """A ``sensor_msgs/Image`` of ``arr`` stamped ``stamp_s`` (little-endian, packed rows)."""
     arr = np.ascontiguousarray(arr)

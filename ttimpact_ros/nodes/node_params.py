@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ttimpact_ros.io.topics import ESTIMATE_TOPIC, ODOM_TOPIC
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID, ESTIMATE_TOPIC, ODOM_TOPIC
 from ttimpact_ros.processing.avoidance import AvoidanceConfig
 from ttimpact_ros.processing.processor_schema import NodeParam
 from ttimpact_ros.processing.processor_schema import bool_param as _b
@@ -19,7 +19,8 @@ CAMERA_PARAMS: tuple[NodeParam, ...] = (
     _s("device", "",
        "OpenCV/V4L2 device: index ('0') or path ('/dev/video0'); '' = the simulator",
        read_only=True),
-    _s("frame_id", "ttimpact_camera", "frame_id of the published images (optical frame)"),
+    _s("frame_id", DEFAULT_FRAME_ID, "frame_id of the published images: a body-like frame at "
+       "the lens (x along azimuth 0, y left, z up; REP-103), not an optical frame"),
     _f("rate_hz", 100.0, 0.1, 1000.0, "Hz", "frame rate (simulator and device request)",
        read_only=True),
     _i("width", 0, 0, 8192, "px", "device frame width request (0 = device default)",
@@ -90,7 +91,7 @@ REPLAY_PARAMS: tuple[NodeParam, ...] = (
     _s("bag_topic", "", "image topic to read from a bag ('' = the only image topic)",
        read_only=True),
     _s("frame_id", "", "frame_id of the published images ('' = the source's, else "
-       "'ttimpact_camera')"),
+       f"'{DEFAULT_FRAME_ID}')"),
     _c("pace", "rate", ("rate", "max", "lockstep"),
        "'rate': recorded rate x rate_factor; 'max': as fast as possible; 'lockstep': each "
        "frame after the processor's estimate for the previous one (as fast as it takes them)"),
@@ -169,12 +170,14 @@ SCAN_PARAMS: tuple[NodeParam, ...] = (
        "odometry farther than this from the image stamp gives NaN ranges"),
     _f("min_speed_m_s", 0.05, 1e-4, 100.0, "m/s",
        "forward speed below which every range is NaN (no translational flow)"),
+    _f("range_max_m", 2.5, 0.01, 600.0, "m",
+       "range_max of every scan, whatever the speed (consumers key a sensor by it): a range "
+       "speed x seconds beyond it is +inf; choose <= cruise speed x max_tti_s"),
     _f("max_tti_s", 10.0, 0.01, 1e4, "s",
        "the processor's calibrated range (min(calibration.max_tti_s, the file's tti_range)): "
-       "range_max = speed x this; longer estimates are +inf"),
+       "a longer or +inf estimate is +inf while speed x this >= range_max_m, else NaN"),
     _f("min_tti_s", 0.0, 0.0, 1e4, "s",
-       "range_min = speed x this; shorter estimates are -inf (0: none; consumers drop "
-       "readings below range_min)"),
+       "shorter estimates are -inf, too close to measure (0: none; range_min is 0)"),
     _f("max_sideslip_deg", 10.0, 0.0, 90.0, "deg",
        "lateral motion turning the direction of travel by more than this gives NaN ranges"),
     _f("max_rotation_flow_ratio", 0.5, 0.0, 1e6, "",
@@ -215,6 +218,13 @@ AVOIDANCE_PARAMS: tuple[NodeParam, ...] = (
            "receptive fields with |azimuth| <= this are considered"),
     _avoid("min_confidence", 0.0, 1.0, "", "estimates with lower confidence are ignored"),
     _f("rate_hz", 20.0, 0.5, 1000.0, "Hz", "cmd_vel publication rate", read_only=True),
+    _b("enable_stamped_cmd_vel", False,
+       "publish geometry_msgs/TwistStamped instead of Twist on cmd_vel (Jazzy's "
+       "diff_drive_controller takes only TwistStamped; Nav2's parameter of the same name)",
+       read_only=True),
+    _s("cmd_vel_frame_id", "base_link",
+       "enable_stamped_cmd_vel: header.frame_id of the commands, the base frame the twist is "
+       "in (REP-105)"),
     _s("odom_topic", "", "nav_msgs/Odometry input ('' = none): its speed is reported in "
        "the diagnostics; with require_odometry, stale odometry stops the robot",
        read_only=True),

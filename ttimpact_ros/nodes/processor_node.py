@@ -557,7 +557,7 @@ class ProcessorNode(Node):
         age = now - st.last_input if st.last_input else float("nan")
         status = DiagnosticStatus()
         status.name = f"{self.get_fully_qualified_name()}: time-to-impact pipeline"
-        status.hardware_id = self._last_frame_id
+        status.hardware_id = self._last_frame_id or self.get_fully_qualified_name()
         calibration = self.frames.calibration
         values = self._diagnostic_values(max(1e-6, now - st.window_start), age, calibration)
         status.values = [KeyValue(key=k, value=val) for k, val in values.items()]

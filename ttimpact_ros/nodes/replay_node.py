@@ -41,13 +41,13 @@ from ttimpact_msgs.msg import TimeToImpactArray
 from ttimpact_ros.core.schema import typed_settings
 from ttimpact_ros.io.image_codec import array_to_image_fields
 from ttimpact_ros.io.sources import open_source
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID
 
 from . import qos
 from .node_params import REPLAY_PARAMS, ReplaySettings
 from .param_bridge import ParamBridge
 from .spin import run_node
 
-DEFAULT_FRAME_ID = "ttimpact_camera"
 EOF_TOPIC = "replay/end_of_file"
 
 

@@ -1,15 +1,18 @@
 """``scan_node``: ``tti/estimate`` + ``nav_msgs/Odometry`` -> ``sensor_msgs/LaserScan`` on
-``tti/scan`` (range = forward speed x time to impact; :mod:`ttimpact_ros.processing.ranges`
-has the geometry and the REP-117 rules, docs/avoidance.md the Nav2 and PX4 paths).
+``tti/scan`` (range = forward speed x time to impact, clipped to the constant ``range_max_m``;
+:mod:`ttimpact_ros.processing.ranges` has the geometry and the REP-117 rules,
+docs/avoidance.md the Nav2 and PX4 paths).
 
 One scan per estimate message, stamped with the estimates' stamp (the image's) and, unless
 ``frame_id`` is set, their ``frame_id`` (the camera's). The odometry sample nearest the image
 stamp gives the speed (odometry and camera must stamp on one clock); none within
-``max_odom_age_s``, a speed below ``min_speed_m_s``, sideslip or strong rotation give NaN
-beams -- never a stale number. ``time_increment`` is 0 (every beam is from the same image),
-``scan_time`` the interval between the last two estimate stamps. ``intensities`` carry the
-confidences. ``convention: mavros`` publishes the layout MAVROS's ``obstacle_distance`` plugin
-needs for PX4 (:func:`ttimpact_ros.processing.ranges.to_mavros`) instead of REP-103/117.
+``max_odom_age_s``, a speed below ``min_speed_m_s`` (a robot standing still), sideslip or
+strong rotation give NaN beams -- never a stale number. ``range_min`` is 0 and ``range_max``
+is ``range_max_m`` in every scan. ``time_increment`` is 0 (every beam is from the same
+image), ``scan_time`` the interval between the last two estimate stamps. ``intensities``
+carry the confidences. ``convention: mavros`` publishes the layout MAVROS's
+``obstacle_distance`` plugin needs for PX4 (:func:`ttimpact_ros.processing.ranges.to_mavros`)
+instead of REP-103/117.
 """
 from __future__ import annotations
 
@@ -25,8 +28,8 @@ from sensor_msgs.msg import LaserScan
 from ttimpact_msgs.msg import TimeToImpactArray
 
 from ttimpact_ros.io.topics import SCAN_TOPIC
-from ttimpact_ros.processing.ranges import (Motion, MotionBuffer, ScanConfig, estimates_to_scan,
-                                            to_mavros)
+from ttimpact_ros.processing.ranges import (MAVLINK_OBSTACLE_BINS, Motion, MotionBuffer,
+                                            ScanConfig, estimates_to_scan, to_mavros)
 
 from . import qos
 from .node_params import SCAN_PARAMS
@@ -37,8 +40,14 @@ _CONFIG_KEYS = tuple(ScanConfig.__dataclass_fields__)
 
 
 def scan_config(values: Mapping[str, Any]) -> ScanConfig:
-    """The :class:`ScanConfig` of the node's parameter values (``ValueError`` if invalid)."""
-    return ScanConfig(**{k: float(values[k]) for k in _CONFIG_KEYS})
+    """The :class:`ScanConfig` of the node's parameter values (``ValueError`` if invalid,
+    also when the MAVROS layout would not fit one ``OBSTACLE_DISTANCE`` message)."""
+    config = ScanConfig(**{k: float(values[k]) for k in _CONFIG_KEYS})
+    if values.get("convention") == "mavros" and config.n_beams + 1 > MAVLINK_OBSTACLE_BINS:
+        raise ValueError(f"convention 'mavros' takes at most {MAVLINK_OBSTACLE_BINS - 1} beams "
+                         f"(angle_increment_deg {config.angle_increment_deg:g} gives "
+                         f"{config.n_beams})")
+    return config
 
 
 def stamp_seconds(stamp: Any) -> float:
@@ -60,6 +69,7 @@ class ScanNode(Node):
         self.rejected_odometry = 0
         self._last_stamp: float | None = None
         self._last_status = ""
+        self._last_frame_id = ""
         self._pub = self.create_publisher(LaserScan, SCAN_TOPIC, qos.reliable_qos(10),
                                           qos_overriding_options=qos.overridable())
         self._diag = self.create_publisher(DiagnosticArray, qos.DIAGNOSTICS_TOPIC,
@@ -113,6 +123,7 @@ class ScanNode(Node):
         out = LaserScan()
         out.header.stamp = msg.header.stamp
         out.header.frame_id = self.params["frame_id"] or msg.header.frame_id
+        self._last_frame_id = out.header.frame_id
         out.angle_min, out.angle_max = scan.angle_min, scan.angle_max
         out.angle_increment = scan.angle_increment
         out.time_increment = 0.0
@@ -135,14 +146,18 @@ class ScanNode(Node):
     def _publish_diagnostics(self) -> None:
         if not self.context.ok():
             return
-        st = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: tti scan")
+        # the sensor the scan stands for: its frame (the node's name before the first scan)
+        st = DiagnosticStatus(name=f"{self.get_fully_qualified_name()}: tti scan",
+                              hardware_id=self._last_frame_id or self.params["frame_id"]
+                              or self.get_fully_qualified_name())
         status = self._last_status or "no estimates"
         st.level = DiagnosticStatus.OK if status == "ok" else DiagnosticStatus.WARN
         st.message = status
         values = {"scans_published": str(self.published),
                   "odometry_received": str(self.odometry_received),
                   "odometry_rejected": str(self.rejected_odometry),
-                  "beams": str(self.config.n_beams)}
+                  "beams": str(self.config.n_beams),
+                  "range_max_m": f"{self.config.range_max_m:g}"}
         for k, n in sorted(self.status_counts.items()):
             values[f"status.{k}"] = str(n)
         st.values = [KeyValue(key=k, value=val) for k, val in values.items()]

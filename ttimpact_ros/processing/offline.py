@@ -40,7 +40,7 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage, stamp_of_seconds
-from ttimpact_ros.io.topics import ESTIMATE_TOPIC, LPTC_TOPIC, absolute
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID, ESTIMATE_TOPIC, LPTC_TOPIC, absolute
 from ttimpact_ros.io.typestore import typestore
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
 from ttimpact_ros.processing.processor_schema import processor_values
@@ -54,8 +54,6 @@ BAG_ESTIMATE_TOPIC = absolute(ESTIMATE_TOPIC)
 BAG_LPTC_TOPIC = absolute(LPTC_TOPIC)
 ESTIMATE_TYPE = "ttimpact_msgs/msg/TimeToImpactArray"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
-#: frame_id of the outputs when the source does not carry one (the replay node's default).
-DEFAULT_FRAME_ID = "ttimpact_camera"
 
 
 class OfflineProcessor(FrameProcessor):

@@ -43,37 +43,55 @@ interpolated between fields: that would invent surfaces between two posts.
 
 Values (REP-117)
 ----------------
-- finite ``tau`` -> ``v * tau``; ``tau > max_tti_s`` -> ``+inf`` (beyond the calibrated range);
-  ``tau < min_tti_s`` -> ``-inf`` (too close to measure; with the default ``min_tti_s = 0``
-  never);
-- ``tau = +inf`` (nothing approaching within the calibrated range) -> ``+inf``;
-- NaN (unknown estimate, confidence below ``min_confidence``, a beam without a field, no /
-  stale odometry, speed below the threshold, sideslip, rotation) -> NaN -- never a stale or
-  made-up number.
+``range_max`` is a constant (``range_max_m``), not the speed times the calibrated time: a
+consumer keys a sensor by its range (PX4 identifies a sensor by its ``max_distance`` and
+keeps a bin's reading unless the new one comes from a sensor of the same or shorter range;
+Nav2 projects ``+inf`` to ``range_max``), so a range that moved with the speed would read as
+a new sensor at every speed change. ``range_min`` is 0: consumers drop readings below it, and
+a short time to impact is the reading that must never be dropped. Speed enters the values
+only, through (1):
 
-``range_min = v * min_tti_s`` and ``range_max = v * max_tti_s``: the calibrated range in
-metres at the current speed; both 0 while there is no valid speed (every beam NaN then).
-``min_tti_s`` defaults to 0 on purpose: LaserScan consumers (Nav2's collision_monitor and
-costmaps) drop readings below ``range_min``, and a short time to impact is the reading that
-must never be dropped. (Estimates below the fitted ``tti_range`` are the curve extrapolated,
-less accurate, still reported.) ``max_tti_s`` should equal the processor's calibrated range,
-``min(calibration.max_tti_s, the file's tti_range[1])``; every finite estimate is at or below
-it. ``intensities`` carry each beam's confidence (0 for NaN beams).
+- finite ``tau`` with ``v * tau <= range_max`` -> ``v * tau``; ``v * tau > range_max`` ->
+  ``+inf`` (clipped: nothing within ``range_max``);
+- ``tau = +inf`` or ``tau > max_tti_s`` (nothing approaching within the calibrated range)
+  certifies the beam clear to ``v * max_tti_s`` only: ``+inf`` while ``v * max_tti_s >=
+  range_max``, NaN below that speed (the stretch between ``v * max_tti_s`` and ``range_max``
+  is not measured, and ``+inf`` would clear it in a costmap);
+- ``tau < min_tti_s`` -> ``-inf`` (too close to measure; with the default ``min_tti_s = 0``
+  never). Estimates below the fitted ``tti_range`` are the curve extrapolated, less accurate,
+  still reported;
+- NaN (unknown estimate, confidence below ``min_confidence``, a beam without a field, no /
+  stale odometry, speed below ``min_speed_m_s``, sideslip, rotation) -> NaN -- never a stale
+  or made-up number. A robot standing still (or slower than ``min_speed_m_s``) therefore
+  publishes scans of NaN beams: no flow, no range.
+
+``max_tti_s`` should equal the processor's calibrated range, ``min(calibration.max_tti_s, the
+file's tti_range[1])``; every finite estimate is at or below it. Choose ``range_max_m <=
+v_cruise * max_tti_s`` so that at the cruise speed a clear beam is ``+inf``. ``intensities``
+carry each beam's confidence (0 for NaN beams).
 
 MAVROS / PX4 layout (:func:`to_mavros`)
 ---------------------------------------
 MAVROS's ``obstacle_distance`` plugin copies a LaserScan into MAVLink ``OBSTACLE_DISTANCE``
 as it is: ``distances[i] = uint16(ranges[i] * 100)`` (cm) with NaN, negative and values
 ``>= UINT16_MAX`` cm -- ``+inf`` included -- sent as ``UINT16_MAX`` (unknown),
-``increment = angle_increment`` in degrees, ``angle_offset = angle_min`` in degrees and
+``increment_f = angle_increment`` in degrees, ``angle_offset = angle_min`` in degrees and
 ``max_distance = uint16(range_max * 100)``; it assumes the scan is in an FRD frame (angles
-clockwise). PX4 reads index ``i`` at ``angle_offset + i * increment`` clockwise from the front
-(``MAV_FRAME_BODY_FRD``), ``max_distance + 1`` as "no obstacle" and ``UINT16_MAX`` as
-"unknown". A REP-103 scan would come out mirrored (left and right swapped) and "nothing within
-range" would become "unknown". :func:`to_mavros` therefore reorders the beams clockwise
-(``angle_min = -180 deg`` in FRD, the rear, then towards the right side) and writes ``+inf``
-as ``range_max + 1 cm``, with ``range_max`` set half a centimetre above a whole centimetre so
-that MAVROS's truncation gives exactly ``max_distance + 1`` however float32 rounds.
+clockwise). PX4's collision prevention gives its internal bin at ``a`` degrees clockwise from
+the front the element ``ceil(wrap_360(a - angle_offset) / increment)``, reads
+``max_distance + 1`` (any reading ``>= max_distance``) as "no obstacle" and ``UINT16_MAX`` as
+"unknown". A REP-103 scan would come out mirrored (left and right swapped), shifted by up to
+one increment (the ``ceil``), and "nothing within range" would become "unknown".
+:func:`to_mavros` therefore
+
+- reorders the beams clockwise (FRD beam ``j`` at ``-180 + j * increment`` degrees: the rear,
+  then the right side);
+- sets ``angle_min`` half an increment past ``-180`` and repeats beam 0 at the end, so that
+  the ``ceil`` gives every PX4 bin the beam nearest its direction (``n + 1`` elements, at
+  most 72);
+- writes ``+inf`` as ``range_max + 1 cm``, with ``range_max`` half a centimetre above a whole
+  centimetre so that MAVROS's truncation gives exactly ``max_distance + 1`` however float32
+  rounds.
 """
 from __future__ import annotations
 
@@ -102,6 +120,7 @@ class ScanConfig:
     max_elevation_deg: float = 30.0
     min_confidence: float = 0.0
     camera_yaw_deg: float = 0.0
+    range_max_m: float = 2.5
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -120,7 +139,8 @@ class ScanConfig:
                   ("max_sideslip_deg", 0 <= self.max_sideslip_deg <= 90, "in [0, 90]"),
                   ("max_rotation_flow_ratio", self.max_rotation_flow_ratio >= 0, ">= 0"),
                   ("max_elevation_deg", 0 <= self.max_elevation_deg <= 90, "in [0, 90]"),
-                  ("min_confidence", 0 <= self.min_confidence <= 1, "in [0, 1]"))
+                  ("min_confidence", 0 <= self.min_confidence <= 1, "in [0, 1]"),
+                  ("range_max_m", self.range_max_m > 0, "> 0"))
         for name, ok, what in checks:
             if not ok:
                 raise ValueError(f"ScanConfig.{name} must be {what}, got {getattr(self, name)!r}")
@@ -188,23 +208,29 @@ class Scan:
     beam_of_field: np.ndarray   # beam index per input field (-1: left out)
 
 
+#: ``OBSTACLE_DISTANCE.distances``: the elements a MAVROS scan may fill without merging.
+MAVLINK_OBSTACLE_BINS = 72
+
+
 def to_mavros(scan: Scan) -> Scan:
     """The scan in the layout MAVROS's ``obstacle_distance`` plugin passes to PX4 unchanged
-    (module doc): beams clockwise (FRD), ``+inf`` as ``range_max + 1 cm``. Not a REP-103
-    scan: publish it only to MAVROS (``/mavros/obstacle/send``), in an FRD frame."""
+    (module doc): beams clockwise (FRD) from half an increment past the rear, beam 0 repeated
+    at the end, ``+inf`` as ``range_max + 1 cm``. Not a REP-103 scan: publish it only to
+    MAVROS (``/mavros/obstacle/send``), in an FRD frame."""
     n = scan.ranges.size
-    order = (n - np.arange(n)) % n          # FRD beam j looks where REP-103 beam n - j does
+    if n + 1 > MAVLINK_OBSTACLE_BINS:
+        raise ValueError(f"the MAVROS layout takes at most {MAVLINK_OBSTACLE_BINS - 1} beams "
+                         f"(OBSTACLE_DISTANCE has {MAVLINK_OBSTACLE_BINS} elements), got {n}: "
+                         "raise angle_increment_deg")
+    order = (n - np.arange(n + 1)) % n      # FRD beam j looks where REP-103 beam n - j does
     ranges = scan.ranges.astype(np.float64)[order]
     intens = scan.intensities[order]
-    if scan.range_max > 0:
-        max_cm = math.floor(scan.range_max * 100.0)
-        rmax = (max_cm + 0.5) / 100.0
-        ranges = np.where(np.isposinf(ranges), (max_cm + 1.5) / 100.0,
-                          np.minimum(ranges, rmax))
-    else:
-        rmax = 0.0
+    max_cm = math.floor(scan.range_max * 100.0)
+    rmax = (max_cm + 0.5) / 100.0
+    ranges = np.where(np.isposinf(ranges), (max_cm + 1.5) / 100.0, np.minimum(ranges, rmax))
     beam_of_field = np.where(scan.beam_of_field >= 0, (n - scan.beam_of_field) % n, -1)
-    return Scan(angle_min=scan.angle_min, angle_max=scan.angle_max,
+    angle_min = scan.angle_min + 0.5 * scan.angle_increment
+    return Scan(angle_min=angle_min, angle_max=angle_min + n * scan.angle_increment,
                 angle_increment=scan.angle_increment, range_min=scan.range_min,
                 range_max=float(rmax), ranges=ranges.astype(np.float32),
                 intensities=intens.astype(np.float32), speed_m_s=scan.speed_m_s,
@@ -278,9 +304,10 @@ def estimates_to_scan(stamp_s: float, azimuth_deg: np.ndarray, elevation_deg: np
             rot_ratio = np.where(sin_phi > 0, omega * tau_eff / np.maximum(sin_phi, 1e-12),
                                  np.where(omega > 0, np.inf, 0.0))
             ok &= rot_ratio <= cfg.max_rotation_flow_ratio
-            rng = np.where(tau > cfg.max_tti_s, np.inf,
+            far = np.inf if v * cfg.max_tti_s >= cfg.range_max_m else np.nan
+            rng = np.where(tau > cfg.max_tti_s, far,
                            np.where(tau < cfg.min_tti_s, -np.inf, v * tau))
-            rng = np.where(ok, rng, np.nan)
+            rng = np.where(ok, np.where(rng > cfg.range_max_m, np.inf, rng), np.nan)
     ranges = np.full(n, np.nan)
     intens = np.zeros(n)
     order = np.argsort(np.where(np.isnan(rng), np.inf, rng), kind="stable")[::-1]
@@ -289,12 +316,8 @@ def estimates_to_scan(stamp_s: float, azimuth_deg: np.ndarray, elevation_deg: np
         if b < 0 or np.isnan(rng[i]):
             continue
         ranges[b], intens[b] = rng[i], conf[i]
-    if status == "ok":
-        rmin, rmax = v * cfg.min_tti_s, v * cfg.max_tti_s
-    else:
-        rmin = rmax = 0.0
     inc_rad = math.radians(inc)
     return Scan(angle_min=-math.pi, angle_max=-math.pi + (n - 1) * inc_rad,
-                angle_increment=inc_rad, range_min=float(rmin), range_max=float(rmax),
+                angle_increment=inc_rad, range_min=0.0, range_max=float(cfg.range_max_m),
                 ranges=ranges.astype(np.float32), intensities=intens.astype(np.float32),
                 speed_m_s=float(v), status=status, beam_of_field=beam_of_field)

@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from ttimpact_ros.io.bag import one_line
 from ttimpact_ros.io.sinks import DEFAULT_IMAGE_TOPIC, FrameSink
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID
 from ttimpact_ros.tools.arguments import add_source_arguments, open_source_cli
 from ttimpact_ros.tools.cli import CliError
 
@@ -32,8 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bag storage (default: from DST's extension, else sqlite3)")
     parser.add_argument("--out-topic", default=DEFAULT_IMAGE_TOPIC,
                         help=f"bag output: image topic (default {DEFAULT_IMAGE_TOPIC})")
-    parser.add_argument("--frame-id", default="camera_optical_frame",
-                        help="bag output: header.frame_id (default camera_optical_frame)")
+    parser.add_argument("--frame-id", default=DEFAULT_FRAME_ID,
+                        help=f"bag output: header.frame_id (default {DEFAULT_FRAME_ID})")
     parser.add_argument("--max-frames", type=int, help="stop after this many frames")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_source_arguments(parser)

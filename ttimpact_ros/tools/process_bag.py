@@ -35,6 +35,7 @@ from typing import Any
 from tqdm import tqdm
 
 from ttimpact_ros.io.bag import BagError, one_line, read_yaw_rates
+from ttimpact_ros.io.topics import DEFAULT_FRAME_ID
 from ttimpact_ros.processing.offline import OfflineProcessor, process_source
 from ttimpact_ros.tools.arguments import (add_processor_arguments, add_source_arguments,
                                           open_source_cli, overrides_from_args,
@@ -55,8 +56,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bag storage (default: from OUT's extension, else sqlite3)")
     parser.add_argument("--csv", metavar="FILE", help="also write the estimates as CSV")
     add_processor_arguments(parser)
-    parser.add_argument("--frame-id", default="ttimpact_camera",
-                        help="header.frame_id of the outputs (default ttimpact_camera)")
+    parser.add_argument("--frame-id", default=DEFAULT_FRAME_ID,
+                        help=f"header.frame_id of the outputs (default {DEFAULT_FRAME_ID})")
     parser.add_argument("--no-lptc", action="store_true", help="do not write /tti/lptc")
     parser.add_argument("--max-frames", type=int, help="stop after this many input frames")
     parser.add_argument("--overwrite", action="store_true",

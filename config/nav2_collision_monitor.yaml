@@ -10,16 +10,20 @@
 #
 # What the scan holds (scan_node, convention rep103): one beam per receptive field of the
 # ring, every 22.5 deg, in the camera's frame (frame_id of the estimates, "ttimpact_camera"
-# by default); range = forward speed x time to impact; +inf (nothing within range) and NaN
-# (unknown) beams are skipped by collision_monitor (it keeps range_min <= r <= range_max).
-# It needs TF base_footprint -> ttimpact_camera, with the camera frame's x along azimuth 0:
+# by default: x along azimuth 0, y left, z up); range = forward speed x time to impact;
+# range_min 0 and range_max = scan_node's range_max_m (2.5 m) in every scan. collision_monitor
+# keeps the beams with range_min <= r <= range_max (nav2_collision_monitor/src/scan.cpp), so
+# +inf (nothing within range_max) and NaN (unknown) add no points: keep the zones within
+# range_max of the camera.
+# It needs TF base_footprint -> ttimpact_camera (a static transform; the camera's mounting):
 #   ros2 run tf2_ros static_transform_publisher --x 0.10 --z 0.35 \
 #       --frame-id base_footprint --child-frame-id ttimpact_camera
 #
 # A monocular motion sensor cannot range while the robot stands: below scan_node's
 # min_speed_m_s every beam is NaN, so a robot stopped by a "stop" zone sees the zone empty
 # and moves again (stop-and-go, one step per detection). The "approach" model (time before
-# collision from the robot's own speed) suits these data best: it slows before it stops.
+# collision from the robot's own speed) suits these data best: it slows before it stops. To
+# remember obstacles while the robot stands, use a costmap (config/nav2_local_costmap.yaml).
 collision_monitor:
   ros__parameters:
     base_frame_id: "base_footprint"

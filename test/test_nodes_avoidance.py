@@ -59,6 +59,18 @@ def _beam(scan: LaserScan, az_deg: float) -> float:
     return float(scan.ranges[k % len(scan.ranges)])
 
 
+def test_scan_node_refuses_a_mavros_layout_that_does_not_fit():
+    """The MAVROS layout repeats one beam: OBSTACLE_DISTANCE's 72 elements hold 71 beams."""
+    from ttimpact_ros.nodes.node_params import SCAN_PARAMS
+    from ttimpact_ros.nodes.scan_node import scan_config
+
+    values = {p.name: p.default for p in SCAN_PARAMS}
+    assert scan_config({**values, "convention": "mavros"}).n_beams == 16
+    assert scan_config({**values, "angle_increment_deg": 5.0}).n_beams == 72   # rep103
+    with pytest.raises(ValueError, match="at most 71 beams"):
+        scan_config({**values, "convention": "mavros", "angle_increment_deg": 5.0})
+
+
 def _hardware_id(diag, name: str) -> str | None:
     for m in reversed(diag.messages):
         for st in m.status:

@@ -245,3 +245,13 @@ def test_node_parameter_files_and_examples_are_in_sync() -> None:
     cm = nav2["collision_monitor"]["ros__parameters"]
     (source,) = cm["observation_sources"]
     assert cm[source] == {"type": "scan", "topic": absolute(SCAN_TOPIC), "enabled": True}
+    # the costmap example: +inf (inf_is_valid: Nav2 writes range_max - 1e-4 m) clears to
+    # range_max and is never marked, which needs obstacle_max_range < range_max <= raytrace
+    range_max = schema["range_max_m"].default
+    costmap = yaml.safe_load((config / "nav2_local_costmap.yaml").read_text())
+    layer = costmap["local_costmap"]["local_costmap"]["ros__parameters"]["tti_obstacle_layer"]
+    src = layer[layer["observation_sources"]]
+    assert src["topic"] == absolute(SCAN_TOPIC) and src["data_type"] == "LaserScan"
+    assert src["inf_is_valid"] is True and src["clearing"] is True and src["marking"] is True
+    assert src["obstacle_max_range"] < range_max - 1e-4 <= src["raytrace_max_range"]
+    assert src["max_obstacle_height"] > 0.35      # the scan lies at the camera's height

@@ -20,7 +20,7 @@ PYTEST_ARGS ?=
 .PHONY: venv demo test bench clean
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-cluster.txt setup.py setup.cfg package.xml scripts/setup_venv.sh \
+$(STAMP): requirements.txt requirements-cluster.txt pyproject.toml setup.cfg scripts/setup_venv.sh \
 		scripts/build_msgs.sh ttimpact_msgs/package.xml ttimpact_msgs/CMakeLists.txt $(wildcard ttimpact_msgs/msg/*.msg)
 	PYTHON=$(PYTHON) VENV=$(VENV) scripts/setup_venv.sh
 	touch $(STAMP)

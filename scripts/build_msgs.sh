@@ -68,6 +68,8 @@ PYEOF
 echo "build_msgs: building $PKG into $VENV"
 rm -rf "$BUILD"
 mkdir -p "$BUILD"
+# a colcon workspace holding this clone must not take the CMake build tree for packages
+touch "$REPO/build/COLCON_IGNORE"
 cmake -S "$SRC" -B "$BUILD" -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_PREFIX_PATH="$VENV" -DCMAKE_INSTALL_PREFIX="$VENV" \
   -DPython3_EXECUTABLE="$PY" -DBUILD_TESTING=OFF >"$BUILD/configure.log" 2>&1 \

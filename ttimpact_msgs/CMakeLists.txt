@@ -6,7 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 
 # The same .msg files are registered in the rosbags typestore for offline bags
-# (ttimpact_ros.nodes.msgs_typestore): keep them the single definition.
+# (ttimpact_ros.io.typestore): keep them the single definition.
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TimeToImpact.msg"
   "msg/TimeToImpactArray.msg"

@@ -2,8 +2,8 @@
 parameter files per algorithm, the fitted energy -> time calibrations).
 
 One rule for every layer: the source tree's ``config/`` first (an editable install, the tests),
-then each ``$AMENT_PREFIX_PATH/share/ttimpact_ros/config`` (a colcon or pip install, where
-``setup.py`` puts them).
+then each ``$AMENT_PREFIX_PATH/share/ttimpact_ros/config`` (a colcon install, by
+``ros/setup.py``, or a pip install, by ``pyproject.toml``).
 """
 from __future__ import annotations
 

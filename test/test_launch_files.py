@@ -1,8 +1,8 @@
 """The launch files in launch/, checked without ``launch`` (it is not on PyPI): each parses
 and defines ``generate_launch_description``; every executable it starts is a console script
-of the package; every configuration file it names is in config/; every argument has a
-description, is read, and is documented with its default in docs/launch.md; each takes a
-namespace and a params file. Also the parameter-file rewriting the launch files use
+of the package; every configuration file and launch file it names exists; every argument has
+a description, is read, and is documented with its default in docs/launch.md; each takes a
+namespace and a params file (its own or those of the launch file it includes). Also the parameter-file rewriting the launch files use
 (``ttimpact_ros.nodes.launch_params``), down to a real rclpy node in a namespace.
 """
 from __future__ import annotations
@@ -24,9 +24,10 @@ LAUNCH_DIR = REPO / "launch"
 CONFIG_DIR = REPO / "config"
 DOC = REPO / "docs" / "launch.md"
 LAUNCH_FILES = ("avoidance.launch.py", "camera.launch.py", "composed.launch.py",
-                "replay.launch.py")
+                "processor.launch.py", "replay.launch.py")
 #: What a launch file may import: launch itself and the package's pure helper.
-ALLOWED_IMPORTS = {"launch", "launch.actions", "launch.substitutions", "launch_ros.actions",
+ALLOWED_IMPORTS = {"launch", "launch.actions", "launch.launch_description_sources",
+                   "launch.substitutions", "launch_ros.actions",
                    "launch_ros.parameter_descriptions", "launch_ros.substitutions",
                    "ttimpact_ros.nodes.launch_params"}
 
@@ -76,6 +77,16 @@ class LaunchFile:
                 required=default is None))
         return out
 
+    def includes(self) -> list[str]:
+        """The launch files it includes (``[ThisLaunchFileDir(), "<name>"]``)."""
+        return [c for call in self.calls("IncludeLaunchDescription")
+                for c in (_const(n) for n in ast.walk(call)) if c and c.endswith(".launch.py")]
+
+    def all_arguments(self) -> list[Argument]:
+        """Its own arguments and those of the files it includes."""
+        return [*self.arguments(), *(a for inc in self.includes()
+                                     for a in _load(inc).all_arguments())]
+
     def read_configurations(self) -> list[str | None]:
         return [_const(c.args[0]) if c.args else None for c in self.calls("LaunchConfiguration")]
 
@@ -85,7 +96,7 @@ def _load(name: str) -> LaunchFile:
     return LaunchFile(path, ast.parse(path.read_text(), filename=str(path)))
 
 
-def test_the_four_launch_files_are_there():
+def test_the_launch_files_are_there():
     assert tuple(sorted(p.name for p in LAUNCH_DIR.glob("*.launch.py"))) == LAUNCH_FILES
 
 
@@ -123,21 +134,28 @@ def test_every_config_file_named_exists(name):
     lf = _load(name)
     named = {c for c in (_const(n) for n in ast.walk(lf.tree))
              if c and re.fullmatch(r"[\w.-]+\.(yaml|xml|env)", c)}
-    assert named, f"{name} names no configuration file"
+    assert named or lf.includes(), f"{name} names no configuration file"
     missing = {c for c in named if not (CONFIG_DIR / c).is_file()}
     assert not missing, f"{name} names {sorted(missing)}, not in config/"
-    # the defaults are looked up in the installed package's share/ttimpact_ros/config
+    for included in lf.includes():
+        assert (LAUNCH_DIR / included).is_file(), f"{name} includes {included}, not in launch/"
+    assert len(lf.calls("IncludeLaunchDescription")) == len(lf.includes()), \
+        f"{name} includes a launch file by a computed name"
+    # the defaults are looked up in the installed package's share/ttimpact_ros/config, an
+    # included file beside this one
     for call in lf.calls("PathJoinSubstitution"):
-        parts = call.args[0].elts
-        assert _call_name(parts[0]) == "FindPackageShare"
-        assert _const(parts[0].args[0]) == "ttimpact_ros"
-        assert _const(parts[1]) == "config"
+        root, *parts = call.args[0].elts
+        if _call_name(root) == "ThisLaunchFileDir":
+            assert len(parts) == 1 and _const(parts[0]).endswith(".launch.py")
+        else:
+            assert _call_name(root) == "FindPackageShare" and _const(root.args[0]) == "ttimpact_ros"
+            assert _const(parts[0]) == "config"
 
 
 @pytest.mark.parametrize("name", LAUNCH_FILES)
 def test_arguments_are_described_declared_once_and_read(name):
     lf = _load(name)
-    args = lf.arguments()
+    args = lf.all_arguments()
     names = [a.name for a in args]
     assert None not in names and len(names) == len(set(names)), names
     assert {"namespace", "params_file"} <= set(names)
@@ -145,7 +163,9 @@ def test_arguments_are_described_declared_once_and_read(name):
         assert a.description and len(a.description) > 20, f"{name}: {a.name} undescribed"
     read = lf.read_configurations()
     assert None not in read, f"{name} reads a launch configuration by a computed name"
-    assert set(read) == set(names), f"{name}: declared {sorted(names)}, read {sorted(set(read))}"
+    own = {a.name for a in lf.arguments()}
+    assert own <= set(read) <= set(names), \
+        f"{name}: declares {sorted(own)} (with its includes {sorted(names)}), reads {set(read)}"
     params_default = next(a for a in args if a.name == "params_file").default
     assert params_default and (CONFIG_DIR / params_default).is_file()
 
@@ -166,7 +186,7 @@ def test_every_argument_is_documented_with_its_default(name):
     assert section is not None, f"docs/launch.md has no section for {name}"
     rows = {m.group(1): m.group(2) for m in
             re.finditer(r"^\| `(\w+)` \| ([^|]+) \|", section, flags=re.M)}
-    args = _load(name).arguments()
+    args = _load(name).all_arguments()
     assert set(rows) == {a.name for a in args}, f"{name}: documented {sorted(rows)}"
     for a in args:
         cell = rows[a.name]

@@ -60,12 +60,32 @@ processor_node:
     calibration.V: 1.0
     # longest calibrated time to impact: longer estimates, and energies below the curve there, are reported as +inf (nothing approaching); [0.01, 10000] s
     calibration.max_tti_s: 10.0
-    # remove the camera's own rotation from the flow (core/derotation.py) with the yaw rate of odometry on odom_topic (twist.angular.z, integrated; the camera's axis vertical): a turn then no longer reads as an approach on one side; bool (read-only)
+    # remove the camera's own rotation from the flow (core/derotation.py) with a measured yaw rate (the camera's axis vertical): a turn then no longer reads as an approach on one side. 'odom' = nav_msgs/Odometry twist.angular.z on odom_topic; 'imu' = sensor_msgs/Imu angular_velocity on imu_topic, through the imu_mount_* rotation, its bias learnt while still (processing/gyro.py); 'auto' = both, each frame's turn from the IMU while it is fresh, else the odometry; 'none' = no compensation; one of none, odom, imu, auto (read-only)
+    rotation_source: "none"
+    # the former spelling of rotation_source 'odom' (true with rotation_source 'none' compensates from odometry, with a warning); set rotation_source instead; bool (read-only)
     yaw_compensation: false
-    # nav_msgs/Odometry whose twist.angular.z gives the yaw rate (yaw_compensation); string (read-only)
+    # nav_msgs/Odometry whose twist.angular.z gives the yaw rate (rotation_source 'odom', 'auto'); string (read-only)
     odom_topic: "/odom"
-    # yaw_compensation: an image stamp this long after the newest odometry sample gets the yaw held (no compensation, counted as frames_uncompensated); [0, 10] s
+    # rotation from odometry: an image stamp this long after the newest odometry sample is not covered by it (no compensation for that frame, counted as frames_uncompensated, unless the IMU covers it); [0, 10] s
     max_odom_age_s: 0.2
+    # sensor_msgs/Imu whose angular_velocity gives the yaw rate (rotation_source 'imu', 'auto'); string (read-only)
+    imu_topic: "/imu/data"
+    # rotation from the IMU: an image stamp this long after the newest IMU sample is not covered by it (as max_odom_age_s); [0, 10] s
+    max_imu_age_s: 0.1
+    # the IMU frame's orientation in the camera frame (REP-103 body axes, z along the lens axis) as fixed-axis roll, pitch, yaw (URDF <origin rpy>, tf2 setRPY; the transform camera -> imu): roll about x (180 = mounted upside down); [-180, 180] deg (read-only)
+    imu_mount_roll_deg: 0.0
+    # the IMU mounting's pitch about the camera's y axis (see imu_mount_roll_deg); [-90, 90] deg (read-only)
+    imu_mount_pitch_deg: 0.0
+    # the IMU mounting's yaw about the camera's z axis (see imu_mount_roll_deg; alone it does not change the yaw rate); [-180, 180] deg (read-only)
+    imu_mount_yaw_deg: 0.0
+    # rotation from the IMU: span of recent samples that decides whether the camera is still (the gyro bias is learnt only then); [0.05, 60] s (read-only)
+    gyro_still_window_s: 1.0
+    # the rate's largest standard deviation over gyro_still_window_s that counts as still: above the gyro's white noise per sample (noise density x sqrt(sample rate): 0.07 rad/s for 0.005 rad/s/sqrt(Hz) at 200 Hz), below a changing turn; [0.0001, 10] rad/s (read-only)
+    gyro_still_std_rad_s: 0.15
+    # the largest mean rate over gyro_still_window_s that can be bias (0.035 = 2 deg/s); a faster one is a turn. A steady turn slower than this, held longer than the window, cannot be told from bias by a gyro alone; [0.0001, 1] rad/s (read-only)
+    gyro_max_bias_rad_s: 0.035
+    # time constant (of still time) over which older still samples are forgotten in the bias estimate: follows a bias drifting with temperature; [0.1, 100000] s (read-only)
+    gyro_bias_tau_s: 60.0
     # publish the LPTC map on tti/lptc (32FC1); bool
     publish_lptc: true
     # publish every pipeline stage on tti/stages/<stage> (32FC1, debugging); bool

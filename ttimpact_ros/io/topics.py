@@ -23,6 +23,9 @@ SCAN_TOPIC = "tti/scan"
 #: ``nav_msgs/Odometry`` in (``scan_node``, ``avoidance_node``; their ``odom_topic``
 #: parameter): absolute, Nav2's default ``odom_topic``.
 ODOM_TOPIC = "/odom"
+#: ``sensor_msgs/Imu`` in (``processor_node``'s ``imu_topic``, rotation compensation) and out
+#: of the simulator (``camera_node``'s ``sim_imu_topic``): absolute, the imu_tools default.
+IMU_TOPIC = "/imu/data"
 #: ``geometry_msgs/Twist`` out of ``avoidance_node``, into the base (or the simulated robot
 #: of ``camera_node`` with ``sim_motion: cmd_vel``); relative, as Nav2's controller_server.
 CMD_VEL_TOPIC = "cmd_vel"

@@ -15,7 +15,10 @@ Publishes mono16 images holding ``bits``-bit data (12 for the paper's sensor), r
   ``cmd_vel_timeout_s`` of wall-clock time), integrated exactly over each frame interval of
   simulated time: the closed loop of ``ttimpact demo --closed-loop``. ``sim_odom_topic``
   publishes the simulated robot's true motion as ``nav_msgs/Odometry`` (one per frame, the
-  frame's stamp; pose in ``sim_world`` in metres, twist in the camera frame). A step that
+  frame's stamp; pose in ``sim_world`` in metres, twist in the camera frame), and
+  ``sim_imu_topic`` (default ``/imu/data``) a simulated gyro on the robot as
+  ``sensor_msgs/Imu`` (:mod:`ttimpact_ros.sim.imu`: bias and white noise; one sample per
+  frame, averaging the turn over the frame interval and stamped at its middle). A step that
   would bring the camera closer than ``sim_robot_radius_m`` to a surface is a contact: the
   robot does not translate (a bumper), counted as ``sim_contacts`` in the diagnostics.
 
@@ -46,7 +49,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, Imu
 from std_msgs.msg import Header
 
 from ttimpact_ros.core.schema import typed_settings
@@ -309,7 +312,7 @@ class CameraNode(LifecycleNode):
         self._window = (time.monotonic(), 0)
         v = self.settings
         self.robot: UnicycleRobot | None = None
-        self._cmd_sub = self._odom_pub = None
+        self._cmd_sub = self._odom_pub = self._imu_pub = None
         if not v.device and v.sim_motion == "cmd_vel":
             # lazy: start-up time -- only the simulator's closed loop needs its world
             from ttimpact_ros.sim.clearance import clearance_mm
@@ -329,6 +332,12 @@ class CameraNode(LifecycleNode):
         if not v.device and v.sim_odom_topic:
             self._odom_pub = self.create_publisher(Odometry, v.sim_odom_topic,
                                                    qos.reliable_qos(10))
+        if not v.device and v.sim_imu_topic:
+            # lazy: start-up time -- as the world above
+            from ttimpact_ros.sim.imu import SimGyro
+
+            self._gyro = SimGyro()
+            self._imu_pub = self.create_publisher(Imu, v.sim_imu_topic, qos.sensor_qos(50))
         if v.autostart:
             self.trigger_configure()
             self.trigger_activate()
@@ -431,6 +440,7 @@ class CameraNode(LifecycleNode):
                 publish_image(pub, self._sink, header, frame)
                 self.published += 1
                 self._publish_odometry(header)
+                self._publish_imu(header)
             if self.params.has_pending:
                 self.params.take_pending()
                 self.settings = typed_settings(CameraSettings, self.params.values)
@@ -455,6 +465,26 @@ class CameraNode(LifecycleNode):
         odom.twist.twist.linear.x = st.speed_m_s
         odom.twist.twist.angular.z = st.yaw_rate_rad_s
         self._odom_pub.publish(odom)
+
+    def _publish_imu(self, header: Header) -> None:
+        """The simulated gyro's sample over the frame interval the state's twist holds for
+        (from this frame to the next), stamped at its middle."""
+        st = getattr(self._device, "state", None)
+        if self._imu_pub is None or st is None:
+            return
+        dt = 1.0 / self.settings.rate_hz
+        w = self._gyro.measure((0.0, 0.0, st.yaw_rate_rad_s), dt)
+        msg = Imu()
+        stamp_ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec + int(dt * 5e8)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.header.frame_id = header.frame_id
+        msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = \
+            (float(x) for x in w)
+        var = self._gyro.spec.noise_density ** 2 / dt
+        msg.angular_velocity_covariance = [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
+        msg.orientation_covariance[0] = -1.0             # REP-145: no orientation
+        msg.linear_acceleration_covariance[0] = -1.0     # nor acceleration
+        self._imu_pub.publish(msg)
 
     # -- diagnostics -----------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

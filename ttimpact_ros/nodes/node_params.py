@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ttimpact_ros.io.topics import ESTIMATE_TOPIC, ODOM_TOPIC
+from ttimpact_ros.io.topics import ESTIMATE_TOPIC, IMU_TOPIC, ODOM_TOPIC
 from ttimpact_ros.processing.avoidance import AvoidanceConfig
 from ttimpact_ros.processing.processor_schema import NodeParam
 from ttimpact_ros.processing.processor_schema import bool_param as _b
@@ -57,6 +57,11 @@ CAMERA_PARAMS: tuple[NodeParam, ...] = (
        "simulator 'posts': publish the robot's true motion as nav_msgs/Odometry on this topic "
        "(pose in the world frame 'sim_world', twist in the camera frame; '' = none)",
        read_only=True),
+    _s("sim_imu_topic", IMU_TOPIC,
+       "simulator 'posts': publish a simulated gyro on the robot as sensor_msgs/Imu on this "
+       "topic, one sample per frame (angular velocity only; 0.5 deg/s yaw bias, 0.005 "
+       "rad/s/sqrt(Hz) white noise: sim/imu.py; frame_id the camera's, the IMU aligned "
+       "with it; '' = none)", read_only=True),
 )
 
 
@@ -82,6 +87,7 @@ class CameraSettings:
     sim_max_yaw_rate_rad_s: float
     sim_robot_radius_m: float
     sim_odom_topic: str
+    sim_imu_topic: str
 
 
 REPLAY_PARAMS: tuple[NodeParam, ...] = (

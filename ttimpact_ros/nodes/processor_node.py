@@ -12,13 +12,19 @@ any size (resampled) or 36 x 180 working images, and publishes for every process
 - ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``): input and processing rates,
   processing time, dropped and rejected frames by reason.
 
-With ``yaw_compensation`` it also subscribes ``odom_topic`` (``nav_msgs/Odometry``, sensor
-QoS; default ``/odom``): the yaw rate ``twist.twist.angular.z`` is integrated
-(:mod:`ttimpact_ros.processing.yaw`) and each image is processed with the camera's yaw at its
-stamp, which removes the camera's own rotation from the flow
-(:mod:`ttimpact_ros.core.derotation`). Odometry and camera must stamp on one clock; an image
-more than ``max_odom_age_s`` after the newest odometry gets the yaw held (no compensation,
-counted as ``frames_uncompensated``); a non-finite sample is rejected and counted.
+With ``rotation_source`` ``odom``, ``imu`` or ``auto`` it also subscribes ``odom_topic``
+(``nav_msgs/Odometry``, ``twist.twist.angular.z``; default ``/odom``) and / or ``imu_topic``
+(``sensor_msgs/Imu``, ``angular_velocity`` through the ``imu_mount_*`` rotation, its bias
+learnt while still: :mod:`ttimpact_ros.processing.gyro`; default ``/imu/data``), sensor QoS:
+the yaw rates are integrated (:mod:`ttimpact_ros.processing.yaw`) and each image is processed
+with the camera's yaw at its stamp, which removes the camera's own rotation from the flow
+(:mod:`ttimpact_ros.core.derotation`). A frame's turn since the previous frame comes from the
+first source that covers both stamps (``auto``: the IMU, then the odometry); sources and
+camera must stamp on one clock. A frame no source covers (its stamp more than
+``max_imu_age_s`` / ``max_odom_age_s`` after the newest sample) keeps the previous frame's
+yaw: no compensation for that frame, counted as ``frames_uncompensated``, logged (throttled)
+and reported as WARN on /diagnostics; the estimates go on. A non-finite sample (or an Imu
+without angular velocity, covariance[0] = -1) is rejected and counted.
 
 Every pipeline parameter of the schema and the node's own parameters
 (:mod:`ttimpact_ros.processing.processor_schema`) are ROS parameters; changes through
@@ -64,7 +70,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import Image, Imu
 
 from ttimpact_msgs.msg import TimeToImpact, TimeToImpactArray
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
@@ -72,9 +78,10 @@ from ttimpact_ros.io.image_codec import array_to_image_fields
 from ttimpact_ros.processing.estimation import CalibrationChoice
 from ttimpact_ros.processing.frame_processor import (FrameProcessor, FrameRejected, FrameResult,
                                                      Prepared)
-from ttimpact_ros.processing.yaw import YawIntegrator
+from ttimpact_ros.processing.gyro import GyroYaw
+from ttimpact_ros.processing.yaw import FrameYaw, YawIntegrator
 from ttimpact_ros.processing.processor_schema import (PROCESSOR_PARAMS, check_processor_consistency,
-                                                      processor_defaults)
+                                                      processor_defaults, rotation_sources)
 
 from . import qos
 from .log_throttle import LogThrottle
@@ -111,8 +118,8 @@ MIN_INTERVALS = 3
 #: parameter of every request in a parameter storm.
 CONSISTENCY_INPUTS: frozenset[str] = frozenset(
     {"algorithm", "receptive_fields", "level_alert_s", "level_warning_s", "level_monitor_s",
-     "warmup_s", "calibration_file", "field_tau_s"} | {p.name for p in PROCESSOR_PARAMS
-                                         if p.name.startswith("calibration.")})
+     "warmup_s", "calibration_file", "field_tau_s", "rotation_source", "yaw_compensation"}
+    | {p.name for p in PROCESSOR_PARAMS if p.name.startswith("calibration.")})
 
 #: The interpreter's thread switch interval (s) while a rebuild runs in the worker thread.
 #: numba compiles in Python, holding the GIL; the frame callback re-takes the GIL after each
@@ -245,23 +252,48 @@ class ProcessorNode(Node):
                                                  qos.sensor_qos(IMAGE_QUEUE_DEPTH),
                                                  qos_overriding_options=qos.overridable())
         self._topic = self._sub.topic_name if self._sub is not None else "(in-process)"
-        # rotation compensation: the yaw rate of odometry, integrated (processing/yaw.py)
-        self._yaw: YawIntegrator | None = None
-        self._odom_sub = None
-        self.odometry_received = self.odometry_rejected = 0
-        if v["yaw_compensation"]:
-            self._yaw = YawIntegrator(max_age_s=v["max_odom_age_s"])
-            # overridable like the image queue (a robot's odometry is often reliable; CI once
-            # lost a sample of 350 at best effort while the test asked for reliable)
-            self._odom_sub = self.create_subscription(Odometry, v["odom_topic"], self._on_odom,
-                                                      qos.sensor_qos(50),
-                                                      qos_overriding_options=qos.overridable())
+        self._create_rotation_inputs(v)
         # Health runs on the steady clock: under use_sim_time a ROS-time timer stops with
         # /clock (exactly when the input is stale) and jumps back when a bag loops.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(v["diagnostics_period_s"], self._publish_diagnostics,
                                              clock=steady)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._check_health, clock=steady)
+
+    def _create_rotation_inputs(self, v: Mapping[str, Any]) -> None:
+        """Rotation compensation: the yaw-rate subscriptions of ``rotation_source`` and the
+        per-frame yaw over them (processing/yaw.py, processing/gyro.py)."""
+        sources = rotation_sources(v)
+        if v["yaw_compensation"]:
+            self.get_logger().warning("yaw_compensation is the former spelling of "
+                                      "rotation_source 'odom': set rotation_source instead")
+        self._yaw: YawIntegrator | None = None
+        self._gyro: GyroYaw | None = None
+        self._frame_yaw: FrameYaw | None = None
+        self._odom_sub = self._imu_sub = None
+        self.odometry_received = self.odometry_rejected = 0
+        self.imu_received = self.imu_rejected = 0
+        self._rotation_used: Counter[str] = Counter()
+        if not sources:
+            return
+        # overridable like the image queue (a robot's odometry is often reliable; CI once lost
+        # a sample of 350 at best effort while the test asked for reliable)
+        if "odom" in sources:
+            self._yaw = YawIntegrator(max_age_s=v["max_odom_age_s"])
+            self._odom_sub = self.create_subscription(Odometry, v["odom_topic"], self._on_odom,
+                                                      qos.sensor_qos(50),
+                                                      qos_overriding_options=qos.overridable())
+        if "imu" in sources:
+            self._gyro = GyroYaw.from_values(v)
+            self._imu_sub = self.create_subscription(Imu, v["imu_topic"], self._on_imu,
+                                                     qos.sensor_qos(200),
+                                                     qos_overriding_options=qos.overridable())
+        inputs = {"imu": self._gyro, "odom": self._yaw}
+        self._frame_yaw = FrameYaw({name: inputs[name] for name in sources})
+
+    def _rotation_topics(self) -> str:
+        """The rotation inputs' topics, preferred first ('' without compensation)."""
+        return ", ".join(s.topic_name for s in (self._imu_sub, self._odom_sub) if s is not None)
 
     def _log_start(self, algorithm: int) -> None:
         """The start-up lines: what runs, and how far its seconds can be trusted."""
@@ -407,15 +439,37 @@ class ProcessorNode(Node):
             return
         self.odometry_received += 1
 
+    def _on_imu(self, msg: Imu) -> None:
+        w = msg.angular_velocity
+        try:
+            if msg.angular_velocity_covariance[0] == -1.0:   # REP-145: no angular velocity
+                raise ValueError("angular_velocity_covariance[0] is -1 (no angular velocity)")
+            self._gyro.add(_stamp_s(msg.header.stamp), (w.x, w.y, w.z))
+        except ValueError as exc:
+            self.imu_rejected += 1
+            self._log_throttled("imu_rejected", f"IMU sample rejected: {exc}")
+            return
+        self.imu_received += 1
+
     def _yaw_at(self, stamp_s: float) -> float | None:
-        """The camera's yaw for a frame (``None``: compensation off); a frame the odometry
-        does not cover gets the held yaw and is counted."""
-        if self._yaw is None:
+        """The camera's yaw for a frame (``None``: compensation off); a frame no source
+        covers keeps the previous frame's yaw and is counted and logged."""
+        if self._frame_yaw is None:
             return None
-        self._yaw.max_age_s = float(self.frames.values["max_odom_age_s"])
-        reading = self._yaw.at(stamp_s)
-        if not reading.fresh:
+        values = self.frames.values
+        if self._yaw is not None:
+            self._yaw.max_age_s = float(values["max_odom_age_s"])
+        if self._gyro is not None:
+            self._gyro.max_age_s = float(values["max_imu_age_s"])
+        reading = self._frame_yaw.at(stamp_s)
+        if reading.source is None:
             self._stats.count("uncompensated")
+            self._log_throttled("uncompensated", (
+                f"no fresh rotation data ({self._rotation_topics()}) for the frame at "
+                f"{stamp_s:.3f} s: processed without rotation compensation "
+                f"({self._stats.total['uncompensated']} frames so far)"))
+        else:
+            self._rotation_used[reading.source] += 1
         return reading.yaw_rad
 
     def _on_frame(self, msg: Image) -> None:
@@ -595,11 +649,7 @@ class ProcessorNode(Node):
             "parameter_changes": str(st.total["parameter_changes"]),
             "parameter_errors": str(st.total["parameter_errors"]),
             "rebuild_compile_fallbacks": str(st.total["rebuild_compile_fallbacks"]),
-            "yaw_compensation": "off" if self._yaw is None else
-            f"on ({self._odom_sub.topic_name})",
-            "odometry_received": str(self.odometry_received),
-            "odometry_rejected": str(self.odometry_rejected),
-            "frames_uncompensated": str(st.total["uncompensated"]),
+            **self._rotation_diagnostics(),
             "last_parameter_error": st.last_parameter_error,
             "last_rebuild_ms": f"{self.last_rebuild_ms:.1f}",
             "algorithm": str(self.pipeline.algorithm),
@@ -615,6 +665,23 @@ class ProcessorNode(Node):
         for reason, n in sorted(st.handled.items()):
             values[f"handled.{reason}"] = str(n)
         return values
+
+    def _rotation_diagnostics(self) -> dict[str, str]:
+        """The rotation compensation's diagnostics: sources, samples, frames per source."""
+        gyro = self._gyro
+        return {
+            "yaw_compensation": f"on ({self._rotation_topics()})" if self._frame_yaw else "off",
+            "rotation_source": str(self.frames.values["rotation_source"]),
+            "odometry_received": str(self.odometry_received),
+            "odometry_rejected": str(self.odometry_rejected),
+            "imu_received": str(self.imu_received),
+            "imu_rejected": str(self.imu_rejected),
+            "gyro_bias_rad_s": "nan" if gyro is None else f"{gyro.bias.bias_rad_s:.6f}",
+            "gyro_still_s": "nan" if gyro is None else f"{gyro.bias.still_s:.2f}",
+            "frames_rotation_imu": str(self._rotation_used["imu"]),
+            "frames_rotation_odom": str(self._rotation_used["odom"]),
+            "frames_uncompensated": str(self._stats.total["uncompensated"]),
+        }
 
     def _diagnostic_level(self, age: float, calibration: CalibrationChoice,
                           mismatched: str) -> tuple[bytes, str]:
@@ -637,6 +704,9 @@ class ProcessorNode(Node):
         if w["rejected"] or w["dropped"]:
             return DiagnosticStatus.WARN, (f"{w['rejected']} rejected, {w['dropped']} dropped "
                                            "frames")
+        if w["uncompensated"]:
+            return DiagnosticStatus.WARN, (f"{w['uncompensated']} frames without rotation "
+                                           "compensation: rotation data stale or missing")
         if st.total["parameter_errors"] and st.last_parameter_error and \
                 w["parameter_errors"]:
             return (DiagnosticStatus.WARN,

@@ -18,7 +18,8 @@ directory beside the target and renamed into place only when complete. What the 
 (damaged bag messages, a truncated chunk) is reported in the summary; a source from which no
 frame at all could be read is an error, and nothing is written.
 
-Rotation compensation (``yaw_compensation``): the node integrates the yaw rates of the
+Rotation compensation (``rotation_source`` ``odom`` or ``auto``, or the former
+``yaw_compensation``): the node integrates the yaw rates of the
 odometry it has received when an image arrives (:class:`~.yaw.YawIntegrator`); offline the
 odometry is handed over as a whole (:meth:`OfflineProcessor.set_odometry`, e.g. from the same
 bag: :func:`ttimpact_ros.io.bag.read_yaw_rates`) and each frame sees the samples stamped up to
@@ -43,7 +44,7 @@ from ttimpact_ros.io.bag import BagWriter, bag_path_and_storage, stamp_of_second
 from ttimpact_ros.io.topics import ESTIMATE_TOPIC, LPTC_TOPIC, absolute
 from ttimpact_ros.io.typestore import typestore
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
-from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.processor_schema import processor_values, rotation_sources
 from ttimpact_ros.processing.yaw import YawIntegrator
 
 __all__ = ["BAG_ESTIMATE_TOPIC", "BAG_LPTC_TOPIC", "OfflineProcessor", "ProcessSummary",
@@ -83,7 +84,12 @@ class OfflineProcessor(FrameProcessor):
         self._odometry: list[tuple[float, float]] = []
         self.odometry_rejected = 0
         self.uncompensated = 0
-        if self.values["yaw_compensation"]:
+        sources = rotation_sources(self.values)
+        if sources == ("imu",):
+            raise ValueError("offline processing takes the rotation from odometry only: "
+                             "rotation_source 'imu' needs processor_node ('odom' or 'auto' "
+                             "read the odometry)")
+        if "odom" in sources:
             self.yaw = YawIntegrator(max_age_s=float(self.values["max_odom_age_s"]))
 
     def set_odometry(self, stamps_s: Iterable[float], yaw_rates_rad_s: Iterable[float]) -> None:

@@ -28,6 +28,7 @@ from ttimpact_ros.core.receptive_field import (default_receptive_field_specs,
                                                parse_receptive_fields)
 from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, Param, preset,
                                      unknown_names, validate)
+from ttimpact_ros.io.topics import IMU_TOPIC
 from ttimpact_ros.processing.estimation import (AUTO_CALIBRATION, check_level_order, estimators_for,
                                                 parameter_calibration)
 from ttimpact_ros.processing.readouts import READOUTS
@@ -95,6 +96,9 @@ def string_array_param(name: str, default: list[str], description: str, *,
 #: 2.46-4.54 s. 30 deg lies between: the ring's 22.5 deg fields report UNKNOWN with the
 #: heading and the tail.
 MIN_FLOW_ANGLE_DEG: float = 30.0
+
+#: ``rotation_source`` values; :func:`rotation_sources` says which sources each one reads.
+ROTATION_SOURCES: tuple[str, ...] = ("none", "odom", "imu", "auto")
 
 #: The processor's readout defaults for the paper's algorithms (:func:`processor_defaults`).
 PAPER_READOUT: dict[str, Any] = {"readout": "energy",
@@ -183,17 +187,55 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _f("calibration.max_tti_s", 10.0, 0.01, 1e4, "s",
        "longest calibrated time to impact: longer estimates, and energies below the curve "
        "there, are reported as +inf (nothing approaching)"),
+    _c("rotation_source", "none", ROTATION_SOURCES,
+       "remove the camera's own rotation from the flow (core/derotation.py) with a measured "
+       "yaw rate (the camera's axis vertical): a turn then no longer reads as an approach on "
+       "one side. 'odom' = nav_msgs/Odometry twist.angular.z on odom_topic; 'imu' = "
+       "sensor_msgs/Imu angular_velocity on imu_topic, through the imu_mount_* rotation, its "
+       "bias learnt while still (processing/gyro.py); 'auto' = both, each frame's turn from "
+       "the IMU while it is fresh, else the odometry; 'none' = no compensation",
+       read_only=True),
     _b("yaw_compensation", False,
-       "remove the camera's own rotation from the flow (core/derotation.py) with the yaw "
-       "rate of odometry on odom_topic (twist.angular.z, integrated; the camera's axis "
-       "vertical): a turn then no longer reads as an approach on one side",
+       "the former spelling of rotation_source 'odom' (true with rotation_source 'none' "
+       "compensates from odometry, with a warning); set rotation_source instead",
        read_only=True),
     _s("odom_topic", "/odom",
-       "nav_msgs/Odometry whose twist.angular.z gives the yaw rate (yaw_compensation)",
-       read_only=True),
+       "nav_msgs/Odometry whose twist.angular.z gives the yaw rate (rotation_source 'odom', "
+       "'auto')", read_only=True),
     _f("max_odom_age_s", 0.2, 0.0, 10.0, "s",
-       "yaw_compensation: an image stamp this long after the newest odometry sample gets the "
-       "yaw held (no compensation, counted as frames_uncompensated)"),
+       "rotation from odometry: an image stamp this long after the newest odometry sample is "
+       "not covered by it (no compensation for that frame, counted as "
+       "frames_uncompensated, unless the IMU covers it)"),
+    _s("imu_topic", IMU_TOPIC,
+       "sensor_msgs/Imu whose angular_velocity gives the yaw rate (rotation_source 'imu', "
+       "'auto')", read_only=True),
+    _f("max_imu_age_s", 0.1, 0.0, 10.0, "s",
+       "rotation from the IMU: an image stamp this long after the newest IMU sample is not "
+       "covered by it (as max_odom_age_s)"),
+    _f("imu_mount_roll_deg", 0.0, -180.0, 180.0, "deg",
+       "the IMU frame's orientation in the camera frame (REP-103 body axes, z along the "
+       "lens axis) as fixed-axis roll, pitch, yaw (URDF <origin rpy>, tf2 setRPY; the "
+       "transform camera -> imu): roll about x (180 = mounted upside down)", read_only=True),
+    _f("imu_mount_pitch_deg", 0.0, -90.0, 90.0, "deg",
+       "the IMU mounting's pitch about the camera's y axis (see imu_mount_roll_deg)",
+       read_only=True),
+    _f("imu_mount_yaw_deg", 0.0, -180.0, 180.0, "deg",
+       "the IMU mounting's yaw about the camera's z axis (see imu_mount_roll_deg; alone it "
+       "does not change the yaw rate)", read_only=True),
+    _f("gyro_still_window_s", 1.0, 0.05, 60.0, "s",
+       "rotation from the IMU: span of recent samples that decides whether the camera is "
+       "still (the gyro bias is learnt only then)", read_only=True),
+    _f("gyro_still_std_rad_s", 0.15, 1e-4, 10.0, "rad/s",
+       "the rate's largest standard deviation over gyro_still_window_s that counts as still: "
+       "above the gyro's white noise per sample (noise density x sqrt(sample rate): 0.07 "
+       "rad/s for 0.005 rad/s/sqrt(Hz) at 200 Hz), below a changing turn", read_only=True),
+    _f("gyro_max_bias_rad_s", 0.035, 1e-4, 1.0, "rad/s",
+       "the largest mean rate over gyro_still_window_s that can be bias (0.035 = 2 deg/s); a "
+       "faster one is a turn. A steady turn slower than this, held longer than the window, "
+       "cannot be told from bias by a gyro alone", read_only=True),
+    _f("gyro_bias_tau_s", 60.0, 0.1, 1e5, "s",
+       "time constant (of still time) over which older still samples are forgotten in the "
+       "bias estimate: follows a bias drifting with temperature", read_only=True),
     _b("publish_lptc", True, "publish the LPTC map on tti/lptc (32FC1)"),
     _b("publish_stages", False,
        "publish every pipeline stage on tti/stages/<stage> (32FC1, debugging)"),
@@ -218,6 +260,23 @@ def processor_defaults(algorithm: int = DEFAULT_ALGORITHM) -> dict[str, Any]:
     return values
 
 
+def rotation_sources(values: Mapping[str, Any]) -> tuple[str, ...]:
+    """The yaw-rate sources the processor reads, the preferred first: ``rotation_source``
+    ('auto': the IMU, then the odometry), or ``("odom",)`` for the former spelling
+    ``yaw_compensation: true``; ``ValueError`` when both spellings ask for different things."""
+    source = values.get("rotation_source", "none")
+    if source not in ROTATION_SOURCES:
+        raise ValueError(f"rotation_source must be one of {', '.join(ROTATION_SOURCES)}, "
+                         f"got {source!r}")
+    if values.get("yaw_compensation", False):
+        if source not in ("none", "odom"):
+            raise ValueError(f"yaw_compensation (the former spelling of rotation_source "
+                             f"'odom') contradicts rotation_source '{source}': set "
+                             "rotation_source only")
+        source = "odom"
+    return {"none": (), "odom": ("odom",), "imu": ("imu",), "auto": ("imu", "odom")}[source]
+
+
 def check_processor_consistency(values: Mapping[str, Any]) -> None:
     """Cross-parameter rules of the processor; raise ``ValueError`` naming the rule.
 
@@ -226,6 +285,7 @@ def check_processor_consistency(values: Mapping[str, Any]) -> None:
     """
     check_level_order(values["level_alert_s"], values["level_warning_s"],
                       values["level_monitor_s"])
+    rotation_sources(values)
     # the calibration.* curve is checked even while a file is used: switching to it later
     # (calibration_file '') must not reach a curve that cannot be inverted
     parameter_calibration(values)

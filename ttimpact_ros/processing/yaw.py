@@ -16,12 +16,19 @@ oldest sample's yaw, also flagged stale.
 Bad samples (non-finite stamp or rate) raise ``ValueError``; a sample older than the newest
 is dropped and counted (``out_of_order``); a clock jump back by more than ``horizon_s``
 (a bag loop, a simulator restart) starts the integral anew from the held yaw.
+
+:class:`FrameYaw` hands the pipeline one yaw per frame from one or more such sources
+(odometry, a gyro: :mod:`.gyro`), each with its own arbitrary zero: a frame's yaw is the
+previous frame's plus the turn between the two stamps, taken from the first source in order
+that covers both; a frame no source covers keeps the previous yaw (no compensation for that
+frame, reported as such), so changing source or losing one never makes the yaw jump.
 """
 from __future__ import annotations
 
 import bisect
 import math
 from dataclasses import dataclass
+from typing import Mapping, Protocol
 
 
 @dataclass(frozen=True)
@@ -56,6 +63,11 @@ class YawIntegrator:
 
     def __len__(self) -> int:
         return len(self._t)
+
+    @property
+    def newest_s(self) -> float | None:
+        """The newest sample's stamp (``None`` before any)."""
+        return self._t[-1] if self._t else None
 
     def add(self, stamp_s: float, yaw_rate_rad_s: float) -> None:
         """One yaw-rate sample (rad/s, REP-103: counter-clockwise positive) at ``stamp_s``."""
@@ -106,3 +118,54 @@ class YawIntegrator:
             return YawReading(y0 + 0.5 * (w0 + w_t) * (t - t0), True)
         age = t - t0
         return YawReading(y0 + w0 * min(age, self.max_age_s), age <= self.max_age_s)
+
+
+class YawSource(Protocol):
+    """Anything that answers the yaw at a stamp (:class:`YawIntegrator`, :class:`.gyro.GyroYaw`)."""
+
+    def at(self, stamp_s: float) -> YawReading: ...
+
+
+@dataclass(frozen=True)
+class FrameYawReading:
+    """A frame's yaw (rad, arbitrary zero) and the source of its turn since the previous
+    frame (``None``: no source covered the frame; the yaw was held)."""
+
+    yaw_rad: float
+    source: str | None
+
+
+class FrameYaw:
+    """One yaw per frame from several sources, the first fresh one in ``sources``' order
+    winning (module doc)."""
+
+    def __init__(self, sources: Mapping[str, YawSource]) -> None:
+        if not sources:
+            raise ValueError("FrameYaw needs at least one source")
+        self.sources = dict(sources)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous frame (the sources keep their samples)."""
+        self.yaw_rad = 0.0
+        self._prev: float | None = None
+
+    def at(self, stamp_s: float) -> FrameYawReading:
+        """The yaw of the frame stamped ``stamp_s``: the previous frame's plus the turn
+        between them from the first source that covers both stamps (the first frame: the
+        first source covering it, no turn yet)."""
+        t, prev = float(stamp_s), self._prev
+        self._prev = t
+        if prev is not None and not t > prev:
+            return FrameYawReading(self.yaw_rad, None)   # a repeated or backward stamp
+        for name, src in self.sources.items():
+            now = src.at(t)
+            if not now.fresh:
+                continue
+            if prev is not None:
+                before = src.at(prev)
+                if not before.fresh:
+                    continue
+                self.yaw_rad += now.yaw_rad - before.yaw_rad
+            return FrameYawReading(self.yaw_rad, name)
+        return FrameYawReading(self.yaw_rad, None)

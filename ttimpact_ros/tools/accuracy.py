@@ -56,10 +56,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="driving speed in mm/s (default 250, the live demo's)")
     parser.add_argument("--fps", type=float, default=100.0,
                         help="frame rate of capture and stamps (default 100)")
+    parser.add_argument("--rotation", choices=("none", "heading", "gyro"), default=None,
+                        help="rotation compensation for both methods: 'heading' = the "
+                             "camera's exact heading with every frame (a perfect gyro); "
+                             "'gyro' = the heading a simulated cheap gyro measures (0.5 deg/s "
+                             "bias, 0.005 rad/s/sqrt(Hz) noise at 200 Hz; sim/imu.py) through "
+                             "the processor's gyro path (rotation_source 'imu': bias learnt "
+                             "while still); default none, so the trajectories' turns are read "
+                             "as approaches")
     parser.add_argument("--derotate", action="store_true",
-                        help="give both methods the camera's heading with every frame (a "
-                             "perfect gyro: the processor's yaw_compensation with odometry), "
-                             "so the trajectories' turns are not read as approaches")
+                        help="the same as --rotation heading")
     add_processor_and_dis_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     fit = parser.add_argument_group("fitting the DIS calibration")
@@ -84,8 +90,10 @@ def command_line(args: argparse.Namespace) -> str:
         if args.seeds != "0,1,2":
             parts += ["--seeds", args.seeds]
         return " ".join(shlex.quote(p) for p in parts)
-    flags = [("--quick", args.quick), ("--derotate", args.derotate)]
-    parts += [f for f, on in flags if on]
+    rotation = rotation_of(args)
+    flags = [("--quick", args.quick), ("--derotate", rotation == "heading"),
+             ("--rotation gyro", rotation == "gyro")]
+    parts += [p for f, on in flags if on for p in f.split()]
     for opt, val, default in (
             ("--methods", args.methods, "tti,dis"), ("--worlds", args.worlds, None),
             ("--seeds", args.seeds, "0,1,2"), ("--speed", args.speed, 250.0),
@@ -98,6 +106,14 @@ def command_line(args: argparse.Namespace) -> str:
     for item in args.param:
         parts += ["-p", item]
     return " ".join(shlex.quote(p) for p in parts)
+
+
+def rotation_of(args: argparse.Namespace) -> str:
+    """``--rotation``, with ``--derotate`` its other spelling of 'heading'."""
+    if args.derotate and args.rotation not in (None, "heading"):
+        raise ValueError(f"--derotate is --rotation heading; it contradicts --rotation "
+                         f"{args.rotation}")
+    return "heading" if args.derotate else args.rotation or "none"
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -168,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
     from ttimpact_ros.evaluate.closed_loop.metrics import measure  # lazy: start-up time
     from ttimpact_ros.evaluate.closed_loop.runs import default_runs, frame_rows  # lazy: as above
     from ttimpact_ros.evaluate.jsonio import json_safe  # lazy: as above
+    from ttimpact_ros.sim.imu import GyroSpec  # lazy: as above
 
     methods = csv_list(args.methods, "methods")
     worlds = csv_list(args.worlds, "worlds")
@@ -175,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
     if not (args.fps > 0 and math.isfinite(args.fps)):
         raise ValueError(f"--fps {args.fps} must be > 0")
     overrides, algorithm = overrides_from_args(args)
+    rotation = rotation_of(args)
     runs = default_runs(quick=args.quick, seeds=seeds, speed_mm_s=args.speed, worlds=worlds)
     if not runs:
         raise ValueError("no runs left (check --worlds: --quick has posts and corridor)")
@@ -189,7 +207,8 @@ def run(args: argparse.Namespace) -> int:
         report = measure(runs, overrides=overrides, algorithm=algorithm, methods=methods,
                          dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
                          fps=args.fps, progress=bar.update, log=log, keep=kept,
-                         derotate=args.derotate)
+                         derotate=rotation != "none",
+                         gyro=GyroSpec() if rotation == "gyro" else None)
     report["settings"]["quick"] = bool(args.quick)
     report["command"] = command_line(args)
     print(table(report))

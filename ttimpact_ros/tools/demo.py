@@ -19,8 +19,9 @@ speed, the processor's thresholds), one character per field from the rear on the
 ``W`` WARNING, ``A`` ALERT, ``?`` UNKNOWN, ``-`` no ground truth (robot standing).
 A summary (distance, mean speed, minimum clearance, contacts, time per state) ends the run.
 The processor removes the robot's own rotation with the yaw rate of the simulated robot's
-``/odom`` (``yaw_compensation``; ``--no-yaw-compensation`` turns it off); the summary's last
-line gives the odometry received and the frames that went uncompensated.
+gyro on ``/imu/data``, and of its ``/odom`` where the gyro is stale (``rotation_source:
+auto``; ``--no-yaw-compensation`` turns it off); the summary's last line gives the odometry
+and IMU samples received and the frames that went uncompensated.
 """
 from __future__ import annotations
 
@@ -67,8 +68,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the ring's levels and the robot's clearance beside ground truth")
     parser.add_argument("--no-yaw-compensation", action="store_true",
                         help="closed loop: do not remove the robot's own rotation (by default "
-                             "the processor runs with yaw_compensation on the simulated "
-                             "robot's /odom)")
+                             "the processor runs with rotation_source auto on the simulated "
+                             "robot's gyro, /imu/data, and its /odom)")
     parser.add_argument("--robot-radius", type=float, default=0.1,
                         help="closed loop: the simulated robot's radius (m); a clearance "
                              "below it is a contact, where the robot's bumper stops it")
@@ -174,7 +175,9 @@ class _DriveLog:
         if y:
             print(f"rotation compensation: {y.get('yaw_compensation', '?')}, odometry "
                   f"received {y.get('odometry_received', '?')}, rejected "
-                  f"{y.get('odometry_rejected', '?')}, frames uncompensated "
+                  f"{y.get('odometry_rejected', '?')}, IMU received "
+                  f"{y.get('imu_received', '?')}, rejected {y.get('imu_rejected', '?')}, "
+                  f"gyro bias {y.get('gyro_bias_rad_s', '?')} rad/s, frames uncompensated "
                   f"{y.get('frames_uncompensated', '?')} of "
                   f"{y.get('frames_processed', '?')}", flush=True)
 
@@ -223,7 +226,7 @@ def _avoidance_loop_nodes(args: argparse.Namespace, odom_topic: str
     # the robot's own turns read as approaches unless removed (docs/avoid.md: compensated, the
     # benchmark's collisions fell from 0.44 to 0.38 and its goals rose from 0.12 to 0.48)
     yaw_comp = not args.no_yaw_compensation
-    pvalues.update(yaw_compensation=yaw_comp, odom_topic=odom_topic)
+    pvalues.update(rotation_source="auto" if yaw_comp else "none", odom_topic=odom_topic)
     camera = {"rate_hz": float(args.rate), "sim_motion": "cmd_vel",
               "sim_odom_topic": odom_topic, "cmd_vel_timeout_s": 0.5,
               "sim_robot_radius_m": float(args.robot_radius)}

@@ -49,8 +49,10 @@ import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.processing.estimation import LEVEL_CLEAR, resolve_calibration
+from ttimpact_ros.processing.gyro import GYRO_PARAMETERS
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.processing.readouts import readout_class
+from ttimpact_ros.sim.imu import GyroSpec
 
 from ..dis import DisSettings
 from .ceiling import ceiling_counts
@@ -319,7 +321,8 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
             dis_preset: str = "medium", fps: float = 100.0, grace_s: float = GRACE_S,
             progress: Callable[[int], Any] | None = None,
             log: Callable[[str], Any] | None = None,
-            keep: list[RunResult] | None = None, derotate: bool = False) -> dict[str, Any]:
+            keep: list[RunResult] | None = None, derotate: bool = False,
+            gyro: GyroSpec | None = None) -> dict[str, Any]:
     """Run every run through every method and report (the JSON of ``ttimpact accuracy``).
 
     Parameters
@@ -339,9 +342,9 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
         Frames done; one line per finished run.
     keep : list, optional
         Receives the :class:`~.runs.RunResult` of every run (per-frame series, e.g. for a CSV).
-    derotate : bool
-        Rotation compensation with the exact heading for both methods
-        (:func:`~.runs.run_closed_loop`).
+    derotate, gyro :
+        Rotation compensation for both methods, with the exact heading or (``gyro``) this
+        simulated gyro's (:func:`~.runs.run_closed_loop`).
 
     Returns
     -------
@@ -368,13 +371,13 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
         dis_cals, dis_flow = load_dis_calibration(dis_path, dis_preset)
     results = _drive(runs, values, log, methods=methods, dis_calibrations=dis_cals,
                      dis_preset=dis_preset, fps=fps, progress=progress, dis_flow=dis_flow,
-                     derotate=derotate)
+                     derotate=derotate, gyro=gyro)
     if keep is not None:
         keep.extend(results)
     blocks = {m: summarise(results, m, warning_s=warning_s, grace_s=grace_s) for m in methods}
     primary = "tti" if "tti" in blocks else methods[0]
     settings = _settings(values, overrides, runs, results, methods=methods, fps=fps,
-                         grace_s=grace_s, derotate=derotate)
+                         grace_s=grace_s, derotate=derotate, gyro=gyro)
     if dis_cals is not None:
         settings["dis"] = {"preset": dis_preset, "calibration_file": str(dis_path),
                            "flow": dis_flow.to_dict(),
@@ -383,11 +386,16 @@ def measure(runs: Sequence[RunSpec], *, overrides: Mapping[str, Any] | None = No
     report: dict[str, Any] = {k: blocks[primary][k] for k in METRIC_KEYS}
     report.update(primary_method=primary, goals=blocks[primary]["goals"], methods=blocks,
                   settings=settings,
-                  runs=[{**r.spec.to_dict(), "frames": int(r.t_s.size),
-                         "rejected": r.rejected, "seconds": r.seconds} for r in results],
+                  runs=[_run_entry(r) for r in results],
                   frames=int(sum(r.t_s.size for r in results)),
                   seconds=time.perf_counter() - t0)
     return report
+
+
+def _run_entry(r: RunResult) -> dict[str, Any]:
+    """A run's entry in the report's ``runs``."""
+    return {**r.spec.to_dict(), "frames": int(r.t_s.size), "rejected": r.rejected,
+            "seconds": r.seconds, **({"gyro": r.gyro} if r.gyro is not None else {})}
 
 
 def _drive(runs: Sequence[RunSpec], values: Mapping[str, Any],
@@ -405,8 +413,8 @@ def _drive(runs: Sequence[RunSpec], values: Mapping[str, Any],
 
 def _settings(values: Mapping[str, Any], overrides: Mapping[str, Any] | None,
               runs: Sequence[RunSpec], results: Sequence[RunResult], *,
-              methods: Sequence[str], fps: float, grace_s: float, derotate: bool
-              ) -> dict[str, Any]:
+              methods: Sequence[str], fps: float, grace_s: float, derotate: bool,
+              gyro: GyroSpec | None = None) -> dict[str, Any]:
     """The report's ``settings`` (but the DIS block): what the processor ran with, the
     calibration it resolved, and the runs' and metrics' settings."""
     names = results[0].receptive_fields
@@ -430,6 +438,9 @@ def _settings(values: Mapping[str, Any], overrides: Mapping[str, Any] | None,
         "level_monitor_s": values["level_monitor_s"], "warmup_s": values["warmup_s"],
         "overrides": dict(overrides or {}),
         "fps": fps, "sensor_noise": True, "derotate": bool(derotate),
+        "rotation": "none" if not derotate else "gyro" if gyro is not None else "heading",
+        **({"gyro": {**gyro.to_dict(), **{k: values[k] for k in GYRO_PARAMETERS}}}
+           if derotate and gyro is not None else {}),
         "speed_mm_s": sorted({r.speed_mm_s for r in runs}),
         "seeds": sorted({r.seed for r in runs}),
         "worlds": list(dict.fromkeys(r.world for r in runs)),

@@ -71,6 +71,9 @@ from ttimpact_ros.core.receptive_field import BaseReceptiveField
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, estimator_for,
                                                 field_in_flow_gap)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
+from ttimpact_ros.processing.gyro import GyroYaw
+from ttimpact_ros.processing.yaw import FrameYaw
+from ttimpact_ros.sim.imu import GyroSpec, SimGyro, gyro_samples
 from ttimpact_ros.sim.motion import StartStop, Trajectory
 from ttimpact_ros.sim.scene import Scene
 from ttimpact_ros.sim.simulation import SimCamera, perpendicular_tti
@@ -177,6 +180,9 @@ class RunResult:
     #: fields at the heading or the tail (processor parameter ``min_flow_angle_deg``): they
     #: never report an estimate, by design, so the totals over fields leave them out
     no_flow: tuple[str, ...] = ()
+    #: with a simulated gyro: its yaw bias, the bias learnt, the still time it was learnt
+    #: from and the frames it did not cover (:class:`_GyroHeading`)
+    gyro: dict[str, float] | None = None
 
 
 def dis_estimators(values: Mapping[str, Any], names: Sequence[str],
@@ -193,7 +199,8 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
                     dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
                     dis_preset: str = "medium", fps: float = 100.0,
                     progress: Callable[[int], Any] | None = None,
-                    dis_flow: DisSettings | None = None, derotate: bool = False) -> RunResult:
+                    dis_flow: DisSettings | None = None, derotate: bool = False,
+                    gyro: GyroSpec | None = None) -> RunResult:
     """Drive one run frame by frame through the processor (and DIS); module docstring.
 
     Parameters
@@ -221,6 +228,10 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
         by subtracting the heading change's image shift from its horizontal flow (as
         ``ttimpact avoid --derotate``). Without it a turn's own flow is read as (or against)
         an approach.
+    gyro : GyroSpec, optional
+        With ``derotate``: the heading a simulated gyro on the robot measures (noise seed =
+        the run's seed) through the processor's own gyro path instead of the exact one
+        (:class:`_GyroHeading`).
     """
     t0 = time.perf_counter()
     methods = _checked_methods(methods, fps)
@@ -239,12 +250,14 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
                          dis_flow if dis_flow is not None else DisSettings(dis_preset))
     height = float(getattr(cam.camera, "height_mm", 350.0))
     rejected = 0
+    heading = _GyroHeading(traj, values, gyro, spec.seed) if derotate and gyro else None
     with single_cv2_thread():
         for k in range(n):
             tk = float(t[k])
             pose = traj.pose(tk)
             raw = cam.capture(pose, tk, k)
-            yaw = float(pose.heading_rad) if derotate else None
+            yaw = heading.at(tk) if heading is not None else \
+                float(pose.heading_rad) if derotate else None
             for j, rf in enumerate(rfs):
                 series.truth[k, j] = perpendicular_tti(scene, traj, tk, side_deg=rf.azimuth_deg,
                                                        height_mm=height)
@@ -259,7 +272,36 @@ def run_closed_loop(spec: RunSpec, values: Mapping[str, Any], *,
     stationary = (t >= float(values["warmup_s"])) & (t < traj.still_s)
     return RunResult(spec, [rf.name for rf in rfs], t, series.truth, moving, stationary,
                      series.estimates, series.levels, series.responses, rejected,
-                     time.perf_counter() - t0, no_flow_fields(values, rfs))
+                     time.perf_counter() - t0, no_flow_fields(values, rfs),
+                     heading.summary() if heading is not None else None)
+
+
+class _GyroHeading:
+    """The camera's yaw at each frame as the processor would have it from a gyro riding on
+    the trajectory: every sample stamped up to the frame, then the frame's yaw
+    (:class:`~ttimpact_ros.processing.yaw.FrameYaw` over the gyro path), as the node does
+    when the IMU arrives no later than the image."""
+
+    def __init__(self, traj: Trajectory, values: Mapping[str, Any], spec: GyroSpec,
+                 seed: int) -> None:
+        self.traj, self.gyro = traj, SimGyro(spec, seed)
+        self.path = GyroYaw.from_values(values)
+        self.frames = FrameYaw({"imu": self.path})
+        self._t = -1.0 / spec.rate_hz            # the first sample at t = 0
+        self.uncompensated = 0
+
+    def at(self, t_s: float) -> float:
+        for stamp, omega in gyro_samples(self.traj, self.gyro, t_s, t_start_s=self._t):
+            self.path.add(stamp, omega)
+        self._t = max(self._t, t_s)
+        reading = self.frames.at(t_s)
+        self.uncompensated += reading.source is None
+        return reading.yaw_rad
+
+    def summary(self) -> dict[str, float]:
+        return {"bias_rad_s": float(self.gyro.spec.bias_rad_s[2]),
+                "bias_estimate_rad_s": self.path.bias.bias_rad_s,
+                "still_s": self.path.bias.still_s, "uncompensated": self.uncompensated}
 
 
 def _checked_methods(methods: Sequence[str], fps: float) -> list[str]:

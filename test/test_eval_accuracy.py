@@ -450,7 +450,7 @@ def test_cli_overrides_reach_the_processor(tmp_path, capsys) -> None:
     assert set(doc["methods"]) == {"tti"} and [x["name"] for x in doc["runs"]] == ["corridor"]
     assert doc["settings"]["level_warning_s"] == 3.0 and doc["settings"]["derotate"] is True
     assert doc["settings"]["readout"] == "energy"
-    assert " --derotate" in doc["command"]
+    assert " --derotate" in doc["command"] and doc["settings"]["rotation"] == "heading"
     assert doc["settings"]["receptive_fields"] == ["r:-90:0:2:8"]
     assert doc["settings"]["calibration_file"] == "config/calibration_algorithm4.yaml"
     assert doc["settings"]["calibration"]["source"] == "file"
@@ -527,3 +527,38 @@ def test_derotate_gives_both_methods_the_heading(monkeypatch) -> None:
     for m in ("tti", "dis"):
         assert alarms[m, False] > 0.05, (m, alarms)
         assert alarms[m, True] < 0.01, (m, alarms)
+
+
+def test_a_simulated_gyro_gives_the_heading_through_the_processors_gyro_path(monkeypatch
+                                                                                  ) -> None:
+    """``--rotation gyro``: the camera turning on the spot, its heading from a cheap gyro
+    (0.5 deg/s bias, 0.005 rad/s/sqrt(Hz)) through the processor's gyro path: the bias is
+    learnt in the still stretch, the yaw follows the heading within the noise's random walk,
+    and the turn reads no approach."""
+    from ttimpact_ros.processing.frame_processor import FrameProcessor
+    from ttimpact_ros.sim.imu import GyroSpec
+
+    monkeypatch.setitem(WORLDS, "spin", DriveWorld(posts_world, _spin, seeded=True))
+    spec = RunSpec("spin", still_s=6.0, drive_s=3.0, end_still_s=0.0)
+    yaws: list = []
+    process = FrameProcessor.process
+
+    def spy_process(self, stamp_s, frame, **kw):
+        yaws.append(kw.get("yaw_rad"))
+        return process(self, stamp_s, frame, **kw)
+
+    monkeypatch.setattr(FrameProcessor, "process", spy_process)
+    gyro = GyroSpec()
+    r = run_closed_loop(spec, processor_values({}), methods=["tti"], derotate=True, gyro=gyro)
+    heading = np.array([spec.build()[1].pose(float(t)).heading_rad for t in r.t_s])
+    err = np.asarray(yaws) - heading
+    # over the 3 s turn: the noise's random walk (0.005 x sqrt(3) = 0.009 rad) and the bias
+    # learnt from ~5 s of still samples (0.005 / sqrt(5) x 3 s = 0.007 rad), 1 sigma each
+    assert np.abs(err).max() < 0.08 and abs(err[-1] - err[600]) < 0.035
+    assert r.gyro["bias_rad_s"] == gyro.bias_rad_s[2]
+    # 3 sigma of the noise over ~5 s of still samples: 0.0067 rad/s, under the bias itself
+    assert r.gyro["bias_estimate_rad_s"] == pytest.approx(gyro.bias_rad_s[2], abs=0.0067)
+    assert 4.5 < r.gyro["still_s"] < 6.0 and r.gyro["uncompensated"] == 0
+    counted = [j for j, n in enumerate(r.receptive_fields) if n not in r.no_flow]
+    est = r.estimates["tti"][r.t_s >= 6.5][:, counted]
+    assert float(np.mean(est <= W)) < 0.01

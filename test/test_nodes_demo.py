@@ -60,10 +60,13 @@ def test_closed_loop_demo_drives_the_robot_by_cmd_vel():
     summary = next(line for line in lines if line.startswith("summary:"))
     driven = float(summary.split()[1])
     assert driven > 0.3, summary                          # cmd_vel moved the robot
-    # the robot's own rotation removed with its odometry (docs/avoid.md)
-    assert "rotation compensation: on (yaw rate of /odom)" in res.stdout
-    comp = next(line for line in lines if line.startswith("rotation compensation: on (/odom),"))
+    # the robot's own rotation removed with its gyro, else its odometry (docs/ros.md)
+    assert "rotation compensation: on (yaw rate of the gyro on /imu/data, else of /odom)" \
+        in res.stdout
+    comp = next(line for line in lines
+                if line.startswith("rotation compensation: on (/imu/data, /odom),"))
     words = comp.replace(",", "").split()
     received = int(words[words.index("received") + 1])
+    imu = int(words[words.index("IMU") + 2])
     late, of = int(words[words.index("uncompensated") + 1]), int(words[-1])
-    assert received > 100 and of > 100 and late <= 0.05 * of, comp
+    assert received > 100 and imu > 100 and of > 100 and late <= 0.05 * of, comp

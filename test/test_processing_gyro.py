@@ -105,12 +105,33 @@ def test_the_first_samples_of_a_turn_do_not_leak_into_the_bias():
     b = GyroBias(window_s=1.0)
     for k in range(400):                            # 2 s still at 200 Hz: bias 0.01 rad/s
         b.add(k * 0.005, 0.01 + 0.01 * rng.standard_normal())
-    before = b.bias_rad_s
     for k in range(400, 410):                       # a turn at 1 rad/s begins
         b.add(k * 0.005, 1.0)
-    # the window stayed "still" for the turn's first sample or two (its mean below
-    # max_bias_rad_s), but no turn sample was taken for bias
-    assert b.bias_rad_s == before == pytest.approx(0.01, abs=0.002)
+    # the window stays "still" for the turn's first samples (its mean below
+    # max_bias_rad_s), but they are judged only from the window's middle: none is taken for
+    # bias (one would add 1 rad/s x 5 ms / ~1.5 s = 0.0033 rad/s)
+    assert b.bias_rad_s == pytest.approx(0.01, abs=0.0012)
+    for k in range(410, 1000):
+        b.add(k * 0.005, 1.0)
+    assert b.bias_rad_s == pytest.approx(0.01, abs=0.0012)
+
+
+def test_the_edges_of_slow_turns_do_not_leak_into_the_bias():
+    # 5 s still, then 3 s turns at 0.125 rad/s (the hall's) between 3 s straights: for the
+    # first ~0.3 s of each turn the window's mean stays below max_bias_rad_s and its spread
+    # within the noise; judged at the window's end those samples added ~0.007 rad/s
+    spec = GyroSpec()
+    errors = []
+    for seed in range(5):
+        gyro, b = SimGyro(spec, seed=seed), GyroBias(window_s=1.0, still_std_rad_s=0.15)
+        t, dt = 0.0, 1.0 / spec.rate_hz
+        for duration, w in [(5.0, 0.0)] + [(3.0, 0.125), (3.0, 0.0)] * 5:
+            for _ in range(int(round(duration / dt))):
+                t += dt
+                b.add(t, gyro.measure((0.0, 0.0, w), dt)[2])
+        errors.append(b.bias_rad_s - spec.bias_rad_s[2])
+    # the noise's share over ~16 s of still samples: 0.005 / sqrt(16) = 0.0013 rad/s
+    assert np.all(np.abs(errors) < 0.004) and abs(np.mean(errors)) < 0.0015, errors
 
 
 def test_a_stale_gyro_is_flagged_and_its_yaw_held():

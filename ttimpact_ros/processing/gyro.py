@@ -21,9 +21,10 @@ Three steps, each a class here:
    pipeline's own image cannot decide it: with compensation on its images are already
    derotated by this very gyro, so a turn the gyro reads correctly looks still to it. While
    still, the bias is the mean of the still samples (each within 3 standard deviations of its
-   window's mean: the first samples of a turn, which cannot yet move the window's
-   statistics, are left out) weighted by ``exp(-age / tau_s)``: every
-   still sample counts at start-up, and a drifting bias is followed over ``tau_s``. A steady
+   window's mean, judged when it reaches the window's middle, so that half a window of still
+   samples lies on either side: the edges of a turn are left out) weighted by
+   ``exp(-age / tau_s)``: every still sample counts at start-up, and a drifting bias is
+   followed over ``tau_s``. A steady
    turn slower than ``max_bias_rad_s`` cannot be told from bias by a gyro alone: such a turn
    held for longer than ``window_s`` is partly taken as bias (at most ``max_bias_rad_s``),
    and given back once the camera is still again.
@@ -99,6 +100,7 @@ class GyroBias:
     def reset(self) -> None:
         """Forget the samples and the bias (0 until the camera is still)."""
         self._win: deque[tuple[float, float]] = deque()
+        self._pending: deque[tuple[float, float, float]] = deque()   # (t, rate, dt) to judge
         self._sum = self._sum2 = 0.0
         self._w_sum = self._w = 0.0      # the forgetting mean's weighted sum and weight
         self._last_t: float | None = None
@@ -110,7 +112,12 @@ class GyroBias:
         self.still_s = 0.0
 
     def add(self, stamp_s: float, rate_rad_s: float) -> float:
-        """One yaw-rate sample (stamps increasing); returns the bias in use after it."""
+        """One yaw-rate sample (stamps increasing); returns the bias in use after it.
+
+        A sample is judged when it reaches the middle of the window: it is learnt if the
+        window is still then, i.e. with half a window of still samples on either side (a
+        window ending at the sample itself would still look still at the start of a turn
+        and take the turn's first samples for bias)."""
         t, w = float(stamp_s), float(rate_rad_s)
         dt = 0.0 if self._last_t is None else t - self._last_t
         if dt < 0.0 or dt > self.window_s:
@@ -118,6 +125,7 @@ class GyroBias:
             dt = 0.0
         self._last_t = t
         self._win.append((t, w))
+        self._pending.append((t, w, dt))
         self._sum += w
         self._sum2 += w * w
         while self._win[0][0] < t - self.window_s:
@@ -125,21 +133,24 @@ class GyroBias:
             self._sum -= old
             self._sum2 -= old * old
         self.still = self._window_still(t)
-        if self.still and dt > 0.0 and self._typical(w):
-            keep = math.exp(-dt / self.tau_s)
-            self._w_sum = self._w_sum * keep + w * dt
-            self._w = self._w * keep + dt
-            self.bias_rad_s = self._w_sum / self._w
-            self.still_s += dt
+        while self._pending and self._pending[0][0] <= t - 0.5 * self.window_s:
+            _, wp, dtp = self._pending.popleft()
+            if self.still and dtp > 0.0 and self._typical(wp):
+                keep = math.exp(-dtp / self.tau_s)
+                self._w_sum = self._w_sum * keep + wp * dtp
+                self._w = self._w * keep + dtp
+                self.bias_rad_s = self._w_sum / self._w
+                self.still_s += dtp
         return self.bias_rad_s
 
     def _clear_window(self) -> None:
         self._win.clear()
+        self._pending.clear()
         self._sum = self._sum2 = 0.0
 
     def _typical(self, w: float) -> bool:
-        """Whether ``w`` lies within 3 standard deviations of the window's mean: the first
-        samples of a turn fall outside while the window is still still."""
+        """Whether ``w`` lies within 3 standard deviations of the window's mean (a single
+        spike is no bias)."""
         n = len(self._win)
         mean = self._sum / n
         var = max(0.0, self._sum2 / n - mean * mean) * n / (n - 1)

@@ -12,10 +12,12 @@ with ``n_w``, ``n_b`` independent standard normal draws, ``sigma_w`` the white-n
 frame (:func:`rpy_matrix`: fixed-axis roll, pitch, yaw), so the reading is in the IMU's own
 frame, as ``sensor_msgs/Imu`` carries it.
 
-The defaults are a consumer-grade part after its factory calibration (an MPU-6050 or
-BMI088 class device): 0.5 deg/s of bias on the yaw axis, 0.005 rad/s/sqrt(Hz) white noise
-(0.29 deg/s/sqrt(Hz)), no bias walk. The other axes' biases are smaller and of other signs,
-so that a tilted mount mixes different biases into the camera's yaw rate.
+The defaults are a cheap gyro, on the pessimistic side: 0.5 deg/s of bias on the yaw axis
+(a consumer MEMS part's zero-rate offset after soldering is of that order, up to a few deg/s),
+0.005 rad/s/sqrt(Hz) white noise (0.29 deg/s/sqrt(Hz): 20-60 x the datasheet noise densities
+of consumer MEMS gyros, 0.005-0.014 deg/s/sqrt(Hz), leaving room for vibration and a poor
+mounting), no bias walk. The other axes' biases are smaller and of other signs, so that a
+tilted mount mixes different biases into the camera's yaw rate.
 """
 from __future__ import annotations
 

@@ -66,6 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "as approaches")
     parser.add_argument("--derotate", action="store_true",
                         help="the same as --rotation heading")
+    parser.add_argument("--gyro-bias", type=float, default=0.5, metavar="DEG_S",
+                        help="--rotation gyro: the gyro's yaw-axis bias (deg/s, default 0.5)")
+    parser.add_argument("--gyro-noise", type=float, default=0.005, metavar="RAD_S_SQRT_HZ",
+                        help="--rotation gyro: its white-noise density (rad/s/sqrt(Hz), "
+                             "default 0.005)")
     add_processor_and_dis_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     fit = parser.add_argument_group("fitting the DIS calibration")
@@ -98,6 +103,8 @@ def command_line(args: argparse.Namespace) -> str:
             ("--methods", args.methods, "tti,dis"), ("--worlds", args.worlds, None),
             ("--seeds", args.seeds, "0,1,2"), ("--speed", args.speed, 250.0),
             ("--fps", args.fps, 100.0), ("--params-file", args.params_file, None),
+            ("--gyro-bias", args.gyro_bias if rotation == "gyro" else None, 0.5),
+            ("--gyro-noise", args.gyro_noise if rotation == "gyro" else None, 0.005),
             ("--algorithm", args.algorithm, None), ("--calibration", args.calibration, None),
             ("--dis-calibration", args.dis_calibration, None),
             ("--dis-preset", args.dis_preset, "medium"), ("--json", args.json, None)):
@@ -114,6 +121,17 @@ def rotation_of(args: argparse.Namespace) -> str:
         raise ValueError(f"--derotate is --rotation heading; it contradicts --rotation "
                          f"{args.rotation}")
     return "heading" if args.derotate else args.rotation or "none"
+
+
+def gyro_spec(args: argparse.Namespace) -> Any:
+    """The simulated gyro of ``--rotation gyro``: the default part with ``--gyro-bias`` on
+    its yaw axis and ``--gyro-noise``."""
+    # lazy: start-up time -- the simulator
+    from ttimpact_ros.sim.imu import GyroSpec
+
+    x, y, _ = GyroSpec().bias_rad_s
+    return GyroSpec(bias_rad_s=(x, y, math.radians(args.gyro_bias)),
+                    noise_density=args.gyro_noise)
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -184,7 +202,6 @@ def run(args: argparse.Namespace) -> int:
     from ttimpact_ros.evaluate.closed_loop.metrics import measure  # lazy: start-up time
     from ttimpact_ros.evaluate.closed_loop.runs import default_runs, frame_rows  # lazy: as above
     from ttimpact_ros.evaluate.jsonio import json_safe  # lazy: as above
-    from ttimpact_ros.sim.imu import GyroSpec  # lazy: as above
 
     methods = csv_list(args.methods, "methods")
     worlds = csv_list(args.worlds, "worlds")
@@ -208,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
                          dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
                          fps=args.fps, progress=bar.update, log=log, keep=kept,
                          derotate=rotation != "none",
-                         gyro=GyroSpec() if rotation == "gyro" else None)
+                         gyro=gyro_spec(args) if rotation == "gyro" else None)
     report["settings"]["quick"] = bool(args.quick)
     report["command"] = command_line(args)
     print(table(report))

@@ -37,6 +37,7 @@ from ttimpact_ros.core.config_files import REPO_CONFIG_DIR
 from ttimpact_ros.core.receptive_field import ring_field_name
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
+from ttimpact_ros.io.topics import IMU_TOPIC
 from ttimpact_ros.processing.avoidance import level_of
 from ttimpact_ros.processing.estimation import (LEVEL_ALERT, LEVEL_CLEAR, LEVEL_MONITOR,
                                                 LEVEL_NAMES, LEVEL_UNKNOWN, LEVEL_WARNING,
@@ -241,8 +242,8 @@ def _avoidance_loop_nodes(args: argparse.Namespace, odom_topic: str
           f"fps -> processor (algorithm #{args.algorithm}, {len(fields)} receptive fields) -> "
           "avoidance_node -> cmd_vel -> robot; Ctrl-C to stop", flush=True)
     print(f"calibration: {calibration.describe()}", flush=True)
-    print(f"rotation compensation: {'on (yaw rate of ' + odom_topic + ')' if yaw_comp else 'off'}",
-          flush=True)
+    source = f"on (yaw rate of the gyro on {IMU_TOPIC}, else of {odom_topic})"
+    print(f"rotation compensation: {source if yaw_comp else 'off'}", flush=True)
     return procs, thresholds
 
 

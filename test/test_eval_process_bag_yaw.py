@@ -118,14 +118,20 @@ def test_offline_compensation_is_the_integrated_yaw_of_the_samples_so_far() -> N
                              "receptive_fields": FIELDS})
     proc.set_odometry([0.0, 0.1, 0.2, math.nan], [1.0, 1.0, 1.0, 1.0])
     assert proc.odometry_rejected == 1
-    assert proc._yaw_at(0.1) == pytest.approx(0.1)
-    assert proc._yaw_at(0.35) == pytest.approx(0.35) and proc.uncompensated == 0
-    assert proc._yaw_at(0.5) == pytest.approx(0.4) and proc.uncompensated == 1   # held
+    assert proc._yaw_at(0.1) == 0.0                    # the first frame is the yaw's zero
+    assert proc._yaw_at(0.35) == pytest.approx(0.25) and proc.uncompensated == 0
+    # not covered: the previous frame's yaw held, as the node does
+    assert proc._yaw_at(0.5) == pytest.approx(0.25) and proc.uncompensated == 1
     res = proc.process(0.6, frame)                     # processed, held yaw, counted
     assert not isinstance(res, Rejected) and len(res.estimates) == 4
     assert proc.uncompensated == 2
     with pytest.raises(ValueError, match="yaw_compensation is off"):
         OfflineProcessor().set_odometry([0.0], [0.0])
+    # rotation_source: odom and auto read the odometry offline; imu cannot
+    assert OfflineProcessor({"rotation_source": "auto"}).yaw is not None
+    assert OfflineProcessor({"rotation_source": "odom"}).yaw is not None
+    with pytest.raises(ValueError, match="rotation_source 'imu' needs processor_node"):
+        OfflineProcessor({"rotation_source": "imu"})
 
 
 def test_compensation_without_odometry_is_an_error(turning_bag: Path, tmp_path: Path,

@@ -78,34 +78,33 @@ def _odometry(k: int, t: float) -> list:
     return [bad, odom]
 
 
-def _stream(probe: Probe, params: dict, rate: tuple, n: int, t0: float, yaw_of: Any, *,
+def _stream(probe: Probe, params: dict, rates: list, n: int, t0: float, yaw_of: Any, *,
             image_noise: float = 0.0) -> tuple[list, dict, str]:
     """``n`` images of the still world seen at ``yaw_of(k)``, stamped ``t0 + k / 100``, each
-    after the yaw-rate messages ``make(k, t)`` of ``rate = (type, topic, make)`` (one
-    ``make(-1, t0 - 0.01)`` ahead of the stream; ``rate`` None: no yaw-rate topic) through a
-    processor with ``params``: its estimates, last diagnostics and output."""
+    after the yaw-rate messages ``make(k, t)`` of every ``(type, topic, make)`` in ``rates``
+    (one ``make(-1, t0 - 0.01)`` ahead of the stream; ``make`` None: the topic is not
+    subscribed) through a processor with ``params``: its estimates, last diagnostics and
+    output."""
     est = probe.subscribe(TimeToImpactArray, "tti/estimate", qos.latched_qos(1000))
     diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
     img_pub = probe.publisher(Image, "camera/image_raw", qos.reliable_qos(1000))
-    rate_type, rate_topic, make = rate
-    rate_pub = probe.publisher(rate_type, rate_topic, qos.reliable_qos(1000))
+    pubs = [(probe.publisher(kind, topic, qos.reliable_qos(1000)), make)
+            for kind, topic, make in rates]
     cols = azimuth_of_column(np.arange(N_COLS))
     rng = np.random.default_rng(11)
     try:
         with NodeProcess("processor", params) as proc:
             assert probe.wait_for_subscribers(img_pub, 1, 60), proc.output()
-            if make is not None:
-                assert probe.wait_for_subscribers(rate_pub, 1, 30), proc.output()
+            for pub, make in pubs:
+                assert make is None or probe.wait_for_subscribers(pub, 1, 30), proc.output()
             assert probe.wait_matched(est, diag, timeout=30, settle=0.5), proc.output()
             # the rates and images are separate topics, delivered in no guaranteed order: one
             # sample ahead of the stream, so the first image cannot outrun every sample
-            for msg in make(-1, t0 - 0.01) if make is not None else ():
-                rate_pub.publish(msg)
+            _publish_rates(pubs, -1, t0 - 0.01)
             time.sleep(0.3)
             for k in range(n):
                 t = t0 + k * 0.01
-                for msg in make(k, t) if make is not None else ():
-                    rate_pub.publish(msg)
+                _publish_rates(pubs, k, t)
                 # column c looks along world azimuth azimuth_of_column(c) + yaw
                 frame = _world(cols + math.degrees(yaw_of(k)))
                 if image_noise:
@@ -122,14 +121,20 @@ def _stream(probe: Probe, params: dict, rate: tuple, n: int, t0: float, yaw_of: 
     finally:
         for c in (est, diag):
             probe.node.destroy_subscription(c.subscription)
-        for p in (img_pub, rate_pub):
+        for p in [img_pub, *(pub for pub, _ in pubs)]:
             probe.node.destroy_publisher(p)
+
+
+def _publish_rates(pubs: list, k: int, t: float) -> None:
+    for pub, make in pubs:
+        for msg in make(k, t) if make is not None else ():
+            pub.publish(msg)
 
 
 def _run(probe: Probe, compensate: bool) -> tuple[list, dict]:
     params = {**PARAMS, "yaw_compensation": compensate}
     make = _odometry if compensate else None
-    msgs, figures, _ = _stream(probe, params, (Odometry, "/odom", make), N_STILL + N_TURN,
+    msgs, figures, _ = _stream(probe, params, [(Odometry, "/odom", make)], N_STILL + N_TURN,
                                T0, _yaw)
     return msgs, figures
 
@@ -207,8 +212,8 @@ def _upside_down_imu(rng: np.random.Generator) -> Any:
 def _gyro_run(probe: Probe, mount_roll_deg: float) -> tuple[list, dict, str]:
     params = {**G_PARAMS, "imu_mount_roll_deg": mount_roll_deg}
     make = _upside_down_imu(np.random.default_rng(5))
-    return _stream(probe, params, (Imu, "/imu/data", make), G_STILL + G_TURN + G_STALE, G_T0,
-                   _gyro_yaw, image_noise=IMAGE_NOISE)
+    return _stream(probe, params, [(Imu, "/imu/data", make)], G_STILL + G_TURN + G_STALE,
+                   G_T0, _gyro_yaw, image_noise=IMAGE_NOISE)
 
 
 #: the turning frames the IMU covers, after 0.5 s of turn
@@ -243,3 +248,33 @@ def test_without_its_mount_the_upside_down_gyro_turns_the_compensation_the_wrong
     assert max(_finite_share(msgs, s, *G_TURNING) for s in ("right", "left")) > 0.8
     # and the bias is read with the wrong sign, as the mount says
     assert float(fig["gyro_bias_rad_s"]) == pytest.approx(-BIAS, abs=0.004)
+
+
+def test_auto_takes_the_gyro_first_and_the_odometry_when_it_stops_without_a_jump(probe):
+    """``rotation_source: auto`` with both: the gyro (upside down, biased) while it streams,
+    then the odometry, whose integral has another zero; the turn stays compensated across
+    the change and no frame goes uncompensated."""
+    params = {**G_PARAMS, "rotation_source": "auto", "imu_mount_roll_deg": 180.0,
+              "qos_overrides./odom.subscription.reliability": "reliable",
+              "qos_overrides./odom.subscription.depth": 1000}
+
+    def odometry(k: int, t: float) -> list:
+        odom = Odometry()
+        odom.header.stamp = stamp_msg(t)
+        odom.twist.twist.angular.z = RATE if k >= G_STILL else 0.0
+        return [odom]
+
+    rates = [(Imu, "/imu/data", _upside_down_imu(np.random.default_rng(5))),
+             (Odometry, "/odom", odometry)]
+    n = G_STILL + G_TURN + G_STALE
+    msgs, fig, _ = _stream(probe, params, rates, n, G_T0, _gyro_yaw, image_noise=IMAGE_NOISE)
+    whole_turn = (G_TURNING[0], math.inf)
+    for side in ("right", "left"):
+        assert _finite_share(msgs, side, *whole_turn) < 0.02, _finite_share(msgs, side,
+                                                                            *whole_turn)
+    assert fig["yaw_compensation"] == "on (/imu/data, /odom)"
+    assert fig["frames_uncompensated"] == "0"
+    # the gyro covers its frames and max_imu_age_s (0.1 s) beyond; the odometry the rest
+    used_odom = int(fig["frames_rotation_odom"])
+    assert G_STALE - 12 <= used_odom <= G_STALE, used_odom
+    assert int(fig["frames_rotation_imu"]) == n - used_odom

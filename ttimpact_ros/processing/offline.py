@@ -23,9 +23,10 @@ Rotation compensation (``rotation_source`` ``odom`` or ``auto``, or the former
 odometry it has received when an image arrives (:class:`~.yaw.YawIntegrator`); offline the
 odometry is handed over as a whole (:meth:`OfflineProcessor.set_odometry`, e.g. from the same
 bag: :func:`ttimpact_ros.io.bag.read_yaw_rates`) and each frame sees the samples stamped up to
-its own stamp -- what the node sees when odometry arrives no later than the image. A frame
-the odometry does not cover (older than ``max_odom_age_s``) is processed uncompensated and
-counted (``uncompensated``), as in the node.
+its own stamp -- what the node sees when odometry arrives no later than the image -- and gets
+the node's yaw (:class:`~.yaw.FrameYaw`). A frame the odometry does not cover (older than
+``max_odom_age_s``) keeps the previous frame's yaw: processed uncompensated and counted
+(``uncompensated``), as in the node.
 """
 from __future__ import annotations
 
@@ -45,7 +46,7 @@ from ttimpact_ros.io.topics import ESTIMATE_TOPIC, LPTC_TOPIC, absolute
 from ttimpact_ros.io.typestore import typestore
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected, FrameResult
 from ttimpact_ros.processing.processor_schema import processor_values, rotation_sources
-from ttimpact_ros.processing.yaw import YawIntegrator
+from ttimpact_ros.processing.yaw import FrameYaw, YawIntegrator
 
 __all__ = ["BAG_ESTIMATE_TOPIC", "BAG_LPTC_TOPIC", "OfflineProcessor", "ProcessSummary",
            "Rejected", "iter_estimates", "process_source"]
@@ -91,6 +92,7 @@ class OfflineProcessor(FrameProcessor):
                              "read the odometry)")
         if "odom" in sources:
             self.yaw = YawIntegrator(max_age_s=float(self.values["max_odom_age_s"]))
+            self._frame_yaw = FrameYaw({"odom": self.yaw})
 
     def set_odometry(self, stamps_s: Iterable[float], yaw_rates_rad_s: Iterable[float]) -> None:
         """The odometry of the whole stream for ``yaw_compensation``: yaw-rate samples (REP-103,
@@ -112,8 +114,8 @@ class OfflineProcessor(FrameProcessor):
         pending = self._odometry
         while pending and pending[-1][0] <= stamp_s:
             self.yaw.add(*pending.pop())
-        reading = self.yaw.at(stamp_s)
-        if not reading.fresh:
+        reading = self._frame_yaw.at(stamp_s)
+        if reading.source is None:
             self.uncompensated += 1
         return reading.yaw_rad
 

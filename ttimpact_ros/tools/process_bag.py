@@ -20,7 +20,7 @@ as far as it is readable: what was lost or skipped is printed on stderr, one lin
 (the first :data:`MAX_REPORTS`), and the exit code is 0. Only when no frame at all can be read
 does it fail (exit code 2, nothing written).
 
-Rotation compensation as the node does it (``-p yaw_compensation:=true``): the yaw rates of the
+Rotation compensation as the node does it (``-p rotation_source:=odom``): the yaw rates of the
 bag's own ``nav_msgs/Odometry`` on ``odom_topic`` (default ``/odom``) are integrated, each
 frame compensated with the samples stamped up to it (:mod:`ttimpact_ros.processing.offline`);
 the summary says how many frames the odometry did not cover. An input without that topic is
@@ -118,18 +118,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _odometry(proc: OfflineProcessor, src: Any) -> int:
-    """``yaw_compensation``: hand the input bag's odometry (``odom_topic``) to the processor;
+    """Rotation compensation: hand the input bag's odometry (``odom_topic``) to the processor;
     the number of samples (0: not compensating). A source without odometry is an error: a run
     asked to compensate never silently does not."""
     if proc.yaw is None:
         return 0
     if src.info.kind != "bag":
-        raise CliError(f"yaw_compensation needs odometry ({proc.values['odom_topic']}) beside "
+        raise CliError(f"rotation compensation needs odometry ({proc.values['odom_topic']}) beside "
                        f"the images: only a bag carries it, the input is a {src.info.kind} source")
     try:
         stamps, rates, reports = read_yaw_rates(src.path, str(proc.values["odom_topic"]))
     except (BagError, OSError) as exc:
-        raise CliError(f"yaw_compensation: {one_line(exc)}") from exc
+        raise CliError(f"rotation compensation: {one_line(exc)}") from exc
     for line in reports[:MAX_REPORTS]:
         print(f"ttimpact process-bag: skipped: {line}", file=sys.stderr)
     proc.set_odometry(stamps, rates)

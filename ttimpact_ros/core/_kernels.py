@@ -331,6 +331,88 @@ def pad_for_blur(x, radius, wrap, p):
                     p[b, pi, lo + nc + j] = x[b, i, j % nc]
 
 
+@_jit(inline="always", **_OPTS)
+def _block_sum(x, row, idx, start, n):
+    """numpy's ``pairwise_sum`` of at most 128 terms (float64): below 8 one by one, else
+    eight running sums combined as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))``,
+    then the terms past the last multiple of 8."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += np.float64(x[row, idx[start + i]])
+        return res
+    r0 = np.float64(x[row, idx[start]])
+    r1 = np.float64(x[row, idx[start + 1]])
+    r2 = np.float64(x[row, idx[start + 2]])
+    r3 = np.float64(x[row, idx[start + 3]])
+    r4 = np.float64(x[row, idx[start + 4]])
+    r5 = np.float64(x[row, idx[start + 5]])
+    r6 = np.float64(x[row, idx[start + 6]])
+    r7 = np.float64(x[row, idx[start + 7]])
+    i = 8
+    while i < n - (n % 8):
+        k = start + i
+        r0 += np.float64(x[row, idx[k]])
+        r1 += np.float64(x[row, idx[k + 1]])
+        r2 += np.float64(x[row, idx[k + 2]])
+        r3 += np.float64(x[row, idx[k + 3]])
+        r4 += np.float64(x[row, idx[k + 4]])
+        r5 += np.float64(x[row, idx[k + 5]])
+        r6 += np.float64(x[row, idx[k + 6]])
+        r7 += np.float64(x[row, idx[k + 7]])
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += np.float64(x[row, idx[start + i]])
+        i += 1
+    return res
+
+
+@_jit(**_OPTS)
+def _pairwise_sum(x, row, idx, start, n):
+    """float64 sum of ``x[row, idx[start:start + n]]`` in numpy's pairwise order (the
+    ``pairwise_sum`` of ``np.add.reduce``): blocks of up to 128 terms (:func:`_block_sum`),
+    a longer run as the sum of its two halves, split at a multiple of 8 -- the recursion
+    walked with an explicit stack (IEEE addition commutes, so only the grouping matters)."""
+    if n <= 128:
+        return _block_sum(x, row, idx, start, n)
+    seg_start = np.empty(64, np.int64)
+    seg_n = np.empty(64, np.int64)
+    seg_done = np.empty(64, np.bool_)
+    vals = np.empty(64, np.float64)
+    top, nv = 1, 0
+    seg_start[0], seg_n[0], seg_done[0] = start, n, False
+    while top > 0:
+        top -= 1
+        s0, m, done = seg_start[top], seg_n[top], seg_done[top]
+        if m <= 128:
+            vals[nv] = _block_sum(x, row, idx, s0, m)
+            nv += 1
+        elif done:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        else:
+            m2 = m // 2
+            m2 -= m2 % 8
+            seg_start[top], seg_n[top], seg_done[top] = s0, m, True
+            seg_start[top + 1], seg_n[top + 1], seg_done[top + 1] = s0 + m2, m - m2, False
+            seg_start[top + 2], seg_n[top + 2], seg_done[top + 2] = s0, m2, False
+            top += 3
+    return vals[0]
+
+
+@_jit(**_OPTS)
+def field_means(x, idx, offsets, out):
+    """Every receptive field's mean of every map in one pass: ``x`` is ``(maps, pixels)``,
+    field ``f`` reads the flat pixels ``idx[offsets[f]:offsets[f + 1]]``; ``out[f, m]`` is
+    the float64 mean, numpy's ``x[m, idx[...]].mean(dtype=float64)`` to the bit."""
+    for f in range(offsets.size - 1):
+        start = offsets[f]
+        n = offsets[f + 1] - start
+        for m in range(x.shape[0]):
+            out[f, m] = _pairwise_sum(x, m, idx, start, n) / n
+
+
 class NotCompiled(RuntimeError):
     """Raised inside :func:`compiled_only` by a kernel call that would need compiling (or
     loading from numba's disk cache) first."""

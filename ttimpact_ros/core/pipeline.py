@@ -162,36 +162,46 @@ class Pipeline:
 
     # -- processing ----------------------------------------------------------------------
     def validate_frame(self, frame: Any, dt: Any) -> tuple[np.ndarray, float]:
-        """Check a frame and frame interval; raise ``ValueError`` without touching state."""
+        """Check a frame and frame interval; raise ``ValueError`` without touching state.
+
+        O(1) Python per frame: the checks of type, dtype and shape read attributes only, and
+        the range and finiteness are two SIMD reductions (a NaN or inf shows in the min or max)."""
         if not isinstance(frame, np.ndarray):
             raise ValueError(f"frame must be a numpy array, got {type(frame).__name__}")
-        if not np.issubdtype(frame.dtype, np.floating):
+        if frame.dtype.kind != "f":
             raise ValueError(
                 f"frame dtype must be floating point (linear intensities in [0, 1]), got "
                 f"{frame.dtype}; convert integer sensor data first (e.g. 12-bit: / 4095)")
-        if frame.ndim not in (2, 3):
-            raise ValueError(f"frame must be (rows, cols) or (B, rows, cols), got shape "
-                             f"{frame.shape}")
-        rows, cols = frame.shape[-2:]
-        if rows < MIN_SHAPE[0] or cols < MIN_SHAPE[1] or (frame.ndim == 3 and frame.shape[0] < 1):
-            raise ValueError(f"frame shape {frame.shape} is too small (at least "
-                             f"{MIN_SHAPE[0]} x {MIN_SHAPE[1]})")
-        if self._shape is not None and frame.shape != self._shape:
-            raise ValueError(f"frame shape {frame.shape} differs from the stream's "
-                             f"{self._shape}; call reset() to start a new stream")
-        lo, hi = float(np.min(frame)), float(np.max(frame))
+        if frame.shape != self._shape:
+            self._check_new_shape(frame.shape)
+        lo, hi = float(frame.min()), float(frame.max())      # NaN propagates into both
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise ValueError("frame contains NaN or inf")
         if lo < 0.0 or hi > 1.0:
             raise ValueError(f"frame values must be linear intensities in [0, 1], got range "
                              f"[{lo:g}, {hi:g}]")
-        try:
-            dt = float(dt)
-        except (TypeError, ValueError):
-            raise ValueError(f"dt must be a number of seconds, got {dt!r}") from None
-        if not (math.isfinite(dt) and MIN_DT_S <= dt <= MAX_DT_S):
+        if type(dt) is not float:
+            try:
+                dt = float(dt)
+            except (TypeError, ValueError):
+                raise ValueError(f"dt must be a number of seconds, got {dt!r}") from None
+        if not (MIN_DT_S <= dt <= MAX_DT_S):            # also false for NaN
             raise ValueError(f"dt = {dt!r} s is outside [{MIN_DT_S:g}, {MAX_DT_S:g}] s")
-        return frame.astype(DTYPE, copy=False), dt
+        return (frame if frame.dtype == DTYPE else frame.astype(DTYPE)), dt
+
+    def _check_new_shape(self, shape: tuple[int, ...]) -> None:
+        """Raise ``ValueError`` unless ``shape`` may start a stream (or this is its first
+        frame): the checks :meth:`validate_frame` makes only when the shape changes."""
+        if len(shape) not in (2, 3):
+            raise ValueError(f"frame must be (rows, cols) or (B, rows, cols), got shape "
+                             f"{shape}")
+        rows, cols = shape[-2:]
+        if rows < MIN_SHAPE[0] or cols < MIN_SHAPE[1] or (len(shape) == 3 and shape[0] < 1):
+            raise ValueError(f"frame shape {shape} is too small (at least "
+                             f"{MIN_SHAPE[0]} x {MIN_SHAPE[1]})")
+        if self._shape is not None:
+            raise ValueError(f"frame shape {shape} differs from the stream's "
+                             f"{self._shape}; call reset() to start a new stream")
 
     def step(self, frame: np.ndarray, dt: float, *, stages: bool | None = None,
              yaw_rad: float | None = None) -> PipelineOutput:
@@ -262,7 +272,7 @@ class Pipeline:
         e_h, e_v = self.emd.step(lmc, dt=dt, params=p)
         # the fields' mean EMD outputs, read before the MLI (its inputs; the MLI does not
         # change them, but reading here does not depend on that)
-        flow_in = np.stack([self._means(camera(e_h)), self._means(camera(e_v))])
+        flow_in = self._means.pair(camera(e_h), camera(e_v))
         if record:
             out["emd_h"], out["emd_v"] = e_h.copy(), e_v.copy()
             out["emd_delay"] = self.emd.delay_arm.copy()

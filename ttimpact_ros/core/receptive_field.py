@@ -24,6 +24,7 @@ from typing import ClassVar, Iterable, Sequence
 
 import numpy as np
 
+from . import _kernels
 from .geometry import (ELEVATION_BOTTOM_DEG, ELEVATION_TOP_DEG, N_COLS, N_ROWS,
                        column_of_azimuth, row_of_elevation)
 
@@ -309,43 +310,85 @@ def angle_from_axis_deg(azimuth_deg: float) -> float:
 
 
 class FieldMeans:
-    """The means of many receptive fields over a map or a batch of maps, in one gather per
-    window size: ``FieldMeans(rfs)(maps)`` is ``(n,)`` float64 (or ``(n, B)`` for a batch),
-    entry ``i`` equal to ``rfs[i].mean(maps)`` (the same float32 pixels summed in float64 in
-    the same order). Kinds without :meth:`~BaseReceptiveField.flat_indices` fall back to
-    their own ``mean``. One reading of 16 windows costs about what one field's ``mean``
-    costs."""
+    """The means of many receptive fields over a map or a batch of maps:
+    ``FieldMeans(rfs)(maps)`` is ``(n,)`` float64 (or ``(n,) + batch`` for maps of shape
+    ``batch + (rows, cols)``), entry ``i`` equal to ``rfs[i].mean(maps)`` to the bit (the
+    same float32 pixels summed in float64 in numpy's pairwise order).
+
+    The plan of a frame shape is built once: every field's flat pixel indices in one array
+    with its offsets. With numba installed, float32 maps are read by one kernel call for all
+    fields and all maps (:func:`~ttimpact_ros.core._kernels.field_means`); otherwise, and for
+    other dtypes, one numpy gather per window size. Kinds without
+    :meth:`~BaseReceptiveField.flat_indices` fall back to their own ``mean``.
+    """
 
     def __init__(self, rfs: Sequence[BaseReceptiveField]) -> None:
         self.rfs = tuple(rfs)
-        self._plans: dict[tuple[int, int], list[tuple[np.ndarray, np.ndarray]]] = {}
+        self._plans: dict[tuple[int, int], _MeansPlan] = {}
 
-    def _plan(self, n_rows: int, n_cols: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    def _plan(self, n_rows: int, n_cols: int) -> "_MeansPlan":
         plan = self._plans.get((n_rows, n_cols))
         if plan is None:
-            groups: dict[int, tuple[list[int], list[np.ndarray]]] = {}
-            other: list[int] = []
-            for i, rf in enumerate(self.rfs):
-                idx = rf.flat_indices(n_rows, n_cols)
-                if idx is None:
-                    other.append(i)
-                    continue
-                pos, rows = groups.setdefault(int(idx.size), ([], []))
-                pos.append(i)
-                rows.append(idx)
-            plan = [(np.array(pos), np.stack(rows)) for pos, rows in groups.values()]
-            plan += [(np.array([i]), np.empty((0, 0), np.intp)) for i in other]
-            self._plans[(n_rows, n_cols)] = plan
+            plan = self._plans[(n_rows, n_cols)] = _MeansPlan(self.rfs, n_rows, n_cols)
         return plan
 
     def __call__(self, maps: np.ndarray) -> np.ndarray:
         n_rows, n_cols = maps.shape[-2:]
         batch = maps.shape[:-2]
-        out = np.empty((len(self.rfs),) + batch, dtype=np.float64)
+        plan = self._plan(n_rows, n_cols)
+        if plan.fused and maps.dtype == np.float32:
+            flat = np.ascontiguousarray(maps).reshape(-1, n_rows * n_cols)
+            out = np.empty((len(self.rfs), flat.shape[0]), dtype=np.float64)
+            _kernels.field_means(flat, plan.indices, plan.offsets, out)
+            return out.reshape((len(self.rfs),) + batch)
+        return plan.numpy_means(self.rfs, maps)
+
+    def pair(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``(2, n) + batch``: the means of ``a`` and of ``b`` (same shape), as
+        ``np.stack([self(a), self(b)])`` without stacking the maps."""
+        n_rows, n_cols = a.shape[-2:]
+        plan = self._plan(n_rows, n_cols)
+        if not (plan.fused and a.dtype == b.dtype == np.float32):
+            return np.stack([self(a), self(b)])
+        out = np.empty((2, len(self.rfs), a.size // (n_rows * n_cols)), dtype=np.float64)
+        for k, m in enumerate((a, b)):
+            _kernels.field_means(np.ascontiguousarray(m).reshape(-1, n_rows * n_cols),
+                                 plan.indices, plan.offsets, out[k])
+        return out.reshape((2, len(self.rfs)) + a.shape[:-2])
+
+
+class _MeansPlan:
+    """The fields' pixels in a frame of one shape: for the kernel, all flat indices in one
+    array and each field's offsets into it (``fused``: every field has indices and numba is
+    installed); for numpy, one ``(positions, indices)`` gather per window size."""
+
+    def __init__(self, rfs: Sequence[BaseReceptiveField], n_rows: int, n_cols: int) -> None:
+        groups: dict[int, tuple[list[int], list[np.ndarray]]] = {}
+        other: list[int] = []
+        flat: list[np.ndarray] = []
+        for i, rf in enumerate(rfs):
+            idx = rf.flat_indices(n_rows, n_cols)
+            if idx is None:
+                other.append(i)
+                continue
+            flat.append(idx)
+            pos, rows = groups.setdefault(int(idx.size), ([], []))
+            pos.append(i)
+            rows.append(idx)
+        self.groups = [(np.array(pos), np.stack(rows)) for pos, rows in groups.values()]
+        self.groups += [(np.array([i]), np.empty((0, 0), np.intp)) for i in other]
+        self.fused = _kernels.AVAILABLE and not other
+        self.indices = np.concatenate(flat).astype(np.intp) if flat else np.empty(0, np.intp)
+        self.offsets = np.cumsum([0] + [f.size for f in flat]).astype(np.intp)
+
+    def numpy_means(self, rfs: Sequence[BaseReceptiveField], maps: np.ndarray) -> np.ndarray:
+        n_rows, n_cols = maps.shape[-2:]
+        batch = maps.shape[:-2]
+        out = np.empty((len(rfs),) + batch, dtype=np.float64)
         flat = maps.reshape(batch + (n_rows * n_cols,))
-        for pos, idx in self._plan(n_rows, n_cols):
+        for pos, idx in self.groups:
             if idx.size == 0:
-                out[pos[0]] = self.rfs[int(pos[0])].mean(maps)
+                out[pos[0]] = rfs[int(pos[0])].mean(maps)
                 continue
             g = flat[..., idx]                               # batch + (k, m)
             m = g.mean(axis=-1, dtype=np.float64)            # batch + (k,)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core import Pipeline, _kernels
+from ttimpact_ros.core import fused as fused_mod
 from ttimpact_ros.core import pipeline as pipeline_mod
 from ttimpact_ros.core.backend import BACKENDS, ENV_NUMBA, resolve_backend
 from ttimpact_ros.core.filters import spatial_gaussian
@@ -83,6 +84,23 @@ def test_gaussian_fused_is_bit_identical_to_spatial_gaussian(fwhm: float, wrap: 
     got = gaussian_fused(x, fwhm, wrap)
     assert got.flags.c_contiguous and got.shape == x.shape
     np.testing.assert_array_equal(got, spatial_gaussian(x, fwhm, wrap=wrap))
+
+
+@needs_numba
+@pytest.mark.parametrize("shape", [(1, 36, 180), (3, 36, 180), (2, 9, 30), (1, 36, 183)])
+@pytest.mark.parametrize("wrap", [True, False])
+def test_kernel_blur_where_it_is_used_is_opencvs_to_the_bit(shape: tuple, wrap: bool) -> None:
+    # the numba blur is used for a geometry only after a probe matched OpenCV; on other
+    # images of that geometry (other values, other signs, a batch) it matches as well
+    rng = np.random.default_rng(11)
+    for fwhm in (1.0, 1.7, 2.76, 3.5, 4.24, 6.22, 12.0):
+        x = (rng.standard_normal(shape) * 3.0).astype(np.float32)
+        ref = spatial_gaussian(x, fwhm, wrap=wrap)
+        if fused_mod._kernel_blur_matches(fwhm, shape[1], shape[2], wrap):
+            out = np.empty_like(x)
+            _kernels.separable_blur(x, fused_mod._kernel_1d(fwhm), wrap, out)
+            np.testing.assert_array_equal(out, ref)
+        np.testing.assert_array_equal(gaussian_fused(x, fwhm, wrap), ref)
 
 
 @needs_numba

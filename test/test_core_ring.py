@@ -106,6 +106,24 @@ def test_field_means_equal_each_fields_mean_bit_for_bit() -> None:
     assert all(means(big)[i] == rf.mean(big) for i, rf in enumerate(rfs))
 
 
+def test_field_means_kernel_sums_in_numpys_order() -> None:
+    # windows below 8, up to 128 and beyond 128 pixels (numpy's pairwise sum splits there),
+    # single maps, batches and stacked batches of float32 maps (the pipeline's)
+    rng = np.random.default_rng(5)
+    rfs = [ReceptiveField("a", 90.0, 0.0, 1, 7), ReceptiveField("b", -45.0, 0.0, 16, 8),
+           ReceptiveField("c", 10.0, 5.0, 20, 12), ReceptiveField("d", 178.0, 0.0, 60, 36),
+           ReceptiveField("e", 0.0, 0.0, 3, 3)]
+    means = FieldMeans(rfs)
+    for shape in ((36, 180), (4, 36, 180), (2, 3, 36, 180)):
+        x = (rng.standard_normal(shape) * 100.0).astype(np.float32)
+        got = means(x)
+        assert got.shape == (len(rfs),) + shape[:-2] and got.dtype == np.float64
+        for i, rf in enumerate(rfs):
+            assert np.array_equal(got[i], rf.mean(x)), (shape, rf.name)
+    a, b = (rng.random((3, 36, 180), dtype=np.float32) for _ in range(2))
+    assert np.array_equal(means.pair(a, b), np.stack([means(a), means(b)]))
+
+
 def test_field_means_fall_back_to_a_kinds_own_mean() -> None:
     class Centre(ReceptiveField):
         def flat_indices(self, n_rows: int, n_cols: int) -> None:

@@ -67,6 +67,31 @@ _jit = numba.njit if numba is not None else _identity
 _OPTS = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
 
 
+if numba is not None:
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _fma(typingctx, a, b, c):  # pragma: no cover - compiled, not traced
+        """``a * b + c`` rounded once (``llvm.fma.f32``), as OpenCV's FMA loops compute it;
+        numba contracts nothing by itself (no fastmath), so a fused multiply-add is asked
+        for by name."""
+        sig = numba.types.float32(numba.types.float32, numba.types.float32,
+                                  numba.types.float32)
+
+        def codegen(context, builder, signature, args):
+            import llvmlite.ir as ir     # lazy: llvmlite comes with numba, needed only here
+            f32 = ir.FloatType()
+            fn = cgutils.get_or_insert_function(builder.module,
+                                                ir.FunctionType(f32, [f32, f32, f32]),
+                                                "llvm.fma.f32")
+            return builder.call(fn, args)
+        return sig, codegen
+else:  # pragma: no cover - the kernels then run as plain Python and are never used
+    def _fma(a, b, c):
+        return a * b + c
+
+
 @_jit(inline="always", **_OPTS)
 def _abs_pow(x, code, exponent):
     """``|x|^n`` exactly as ``filters._abs_power`` computes it for the special exponents."""
@@ -411,6 +436,187 @@ def field_means(x, idx, offsets, out):
         n = offsets[f + 1] - start
         for m in range(x.shape[0]):
             out[f, m] = _pairwise_sum(x, m, idx, start, n) / n
+
+
+@_jit(**_OPTS)
+def separable_blur(x, k, wrap, out):
+    """The spatial Gaussian of each image of ``x`` (``(B, rows, cols)``) with the symmetric
+    1-D kernel ``k``, in the arithmetic of OpenCV's ``sepFilter2D`` (CV_32F) on the image
+    padded by ``len(k) // 2`` wrapped columns when ``wrap``, rows and the padded columns
+    replicating their edge: rows first, ``s = x_0 k_0``, then ``s += x_t k_t`` in kernel
+    order; columns ``s = x_c k_c + 0``, then ``s += (x_{+t} + x_{-t}) k_t``. OpenCV's vector
+    loops fuse each multiply-add (FMA) over the first multiple of 4 (rows) or 8 (columns)
+    of the padded width; its tail loops do not, but for the last taps of a row
+    (:func:`_blur_row_tail`); so do these. Whether this is OpenCV's result
+    to the bit depends on the CPU OpenCV dispatched to, which
+    :func:`ttimpact_ros.core.fused.gaussian_fused` checks once per geometry.
+
+    Both passes run as flat loops over all rows (rows ``E`` apart, the extended width), so
+    they vectorise without per-row remainders; the few tail columns are then recomputed
+    without fusing."""
+    nb, nr, nc = x.shape
+    nk = k.size
+    r = nk // 2
+    lo = r if wrap else 0
+    w = nc + 2 * lo
+    ew = w + 2 * r
+    row_fma = min(max((w // 4) * 4 - lo, 0), nc)
+    col_fma = min(max((w // 8) * 8 - lo, 0), nc)
+    # the source column of each tap position (the padded row, extended by replication)
+    src = np.empty(ew, dtype=np.intp)
+    for e in range(ew):
+        q = min(max(e - r, 0), w - 1)
+        src[e] = (q - lo) % nc if wrap else q
+    ext = np.empty(nr * ew, dtype=np.float32)
+    tmp = np.empty(nr * ew, dtype=np.float32)
+    acc = np.empty(nr * ew, dtype=np.float32)
+    n_flat = (nr - 1) * ew + nc
+    for b in range(nb):
+        for i in range(nr):
+            row = x[b, i]
+            dst = ext[i * ew:(i + 1) * ew]
+            if lo <= nc:             # contiguous copies: the wrapped row, then the edges
+                mid = dst[r:r + w]
+                for j in range(lo):
+                    mid[j] = row[nc - lo + j]
+                    mid[lo + nc + j] = row[j]
+                for j in range(nc):
+                    mid[lo + j] = row[j]
+                for e in range(r):
+                    dst[e] = mid[0]
+                    dst[r + w + e] = mid[w - 1]
+            else:
+                for e in range(ew):
+                    dst[e] = row[src[e]]
+        _blur_rows(ext, k, lo, n_flat, tmp)
+        for i in range(nr):
+            for j in range(row_fma, nc):
+                _blur_row_tail(ext, k, i * ew + j + lo, tmp, i * ew + j)
+        _blur_columns(tmp, k, nr, ew, n_flat, acc)
+        for i in range(nr):
+            for j in range(col_fma, nc):
+                _blur_column_tail(tmp, k, i, j, nr, ew, acc)
+            res = out[b, i]
+            a = acc[i * ew:i * ew + nc]
+            for j in range(nc):
+                res[j] = a[j]
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_rows(ext, k, lo, n, tmp):
+    """The row pass, every tap fused: ``tmp[p] = sum_t ext[p + lo + t] k[t]``."""
+    # (slices, not offset indices: LLVM vectorises ``a[p] op b[p]`` but not ``b[p + off]``)
+    k0 = k[0]
+    dst = tmp[:n]
+    e = ext[lo:lo + n]
+    for p in range(n):
+        dst[p] = e[p] * k0
+    t = 1
+    while t + 4 <= k.size:           # four taps a pass (in tap order): fewer passes over dst
+        k1, k2, k3, k4 = k[t], k[t + 1], k[t + 2], k[t + 3]
+        e1 = ext[lo + t:lo + t + n]
+        e2 = ext[lo + t + 1:lo + t + 1 + n]
+        e3 = ext[lo + t + 2:lo + t + 2 + n]
+        e4 = ext[lo + t + 3:lo + t + 3 + n]
+        for p in range(n):
+            dst[p] = _fma(e4[p], k4, _fma(e3[p], k3, _fma(e2[p], k2, _fma(e1[p], k1,
+                                                                            dst[p]))))
+        t += 4
+    while t < k.size:
+        kt = k[t]
+        e = ext[lo + t:lo + t + n]
+        for p in range(n):
+            dst[p] = _fma(e[p], kt, dst[p])
+        t += 1
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_row_tail(ext, k, e0, tmp, p):
+    """One output of the row pass in OpenCV's scalar tail, as its compiled loop computes it
+    (measured: taps in groups of four unfused, the remaining taps fused)."""
+    s = ext[e0] * k[0]
+    t = 1
+    while t + 4 <= k.size:
+        for u in range(t, t + 4):
+            s = s + ext[e0 + u] * k[u]
+        t += 4
+    while t < k.size:
+        s = _fma(ext[e0 + t], k[t], s)
+        t += 1
+    tmp[p] = s
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_columns(tmp, k, nr, ew, n, acc):
+    """The column pass, every tap fused: rows away from the edges in one flat loop per tap,
+    the edge rows (which replicate the first or last row) one by one."""
+    r = k.size // 2
+    kc = k[r]
+    zero = np.float32(0.0)
+    dst = acc[:n]
+    c = tmp[:n]
+    for p in range(n):
+        dst[p] = c[p] * kc + zero
+    # rows at least 2 from either edge: two taps a pass, the rest (and the last odd tap)
+    # one tap a pass with the replicated rows
+    t = 1
+    while t + 2 <= r and 2 * (t + 1) < nr:
+        k1, k2 = k[r + t], k[r + t + 1]
+        p0, p1 = (t + 1) * ew, min((nr - t - 1) * ew, n)
+        d1, d2 = t * ew, (t + 1) * ew
+        a = acc[p0:p1]
+        u1, v1 = tmp[p0 + d1:p1 + d1], tmp[p0 - d1:p1 - d1]
+        u2, v2 = tmp[p0 + d2:p1 + d2], tmp[p0 - d2:p1 - d2]
+        for p in range(p1 - p0):
+            a[p] = _fma(u2[p] + v2[p], k2, _fma(u1[p] + v1[p], k1, a[p]))
+        for i in range(nr):
+            if t + 1 <= i < nr - t - 1:
+                continue
+            for tt in (t, t + 1):
+                _blur_column_row(tmp, k, i, tt, nr, ew, n, acc)
+        t += 2
+    while t <= r:
+        kt = k[r + t]
+        d = t * ew
+        lo_row = min(t, nr)
+        hi_row = max(nr - t, lo_row)
+        p0, p1 = lo_row * ew, min(hi_row * ew, n)
+        if p1 > p0:
+            a = acc[p0:p1]
+            u = tmp[p0 + d:p1 + d]
+            v = tmp[p0 - d:p1 - d]
+            for p in range(p1 - p0):
+                a[p] = _fma(u[p] + v[p], kt, a[p])
+        for i in range(nr):
+            if lo_row <= i < hi_row:
+                continue
+            _blur_column_row(tmp, k, i, t, nr, ew, n, acc)
+        t += 1
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_column_row(tmp, k, i, t, nr, ew, n, acc):
+    """Tap ``t`` of the column pass for output row ``i`` alone (edge rows replicate)."""
+    r = k.size // 2
+    kt = k[r + t]
+    m = ew if i < nr - 1 else n - i * ew
+    up = min(i + t, nr - 1) * ew
+    dn = max(i - t, 0) * ew
+    a = acc[i * ew:i * ew + m]
+    u = tmp[up:up + m]
+    v = tmp[dn:dn + m]
+    for j in range(m):
+        a[j] = _fma(u[j] + v[j], kt, a[j])
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_column_tail(tmp, k, i, j, nr, ew, acc):
+    """One output of the column pass in OpenCV's scalar tail (nothing fused)."""
+    r = k.size // 2
+    s = tmp[i * ew + j] * k[r] + np.float32(0.0)
+    for t in range(1, r + 1):
+        s = s + (tmp[min(i + t, nr - 1) * ew + j] + tmp[max(i - t, 0) * ew + j]) * k[r + t]
+    acc[i * ew + j] = s
 
 
 class NotCompiled(RuntimeError):

@@ -17,6 +17,7 @@ when numba is installed.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any, Mapping
 
 import cv2
@@ -35,6 +36,9 @@ from .photoreceptor import Photoreceptor
 #: padding costs ``2 radius / rows`` extra work, which beats the per-image call overhead only
 #: for small radii.
 STACK_MAX_RADIUS: int = 4
+
+#: Rows of the tall probe image :func:`_kernel_blur_matches` checks the numba blur on.
+PROBE_ROWS: int = 1024
 
 #: Placeholder scaling maps when optical scaling is off (the kernel does not read them).
 _ONE_BY_ONE = np.ones((1, 1), dtype=DTYPE)
@@ -63,9 +67,59 @@ class FusedLowPass(LowPass):
         return self.state, a, False
 
 
+#: (FWHM, rows, cols, wrap) -> whether :func:`~._kernels.separable_blur` computes
+#: OpenCV's blur to the bit on this machine (:func:`_kernel_blur_matches`).
+_BLUR_MATCHES: dict[tuple[float, int, int, bool], bool] = {}
+
+
+def _kernel_blur_matches(fwhm_px: float, rows: int, cols: int, wrap: bool) -> bool:
+    """Whether the numba blur gives :func:`_opencv_blur`'s result to the bit for this kernel
+    and image geometry, tested once on a random probe (then remembered). OpenCV's float
+    filter has no data-dependent branches, so agreement on one image of a geometry is
+    agreement on all of them; what can differ is the arithmetic OpenCV's CPU dispatch chose
+    (fused multiply-adds or not, the vector width; kernels of 5 taps or fewer take other
+    code), and then the blur stays OpenCV's."""
+    key = (float(fwhm_px), int(rows), int(cols), bool(wrap))
+    ok = _BLUR_MATCHES.get(key)
+    if ok is None:
+        rng = np.random.default_rng(0)
+        k = gaussian_kernel(float(fwhm_px))
+        ok = True
+        # the geometry itself, and a tall image of its width: the arithmetic of a column
+        # depends on where it sits in the row, and a fused and an unfused multiply-add round
+        # alike most of the time, so a column needs many rows to tell them apart
+        for n_rows in (rows, PROBE_ROWS):
+            probe = rng.uniform(-1.0, 1.0, (1, n_rows, cols)).astype(DTYPE)
+            got = np.empty_like(probe)
+            _kernels.separable_blur(probe, _kernel_1d(float(fwhm_px)), bool(wrap), got)
+            ok = ok and bool(np.array_equal(got, _opencv_blur(probe, k, wrap)))
+        _BLUR_MATCHES[key] = ok
+    return ok
+
+
 def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
     """:func:`~ttimpact_ros.core.filters.spatial_gaussian` of a C-contiguous float32
     ``(B, rows, cols)`` batch, returned C-contiguous, bit-identical to it.
+
+    One numba pass (:func:`~._kernels.separable_blur`) where it was found to compute
+    OpenCV's result to the bit (:func:`_kernel_blur_matches`), else OpenCV
+    (:func:`_opencv_blur`).
+    """
+    n, rows, cols = x3.shape
+    if _kernel_blur_matches(fwhm_px, rows, cols, wrap):
+        out = np.empty_like(x3)
+        _kernels.separable_blur(x3, _kernel_1d(float(fwhm_px)), bool(wrap), out)
+        return out
+    return _opencv_blur(x3, gaussian_kernel(float(fwhm_px)), wrap)
+
+
+@lru_cache(maxsize=64)
+def _kernel_1d(fwhm_px: float) -> np.ndarray:
+    return np.ascontiguousarray(gaussian_kernel(fwhm_px).reshape(-1))
+
+
+def _opencv_blur(x3: np.ndarray, k: np.ndarray, wrap: bool) -> np.ndarray:
+    """The blur by ``cv2.sepFilter2D``, bit-identical to ``spatial_gaussian``.
 
     For small kernels the batch becomes one tall image in a single ``cv2.sepFilter2D`` call:
     each image is padded by ``radius`` wrapped columns and ``radius`` replicated rows above and
@@ -73,7 +127,6 @@ def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
     arithmetic) that a per-image call with ``BORDER_REPLICATE`` gives, and nothing leaks between
     images. Larger kernels keep the per-image loop.
     """
-    k = gaussian_kernel(float(fwhm_px))
     radius = (k.shape[0] - 1) // 2
     n, rows, cols = x3.shape
     lo = radius if wrap else 0

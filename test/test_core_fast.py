@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter1d
 
 from ttimpact_ros.core import Pipeline, _kernels
 from ttimpact_ros.core import fused as fused_mod
@@ -101,6 +102,19 @@ def test_kernel_blur_where_it_is_used_is_opencvs_to_the_bit(shape: tuple, wrap: 
             _kernels.separable_blur(x, fused_mod._kernel_1d(fwhm), wrap, out)
             np.testing.assert_array_equal(out, ref)
         np.testing.assert_array_equal(gaussian_fused(x, fwhm, wrap), ref)
+
+
+@pytest.mark.parametrize("shape", [(36, 180), (9, 30), (40, 7)])
+def test_panorama_blur_is_scipys_to_the_bit(shape: tuple) -> None:
+    # the interpolation readout's prefilter: scipy along the columns (wrap), then the rows
+    rng = np.random.default_rng(2)
+    for sigma in (0.5, 1.0, 1.6, 3.0):
+        x = (rng.standard_normal(shape) * 2.0).astype(np.float32)
+        ref = gaussian_filter1d(gaussian_filter1d(x, sigma, axis=1, mode="wrap"), sigma,
+                                axis=0, mode="nearest")
+        got = fused_mod.panorama_blur(x, sigma)
+        assert got.dtype == np.float32
+        np.testing.assert_array_equal(got, ref)
 
 
 @needs_numba

@@ -619,6 +619,53 @@ def _blur_column_tail(tmp, k, i, j, nr, ew, acc):
     acc[i * ew + j] = s
 
 
+@_jit(**_OPTS)
+def scipy_gaussian_panorama(x, w, out):
+    """``scipy.ndimage.gaussian_filter1d`` of a float32 image along its columns (``mode
+    "wrap"``), then along its rows (``"nearest"``), with scipy's weights ``w`` (float64,
+    ``2 r + 1``), in the arithmetic of scipy's ``correlate1d`` for a symmetric kernel: each
+    line in float64, ``s = x_c w_c``, then ``s += (x_{c-t} + x_{c+t}) w_{r-t}`` from the
+    outermost pair in, rounded to float32 after each pass. Computed one tap at a time over
+    a whole row (same order per pixel, vectorised across the row)."""
+    nr, nc = x.shape
+    r = w.size // 2
+    line = np.empty(nc + 2 * r, dtype=np.float64)
+    acc = np.empty(nc, dtype=np.float64)
+    tmp = np.empty((nr, nc), dtype=np.float32)
+    wc = w[r]
+    src = np.empty(nc + 2 * r, dtype=np.intp)
+    for e in range(nc + 2 * r):
+        src[e] = (e - r) % nc
+    for i in range(nr):
+        row = x[i]
+        for e in range(nc + 2 * r):
+            line[e] = row[src[e]]
+        c = line[r:r + nc]
+        for j in range(nc):
+            acc[j] = c[j] * wc
+        for t in range(r, 0, -1):
+            a = line[r - t:r - t + nc]
+            b = line[r + t:r + t + nc]
+            wt = w[r - t]
+            for j in range(nc):
+                acc[j] += (a[j] + b[j]) * wt
+        for j in range(nc):
+            tmp[i, j] = np.float32(acc[j])
+    for i in range(nr):
+        c = tmp[i]
+        for j in range(nc):
+            acc[j] = np.float64(c[j]) * wc
+        for t in range(r, 0, -1):
+            a = tmp[max(i - t, 0)]
+            b = tmp[min(i + t, nr - 1)]
+            wt = w[r - t]
+            for j in range(nc):
+                acc[j] += (np.float64(a[j]) + np.float64(b[j])) * wt
+        o = out[i]
+        for j in range(nc):
+            o[j] = np.float32(acc[j])
+
+
 class NotCompiled(RuntimeError):
     """Raised inside :func:`compiled_only` by a kernel call that would need compiling (or
     loading from numba's disk cache) first."""

@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 import cv2
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from . import _kernels
 from .emd import EMD, KERNEL_X, KERNEL_Y
@@ -145,6 +146,56 @@ def _opencv_blur(x3: np.ndarray, k: np.ndarray, wrap: bool) -> np.ndarray:
                           borderType=cv2.BORDER_REPLICATE)
     return np.ascontiguousarray(
         out.reshape(n, rows + 2 * radius, width)[:, radius:radius + rows, lo:lo + cols])
+
+
+def scipy_weights(sigma: float) -> np.ndarray:
+    """The weights ``scipy.ndimage.gaussian_filter1d`` correlates with (float64, reversed as
+    it passes them; ``truncate`` 4)."""
+    radius = int(4.0 * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1)
+    phi = np.exp(-0.5 / (float(sigma) * float(sigma)) * x ** 2)
+    return np.ascontiguousarray((phi / phi.sum())[::-1])
+
+
+#: (sigma, rows, cols) -> whether :func:`~._kernels.scipy_gaussian_panorama` computes scipy's
+#: result to the bit here (:func:`panorama_blur`).
+_SCIPY_MATCHES: dict[tuple[float, int, int], bool] = {}
+
+
+def _scipy_panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    return gaussian_filter1d(gaussian_filter1d(img, sigma, axis=1, mode="wrap"), sigma,
+                             axis=0, mode="nearest")
+
+
+def panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    """``gaussian_filter1d`` of a float32 ``(rows, cols)`` image along its columns (circular)
+    and then its rows (edges replicated), bit-identical to those two scipy calls: one numba
+    pass (:func:`~._kernels.scipy_gaussian_panorama`) where a probe of this geometry matched
+    scipy to the bit (scipy's loop is the same float64 arithmetic for every pixel), else
+    scipy itself."""
+    rows, cols = img.shape
+    key = (float(sigma), rows, cols)
+    ok = _SCIPY_MATCHES.get(key) if _kernels.AVAILABLE else False
+    if ok is None:
+        rng = np.random.default_rng(0)
+        ok = True
+        for n_rows in (rows, PROBE_ROWS):
+            probe = rng.uniform(-1.0, 1.0, (n_rows, cols)).astype(DTYPE)
+            got = np.empty_like(probe)
+            _kernels.scipy_gaussian_panorama(probe, scipy_weights(sigma), got)
+            ok = ok and bool(np.array_equal(got, _scipy_panorama_blur(probe, sigma)))
+        _SCIPY_MATCHES[key] = ok
+    if not ok:
+        return _scipy_panorama_blur(img, sigma)
+    out = np.empty((rows, cols), dtype=DTYPE)
+    _kernels.scipy_gaussian_panorama(np.ascontiguousarray(img, dtype=DTYPE),
+                                     _scipy_weights_cached(float(sigma)), out)
+    return out
+
+
+@lru_cache(maxsize=16)
+def _scipy_weights_cached(sigma: float) -> np.ndarray:
+    return scipy_weights(sigma)
 
 
 class FusedPhotoreceptor(Photoreceptor):

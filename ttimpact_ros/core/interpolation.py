@@ -53,8 +53,8 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
+from .fused import panorama_blur
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField, FieldMeans
 
@@ -170,9 +170,8 @@ class GradientFlow:
         n_rows, n_cols = img.shape
         if self._shape != (n_rows, n_cols):
             self._new_shape(n_rows, n_cols)
-        if st.blur_px > 0:
-            img = gaussian_filter1d(img, st.blur_px, axis=1, mode="wrap")
-            img = gaussian_filter1d(img, st.blur_px, axis=0, mode="nearest")
+        if st.blur_px > 0:     # gaussian_filter1d along the columns (wrap), then the rows
+            img = panorama_blur(img, st.blur_px)
         self._t += float(dt)
         self._buf.append((img, self._t))
         n = len(self.receptive_fields)

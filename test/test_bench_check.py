@@ -104,3 +104,12 @@ def test_the_committed_baseline_is_readable_and_covers_the_checked_suites() -> N
     figures = bench.read_baseline(path)["figures"]
     assert {"core/4/single", "core/4/batch32", "core/1/single",
             "processor/interpolation"} <= set(figures)
+
+
+def test_stage_lines_name_every_part_and_the_switched_off_ones() -> None:
+    report = {"stages_single": {"1": {"photoreceptor": None, "emd": 94197.4, "readout": 9965.1},
+                                "4": {"photoreceptor": 73416.0, "mli": 14223.7}}}
+    assert bench.stage_lines(report) == [
+        "#1 single, frames/s per stage: photoreceptor off | emd 94,197 | readout 9,965",
+        "#4 single, frames/s per stage: photoreceptor 73,416 | mli 14,224"]
+    assert bench.stage_lines({"fps": {}}) == [] and bench.stage_lines({"error": "x"}) == []

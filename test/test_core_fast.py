@@ -16,7 +16,7 @@ from ttimpact_ros.core import pipeline as pipeline_mod
 from ttimpact_ros.core.backend import BACKENDS, ENV_NUMBA, resolve_backend
 from ttimpact_ros.core.filters import spatial_gaussian
 from ttimpact_ros.core.fused import gaussian_fused
-from ttimpact_ros.core.pipeline_bench import pipeline_fps
+from ttimpact_ros.core.pipeline_bench import STAGE_PARTS, pipeline_fps
 from ttimpact_ros.core.stimuli import drift, natural_texture
 
 DT = 0.01
@@ -164,6 +164,19 @@ def test_backend_survives_reset_and_reaches_chunked_children(
 def test_bench_reports_its_backend() -> None:
     report = pipeline_fps(algorithms=(1,), batches=(1,), seconds=0.03, backend="numpy")
     assert report["backend"] == "numpy" and report["algorithms"]["1"]["single"] > 0
+
+
+def test_bench_reports_frames_per_second_per_stage() -> None:
+    report = pipeline_fps(algorithms=(1, 4), batches=(1,), seconds=0.06)
+    stages = report["stages_single"]
+    assert list(stages) == ["1", "4"]
+    assert tuple(stages["4"]) == STAGE_PARTS == (
+        "photoreceptor", "lamina", "emd", "mli", "lptc", "receptive_fields", "other",
+        "readout")
+    assert all(isinstance(v, float) and v > 0 for v in stages["4"].values()), stages["4"]
+    # #1 switches the photoreceptor and the lamina off: no figure for them
+    assert stages["1"]["photoreceptor"] is None and stages["1"]["lamina"] is None
+    assert all(stages["1"][k] > 0 for k in STAGE_PARTS if k not in ("photoreceptor", "lamina"))
 
 
 def test_numpy_fallback_without_numba() -> None:

@@ -1,7 +1,8 @@
 """``ttimpact bench``: print throughput/latency figures as JSON (benchmarks, not tests).
 
 Suites: ``core`` (pipeline frames/s per algorithm, single stream and batches, with OpenCV DIS
-optical flow as reference), ``optics`` (annular unwrap ms/frame), ``sim`` (render frames/s),
+optical flow as reference, and per stage of the single-stream step, also printed as one line
+per algorithm on stderr), ``optics`` (annular unwrap ms/frame), ``sim`` (render frames/s),
 ``nodes`` (end-to-end ROS latency), ``soak`` (``--minutes M`` of a 100 Hz full-resolution
 stream through the processor across processes, default an hour: drops, latency, resident
 memory growth), ``tuning`` (fitness evaluations per hour, local vs Ray).
@@ -144,7 +145,18 @@ def _run_suites(names: list[str], args: argparse.Namespace) -> dict[str, Any]:
             kwargs["log"] = lambda line: print(line, file=sys.stderr, flush=True)
         print(f"ttimpact bench: running {name} ...", file=sys.stderr, flush=True)
         report[name] = fn(**kwargs)
+        for line in stage_lines(report[name]):
+            print(f"ttimpact bench: {line}", file=sys.stderr, flush=True)
     return report
+
+
+def stage_lines(suite_report: Any) -> list[str]:
+    """One line per algorithm of a core report's ``stages_single`` (frames/s each part of a
+    single-stream step alone would allow; ``off``: switched off), for the terminal."""
+    stages = suite_report.get("stages_single") if isinstance(suite_report, dict) else None
+    return [f"#{alg} single, frames/s per stage: " + " | ".join(
+        f"{k} {'off' if v is None else f'{v:,.0f}'}" for k, v in parts.items())
+        for alg, parts in (stages or {}).items()]
 
 
 def _check(report: dict[str, Any], args: argparse.Namespace) -> int:

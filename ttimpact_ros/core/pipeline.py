@@ -34,7 +34,7 @@ MIN_DT_S: float = 1e-5
 #: Large batches run as independent chunks of this many streams, so the arrays a step passes
 #: over stay in the CPU cache (the fused kernels made a step ~25 passes, but they are still
 #: memory-bound; 12-48 measure alike on the 2 MB-L2 development machine).
-BATCH_CHUNK: int = 24
+BATCH_CHUNK: int = 32
 #: Smallest working image (rows, cols): the EMD and eq. 10-12 need 3 x 3 neighbourhoods.
 MIN_SHAPE: tuple[int, int] = (3, 8)
 
@@ -306,10 +306,13 @@ class Pipeline:
         values = self._means(lptc)
         scalar = lptc.ndim == 2
         names = [rf.name for rf in self._rfs]
-        rf_values = {n: (float(values[i]) if scalar else values[i]) for i, n in enumerate(names)}
-        flows = {n: ((float(flow[0, i]), float(flow[1, i])) if scalar else
-                     (flow[0, i].astype(np.float64), flow[1, i].astype(np.float64)))
-                 for i, n in enumerate(names)}
+        if scalar:       # Python floats of the same values, converted in one call each
+            rf_values = dict(zip(names, values.tolist()))
+            flows = dict(zip(names, zip(*flow.tolist())))
+        else:
+            rf_values = {n: values[i] for i, n in enumerate(names)}
+            flows = {n: (flow[0, i].astype(np.float64), flow[1, i].astype(np.float64))
+                     for i, n in enumerate(names)}
         return PipelineOutput(lptc=lptc, receptive_fields=rf_values, stages=out, flow=flows,
                               photoreceptor=pr if scalar else None, shift_cols=shift)
 

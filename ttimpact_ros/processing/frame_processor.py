@@ -201,6 +201,8 @@ class FrameProcessor:
         self.handled: Counter[str] = Counter()
         self.clipped = 0
         self.events: list[tuple[str, str]] = []
+        self._plan_key: tuple[tuple[BaseReceptiveField, ...], float] | None = None
+        self._plan: list[tuple[int, str, float, float, bool, float]] = []
 
     # -- warm start and live parameter changes --------------------------------------------
     @staticmethod
@@ -485,26 +487,39 @@ class FrameProcessor:
         start = self._stream_start if self._stream_start is not None else stamp
         running_s = stamp - start  # a stream may start at stamp 0.0
         estimates = []
-        gap = float(self.settings.min_flow_angle_deg)
-        for j, rf in enumerate(self.receptive_fields):
+        for j, name, azimuth, elevation, no_flow, expected in self._field_plan():
             energy = self.readout.value(j)
-            direction = flow_direction_deg(*out.flow[rf.name])
-            if field_in_flow_gap(rf, gap):
+            direction = flow_direction_deg(*out.flow[name])
+            if no_flow:
                 # no translational flow to measure there (estimation module docstring)
                 tti, conf, level, agree = math.nan, 0.0, LEVEL_UNKNOWN, math.nan
             else:
-                agree = direction_agreement(direction, _expected_direction(rf))
+                agree = direction_agreement(direction, expected)
                 est = self.readout.estimate(j, running_s, agree)
                 tti, conf, level = est.time_to_impact_s, est.confidence, est.level
             estimates.append({
-                "receptive_field": rf.name, "azimuth_deg": float(rf.azimuth_deg),
-                "elevation_deg": float(rf.elevation_deg),
+                "receptive_field": name, "azimuth_deg": azimuth, "elevation_deg": elevation,
                 "time_to_impact_s": float(tti),
                 "motion_energy": energy if math.isfinite(energy) else math.nan,
                 "confidence": float(conf), "level": int(level),
                 "flow_direction_deg": direction, "direction_agreement": agree})
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
+
+
+    def _field_plan(self) -> list[tuple[int, str, float, float, bool, float]]:
+        """Per receptive field what a frame's estimate takes from the field alone: its index,
+        name, direction, whether it lies in the flow gap (``min_flow_angle_deg``) and the
+        flow direction translation gives there; built again when the fields or the gap
+        change."""
+        key = (tuple(self.receptive_fields), float(self.settings.min_flow_angle_deg))
+        if self._plan_key != key:
+            rfs, gap = key
+            self._plan = [(j, rf.name, float(rf.azimuth_deg), float(rf.elevation_deg),
+                           field_in_flow_gap(rf, gap), _expected_direction(rf))
+                          for j, rf in enumerate(rfs)]
+            self._plan_key = key
+        return self._plan
 
 
 def _expected_direction(rf: BaseReceptiveField) -> float:

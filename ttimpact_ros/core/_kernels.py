@@ -338,6 +338,35 @@ def naka_rushton(x, sn, code, exponent):
 
 
 @_jit(**_OPTS)
+def lowpass_abs(x, s, a, init, out):
+    """The low-pass ``s += a * (x - s)`` (``s = x`` on init) and ``out = |s|``: the base of
+    an adaptation gain whose general-exponent pow numpy takes next (:func:`gain_of_pow`)."""
+    for i in range(x.size):
+        if init:
+            s[i] = x[i]
+        else:
+            s[i] += a * (x[i] - s[i])
+        out[i] = abs(s[i])
+
+
+@_jit(**_OPTS)
+def gain_of_pow(p, sn, r):
+    """From ``p = |LPF(m)|^n``: the gain ``p = s^n / (p + s^n)`` in place and ``r *= p``
+    (``filters.naka_rushton_gain`` and the product, in its order)."""
+    for i in range(p.size):
+        g = sn / (p[i] + sn)
+        p[i] = g
+        r[i] = r[i] * g
+
+
+@_jit(**_OPTS)
+def naka_rushton_of_pow(p, sn, x):
+    """From ``p = |x|^n``: ``x = p / (p + s^n)`` (``filters.naka_rushton``, in its order)."""
+    for i in range(p.size):
+        x[i] = p[i] / (p[i] + sn)
+
+
+@_jit(**_OPTS)
 def pad_for_blur(x, radius, wrap, p):
     """Copy each image of ``x`` into ``p`` (``(B, rows + 2 radius, cols + 2 lo)``, ``lo =
     radius`` when wrapping, else 0) with ``lo`` wrapped columns either side and ``radius``

@@ -26,8 +26,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from . import _kernels
 from .emd import EMD, KERNEL_X, KERNEL_Y
-from .filters import (DTYPE, LowPass, gaussian_kernel, lowpass_coefficient, naka_rushton,
-                      naka_rushton_gain, tau_from_cutoff)
+from .filters import DTYPE, LowPass, gaussian_kernel, lowpass_coefficient, tau_from_cutoff
 from .lamina import Lamina
 from .lptc import LPTC
 from .mli import LCF_ORDINAL_WEIGHT, MLI, neighbour_counts, optical_scaling
@@ -303,8 +302,9 @@ class FusedMLI(MLI):
             norm = None if mode == "source" else (1.0 if mode == "none" else luminance)
             if norm is None:
                 norm = np.mean(np.abs(src), axis=(-2, -1))
-            norm = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(norm, dtype=DTYPE).reshape(-1), (src.shape[0],)))
+            norm = np.asarray(norm, dtype=DTYPE).reshape(-1)
+            if norm.size != src.shape[0]:       # one normaliser for every image
+                norm = np.ascontiguousarray(np.broadcast_to(norm, (src.shape[0],)))
             lcf = np.empty_like(src)
             _kernels.local_contrast(src, neighbour_counts(n_rows, n_cols, wrap), norm, wrap,
                                     DTYPE(LCF_ORDINAL_WEIGHT), lcf)
@@ -326,7 +326,9 @@ class FusedMLI(MLI):
             if code == _kernels.POW_GENERAL:
                 # a general exponent needs a transcendental pow: numpy's float32 pow is SIMD,
                 # numba's scalar powf several times slower (tuned exponents land here)
-                flat[:] = naka_rushton(flat, params["nl_semisat"], n)
+                p = np.abs(flat, dtype=DTYPE)
+                np.power(p, DTYPE(n), out=p)
+                _kernels.naka_rushton_of_pow(p, DTYPE(abs(params["nl_semisat"]) ** n), flat)
             else:
                 _kernels.naka_rushton(flat, DTYPE(abs(params["nl_semisat"]) ** n), code,
                                       DTYPE(n))
@@ -338,14 +340,16 @@ class FusedMLI(MLI):
         """Advance an adaptation low-pass by ``m``, return its gain ``1 - NR`` and apply it
         to the flat magnitude ``r`` in place."""
         code = _kernels.pow_code(exponent)
-        if code == _kernels.POW_GENERAL:
-            # the low-pass stays fused; the pow goes to numpy's SIMD float32 pow (see above)
-            state = lp.step(m, dt, tau_from_cutoff(cutoff_hz))
-            gain = naka_rushton_gain(state, semisat, exponent)
-            r *= gain.reshape(-1)
-            return gain
         s, a, init = lp.fused_state(m.shape, dt, tau_from_cutoff(cutoff_hz))
         gain = np.empty_like(m)
+        if code == _kernels.POW_GENERAL:
+            # the low-pass and |.| fused, the pow in numpy's SIMD float32 pow (see above),
+            # then the gain and the product fused: the numbers of naka_rushton_gain
+            g = gain.reshape(-1)
+            _kernels.lowpass_abs(m.reshape(-1), s.reshape(-1), a, init, g)
+            np.power(g, DTYPE(exponent), out=g)
+            _kernels.gain_of_pow(g, DTYPE(semisat ** exponent), r)
+            return gain
         _kernels.adapt_gain(m.reshape(-1), s.reshape(-1), a, init, DTYPE(semisat ** exponent),
                             code, DTYPE(exponent), r, gain.reshape(-1))
         return gain

@@ -113,6 +113,27 @@ def test_heading_and_tail_never_report_seconds() -> None:
     assert by["front"]["confidence"] == 0.0
 
 
+def test_a_live_flow_gap_change_reaches_the_next_frame() -> None:
+    """The processor takes each field's flow-gap flag once per field set and gap: a live
+    ``min_flow_angle_deg`` (or field) change is in force from the next frame."""
+    specs = ["ahead:25:0:2:8", "left:90:0:2:8"]
+    tex = MovingTexture(120, 0.3, 0.3)
+    fp = FrameProcessor(processor_values({**CURVE, "receptive_fields": specs}, algorithm=4))
+
+    def ahead(k: int) -> dict:
+        return {e["receptive_field"]: e for e in fp.process(k * 0.01, tex.mono16(k))
+                .estimates}["ahead"]
+
+    for k in range(100):
+        e = ahead(k)
+    assert math.isnan(e["time_to_impact_s"]) and e["level"] == LEVEL_UNKNOWN
+    fp.apply({"min_flow_angle_deg": 20.0})
+    e = ahead(100)
+    assert math.isfinite(e["time_to_impact_s"]) and math.isfinite(e["direction_agreement"])
+    fp.apply({"min_flow_angle_deg": 30.0})
+    assert math.isnan(ahead(101)["time_to_impact_s"])
+
+
 def test_a_looming_field_is_exempt_from_the_heading_rule() -> None:
     """Kind ``looming``: the same window, never blanked at the heading, and its confidence
     not weighted by the (cancelling) mean flow direction."""

@@ -8,10 +8,16 @@ float32, C-contiguous) and compute the same expressions in the same order (no fa
 FMA contraction or reassociation), so they agree with the numpy path to float32 rounding --
 on the development machine bit for bit (``test/test_core_fast.py`` checks rtol 1e-5).
 
-* Spatial Gaussians stay in OpenCV (``fused.gaussian_fused``): the pipeline's cascaded
-  high-passes (``x - g LPF(x)``, ``y - w G(y)``, ``x - G(x)``) cancel most of their input, so a
-  blur that differs from OpenCV's only by rounding still moves the LPTC output by up to ~5e-4
-  (relative) in the first frames; the kernels here are exact copies instead.
+* Spatial Gaussians must be OpenCV's to the bit: the pipeline's cascaded high-passes
+  (``x - g LPF(x)``, ``y - w G(y)``, ``x - G(x)``) cancel most of their input, so a blur that
+  differs from OpenCV's only by rounding still moves the LPTC output by up to ~5e-4
+  (relative) in the first frames. :func:`separable_blur` reproduces the arithmetic of
+  OpenCV's ``sepFilter2D`` (where its loops fuse multiply-adds and where not, by the
+  ``llvm.fma`` intrinsic :func:`_fma`), and ``fused.gaussian_fused`` uses it for a
+  geometry only once a probe matched OpenCV to the bit on this machine, else OpenCV. The
+  readout's scipy prefilter has its copy the same way (:func:`scipy_gaussian_panorama`).
+* Receptive-field means sum in numpy's pairwise order (:func:`field_means`), so they are
+  ``np.mean``'s to the bit.
 
 * numba is optional: :data:`AVAILABLE` says whether it is installed. Which backend a
   pipeline runs is chosen once, when it is built (:func:`ttimpact_ros.core.backend.resolve_backend`:

@@ -5,9 +5,10 @@ A step of algorithm #4 in the reference is ~100 array passes, each bound by memo
 and call overhead rather than arithmetic; these stages fuse the elementwise work of each
 stage into a few passes over the batch and compute the same expressions in the same order,
 so they agree with the reference to float32 rounding (``test/test_core_fast.py``). The
-spatial Gaussians stay in OpenCV (:func:`gaussian_fused`, bit-identical to
-:func:`~ttimpact_ros.core.filters.spatial_gaussian`), and transcendental ``pow`` with a
-general exponent stays in numpy (its float32 ``pow`` is SIMD; see :mod:`._kernels`).
+spatial Gaussians are bit-identical to :func:`~ttimpact_ros.core.filters.spatial_gaussian`
+(:func:`gaussian_fused`: a numba copy of OpenCV's arithmetic where a probe proved it equal,
+else OpenCV), and transcendental ``pow`` with a general exponent stays in numpy (its float32
+``pow`` is SIMD; see :mod:`._kernels`).
 
 Which class implements which stage for which backend is said in one place,
 :data:`ttimpact_ros.core.backend.BACKENDS`; a :class:`~ttimpact_ros.core.pipeline.Pipeline`

@@ -497,15 +497,16 @@ def separable_blur(x, k, wrap, out):
     ew = w + 2 * r
     row_fma = min(max((w // 4) * 4 - lo, 0), nc)
     col_fma = min(max((w // 8) * 8 - lo, 0), nc)
-    # the source column of each tap position (the padded row, extended by replication)
-    src = np.empty(ew, dtype=np.intp)
-    for e in range(ew):
-        q = min(max(e - r, 0), w - 1)
-        src[e] = (q - lo) % nc if wrap else q
+    # the source column of each tap position (the padded row, extended by replication),
+    # needed only when the wrap is wider than the image (integer modulo is slow)
+    src = np.empty(ew if lo > nc else 0, dtype=np.intp)
+    for e in range(src.size):
+        src[e] = (min(max(e - r, 0), w - 1) - lo) % nc
     ext = np.empty(nr * ew, dtype=np.float32)
-    tmp = np.empty(nr * ew, dtype=np.float32)
+    tmp = np.empty((nr + 2 * r) * ew, dtype=np.float32)     # r replicated rows either side
     acc = np.empty(nr * ew, dtype=np.float32)
     n_flat = (nr - 1) * ew + nc
+    base = r * ew
     for b in range(nb):
         for i in range(nr):
             row = x[b, i]
@@ -523,14 +524,22 @@ def separable_blur(x, k, wrap, out):
             else:
                 for e in range(ew):
                     dst[e] = row[src[e]]
-        _blur_rows(ext, k, lo, n_flat, tmp)
+        _blur_rows(ext, k, lo, n_flat, tmp[base:])
         for i in range(nr):
             for j in range(row_fma, nc):
-                _blur_row_tail(ext, k, i * ew + j + lo, tmp, i * ew + j)
-        _blur_columns(tmp, k, nr, ew, n_flat, acc)
+                _blur_row_tail(ext, k, i * ew + j + lo, tmp, base + i * ew + j)
+        first = tmp[base:base + nc]
+        last = tmp[base + (nr - 1) * ew:base + (nr - 1) * ew + nc]
+        for e in range(r):
+            top = tmp[e * ew:e * ew + nc]
+            bottom = tmp[base + (nr + e) * ew:base + (nr + e) * ew + nc]
+            for j in range(nc):
+                top[j] = first[j]
+                bottom[j] = last[j]
+        _blur_columns(tmp, k, ew, n_flat, acc)
         for i in range(nr):
             for j in range(col_fma, nc):
-                _blur_column_tail(tmp, k, i, j, nr, ew, acc)
+                _blur_column_tail(tmp, k, base + i * ew + j, ew, acc, i * ew + j)
             res = out[b, i]
             a = acc[i * ew:i * ew + nc]
             for j in range(nc):
@@ -547,7 +556,22 @@ def _blur_rows(ext, k, lo, n, tmp):
     for p in range(n):
         dst[p] = e[p] * k0
     t = 1
-    while t + 4 <= k.size:           # four taps a pass (in tap order): fewer passes over dst
+    while t + 8 <= k.size:           # eight taps a pass (in tap order): fewer passes over dst
+        k1, k2, k3, k4 = k[t], k[t + 1], k[t + 2], k[t + 3]
+        k5, k6, k7, k8 = k[t + 4], k[t + 5], k[t + 6], k[t + 7]
+        e1 = ext[lo + t:lo + t + n]
+        e2 = ext[lo + t + 1:lo + t + 1 + n]
+        e3 = ext[lo + t + 2:lo + t + 2 + n]
+        e4 = ext[lo + t + 3:lo + t + 3 + n]
+        e5 = ext[lo + t + 4:lo + t + 4 + n]
+        e6 = ext[lo + t + 5:lo + t + 5 + n]
+        e7 = ext[lo + t + 6:lo + t + 6 + n]
+        e8 = ext[lo + t + 7:lo + t + 7 + n]
+        for p in range(n):
+            v = _fma(e4[p], k4, _fma(e3[p], k3, _fma(e2[p], k2, _fma(e1[p], k1, dst[p]))))
+            dst[p] = _fma(e8[p], k8, _fma(e7[p], k7, _fma(e6[p], k6, _fma(e5[p], k5, v))))
+        t += 8
+    while t + 4 <= k.size:
         k1, k2, k3, k4 = k[t], k[t + 1], k[t + 2], k[t + 3]
         e1 = ext[lo + t:lo + t + n]
         e2 = ext[lo + t + 1:lo + t + 1 + n]
@@ -582,76 +606,51 @@ def _blur_row_tail(ext, k, e0, tmp, p):
 
 
 @_jit(inline="always", **_OPTS)
-def _blur_columns(tmp, k, nr, ew, n, acc):
-    """The column pass, every tap fused: rows away from the edges in one flat loop per tap,
-    the edge rows (which replicate the first or last row) one by one."""
+def _blur_columns(tmp, k, ew, n, acc):
+    """The column pass, every tap fused, as flat loops over all rows: ``tmp`` holds the
+    row-blurred image from its row ``r`` on, with ``r`` copies of the first row above and of
+    the last row below (the replicated border), so no row needs its own case."""
     r = k.size // 2
     kc = k[r]
     zero = np.float32(0.0)
+    base = r * ew
     dst = acc[:n]
-    c = tmp[:n]
+    c = tmp[base:base + n]
     for p in range(n):
         dst[p] = c[p] * kc + zero
-    # rows at least 2 from either edge: two taps a pass, the rest (and the last odd tap)
-    # one tap a pass with the replicated rows
     t = 1
-    while t + 2 <= r and 2 * (t + 1) < nr:
-        k1, k2 = k[r + t], k[r + t + 1]
-        p0, p1 = (t + 1) * ew, min((nr - t - 1) * ew, n)
-        d1, d2 = t * ew, (t + 1) * ew
-        a = acc[p0:p1]
-        u1, v1 = tmp[p0 + d1:p1 + d1], tmp[p0 - d1:p1 - d1]
-        u2, v2 = tmp[p0 + d2:p1 + d2], tmp[p0 - d2:p1 - d2]
-        for p in range(p1 - p0):
-            a[p] = _fma(u2[p] + v2[p], k2, _fma(u1[p] + v1[p], k1, a[p]))
-        for i in range(nr):
-            if t + 1 <= i < nr - t - 1:
-                continue
-            for tt in (t, t + 1):
-                _blur_column_row(tmp, k, i, tt, nr, ew, n, acc)
-        t += 2
+    while t + 4 <= r + 1:            # four taps a pass, in tap order
+        k1, k2, k3, k4 = k[r + t], k[r + t + 1], k[r + t + 2], k[r + t + 3]
+        u1 = tmp[base + t * ew:base + t * ew + n]
+        v1 = tmp[base - t * ew:base - t * ew + n]
+        u2 = tmp[base + (t + 1) * ew:base + (t + 1) * ew + n]
+        v2 = tmp[base - (t + 1) * ew:base - (t + 1) * ew + n]
+        u3 = tmp[base + (t + 2) * ew:base + (t + 2) * ew + n]
+        v3 = tmp[base - (t + 2) * ew:base - (t + 2) * ew + n]
+        u4 = tmp[base + (t + 3) * ew:base + (t + 3) * ew + n]
+        v4 = tmp[base - (t + 3) * ew:base - (t + 3) * ew + n]
+        for p in range(n):
+            v = _fma(u2[p] + v2[p], k2, _fma(u1[p] + v1[p], k1, dst[p]))
+            dst[p] = _fma(u4[p] + v4[p], k4, _fma(u3[p] + v3[p], k3, v))
+        t += 4
     while t <= r:
         kt = k[r + t]
-        d = t * ew
-        lo_row = min(t, nr)
-        hi_row = max(nr - t, lo_row)
-        p0, p1 = lo_row * ew, min(hi_row * ew, n)
-        if p1 > p0:
-            a = acc[p0:p1]
-            u = tmp[p0 + d:p1 + d]
-            v = tmp[p0 - d:p1 - d]
-            for p in range(p1 - p0):
-                a[p] = _fma(u[p] + v[p], kt, a[p])
-        for i in range(nr):
-            if lo_row <= i < hi_row:
-                continue
-            _blur_column_row(tmp, k, i, t, nr, ew, n, acc)
+        u = tmp[base + t * ew:base + t * ew + n]
+        v = tmp[base - t * ew:base - t * ew + n]
+        for p in range(n):
+            dst[p] = _fma(u[p] + v[p], kt, dst[p])
         t += 1
 
 
 @_jit(inline="always", **_OPTS)
-def _blur_column_row(tmp, k, i, t, nr, ew, n, acc):
-    """Tap ``t`` of the column pass for output row ``i`` alone (edge rows replicate)."""
+def _blur_column_tail(tmp, k, q, ew, acc, p):
+    """One output of the column pass in OpenCV's scalar tail (nothing fused), at ``tmp``
+    index ``q`` (the padded layout of :func:`_blur_columns`)."""
     r = k.size // 2
-    kt = k[r + t]
-    m = ew if i < nr - 1 else n - i * ew
-    up = min(i + t, nr - 1) * ew
-    dn = max(i - t, 0) * ew
-    a = acc[i * ew:i * ew + m]
-    u = tmp[up:up + m]
-    v = tmp[dn:dn + m]
-    for j in range(m):
-        a[j] = _fma(u[j] + v[j], kt, a[j])
-
-
-@_jit(inline="always", **_OPTS)
-def _blur_column_tail(tmp, k, i, j, nr, ew, acc):
-    """One output of the column pass in OpenCV's scalar tail (nothing fused)."""
-    r = k.size // 2
-    s = tmp[i * ew + j] * k[r] + np.float32(0.0)
+    s = tmp[q] * k[r] + np.float32(0.0)
     for t in range(1, r + 1):
-        s = s + (tmp[min(i + t, nr - 1) * ew + j] + tmp[max(i - t, 0) * ew + j]) * k[r + t]
-    acc[i * ew + j] = s
+        s = s + (tmp[q + t * ew] + tmp[q - t * ew]) * k[r + t]
+    acc[p] = s
 
 
 @_jit(**_OPTS)

@@ -75,7 +75,7 @@ _BLUR_MATCHES: dict[tuple[float, int, int, bool], bool] = {}
 
 def _kernel_blur_matches(fwhm_px: float, rows: int, cols: int, wrap: bool) -> bool:
     """Whether the numba blur gives :func:`_opencv_blur`'s result to the bit for this kernel
-    and image geometry, tested once on a random probe (then remembered). OpenCV's float
+    and image geometry, tested once on random probes (then remembered). OpenCV's float
     filter has no data-dependent branches, so agreement on one image of a geometry is
     agreement on all of them; what can differ is the arithmetic OpenCV's CPU dispatch chose
     (fused multiply-adds or not, the vector width; kernels of 5 taps or fewer take other
@@ -83,19 +83,29 @@ def _kernel_blur_matches(fwhm_px: float, rows: int, cols: int, wrap: bool) -> bo
     key = (float(fwhm_px), int(rows), int(cols), bool(wrap))
     ok = _BLUR_MATCHES.get(key)
     if ok is None:
-        rng = np.random.default_rng(0)
-        k = gaussian_kernel(float(fwhm_px))
-        ok = True
-        # the geometry itself, and a tall image of its width: the arithmetic of a column
-        # depends on where it sits in the row, and a fused and an unfused multiply-add round
-        # alike most of the time, so a column needs many rows to tell them apart
-        for n_rows in (rows, PROBE_ROWS):
-            probe = rng.uniform(-1.0, 1.0, (1, n_rows, cols)).astype(DTYPE)
+        k, k1 = gaussian_kernel(float(fwhm_px)), _kernel_1d(float(fwhm_px))
+
+        def fast(probe: np.ndarray) -> np.ndarray:
             got = np.empty_like(probe)
-            _kernels.separable_blur(probe, _kernel_1d(float(fwhm_px)), bool(wrap), got)
-            ok = ok and bool(np.array_equal(got, _opencv_blur(probe, k, wrap)))
-        _BLUR_MATCHES[key] = ok
+            _kernels.separable_blur(probe, k1, bool(wrap), got)
+            return got
+
+        ok = _BLUR_MATCHES[key] = _matches_on_probes(
+            [(1, rows, cols), (1, PROBE_ROWS, cols)], fast, lambda x: _opencv_blur(x, k, wrap))
     return ok
+
+
+def _matches_on_probes(shapes: list[tuple[int, ...]], fast: Any, reference: Any) -> bool:
+    """Whether ``fast`` gives ``reference``'s float32 result to the bit on a random image of
+    each shape in [-1, 1]. The shapes are the geometry itself and a tall image of its width:
+    where the arithmetic differs by a fused multiply-add, most pixels still round alike, so
+    telling them apart takes many rows."""
+    rng = np.random.default_rng(0)
+    for shape in shapes:
+        probe = rng.uniform(-1.0, 1.0, shape).astype(DTYPE)
+        if not np.array_equal(fast(probe), reference(probe)):
+            return False
+    return True
 
 
 def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
@@ -148,13 +158,16 @@ def _opencv_blur(x3: np.ndarray, k: np.ndarray, wrap: bool) -> np.ndarray:
         out.reshape(n, rows + 2 * radius, width)[:, radius:radius + rows, lo:lo + cols])
 
 
+@lru_cache(maxsize=16)
 def scipy_weights(sigma: float) -> np.ndarray:
     """The weights ``scipy.ndimage.gaussian_filter1d`` correlates with (float64, reversed as
-    it passes them; ``truncate`` 4)."""
+    it passes them; ``truncate`` 4; read-only)."""
     radius = int(4.0 * float(sigma) + 0.5)
     x = np.arange(-radius, radius + 1)
     phi = np.exp(-0.5 / (float(sigma) * float(sigma)) * x ** 2)
-    return np.ascontiguousarray((phi / phi.sum())[::-1])
+    out = np.ascontiguousarray((phi / phi.sum())[::-1])
+    out.setflags(write=False)
+    return out
 
 
 #: (sigma, rows, cols) -> whether :func:`~._kernels.scipy_gaussian_panorama` computes scipy's
@@ -175,27 +188,19 @@ def panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
     scipy itself."""
     rows, cols = img.shape
     key = (float(sigma), rows, cols)
-    ok = _SCIPY_MATCHES.get(key) if _kernels.AVAILABLE else False
+    ok = _SCIPY_MATCHES.get(key) if _kernels.AVAILABLE and img.dtype == DTYPE else False
     if ok is None:
-        rng = np.random.default_rng(0)
-        ok = True
-        for n_rows in (rows, PROBE_ROWS):
-            probe = rng.uniform(-1.0, 1.0, (n_rows, cols)).astype(DTYPE)
-            got = np.empty_like(probe)
-            _kernels.scipy_gaussian_panorama(probe, scipy_weights(sigma), got)
-            ok = ok and bool(np.array_equal(got, _scipy_panorama_blur(probe, sigma)))
-        _SCIPY_MATCHES[key] = ok
-    if not ok:
-        return _scipy_panorama_blur(img, sigma)
-    out = np.empty((rows, cols), dtype=DTYPE)
+        ok = _SCIPY_MATCHES[key] = _matches_on_probes(
+            [(rows, cols), (PROBE_ROWS, cols)], lambda x: _kernel_panorama_blur(x, sigma),
+            lambda x: _scipy_panorama_blur(x, sigma))
+    return _kernel_panorama_blur(img, sigma) if ok else _scipy_panorama_blur(img, sigma)
+
+
+def _kernel_panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    out = np.empty(img.shape, dtype=DTYPE)
     _kernels.scipy_gaussian_panorama(np.ascontiguousarray(img, dtype=DTYPE),
-                                     _scipy_weights_cached(float(sigma)), out)
+                                     scipy_weights(float(sigma)), out)
     return out
-
-
-@lru_cache(maxsize=16)
-def _scipy_weights_cached(sigma: float) -> np.ndarray:
-    return scipy_weights(sigma)
 
 
 class FusedPhotoreceptor(Photoreceptor):

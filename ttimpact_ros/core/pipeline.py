@@ -33,7 +33,8 @@ MAX_DT_S: float = 10.0
 MIN_DT_S: float = 1e-5
 #: Large batches run as independent chunks of this many streams, so the arrays a step passes
 #: over stay in the CPU cache (the fused kernels made a step ~25 passes, but they are still
-#: memory-bound; 12-48 measure alike on the 2 MB-L2 development machine).
+#: memory-bound; 16-32 measure alike on the 2 MB-L2 development machine, and 32 keeps a
+#: batch of 32 in one chunk).
 BATCH_CHUNK: int = 32
 #: Smallest working image (rows, cols): the EMD and eq. 10-12 need 3 x 3 neighbourhoods.
 MIN_SHAPE: tuple[int, int] = (3, 8)

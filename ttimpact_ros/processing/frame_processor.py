@@ -506,7 +506,6 @@ class FrameProcessor:
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
 
-
     def _field_plan(self) -> list[tuple[int, str, float, float, bool, float]]:
         """Per receptive field what a frame's estimate takes from the field alone: its index,
         name, direction, whether it lies in the flow gap (``min_flow_angle_deg``) and the

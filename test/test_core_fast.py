@@ -8,13 +8,15 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter1d
 
 from ttimpact_ros.core import Pipeline, _kernels
+from ttimpact_ros.core import fused as fused_mod
 from ttimpact_ros.core import pipeline as pipeline_mod
 from ttimpact_ros.core.backend import BACKENDS, ENV_NUMBA, resolve_backend
 from ttimpact_ros.core.filters import spatial_gaussian
 from ttimpact_ros.core.fused import gaussian_fused
-from ttimpact_ros.core.pipeline_bench import pipeline_fps
+from ttimpact_ros.core.pipeline_bench import STAGE_PARTS, pipeline_fps
 from ttimpact_ros.core.stimuli import drift, natural_texture
 
 DT = 0.01
@@ -86,6 +88,36 @@ def test_gaussian_fused_is_bit_identical_to_spatial_gaussian(fwhm: float, wrap: 
 
 
 @needs_numba
+@pytest.mark.parametrize("shape", [(1, 36, 180), (3, 36, 180), (2, 9, 30), (1, 36, 183)])
+@pytest.mark.parametrize("wrap", [True, False])
+def test_kernel_blur_where_it_is_used_is_opencvs_to_the_bit(shape: tuple, wrap: bool) -> None:
+    # the numba blur is used for a geometry only after a probe matched OpenCV; on other
+    # images of that geometry (other values, other signs, a batch) it matches as well
+    rng = np.random.default_rng(11)
+    for fwhm in (1.0, 1.7, 2.76, 3.5, 4.24, 6.22, 12.0):
+        x = (rng.standard_normal(shape) * 3.0).astype(np.float32)
+        ref = spatial_gaussian(x, fwhm, wrap=wrap)
+        if fused_mod._kernel_blur_matches(fwhm, shape[1], shape[2], wrap):
+            out = np.empty_like(x)
+            _kernels.separable_blur(x, fused_mod._kernel_1d(fwhm), wrap, out)
+            np.testing.assert_array_equal(out, ref)
+        np.testing.assert_array_equal(gaussian_fused(x, fwhm, wrap), ref)
+
+
+@pytest.mark.parametrize("shape", [(36, 180), (9, 30), (40, 7)])
+def test_panorama_blur_is_scipys_to_the_bit(shape: tuple) -> None:
+    # the interpolation readout's prefilter: scipy along the columns (wrap), then the rows
+    rng = np.random.default_rng(2)
+    for sigma in (0.5, 1.0, 1.6, 3.0):
+        x = (rng.standard_normal(shape) * 2.0).astype(np.float32)
+        ref = gaussian_filter1d(gaussian_filter1d(x, sigma, axis=1, mode="wrap"), sigma,
+                                axis=0, mode="nearest")
+        got = fused_mod.panorama_blur(x, sigma)
+        assert got.dtype == np.float32
+        np.testing.assert_array_equal(got, ref)
+
+
+@needs_numba
 def test_fused_batch_equals_loop_of_singles(frames: list[np.ndarray]) -> None:
     batched = _run("numba", 4, {}, frames, True)
     singles = [_run("numba", 4, {}, [g(f) for f in frames], False)
@@ -132,6 +164,19 @@ def test_backend_survives_reset_and_reaches_chunked_children(
 def test_bench_reports_its_backend() -> None:
     report = pipeline_fps(algorithms=(1,), batches=(1,), seconds=0.03, backend="numpy")
     assert report["backend"] == "numpy" and report["algorithms"]["1"]["single"] > 0
+
+
+def test_bench_reports_frames_per_second_per_stage() -> None:
+    report = pipeline_fps(algorithms=(1, 4), batches=(1,), seconds=0.06)
+    stages = report["stages_single"]
+    assert list(stages) == ["1", "4"]
+    assert tuple(stages["4"]) == STAGE_PARTS == (
+        "photoreceptor", "lamina", "emd", "mli", "lptc", "receptive_fields", "other",
+        "readout")
+    assert all(isinstance(v, float) and v > 0 for v in stages["4"].values()), stages["4"]
+    # #1 switches the photoreceptor and the lamina off: no figure for them
+    assert stages["1"]["photoreceptor"] is None and stages["1"]["lamina"] is None
+    assert all(stages["1"][k] > 0 for k in STAGE_PARTS if k not in ("photoreceptor", "lamina"))
 
 
 def test_numpy_fallback_without_numba() -> None:

@@ -8,10 +8,16 @@ float32, C-contiguous) and compute the same expressions in the same order (no fa
 FMA contraction or reassociation), so they agree with the numpy path to float32 rounding --
 on the development machine bit for bit (``test/test_core_fast.py`` checks rtol 1e-5).
 
-* Spatial Gaussians stay in OpenCV (``fused.gaussian_fused``): the pipeline's cascaded
-  high-passes (``x - g LPF(x)``, ``y - w G(y)``, ``x - G(x)``) cancel most of their input, so a
-  blur that differs from OpenCV's only by rounding still moves the LPTC output by up to ~5e-4
-  (relative) in the first frames; the kernels here are exact copies instead.
+* Spatial Gaussians must be OpenCV's to the bit: the pipeline's cascaded high-passes
+  (``x - g LPF(x)``, ``y - w G(y)``, ``x - G(x)``) cancel most of their input, so a blur that
+  differs from OpenCV's only by rounding still moves the LPTC output by up to ~5e-4
+  (relative) in the first frames. :func:`separable_blur` reproduces the arithmetic of
+  OpenCV's ``sepFilter2D`` (where its loops fuse multiply-adds and where not, by the
+  ``llvm.fma`` intrinsic :func:`_fma`), and ``fused.gaussian_fused`` uses it for a
+  geometry only once a probe matched OpenCV to the bit on this machine, else OpenCV. The
+  readout's scipy prefilter has its copy the same way (:func:`scipy_gaussian_panorama`).
+* Receptive-field means sum in numpy's pairwise order (:func:`field_means`), so they are
+  ``np.mean``'s to the bit.
 
 * numba is optional: :data:`AVAILABLE` says whether it is installed. Which backend a
   pipeline runs is chosen once, when it is built (:func:`ttimpact_ros.core.backend.resolve_backend`:
@@ -65,6 +71,31 @@ def _identity(**_kw):  # pragma: no cover - used only when numba is missing
 
 _jit = numba.njit if numba is not None else _identity
 _OPTS = dict(cache=True, nogil=True, error_model="numpy", boundscheck=False)
+
+
+if numba is not None:
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _fma(typingctx, a, b, c):  # pragma: no cover - compiled, not traced
+        """``a * b + c`` rounded once (``llvm.fma.f32``), as OpenCV's FMA loops compute it;
+        numba contracts nothing by itself (no fastmath), so a fused multiply-add is asked
+        for by name."""
+        sig = numba.types.float32(numba.types.float32, numba.types.float32,
+                                  numba.types.float32)
+
+        def codegen(context, builder, signature, args):
+            import llvmlite.ir as ir     # lazy: llvmlite comes with numba, needed only here
+            f32 = ir.FloatType()
+            fn = cgutils.get_or_insert_function(builder.module,
+                                                ir.FunctionType(f32, [f32, f32, f32]),
+                                                "llvm.fma.f32")
+            return builder.call(fn, args)
+        return sig, codegen
+else:  # pragma: no cover - the kernels then run as plain Python and are never used
+    def _fma(a, b, c):
+        return a * b + c
 
 
 @_jit(inline="always", **_OPTS)
@@ -313,6 +344,35 @@ def naka_rushton(x, sn, code, exponent):
 
 
 @_jit(**_OPTS)
+def lowpass_abs(x, s, a, init, out):
+    """The low-pass ``s += a * (x - s)`` (``s = x`` on init) and ``out = |s|``: the base of
+    an adaptation gain whose general-exponent pow numpy takes next (:func:`gain_of_pow`)."""
+    for i in range(x.size):
+        if init:
+            s[i] = x[i]
+        else:
+            s[i] += a * (x[i] - s[i])
+        out[i] = abs(s[i])
+
+
+@_jit(**_OPTS)
+def gain_of_pow(p, sn, r):
+    """From ``p = |LPF(m)|^n``: the gain ``p = s^n / (p + s^n)`` in place and ``r *= p``
+    (``filters.naka_rushton_gain`` and the product, in its order)."""
+    for i in range(p.size):
+        g = sn / (p[i] + sn)
+        p[i] = g
+        r[i] = r[i] * g
+
+
+@_jit(**_OPTS)
+def naka_rushton_of_pow(p, sn, x):
+    """From ``p = |x|^n``: ``x = p / (p + s^n)`` (``filters.naka_rushton``, in its order)."""
+    for i in range(p.size):
+        x[i] = p[i] / (p[i] + sn)
+
+
+@_jit(**_OPTS)
 def pad_for_blur(x, radius, wrap, p):
     """Copy each image of ``x`` into ``p`` (``(B, rows + 2 radius, cols + 2 lo)``, ``lo =
     radius`` when wrapping, else 0) with ``lo`` wrapped columns either side and ``radius``
@@ -329,6 +389,315 @@ def pad_for_blur(x, radius, wrap, p):
                 for j in range(lo):
                     p[b, pi, j] = x[b, i, (j - lo) % nc]
                     p[b, pi, lo + nc + j] = x[b, i, j % nc]
+
+
+@_jit(inline="always", **_OPTS)
+def _block_sum(x, row, idx, start, n):
+    """numpy's ``pairwise_sum`` of at most 128 terms (float64): below 8 one by one, else
+    eight running sums combined as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))``,
+    then the terms past the last multiple of 8."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += np.float64(x[row, idx[start + i]])
+        return res
+    r0 = np.float64(x[row, idx[start]])
+    r1 = np.float64(x[row, idx[start + 1]])
+    r2 = np.float64(x[row, idx[start + 2]])
+    r3 = np.float64(x[row, idx[start + 3]])
+    r4 = np.float64(x[row, idx[start + 4]])
+    r5 = np.float64(x[row, idx[start + 5]])
+    r6 = np.float64(x[row, idx[start + 6]])
+    r7 = np.float64(x[row, idx[start + 7]])
+    i = 8
+    while i < n - (n % 8):
+        k = start + i
+        r0 += np.float64(x[row, idx[k]])
+        r1 += np.float64(x[row, idx[k + 1]])
+        r2 += np.float64(x[row, idx[k + 2]])
+        r3 += np.float64(x[row, idx[k + 3]])
+        r4 += np.float64(x[row, idx[k + 4]])
+        r5 += np.float64(x[row, idx[k + 5]])
+        r6 += np.float64(x[row, idx[k + 6]])
+        r7 += np.float64(x[row, idx[k + 7]])
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += np.float64(x[row, idx[start + i]])
+        i += 1
+    return res
+
+
+@_jit(**_OPTS)
+def _pairwise_sum(x, row, idx, start, n):
+    """float64 sum of ``x[row, idx[start:start + n]]`` in numpy's pairwise order (the
+    ``pairwise_sum`` of ``np.add.reduce``): blocks of up to 128 terms (:func:`_block_sum`),
+    a longer run as the sum of its two halves, split at a multiple of 8 -- the recursion
+    walked with an explicit stack (IEEE addition commutes, so only the grouping matters)."""
+    if n <= 128:
+        return _block_sum(x, row, idx, start, n)
+    seg_start = np.empty(64, np.int64)
+    seg_n = np.empty(64, np.int64)
+    seg_done = np.empty(64, np.bool_)
+    vals = np.empty(64, np.float64)
+    top, nv = 1, 0
+    seg_start[0], seg_n[0], seg_done[0] = start, n, False
+    while top > 0:
+        top -= 1
+        s0, m, done = seg_start[top], seg_n[top], seg_done[top]
+        if m <= 128:
+            vals[nv] = _block_sum(x, row, idx, s0, m)
+            nv += 1
+        elif done:
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        else:
+            m2 = m // 2
+            m2 -= m2 % 8
+            seg_start[top], seg_n[top], seg_done[top] = s0, m, True
+            seg_start[top + 1], seg_n[top + 1], seg_done[top + 1] = s0 + m2, m - m2, False
+            seg_start[top + 2], seg_n[top + 2], seg_done[top + 2] = s0, m2, False
+            top += 3
+    return vals[0]
+
+
+@_jit(**_OPTS)
+def field_means(x, idx, offsets, out):
+    """Every receptive field's mean of every map in one pass: ``x`` is ``(maps, pixels)``,
+    field ``f`` reads the flat pixels ``idx[offsets[f]:offsets[f + 1]]``; ``out[f, m]`` is
+    the float64 mean, numpy's ``x[m, idx[...]].mean(dtype=float64)`` to the bit."""
+    for f in range(offsets.size - 1):
+        start = offsets[f]
+        n = offsets[f + 1] - start
+        for m in range(x.shape[0]):
+            out[f, m] = _pairwise_sum(x, m, idx, start, n) / n
+
+
+@_jit(**_OPTS)
+def separable_blur(x, k, wrap, out):
+    """The spatial Gaussian of each image of ``x`` (``(B, rows, cols)``) with the symmetric
+    1-D kernel ``k``, in the arithmetic of OpenCV's ``sepFilter2D`` (CV_32F) on the image
+    padded by ``len(k) // 2`` wrapped columns when ``wrap``, rows and the padded columns
+    replicating their edge: rows first, ``s = x_0 k_0``, then ``s += x_t k_t`` in kernel
+    order; columns ``s = x_c k_c + 0``, then ``s += (x_{+t} + x_{-t}) k_t``. OpenCV's vector
+    loops fuse each multiply-add (FMA) over the first multiple of 4 (rows) or 8 (columns)
+    of the padded width; its tail loops do not, but for the last taps of a row
+    (:func:`_blur_row_tail`); so do these. Whether this is OpenCV's result
+    to the bit depends on the CPU OpenCV dispatched to, which
+    :func:`ttimpact_ros.core.fused.gaussian_fused` checks once per geometry.
+
+    Both passes run as flat loops over all rows (rows ``E`` apart, the extended width), so
+    they vectorise without per-row remainders; the few tail columns are then recomputed
+    without fusing."""
+    nb, nr, nc = x.shape
+    nk = k.size
+    r = nk // 2
+    lo = r if wrap else 0
+    w = nc + 2 * lo
+    ew = w + 2 * r
+    row_fma = min(max((w // 4) * 4 - lo, 0), nc)
+    col_fma = min(max((w // 8) * 8 - lo, 0), nc)
+    # the source column of each tap position (the padded row, extended by replication),
+    # needed only when the wrap is wider than the image (integer modulo is slow)
+    src = np.empty(ew if lo > nc else 0, dtype=np.intp)
+    for e in range(src.size):
+        src[e] = (min(max(e - r, 0), w - 1) - lo) % nc
+    ext = np.empty(nr * ew, dtype=np.float32)
+    tmp = np.empty((nr + 2 * r) * ew, dtype=np.float32)     # r replicated rows either side
+    acc = np.empty(nr * ew, dtype=np.float32)
+    n_flat = (nr - 1) * ew + nc
+    base = r * ew
+    for b in range(nb):
+        for i in range(nr):
+            row = x[b, i]
+            dst = ext[i * ew:(i + 1) * ew]
+            if lo <= nc:             # contiguous copies: the wrapped row, then the edges
+                mid = dst[r:r + w]
+                for j in range(lo):
+                    mid[j] = row[nc - lo + j]
+                    mid[lo + nc + j] = row[j]
+                for j in range(nc):
+                    mid[lo + j] = row[j]
+                for e in range(r):
+                    dst[e] = mid[0]
+                    dst[r + w + e] = mid[w - 1]
+            else:
+                for e in range(ew):
+                    dst[e] = row[src[e]]
+        _blur_rows(ext, k, lo, n_flat, tmp[base:])
+        for i in range(nr):
+            for j in range(row_fma, nc):
+                _blur_row_tail(ext, k, i * ew + j + lo, tmp, base + i * ew + j)
+        first = tmp[base:base + nc]
+        last = tmp[base + (nr - 1) * ew:base + (nr - 1) * ew + nc]
+        for e in range(r):
+            top = tmp[e * ew:e * ew + nc]
+            bottom = tmp[base + (nr + e) * ew:base + (nr + e) * ew + nc]
+            for j in range(nc):
+                top[j] = first[j]
+                bottom[j] = last[j]
+        _blur_columns(tmp, k, ew, n_flat, acc)
+        for i in range(nr):
+            for j in range(col_fma, nc):
+                _blur_column_tail(tmp, k, base + i * ew + j, ew, acc, i * ew + j)
+            res = out[b, i]
+            a = acc[i * ew:i * ew + nc]
+            for j in range(nc):
+                res[j] = a[j]
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_rows(ext, k, lo, n, tmp):
+    """The row pass, every tap fused: ``tmp[p] = sum_t ext[p + lo + t] k[t]``."""
+    # (slices, not offset indices: LLVM vectorises ``a[p] op b[p]`` but not ``b[p + off]``)
+    k0 = k[0]
+    dst = tmp[:n]
+    e = ext[lo:lo + n]
+    for p in range(n):
+        dst[p] = e[p] * k0
+    t = 1
+    while t + 8 <= k.size:           # eight taps a pass (in tap order): fewer passes over dst
+        k1, k2, k3, k4 = k[t], k[t + 1], k[t + 2], k[t + 3]
+        k5, k6, k7, k8 = k[t + 4], k[t + 5], k[t + 6], k[t + 7]
+        e1 = ext[lo + t:lo + t + n]
+        e2 = ext[lo + t + 1:lo + t + 1 + n]
+        e3 = ext[lo + t + 2:lo + t + 2 + n]
+        e4 = ext[lo + t + 3:lo + t + 3 + n]
+        e5 = ext[lo + t + 4:lo + t + 4 + n]
+        e6 = ext[lo + t + 5:lo + t + 5 + n]
+        e7 = ext[lo + t + 6:lo + t + 6 + n]
+        e8 = ext[lo + t + 7:lo + t + 7 + n]
+        for p in range(n):
+            v = _fma(e4[p], k4, _fma(e3[p], k3, _fma(e2[p], k2, _fma(e1[p], k1, dst[p]))))
+            dst[p] = _fma(e8[p], k8, _fma(e7[p], k7, _fma(e6[p], k6, _fma(e5[p], k5, v))))
+        t += 8
+    while t + 4 <= k.size:
+        k1, k2, k3, k4 = k[t], k[t + 1], k[t + 2], k[t + 3]
+        e1 = ext[lo + t:lo + t + n]
+        e2 = ext[lo + t + 1:lo + t + 1 + n]
+        e3 = ext[lo + t + 2:lo + t + 2 + n]
+        e4 = ext[lo + t + 3:lo + t + 3 + n]
+        for p in range(n):
+            dst[p] = _fma(e4[p], k4, _fma(e3[p], k3, _fma(e2[p], k2, _fma(e1[p], k1,
+                                                                            dst[p]))))
+        t += 4
+    while t < k.size:
+        kt = k[t]
+        e = ext[lo + t:lo + t + n]
+        for p in range(n):
+            dst[p] = _fma(e[p], kt, dst[p])
+        t += 1
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_row_tail(ext, k, e0, tmp, p):
+    """One output of the row pass in OpenCV's scalar tail, as its compiled loop computes it
+    (measured: taps in groups of four unfused, the remaining taps fused)."""
+    s = ext[e0] * k[0]
+    t = 1
+    while t + 4 <= k.size:
+        for u in range(t, t + 4):
+            s = s + ext[e0 + u] * k[u]
+        t += 4
+    while t < k.size:
+        s = _fma(ext[e0 + t], k[t], s)
+        t += 1
+    tmp[p] = s
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_columns(tmp, k, ew, n, acc):
+    """The column pass, every tap fused, as flat loops over all rows: ``tmp`` holds the
+    row-blurred image from its row ``r`` on, with ``r`` copies of the first row above and of
+    the last row below (the replicated border), so no row needs its own case."""
+    r = k.size // 2
+    kc = k[r]
+    zero = np.float32(0.0)
+    base = r * ew
+    dst = acc[:n]
+    c = tmp[base:base + n]
+    for p in range(n):
+        dst[p] = c[p] * kc + zero
+    t = 1
+    while t + 4 <= r + 1:            # four taps a pass, in tap order
+        k1, k2, k3, k4 = k[r + t], k[r + t + 1], k[r + t + 2], k[r + t + 3]
+        u1 = tmp[base + t * ew:base + t * ew + n]
+        v1 = tmp[base - t * ew:base - t * ew + n]
+        u2 = tmp[base + (t + 1) * ew:base + (t + 1) * ew + n]
+        v2 = tmp[base - (t + 1) * ew:base - (t + 1) * ew + n]
+        u3 = tmp[base + (t + 2) * ew:base + (t + 2) * ew + n]
+        v3 = tmp[base - (t + 2) * ew:base - (t + 2) * ew + n]
+        u4 = tmp[base + (t + 3) * ew:base + (t + 3) * ew + n]
+        v4 = tmp[base - (t + 3) * ew:base - (t + 3) * ew + n]
+        for p in range(n):
+            v = _fma(u2[p] + v2[p], k2, _fma(u1[p] + v1[p], k1, dst[p]))
+            dst[p] = _fma(u4[p] + v4[p], k4, _fma(u3[p] + v3[p], k3, v))
+        t += 4
+    while t <= r:
+        kt = k[r + t]
+        u = tmp[base + t * ew:base + t * ew + n]
+        v = tmp[base - t * ew:base - t * ew + n]
+        for p in range(n):
+            dst[p] = _fma(u[p] + v[p], kt, dst[p])
+        t += 1
+
+
+@_jit(inline="always", **_OPTS)
+def _blur_column_tail(tmp, k, q, ew, acc, p):
+    """One output of the column pass in OpenCV's scalar tail (nothing fused), at ``tmp``
+    index ``q`` (the padded layout of :func:`_blur_columns`)."""
+    r = k.size // 2
+    s = tmp[q] * k[r] + np.float32(0.0)
+    for t in range(1, r + 1):
+        s = s + (tmp[q + t * ew] + tmp[q - t * ew]) * k[r + t]
+    acc[p] = s
+
+
+@_jit(**_OPTS)
+def scipy_gaussian_panorama(x, w, out):
+    """``scipy.ndimage.gaussian_filter1d`` of a float32 image along its columns (``mode
+    "wrap"``), then along its rows (``"nearest"``), with scipy's weights ``w`` (float64,
+    ``2 r + 1``), in the arithmetic of scipy's ``correlate1d`` for a symmetric kernel: each
+    line in float64, ``s = x_c w_c``, then ``s += (x_{c-t} + x_{c+t}) w_{r-t}`` from the
+    outermost pair in, rounded to float32 after each pass. Computed one tap at a time over
+    a whole row (same order per pixel, vectorised across the row)."""
+    nr, nc = x.shape
+    r = w.size // 2
+    line = np.empty(nc + 2 * r, dtype=np.float64)
+    acc = np.empty(nc, dtype=np.float64)
+    tmp = np.empty((nr, nc), dtype=np.float32)
+    wc = w[r]
+    src = np.empty(nc + 2 * r, dtype=np.intp)
+    for e in range(nc + 2 * r):
+        src[e] = (e - r) % nc
+    for i in range(nr):
+        row = x[i]
+        for e in range(nc + 2 * r):
+            line[e] = row[src[e]]
+        c = line[r:r + nc]
+        for j in range(nc):
+            acc[j] = c[j] * wc
+        for t in range(r, 0, -1):
+            a = line[r - t:r - t + nc]
+            b = line[r + t:r + t + nc]
+            wt = w[r - t]
+            for j in range(nc):
+                acc[j] += (a[j] + b[j]) * wt
+        for j in range(nc):
+            tmp[i, j] = np.float32(acc[j])
+    for i in range(nr):
+        c = tmp[i]
+        for j in range(nc):
+            acc[j] = np.float64(c[j]) * wc
+        for t in range(r, 0, -1):
+            a = tmp[max(i - t, 0)]
+            b = tmp[min(i + t, nr - 1)]
+            wt = w[r - t]
+            for j in range(nc):
+                acc[j] += (np.float64(a[j]) + np.float64(b[j])) * wt
+        o = out[i]
+        for j in range(nc):
+            o[j] = np.float32(acc[j])
 
 
 class NotCompiled(RuntimeError):

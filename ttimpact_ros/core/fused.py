@@ -5,9 +5,10 @@ A step of algorithm #4 in the reference is ~100 array passes, each bound by memo
 and call overhead rather than arithmetic; these stages fuse the elementwise work of each
 stage into a few passes over the batch and compute the same expressions in the same order,
 so they agree with the reference to float32 rounding (``test/test_core_fast.py``). The
-spatial Gaussians stay in OpenCV (:func:`gaussian_fused`, bit-identical to
-:func:`~ttimpact_ros.core.filters.spatial_gaussian`), and transcendental ``pow`` with a
-general exponent stays in numpy (its float32 ``pow`` is SIMD; see :mod:`._kernels`).
+spatial Gaussians are bit-identical to :func:`~ttimpact_ros.core.filters.spatial_gaussian`
+(:func:`gaussian_fused`: a numba copy of OpenCV's arithmetic where a probe proved it equal,
+else OpenCV), and transcendental ``pow`` with a general exponent stays in numpy (its float32
+``pow`` is SIMD; see :mod:`._kernels`).
 
 Which class implements which stage for which backend is said in one place,
 :data:`ttimpact_ros.core.backend.BACKENDS`; a :class:`~ttimpact_ros.core.pipeline.Pipeline`
@@ -17,15 +18,16 @@ when numba is installed.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any, Mapping
 
 import cv2
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from . import _kernels
 from .emd import EMD, KERNEL_X, KERNEL_Y
-from .filters import (DTYPE, LowPass, gaussian_kernel, lowpass_coefficient, naka_rushton,
-                      naka_rushton_gain, tau_from_cutoff)
+from .filters import DTYPE, LowPass, gaussian_kernel, lowpass_coefficient, tau_from_cutoff
 from .lamina import Lamina
 from .lptc import LPTC
 from .mli import LCF_ORDINAL_WEIGHT, MLI, neighbour_counts, optical_scaling
@@ -35,6 +37,9 @@ from .photoreceptor import Photoreceptor
 #: padding costs ``2 radius / rows`` extra work, which beats the per-image call overhead only
 #: for small radii.
 STACK_MAX_RADIUS: int = 4
+
+#: Rows of the tall probe image :func:`_kernel_blur_matches` checks the numba blur on.
+PROBE_ROWS: int = 1024
 
 #: Placeholder scaling maps when optical scaling is off (the kernel does not read them).
 _ONE_BY_ONE = np.ones((1, 1), dtype=DTYPE)
@@ -63,9 +68,69 @@ class FusedLowPass(LowPass):
         return self.state, a, False
 
 
+#: (FWHM, rows, cols, wrap) -> whether :func:`~._kernels.separable_blur` computes
+#: OpenCV's blur to the bit on this machine (:func:`_kernel_blur_matches`).
+_BLUR_MATCHES: dict[tuple[float, int, int, bool], bool] = {}
+
+
+def _kernel_blur_matches(fwhm_px: float, rows: int, cols: int, wrap: bool) -> bool:
+    """Whether the numba blur gives :func:`_opencv_blur`'s result to the bit for this kernel
+    and image geometry, tested once on random probes (then remembered). OpenCV's float
+    filter has no data-dependent branches, so agreement on one image of a geometry is
+    agreement on all of them; what can differ is the arithmetic OpenCV's CPU dispatch chose
+    (fused multiply-adds or not, the vector width; kernels of 5 taps or fewer take other
+    code), and then the blur stays OpenCV's."""
+    key = (float(fwhm_px), int(rows), int(cols), bool(wrap))
+    ok = _BLUR_MATCHES.get(key)
+    if ok is None:
+        k, k1 = gaussian_kernel(float(fwhm_px)), _kernel_1d(float(fwhm_px))
+
+        def fast(probe: np.ndarray) -> np.ndarray:
+            got = np.empty_like(probe)
+            _kernels.separable_blur(probe, k1, bool(wrap), got)
+            return got
+
+        ok = _BLUR_MATCHES[key] = _matches_on_probes(
+            [(1, rows, cols), (1, PROBE_ROWS, cols)], fast, lambda x: _opencv_blur(x, k, wrap))
+    return ok
+
+
+def _matches_on_probes(shapes: list[tuple[int, ...]], fast: Any, reference: Any) -> bool:
+    """Whether ``fast`` gives ``reference``'s float32 result to the bit on a random image of
+    each shape in [-1, 1]. The shapes are the geometry itself and a tall image of its width:
+    where the arithmetic differs by a fused multiply-add, most pixels still round alike, so
+    telling them apart takes many rows."""
+    rng = np.random.default_rng(0)
+    for shape in shapes:
+        probe = rng.uniform(-1.0, 1.0, shape).astype(DTYPE)
+        if not np.array_equal(fast(probe), reference(probe)):
+            return False
+    return True
+
+
 def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
     """:func:`~ttimpact_ros.core.filters.spatial_gaussian` of a C-contiguous float32
     ``(B, rows, cols)`` batch, returned C-contiguous, bit-identical to it.
+
+    One numba pass (:func:`~._kernels.separable_blur`) where it was found to compute
+    OpenCV's result to the bit (:func:`_kernel_blur_matches`), else OpenCV
+    (:func:`_opencv_blur`).
+    """
+    n, rows, cols = x3.shape
+    if _kernel_blur_matches(fwhm_px, rows, cols, wrap):
+        out = np.empty_like(x3)
+        _kernels.separable_blur(x3, _kernel_1d(float(fwhm_px)), bool(wrap), out)
+        return out
+    return _opencv_blur(x3, gaussian_kernel(float(fwhm_px)), wrap)
+
+
+@lru_cache(maxsize=64)
+def _kernel_1d(fwhm_px: float) -> np.ndarray:
+    return np.ascontiguousarray(gaussian_kernel(fwhm_px).reshape(-1))
+
+
+def _opencv_blur(x3: np.ndarray, k: np.ndarray, wrap: bool) -> np.ndarray:
+    """The blur by ``cv2.sepFilter2D``, bit-identical to ``spatial_gaussian``.
 
     For small kernels the batch becomes one tall image in a single ``cv2.sepFilter2D`` call:
     each image is padded by ``radius`` wrapped columns and ``radius`` replicated rows above and
@@ -73,7 +138,6 @@ def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
     arithmetic) that a per-image call with ``BORDER_REPLICATE`` gives, and nothing leaks between
     images. Larger kernels keep the per-image loop.
     """
-    k = gaussian_kernel(float(fwhm_px))
     radius = (k.shape[0] - 1) // 2
     n, rows, cols = x3.shape
     lo = radius if wrap else 0
@@ -92,6 +156,51 @@ def gaussian_fused(x3: np.ndarray, fwhm_px: float, wrap: bool) -> np.ndarray:
                           borderType=cv2.BORDER_REPLICATE)
     return np.ascontiguousarray(
         out.reshape(n, rows + 2 * radius, width)[:, radius:radius + rows, lo:lo + cols])
+
+
+@lru_cache(maxsize=16)
+def scipy_weights(sigma: float) -> np.ndarray:
+    """The weights ``scipy.ndimage.gaussian_filter1d`` correlates with (float64, reversed as
+    it passes them; ``truncate`` 4; read-only)."""
+    radius = int(4.0 * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1)
+    phi = np.exp(-0.5 / (float(sigma) * float(sigma)) * x ** 2)
+    out = np.ascontiguousarray((phi / phi.sum())[::-1])
+    out.setflags(write=False)
+    return out
+
+
+#: (sigma, rows, cols) -> whether :func:`~._kernels.scipy_gaussian_panorama` computes scipy's
+#: result to the bit here (:func:`panorama_blur`).
+_SCIPY_MATCHES: dict[tuple[float, int, int], bool] = {}
+
+
+def _scipy_panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    return gaussian_filter1d(gaussian_filter1d(img, sigma, axis=1, mode="wrap"), sigma,
+                             axis=0, mode="nearest")
+
+
+def panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    """``gaussian_filter1d`` of a float32 ``(rows, cols)`` image along its columns (circular)
+    and then its rows (edges replicated), bit-identical to those two scipy calls: one numba
+    pass (:func:`~._kernels.scipy_gaussian_panorama`) where a probe of this geometry matched
+    scipy to the bit (scipy's loop is the same float64 arithmetic for every pixel), else
+    scipy itself."""
+    rows, cols = img.shape
+    key = (float(sigma), rows, cols)
+    ok = _SCIPY_MATCHES.get(key) if _kernels.AVAILABLE and img.dtype == DTYPE else False
+    if ok is None:
+        ok = _SCIPY_MATCHES[key] = _matches_on_probes(
+            [(rows, cols), (PROBE_ROWS, cols)], lambda x: _kernel_panorama_blur(x, sigma),
+            lambda x: _scipy_panorama_blur(x, sigma))
+    return _kernel_panorama_blur(img, sigma) if ok else _scipy_panorama_blur(img, sigma)
+
+
+def _kernel_panorama_blur(img: np.ndarray, sigma: float) -> np.ndarray:
+    out = np.empty(img.shape, dtype=DTYPE)
+    _kernels.scipy_gaussian_panorama(np.ascontiguousarray(img, dtype=DTYPE),
+                                     scipy_weights(float(sigma)), out)
+    return out
 
 
 class FusedPhotoreceptor(Photoreceptor):
@@ -199,8 +308,9 @@ class FusedMLI(MLI):
             norm = None if mode == "source" else (1.0 if mode == "none" else luminance)
             if norm is None:
                 norm = np.mean(np.abs(src), axis=(-2, -1))
-            norm = np.ascontiguousarray(
-                np.broadcast_to(np.asarray(norm, dtype=DTYPE).reshape(-1), (src.shape[0],)))
+            norm = np.asarray(norm, dtype=DTYPE).reshape(-1)
+            if norm.size != src.shape[0]:       # one normaliser for every image
+                norm = np.ascontiguousarray(np.broadcast_to(norm, (src.shape[0],)))
             lcf = np.empty_like(src)
             _kernels.local_contrast(src, neighbour_counts(n_rows, n_cols, wrap), norm, wrap,
                                     DTYPE(LCF_ORDINAL_WEIGHT), lcf)
@@ -222,7 +332,9 @@ class FusedMLI(MLI):
             if code == _kernels.POW_GENERAL:
                 # a general exponent needs a transcendental pow: numpy's float32 pow is SIMD,
                 # numba's scalar powf several times slower (tuned exponents land here)
-                flat[:] = naka_rushton(flat, params["nl_semisat"], n)
+                p = np.abs(flat, dtype=DTYPE)
+                np.power(p, DTYPE(n), out=p)
+                _kernels.naka_rushton_of_pow(p, DTYPE(abs(params["nl_semisat"]) ** n), flat)
             else:
                 _kernels.naka_rushton(flat, DTYPE(abs(params["nl_semisat"]) ** n), code,
                                       DTYPE(n))
@@ -234,14 +346,16 @@ class FusedMLI(MLI):
         """Advance an adaptation low-pass by ``m``, return its gain ``1 - NR`` and apply it
         to the flat magnitude ``r`` in place."""
         code = _kernels.pow_code(exponent)
-        if code == _kernels.POW_GENERAL:
-            # the low-pass stays fused; the pow goes to numpy's SIMD float32 pow (see above)
-            state = lp.step(m, dt, tau_from_cutoff(cutoff_hz))
-            gain = naka_rushton_gain(state, semisat, exponent)
-            r *= gain.reshape(-1)
-            return gain
         s, a, init = lp.fused_state(m.shape, dt, tau_from_cutoff(cutoff_hz))
         gain = np.empty_like(m)
+        if code == _kernels.POW_GENERAL:
+            # the low-pass and |.| fused, the pow in numpy's SIMD float32 pow (see above),
+            # then the gain and the product fused: the numbers of naka_rushton_gain
+            g = gain.reshape(-1)
+            _kernels.lowpass_abs(m.reshape(-1), s.reshape(-1), a, init, g)
+            np.power(g, DTYPE(exponent), out=g)
+            _kernels.gain_of_pow(g, DTYPE(semisat ** exponent), r)
+            return gain
         _kernels.adapt_gain(m.reshape(-1), s.reshape(-1), a, init, DTYPE(semisat ** exponent),
                             code, DTYPE(exponent), r, gain.reshape(-1))
         return gain

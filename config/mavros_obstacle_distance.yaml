@@ -1,5 +1,5 @@
 # Example: ttimpact -> MAVROS obstacle_distance plugin -> PX4 OBSTACLE_DISTANCE -> PX4's
-# collision prevention (multicopter Position mode; docs/avoidance.md, "PX4"). Not generated,
+# collision prevention (multicopter Position mode; docs/integration.md, "PX4"). Not generated,
 # not loaded by this package.
 #
 #   processor_node -> tti/estimate -> scan_node (convention mavros) -> /mavros/obstacle/send
@@ -34,7 +34,7 @@
 #   again. Give PX4 a second source that holds data at a hover (a DISTANCE_SENSOR
 #   rangefinder, not up- or down-facing: best one looking forward, where this sensor never has
 #   data), or keep CP_DIST <= 0 and avoid obstacles in your own offboard controller
-#   (docs/avoidance.md lists the choices).
+#   (docs/integration.md lists the choices).
 # - CP_GO_NO_DATA 1 only allows motion into bins that never held data: a bin this scan has
 #   filled once and that is unknown now blocks motion towards it whatever CP_GO_NO_DATA.
 # - PX4 identifies a sensor by max_distance: keep range_max_m constant (it is a parameter,

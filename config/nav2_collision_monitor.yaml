@@ -1,4 +1,4 @@
-# Example: Nav2's collision_monitor (Jazzy) consuming ttimpact's /tti/scan (docs/avoidance.md).
+# Example: Nav2's collision_monitor (Jazzy) consuming ttimpact's /tti/scan (docs/integration.md).
 #
 #   camera -> processor_node -> tti/estimate -> scan_node (+ /odom) -> /tti/scan
 #   controller -> cmd_vel_smoothed -> collision_monitor -> cmd_vel -> base

@@ -1,5 +1,5 @@
 # Example: a rolling local costmap (Nav2 Jazzy) whose obstacle layer is fed from ttimpact's
-# /tti/scan, to remember obstacles the robot has passed or stopped before (docs/avoidance.md,
+# /tti/scan, to remember obstacles the robot has passed or stopped before (docs/integration.md,
 # "Nav2: a costmap"). Not generated, not loaded by anything in this package: merge it into
 # your Nav2 parameters and adapt frames, sizes and heights to your robot.
 #

@@ -7,7 +7,7 @@ scan_node:
     odom_topic: "/odom"
     # frame_id of the scan ('' = the estimates' frame_id, the camera's); string
     frame_id: ""
-    # 'rep103': beams counter-clockwise, +inf = nothing within range (REP-103/117: Nav2); 'mavros': beams clockwise (FRD) and +inf as range_max + 1 cm, for MAVROS's obstacle_distance plugin -> PX4 OBSTACLE_DISTANCE (docs/avoidance.md); one of rep103, mavros (read-only)
+    # 'rep103': beams counter-clockwise, +inf = nothing within range (REP-103/117: Nav2); 'mavros': beams clockwise (FRD) and +inf as range_max + 1 cm, for MAVROS's obstacle_distance plugin -> PX4 OBSTACLE_DISTANCE (docs/integration.md); one of rep103, mavros (read-only)
     convention: "rep103"
     # beam spacing of the regular scan grid over the full circle (must divide 360; 22.5 = the default ring); [0.1, 180] deg
     angle_increment_deg: 22.5

@@ -5,7 +5,7 @@ moves the whole 36 x 180 panorama sideways by ``psi / deg_per_column`` columns, 
 elevation alike (the annular lens looks along the vertical axis). An EMD cannot tell that
 rotational flow from translational flow: during a turn to the left the right side's image moves
 front-to-back exactly as it does when the camera drives forward, and the fields there read an
-approach that is not there (docs/avoid.md: the robot's own turns sustained themselves). The
+approach that is not there (docs/results/closed_loop.md: the robot's own turns sustained themselves). The
 rotation is known to any robot, from its gyro or odometry, so it is removed before the flow is
 computed instead of being masked afterwards:
 

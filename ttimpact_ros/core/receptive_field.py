@@ -237,7 +237,7 @@ def ring_specs(n: int = RING_FIELDS, width_px: int = 2, height_px: int = 8,
 
 #: The frontal looming field of the processor's default: 16 columns (32 deg) x 8 rows
 #: centred on the heading, where the ring's fields report nothing. Its width was chosen on the
-#: closed-loop benchmark's seed-100 worlds (docs/avoid.md); calibrated on head-on drives.
+#: closed-loop benchmark's seed-100 worlds (docs/results/closed_loop.md); calibrated on head-on drives.
 AHEAD_LOOMING_SPEC: str = "looming/ahead:0:0:16:8"
 
 

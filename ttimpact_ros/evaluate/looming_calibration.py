@@ -1,4 +1,4 @@
-"""The frontal looming field's calibration, fitted on head-on drives (docs/avoid.md).
+"""The frontal looming field's calibration, fitted on head-on drives (docs/results/closed_loop.md).
 
 The closed-loop fit (``ttimpact calibrate --closed-loop``) cannot fit a field at the heading:
 its drives never head at anything, so ``L / v`` along azimuth 0 never falls inside 1-10 s.

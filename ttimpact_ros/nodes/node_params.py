@@ -167,7 +167,7 @@ SCAN_PARAMS: tuple[NodeParam, ...] = (
     _c("convention", "rep103", ("rep103", "mavros"),
        "'rep103': beams counter-clockwise, +inf = nothing within range (REP-103/117: Nav2); "
        "'mavros': beams clockwise (FRD) and +inf as range_max + 1 cm, for MAVROS's "
-       "obstacle_distance plugin -> PX4 OBSTACLE_DISTANCE (docs/avoidance.md)",
+       "obstacle_distance plugin -> PX4 OBSTACLE_DISTANCE (docs/integration.md)",
        read_only=True),
     _f("angle_increment_deg", 22.5, 0.1, 180.0, "deg",
        "beam spacing of the regular scan grid over the full circle (must divide 360; 22.5 = "

@@ -1,7 +1,7 @@
 """``scan_node``: ``tti/estimate`` + ``nav_msgs/Odometry`` -> ``sensor_msgs/LaserScan`` on
 ``tti/scan`` (range = forward speed x time to impact, clipped to the constant ``range_max_m``;
 :mod:`ttimpact_ros.processing.ranges` has the geometry and the REP-117 rules,
-docs/avoidance.md the Nav2 and PX4 paths).
+docs/integration.md the Nav2 and PX4 paths).
 
 One scan per estimate message, stamped with the estimates' stamp (the image's) and, unless
 ``frame_id`` is set, their ``frame_id`` (the camera's). The odometry sample nearest the image

@@ -67,7 +67,7 @@ with the pipeline, starting at the first energy). The LPTC's own low-pass (``lpt
 about 33 ms for #5) leaves the per-frame energy of a 2 x 8 field noisy enough that its
 no-motion 99th percentile, which bounds the calibrated range, lies at the energy of a
 3-4 s approach; 0.2 s of integration halves that percentile and about doubles the energy of
-a 2-3 s approach over it (head-on drives, docs/avoid.md), at the price of about 0.2 s of lag,
+a 2-3 s approach over it (head-on drives, docs/results/closed_loop.md), at the price of about 0.2 s of lag,
 which the closed-loop fit (done on integrated energies) partly absorbs. Off by default (the
 shipped calibrations are fitted without it); ``config/calibration_algorithm5_tau02.yaml`` is
 #5's fit for 0.2 s (docs/accuracy.md: what it trades). A calibration holds only for the

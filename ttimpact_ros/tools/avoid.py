@@ -8,7 +8,7 @@ collides; the camera is rendered at every step and the example avoidance control
 package), ``dis`` (OpenCV DIS optical flow in the same receptive fields), ``oracle`` (true
 times to impact) and ``none`` (no avoidance), plus the diagnostic ``oracle_lateral`` (true
 times in the fields a flow method can measure). Definitions and the JSON layout:
-:mod:`ttimpact_ros.evaluate.closed_loop.benchmark` and docs/avoid.md.
+:mod:`ttimpact_ros.evaluate.closed_loop.benchmark` and docs/results/closed_loop.md.
 """
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """``ttimpact calibrate-looming --out OUT``: fit the frontal looming field's calibration on
-head-on drives (docs/avoid.md).
+head-on drives (docs/results/closed_loop.md).
 
 The closed-loop fit (``ttimpact calibrate --closed-loop``) cannot fit a field at the heading:
 its drives never head at anything. This command drives worlds of ``ttimpact avoid`` head-on

@@ -232,7 +232,7 @@ def _avoidance_loop_nodes(args: argparse.Namespace, odom_topic: str
     thresholds = (values["level_alert_s"], values["level_warning_s"], values["level_monitor_s"])
     fields = list(values["receptive_fields"])
     calibration = processor_calibration(values)
-    # the robot's own turns read as approaches unless removed (docs/avoid.md: compensated, the
+    # the robot's own turns read as approaches unless removed (docs/results/closed_loop.md: compensated, the
     # benchmark's collisions fell from 0.44 to 0.38 and its goals rose from 0.12 to 0.48)
     yaw_comp = not args.no_yaw_compensation
     pvalues.update(rotation_source="auto" if yaw_comp else "none", odom_topic=odom_topic)

@@ -1,5 +1,5 @@
 """``ttimpact families``: one algorithm (and parameter set) on every scene family, one row per
-family, tuned-on and held-out families marked (docs/families.md).
+family, tuned-on and held-out families marked (docs/results/families.md).
 
 The families (:mod:`ttimpact_ros.evaluate.families`) are small rail grids that differ from the
 paper's in the target's texture spectrum, the light, the sensor noise, the distance or the

@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--grid", default="quick",
                         help="'quick', 'paper', a directory with manifest.json, or "
                              "'families[:NAME,...]' (scene families pooled; default the "
-                             "tuned-on ones, docs/families.md)")
+                             "tuned-on ones, docs/results/families.md)")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--optimizer", default="cma", choices=("cma", "de"))
     parser.add_argument("--generations", type=int, default=20)
@@ -76,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                           "fractions of the grid (default 1: every "
                                           "recording's target segment, which ranks exactly "
                                           "as Gadj; smaller subsets, e.g. 0.333 0.667, are "
-                                          "cheaper but ranked poorly in docs/families.md)")
+                                          "cheaper but ranked poorly in docs/results/families.md)")
     parser.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
     parser.add_argument("--plot", action="store_true", help="draw fitness vs generation")
 

@@ -14,7 +14,7 @@ peaks alone) at about 60 % of its frames, and only the best ``1/eta`` pay for th
 background and no-motion segments (the secondary metrics: rho, separation, the Pareto
 front). Rungs on stratified *subsets* of the recordings (``fractions`` below 1, e.g.
 :data:`SUBSET_FRACTIONS`: a third, then two thirds) are cheaper -- 2.3x the evaluations per
-core-hour on the pooled families -- but ranked the candidates of docs/families.md poorly
+core-hour on the pooled families -- but ranked the candidates of docs/results/families.md poorly
 (Spearman -0.15 with the full Gadj at a third of the recordings; the race dropped the full
 evaluation's best): Gadj over a few recordings per TTI group is dominated by its confidence
 limit. :func:`race_check` measures this for a grid and a candidate set.
@@ -125,10 +125,10 @@ def stratified_order(plans: Sequence[RecordingPlan]) -> list[int]:
 
 
 #: The default partial rungs: every recording's target segment (exact Gadj). Smaller
-#: subsets are cheaper but ranked the candidates of docs/families.md poorly (Spearman -0.15
+#: subsets are cheaper but ranked the candidates of docs/results/families.md poorly (Spearman -0.15
 #: at a third of the recordings): pass them explicitly, e.g. ``(1 / 3, 2 / 3)``.
 DEFAULT_FRACTIONS: tuple[float, ...] = (1.0,)
-#: Subset rungs measured in docs/families.md (a third, then two thirds of the recordings).
+#: Subset rungs measured in docs/results/families.md (a third, then two thirds of the recordings).
 SUBSET_FRACTIONS: tuple[float, ...] = (1 / 3, 2 / 3)
 
 

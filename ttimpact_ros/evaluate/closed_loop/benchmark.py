@@ -2,7 +2,7 @@
 every method of :data:`~.methods.METHODS` drives an :mod:`.episode` in each of the benchmark's
 random courses (:data:`~ttimpact_ros.sim.world_table.WORLDS` ``"random"``), with the same
 controller and goal seeking; the report sums them up per method and pairs them world by
-world. What runs, the methods and the metrics: docs/avoid.md.
+world. What runs, the methods and the metrics: docs/results/closed_loop.md.
 
 ::
 
@@ -43,7 +43,7 @@ __all__ = ["FALLBACK_RING", "GOALS", "TEXTURED", "REPORTED_METHODS", "PAIRED_OUT
 #: The methods every report compares (the JSON's ``methods`` keys; :data:`~.methods.METHODS`
 #: has one more, the diagnostic ``oracle_lateral``).
 REPORTED_METHODS: tuple[str, ...] = ("tti", "dis", "dis_geometry", "oracle", "none")
-#: The closed-loop goals (checked in the report's ``goals``, docs/avoid.md "Goals"): what a
+#: The closed-loop goals (checked in the report's ``goals``, docs/results/closed_loop.md "Goals"): what a
 #: robot driving on the estimates needs, beside the oracle and the fair DIS reference.
 GOALS: dict[str, str] = {
     "tti_success_rate": ">= 0.85",
@@ -185,7 +185,7 @@ def _by_kind(episodes: Sequence[Episode], kinds: Mapping[str, str]) -> dict[str,
 
 def summarise_method(episodes: Sequence[Episode], *, goal_radius_mm: float = 300.0,
                      kinds: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """One method's metrics over its episodes (docs/avoid.md, "Metrics"); ``kinds`` (world
+    """One method's metrics over its episodes (docs/results/closed_loop.md, "Metrics"); ``kinds`` (world
     name -> kind) adds the split by world kind."""
     if not episodes:
         raise ValueError("no episodes to summarise")

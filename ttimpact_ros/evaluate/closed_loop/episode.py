@@ -1,5 +1,5 @@
 """One episode of the avoidance benchmark: a method drives the robot from the start to the
-goal of one world (docs/avoid.md, "Episode"). Step ``k`` at ``t = k / fps``: capture at the
+goal of one world (docs/results/closed_loop.md, "Episode"). Step ``k`` at ``t = k / fps``: capture at the
 current pose, the method's estimates (masked while turning) -> ``controller.update`` ->
 ``controller.command``, held and goal-seeking, applied over ``[t, t + 1/fps]``; the episode
 ends on a collision (the body's clearance below 0,
@@ -61,7 +61,7 @@ MEMORY_AZIMUTHS_DEG: tuple[float, ...] = tuple(-45.0 + 11.25 * k for k in range(
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    """One episode's physics and goal seeking (docs/avoid.md, "Episode")."""
+    """One episode's physics and goal seeking (docs/results/closed_loop.md, "Episode")."""
 
     fps: float = 100.0
     settle_s: float | None = None          # None: the processor's warmup_s
@@ -247,7 +247,7 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
                 controller_config: AvoidanceConfig | None = None,
                 dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
                 dis_preset: str = "medium", dis_flow: DisSettings | None = None) -> Episode:
-    """Drive one episode of ``method`` in ``world`` (module docstring; docs/avoid.md).
+    """Drive one episode of ``method`` in ``world`` (module docstring; docs/results/closed_loop.md).
 
     Parameters
     ----------
@@ -372,7 +372,7 @@ class _Drive:
                      ) -> list[DirectionEstimate]:
         """The live estimates and, after them, the memory's in :data:`MEMORY_AZIMUTHS_DEG`
         (the memory moved by the odometry of step ``t``, then given the live ones), its times
-        at the current speed like the live ones' (docs/avoid.md, "The obstacle memory": not
+        at the current speed like the live ones' (docs/results/closed_loop.md, "The obstacle memory": not
         the default, and why)."""
         mem, robot = self.memory, self.robot
         assert mem is not None

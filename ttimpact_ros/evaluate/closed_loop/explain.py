@@ -1,5 +1,5 @@
 """Why a collision happened (``ttimpact avoid --explain``): one row per collision of the
-avoidance benchmark, from the last :data:`WINDOW_S` s the episode kept (docs/avoid.md,
+avoidance benchmark, from the last :data:`WINDOW_S` s the episode kept (docs/results/closed_loop.md,
 "Explaining collisions").
 
 For a collision the row names:

@@ -1,4 +1,4 @@
-"""The avoidance benchmark's methods (:mod:`.benchmark`; docs/avoid.md, "Methods"), one
+"""The avoidance benchmark's methods (:mod:`.benchmark`; docs/results/closed_loop.md, "Methods"), one
 class each behind one table, :data:`METHODS` (name -> class).
 
 Every method keeps the same small interface: it is built once per episode as
@@ -55,7 +55,7 @@ def dis_transfer(flow: float, azimuth_deg: float, floor: float) -> float:
     forward translation at azimuth ``phi`` is ``|sin phi|`` times the perpendicular's; the
     transfer applies above DIS's no-motion ``floor`` (the curve's long-TTI asymptote: the flow
     noise alone gives), as the pipeline's optical scaling (eq. 6-9) does for its energy
-    (docs/avoid.md, "Methods")."""
+    (docs/results/closed_loop.md, "Methods")."""
     s = abs(math.sin(math.radians(azimuth_deg)))
     if s >= 1.0 - 1e-12:
         return float(flow)

@@ -31,6 +31,17 @@ def _load_loopback_env() -> None:
 _load_loopback_env()
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Fail the whole session, never skip, when the interface package cannot be imported: half
+    the suite (the nodes, the messages, the bags) needs it, and a broken message build must
+    not pass as skipped tests."""
+    try:
+        import ttimpact_msgs.msg  # noqa: F401
+    except ImportError as exc:
+        pytest.exit(f"ttimpact_msgs cannot be imported ({exc}); build it with `make venv` "
+                    "(scripts/build_msgs.sh)", returncode=pytest.ExitCode.TESTS_FAILED)
+
+
 @pytest.fixture(scope="session")
 def tiny_manifest(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The tiny simulated grid (2 backgrounds x 3 TTIs, short runs), rendered once per test

@@ -345,6 +345,7 @@ def test_shipped_paper_grid_dis_calibration() -> None:
         assert left.energy_to_tti(row["energy_mean"]) == pytest.approx(row["estimate_mean"])
 
 
+@pytest.mark.slow
 def test_fit_dis_calibration_is_the_calibrate_procedure_on_dis(tiny_manifest) -> None:
     """The DIS fit is ``ttimpact calibrate``'s: target peaks of the grid's DIS responses vs
     TTI through fit_logistic; 'right' mirrors 'left'."""
@@ -377,6 +378,7 @@ def _rate(x) -> bool:
     return x is None or (isinstance(x, float) and 0.0 <= x <= 1.0)
 
 
+@pytest.mark.slow
 def test_quick_json_keys_types_and_ranges(quick_report) -> None:
     r = quick_report
     for key in ("within_25pct", "false_alarm_rate", "stationary_clear_rate"):

@@ -46,6 +46,7 @@ def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
     return json.loads(path.read_text()), out / "fig"
 
 
+@pytest.mark.slow
 def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
     report, _ = quick_report
     assert report["worlds"] == 2 and report["complete"] is True
@@ -84,6 +85,7 @@ def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
     assert report["command"].startswith("ttimpact avoid --quick")
 
 
+@pytest.mark.slow
 def test_quick_plot_writes_pngs(quick_report: tuple[dict, Path]) -> None:
     _, fig = quick_report
     names = sorted(p.name for p in fig.glob("*.png"))

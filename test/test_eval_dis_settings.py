@@ -211,6 +211,7 @@ def test_shipped_closed_loop_dis_calibration() -> None:
     assert 0.0 < held["within_25pct"] <= 1.0 and held["false_alarm_rate"] < 0.05
 
 
+@pytest.mark.slow
 def test_grid_traces_take_the_settings(tiny_manifest) -> None:
     """``dis_traces`` options are the settings: the defaults are ``dis_stream``'s per-frame
     magnitude, others the streaming ``DisFlow`` restarted at each segment's first frame."""

@@ -10,9 +10,9 @@ from ttimpact_ros.tools.cli import main
 def test_calibrate_looming_cli_on_one_world_each(tmp_path, capsys) -> None:
     out = tmp_path / "looming.yaml"
     assert main(["calibrate-looming", "--fit-worlds", "1", "--held-worlds", "1",
-                 "--out", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert "posts-s200-w0:" in text and "posts-s300-w0:" in text and f"wrote {out}" in text
+                 "--out", str(out), "--progress"]) == 0
+    text, progress = capsys.readouterr()        # one line per drive: progress, on stderr
+    assert "posts-s200-w0:" in progress and "posts-s300-w0:" in progress and f"wrote {out}" in text
     curves, meta = load_calibration_file(out)
     base, base_meta = load_calibration_file(find_config("calibration_algorithm5.yaml"))
     assert set(base) <= set(curves) and "ahead" in curves       # the base's curves kept

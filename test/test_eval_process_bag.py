@@ -84,7 +84,6 @@ def _bag_messages(bag: Path) -> tuple[list, list]:
 
 def _live_node(recording: Path, params: Path) -> tuple[list, list]:
     """Feed every frame the source yields to the real node, one at a time."""
-    pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor

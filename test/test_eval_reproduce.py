@@ -28,6 +28,7 @@ def report(tiny_manifest, tmp_path_factory):
     return out, rep
 
 
+@pytest.mark.slow
 def test_report_json_structure_and_figures(report) -> None:
     out, rep = report
     doc = json.loads((out / "report.json").read_text())
@@ -83,6 +84,7 @@ def test_reproduce_cli(tiny_manifest, tmp_path, capsys) -> None:
     assert "not_a_param" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_reproduce_runs_its_default_algorithm_set(tiny_manifest, tmp_path, capsys) -> None:
     """Every method of the report (the paper's #1-#4, our #5 -- the processor's default --
     and DIS), as ``ttimpact reproduce`` runs them without --algorithms."""
@@ -97,6 +99,7 @@ def test_reproduce_runs_its_default_algorithm_set(tiny_manifest, tmp_path, capsy
     assert "| #5 |" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_calibrate_from_report_writes_a_file_the_processor_uses(report, tmp_path) -> None:
     from ttimpact_ros.core.calibration import load_calibrations
     from ttimpact_ros.processing.offline import OfflineProcessor

@@ -176,6 +176,7 @@ def test_the_shipped_calibration_covers_the_ring() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_closed_loop_cli_quick(tmp_path) -> None:
     from ttimpact_ros.tools.cli import main
 
@@ -241,6 +242,7 @@ def test_the_fit_and_reestimation_take_the_dis_responses() -> None:
     assert np.isnan(redone[0].estimates["tti"]).all()       # the other method's untouched
 
 
+@pytest.mark.slow
 @pytest.mark.slow
 def test_closed_loop_cli_fits_the_dis_baseline(tmp_path, capsys) -> None:
     """``--method dis``: the conventional baseline through the same closed-loop procedure; the

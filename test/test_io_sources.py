@@ -262,6 +262,7 @@ def test_detect_kind_and_errors(tmp_path):
     assert isinstance(src, FrameSource) and src.frames == 3
 
 
+@pytest.mark.slow
 def test_convert_recording_to_bags_and_back(tmp_path):
     fr = frames(30)
     with RecordingWriter(tmp_path / "a.ttrec", W, H, fps=100.0) as w:
@@ -294,7 +295,6 @@ def test_convert_recording_to_bags_and_back(tmp_path):
 
 # ----------------------------------------------------------------------------- simulator
 def test_sim_source_rail_and_wrapped_stream():
-    pytest.importorskip("ttimpact_ros.sim.camera")
     src = open_source("sim", duration_s=0.03, distance_mm=300.0, fps=100.0)
     assert (src.kind, src.width, src.height, src.encoding, src.frames, src.bit_depth) == \
         ("sim", 180, 36, "mono16", 4, 12)

@@ -18,8 +18,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 MSGS = ("TimeToImpact", "TimeToImpactArray")
 
-msg_mod = pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built "
-                              "(scripts/build_msgs.sh)")
+import ttimpact_msgs.msg as msg_mod  # noqa: E402
 
 
 def _generated_hash(name: str) -> str:

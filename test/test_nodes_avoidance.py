@@ -10,7 +10,6 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
@@ -121,6 +120,7 @@ def _state(diag, name="avoidance_node"):
     return None
 
 
+@pytest.mark.slow
 def test_avoidance_node_commands_and_fail_safe(probe):
     cmds = probe.subscribe(Twist, "cmd_vel", qos.reliable_qos(200))
     diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
@@ -173,6 +173,7 @@ def test_avoidance_node_commands_and_fail_safe(probe):
         assert node.alive()
 
 
+@pytest.mark.slow
 def test_camera_sim_robot_follows_cmd_vel_and_stops_on_timeout(probe):
     odom = probe.subscribe(Odometry, "/test_sim_odom", qos.reliable_qos(500))
     cmd_pub = probe.publisher(Twist, "cmd_vel", qos.reliable_qos(10))

@@ -7,7 +7,6 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
@@ -49,7 +48,7 @@ def test_missing_device_is_reported_and_retried(probe):
 
 
 def test_video_device_publishes_12bit_mono16_and_survives_its_end(tmp_path, probe):
-    cv2 = pytest.importorskip("cv2")
+    import cv2
     path = str(tmp_path / "cam.avi")
     w = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"MJPG"), 100.0, (64, 48))
     if not w.isOpened():
@@ -76,6 +75,7 @@ def test_video_device_publishes_12bit_mono16_and_survives_its_end(tmp_path, prob
     assert "camera lost" in out
 
 
+@pytest.mark.slow
 def test_lifecycle_start_stop(probe):
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState

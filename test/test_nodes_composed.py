@@ -4,7 +4,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from ttimpact_msgs.msg import TimeToImpactArray  # noqa: E402
 from ttimpact_ros.nodes import qos  # noqa: E402
@@ -49,6 +48,7 @@ def test_composed_replay_processes_every_frame(tmp_path):
     assert "end of file" in out
 
 
+@pytest.mark.slow
 def test_composed_camera_simulator(tmp_path):
     with Probe("test_composed_cam_probe") as probe:
         est = probe.subscribe(TimeToImpactArray, "tti/estimate", qos.reliable_qos(1000))

@@ -47,7 +47,6 @@ def _left(msg):
 
 
 def _ros():
-    pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +73,7 @@ WARN, ERROR = 1, 2
 
 
 # -- the camera stops -------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_camera_stops_for_2_s(probe):
     from diagnostic_msgs.msg import DiagnosticArray
@@ -149,6 +149,7 @@ def test_camera_stops_for_2_s(probe):
 
 
 # -- the processor is killed and restarted ----------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_processor_killed_and_restarted_mid_stream(probe):
     from sensor_msgs.msg import Image
@@ -224,6 +225,7 @@ def _storm_set(k: int, atomic: bool) -> dict:
     return values
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 def test_parameter_storm(probe):
     from sensor_msgs.msg import Image
@@ -403,6 +405,7 @@ def test_a_change_that_cannot_be_built_is_set_back():
 
 
 # -- clock: use_sim_time, /clock from the replay, a reset --------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_use_sim_time_with_replay_clock_and_a_clock_reset(probe, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray

@@ -74,7 +74,6 @@ NODE = "processor_node"
 
 @pytest.fixture(scope="module")
 def live():
-    pytest.importorskip("ttimpact_msgs.msg")
     from sensor_msgs.msg import Image
 
     from ttimpact_msgs.msg import TimeToImpactArray

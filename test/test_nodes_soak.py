@@ -20,7 +20,6 @@ import json
 
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from ttimpact_ros.nodes.soak_bench import soak  # noqa: E402
 

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from sensor_msgs.msg import Image  # noqa: E402
@@ -124,6 +123,7 @@ def test_bad_data_follows_the_processors_rules(raw_frames) -> None:
 
 
 # -- in the camera's process, processor in another ---------------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_composed_unwrap_feeds_a_processor_in_another_process(full_rec, raw_frames) -> None:
     n = len(raw_frames)

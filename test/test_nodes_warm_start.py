@@ -206,6 +206,7 @@ print(json.dumps(out))
 """
 
 
+@pytest.mark.slow
 def test_a_rebuild_compiles_its_kernels_in_a_child_and_only_loads_them(tmp_path):
     out = {}
     for mode in ("control", "child"):     # each in a fresh process on an empty numba cache
@@ -277,10 +278,10 @@ def algorithm2_cache(tmp_path_factory) -> Path:
     return d
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 def test_fresh_processor_answers_a_100hz_stream_from_its_first_frame_and_after_a_rebuild(
         tmp_path, algorithm2_cache):
-    pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import Image
 

@@ -15,7 +15,6 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -120,6 +119,7 @@ def _finite_share(msgs: list, side: str) -> float:
     return sum(hits) / len(hits)
 
 
+@pytest.mark.slow
 def test_a_turn_on_the_spot_reads_as_an_approach_unless_compensated(probe):
     raw, raw_fig = _run(probe, compensate=False)
     comp, comp_fig = _run(probe, compensate=True)

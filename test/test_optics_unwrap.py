@@ -183,9 +183,9 @@ def test_front_end_dispatch():
 # ----------------------------------------------------------------------------- simulator
 @pytest.fixture(scope="module")
 def sim():
-    camera = pytest.importorskip("ttimpact_ros.sim.camera")
-    scenes = pytest.importorskip("ttimpact_ros.sim.worlds")
-    motion = pytest.importorskip("ttimpact_ros.sim.motion")
+    from ttimpact_ros.sim import camera, motion
+    from ttimpact_ros.sim import worlds as scenes
+
     lens = LensCalibration.default()
     return camera, scenes, motion, lens, camera.AnnularCamera(lens)
 

@@ -1,6 +1,7 @@
 """Scenes, textures, motion, the closed-loop camera and the raw annular renderer."""
 from __future__ import annotations
 
+import importlib
 import math
 from pathlib import Path
 
@@ -138,7 +139,7 @@ def test_whole_panorama_has_texture():
 
 
 def test_annular_raw_render_unwraps_to_the_panorama():
-    unwrap = pytest.importorskip("ttimpact_ros.optics.unwrap")
+    unwrap = importlib.import_module("ttimpact_ros.optics.unwrap")
     from ttimpact_ros.sim import AnnularCamera
 
     scene = paper_scene(0.476)

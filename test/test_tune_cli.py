@@ -11,6 +11,7 @@ from ttimpact_ros.core.schema import ALGORITHMS, preset
 from ttimpact_ros.tools.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
 
 
 
@@ -55,7 +56,6 @@ def test_tuned_yaml_is_a_valid_processor_parameter_file(tuned: Path) -> None:
 
 
 def test_load_params_sets_a_running_processor_live(tuned: Path, tmp_path: Path) -> None:
-    pytest.importorskip("ttimpact_msgs.msg")
     from ttimpact_ros.nodes.harness import NodeProcess, Probe
 
     cfg = yaml.safe_load((tuned / "algorithm4_tuned.yaml").read_text())

@@ -100,6 +100,7 @@ def test_pareto_front_keeps_only_non_dominated_candidates() -> None:
     assert front == {2, 4}  # (2, 0.4) dominates (1, 0.5) and (2, 0.6); (0.5, 0.1) is best in rho
 
 
+@pytest.mark.slow
 def test_ray_engine_agrees_with_the_local_engine(tmp_path: Path) -> None:
     pytest.importorskip("ray")
     from ttimpact_ros.tuning.engines import RayEngine

@@ -194,6 +194,7 @@ def tiny_objective(tmp_path_factory):
                            cache=str(tmp_path_factory.mktemp("cache")))
 
 
+@pytest.mark.slow
 def test_partial_rung_on_every_recording_gives_the_full_gadj(tiny_objective) -> None:
     """A rung's Gadj is the full evaluation's Gadj computed from the target segments only."""
     full = tiny_objective({})
@@ -207,6 +208,7 @@ def test_partial_rung_on_every_recording_gives_the_full_gadj(tiny_objective) -> 
     assert sub["recordings"] == 4 and sub["frames_processed"] < part["frames_processed"]
 
 
+@pytest.mark.slow
 def test_race_check_compares_the_race_with_full_evaluation(tiny_objective) -> None:
     from ttimpact_ros.core.schema import preset
     from ttimpact_ros.tuning.racing import race_check

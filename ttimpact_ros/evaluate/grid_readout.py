@@ -26,13 +26,15 @@ SUMMARY_KEYS = ("receptive_field", "gadj", "g_raw", "spearman_mean", "spearman_c
                 "peak_median_abs_error", "seconds")
 
 
-def grid_readout(grid: str = "paper", field_spec: str | None = None) -> dict[str, Any]:
+def grid_readout(grid: str = "paper", field_spec: str | None = None, *, progress: bool = False
+                 ) -> dict[str, Any]:
     """The interpolation readout's report on ``grid`` (``quick``, ``paper`` or a directory of
     ``ttimpact simulate`` recordings), reading ``field_spec`` (default: the processor's
-    ``left`` field); with ``seconds`` (wall time), ``grid`` and ``receptive_field``."""
+    ``left`` field); with ``seconds`` (wall time), ``grid`` and ``receptive_field``.
+    ``progress``: bars on stderr while rendering and processing."""
     readout = families.FieldReadout.default(spec=field_spec)
     t0 = time.perf_counter()
-    ev = GridEvaluation(grid, receptive_fields=(readout.receptive_field,))
+    ev = GridEvaluation(grid, receptive_fields=(readout.receptive_field,), progress=progress)
     report = families.evaluate_family(ev, ALGORITHM, readout=readout)
     report.update(seconds=round(time.perf_counter() - t0, 1), grid=grid,
                   receptive_field=readout.receptive_field.spec())

@@ -29,8 +29,9 @@ import sys
 import time
 from typing import Any
 
-from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, csv_list, int_list,
-                                          overrides_from_args)
+from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, add_progress_argument,
+                                          csv_list, int_list, overrides_from_args,
+                                          progress_bar, progress_enabled)
 
 COMMAND = "accuracy"
 HELP = ("per-frame time-to-impact accuracy in closed loop (posts, corridor, hall) beside "
@@ -61,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "perfect gyro: the processor's yaw_compensation with odometry), "
                              "so the trajectories' turns are not read as approaches")
     add_processor_and_dis_arguments(parser)
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(parser)
     fit = parser.add_argument_group("fitting the DIS calibration")
     fit.add_argument("--fit-dis-calibration", metavar="OUT",
                      help="instead of measuring: fit eq. 18 to DIS target responses on --grid "
@@ -143,7 +144,7 @@ def _fit_dis(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     cals, meta = fit_dis_calibration(args.grid, preset=args.dis_preset, cache_dir=args.cache,
                                      jobs=args.jobs, seed=int(seeds[0]),
-                                     progress=not args.no_progress and sys.stderr.isatty())
+                                     progress=progress_enabled(args))
     meta = {"algorithm": "dis", "source": command_line(args), **meta,
             "total_seconds": time.perf_counter() - t0}
     save_calibrations(args.fit_dis_calibration, cals, metadata=meta)
@@ -164,7 +165,6 @@ def run(args: argparse.Namespace) -> int:
     if args.fit_dis_calibration:
         return _fit_dis(args)
     # the simulator, the processor and OpenCV load in seconds: only when measuring
-    from tqdm import tqdm  # lazy: start-up time
     from ttimpact_ros.evaluate.closed_loop.metrics import measure  # lazy: start-up time
     from ttimpact_ros.evaluate.closed_loop.runs import default_runs, frame_rows  # lazy: as above
     from ttimpact_ros.evaluate.jsonio import json_safe  # lazy: as above
@@ -184,8 +184,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"ttimpact accuracy: {msg}", file=sys.stderr, flush=True)
 
     kept: list[Any] | None = [] if args.csv else None
-    with tqdm(total=total, unit="frame", desc="accuracy", file=sys.stderr, leave=False,
-              disable=True if args.no_progress else None) as bar:
+    with progress_bar(args, total=total, unit="frame", desc="accuracy") as bar:
         report = measure(runs, overrides=overrides, algorithm=algorithm, methods=methods,
                          dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
                          fps=args.fps, progress=bar.update, log=log, keep=kept,

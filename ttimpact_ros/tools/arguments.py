@@ -13,7 +13,9 @@ from here and never from each other, so each command stays one file that reads o
   :func:`add_grid_evaluation_arguments`, :func:`build_grid_evaluation`;
 - a parameter set laid over an algorithm's preset (``tune --start``, ``families --params``):
   :func:`start_values`;
-- comma-separated option values: :func:`csv_list`, :func:`int_list`.
+- comma-separated option values: :func:`csv_list`, :func:`int_list`;
+- progress on stderr (every long command): :func:`add_progress_argument`,
+  :func:`progress_enabled`, :func:`progress_bar`.
 """
 from __future__ import annotations
 
@@ -159,7 +161,7 @@ def add_grid_evaluation_arguments(parser: argparse.ArgumentParser) -> None:
                         "the receptive field (default 0.3)")
     parser.add_argument("--preload", action="store_true",
                         help="hold all frames in memory instead of memory-mapping the cache")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_progress_argument(parser)
 
 
 def build_grid_evaluation(args: argparse.Namespace, receptive_fields: Any = None) -> Any:
@@ -179,7 +181,7 @@ def build_grid_evaluation(args: argparse.Namespace, receptive_fields: Any = None
         lag_s=TARGET_LAG_S if args.lag_s is None else args.lag_s,
         receptive_fields=receptive_fields,
         grid_kw={"seed": args.seed} if source in ("quick", "paper") else None,
-        progress=not args.no_progress and sys.stderr.isatty())
+        progress=progress_enabled(args))
 
 # -- parameter sets ---------------------------------------------------------------------------
 
@@ -233,3 +235,28 @@ def int_list(text: str | None, what: str, example: str) -> list[int] | None:
         return None if items is None else [int(x) for x in items]
     except ValueError:
         raise ValueError(f"--{what} {text!r}: expected integers like {example}") from None
+
+# -- progress ---------------------------------------------------------------------------------
+
+
+def add_progress_argument(parser: argparse.ArgumentParser) -> None:
+    """``--progress`` / ``--no-progress``: progress bars and progress lines on stderr (read by
+    :func:`progress_enabled`); results never go there."""
+    parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                        help="progress on stderr (default: shown when stderr is a terminal)")
+
+
+def progress_enabled(args: argparse.Namespace) -> bool:
+    """Whether to show progress: ``--progress`` / ``--no-progress``, else whether stderr is a
+    terminal (a log file or a pipe gets no bars)."""
+    flag = getattr(args, "progress", None)
+    return sys.stderr.isatty() if flag is None else bool(flag)
+
+
+def progress_bar(args: argparse.Namespace, **kwargs: Any) -> Any:
+    """A tqdm bar on stderr, disabled unless :func:`progress_enabled`; ``kwargs`` go to tqdm
+    (``total``, ``unit``, ``desc``, ...)."""
+    from tqdm import tqdm  # lazy: start-up time (the CLI imports every subcommand)
+
+    kwargs.setdefault("leave", False)
+    return tqdm(file=sys.stderr, disable=not progress_enabled(args), **kwargs)

@@ -21,7 +21,8 @@ import sys
 from typing import Any
 
 from ttimpact_ros.processing.readouts import calibration_for
-from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, overrides_from_args,
+from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, add_progress_argument,
+                                          overrides_from_args, progress_enabled,
                                           warn_untrusted_calibration)
 
 COMMAND = "avoid"
@@ -65,7 +66,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="one row per collision: the surface, the field that should have "
                              "warned and what it reported in the 2 s before contact, the "
                              "controller's state, a cause class (JSON collisions_explained)")
-    parser.add_argument("--quiet", action="store_true", help="no per-world log lines")
+    add_progress_argument(parser)
+    parser.add_argument("--quiet", dest="progress", action="store_false", default=None,
+                        help="the same as --no-progress")
     parser.add_argument("--compare", nargs=2, metavar=("A.json[:METHOD]", "B.json[:METHOD]"),
                         help="run nothing: compare two reports' methods world by world (the "
                              "worlds both hold; collisions and goals, exact McNemar p). "
@@ -233,9 +236,12 @@ def run(args: argparse.Namespace) -> int:
                           dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
                           keep_trajectories=args.trajectories, explain=args.explain)
 
-    def log(msg: str) -> None:
-        if not args.quiet:
-            print(f"ttimpact avoid: {msg}", file=sys.stderr, flush=True)
+    def note(msg: str) -> None:
+        print(f"ttimpact avoid: {msg}", file=sys.stderr, flush=True)
+
+    def log(msg: str) -> None:         # the per-world lines are progress
+        if progress_enabled(args):
+            note(msg)
 
     def write(report: dict[str, Any]) -> None:
         report["command"] = command_line(args)
@@ -254,9 +260,9 @@ def run(args: argparse.Namespace) -> int:
         print(explain_table(report["collisions_explained"]))
     if args.json:
         write(report)
-        log(f"wrote {args.json}")
+        note(f"wrote {args.json}")
     if args.plot and kept is not None:
         paths = plot_trajectories(kept, args.plot)
-        log(f"wrote {len(paths)} figure(s) to {args.plot}")
-    log(f"{report['worlds']} worlds in {report['seconds']:.0f} s")
+        note(f"wrote {len(paths)} figure(s) to {args.plot}")
+    note(f"{report['worlds']} worlds in {report['seconds']:.0f} s")
     return 0

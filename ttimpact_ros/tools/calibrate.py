@@ -44,6 +44,7 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core.calibration import (PARAM_NAMES, fit_logistic, load_calibration_file,
                                           load_calibrations, save_calibrations)
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.receptive_field import (energy_receptive_field_specs, paper_receptive_field,
                                                parse_receptive_fields)
 from ttimpact_ros.core.schema import ALGORITHMS
@@ -53,7 +54,7 @@ from ttimpact_ros.processing.processor_schema import (pipeline_parameters, proce
                                                       read_parameter_file)
 from ttimpact_ros.processing.readouts import EnergyReadout
 from ttimpact_ros.tools.arguments import (add_grid_evaluation_arguments, build_grid_evaluation,
-                                          int_list)
+                                          int_list, progress_enabled)
 
 COMMAND = "calibrate"
 HELP = "fit the eq. 18 logistic per receptive field to responses vs ground-truth TTI"
@@ -85,7 +86,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", "-o", required=True, metavar="YAML",
                         help="calibration file to write")
     parser.add_argument("--algorithm", type=int, choices=ALGORITHMS, default=None,
-                        help="the paper's algorithm (default: the --params file's, else 4)")
+                        help="the algorithm whose motion energy is fitted (default: the "
+                             f"--params file's, else the processor's, {DEFAULT_ALGORITHM}; "
+                             "the energy readout is the one a curve maps: the "
+                             "interpolation readout needs none)")
     parser.add_argument("--params", metavar="YAML",
                         help="processor parameter file (pipeline parameters, receptive_fields)")
     parser.add_argument("--receptive-field", action="append", dest="receptive_fields",
@@ -140,7 +144,7 @@ def responses_from_file(path: str, algorithm: int | None) -> dict[str, tuple[lis
         algos = doc.get("algorithms") if isinstance(doc, dict) else None
         if not algos:
             raise ValueError(f"{p}: not a `ttimpact reproduce` report (no 'algorithms')")
-        key = str(algorithm or 4)
+        key = str(algorithm or DEFAULT_ALGORITHM)
         if key not in algos:
             raise ValueError(f"{p}: no results for algorithm {key} (has {', '.join(algos)})")
         tti = [r["tti_s"] for r in doc["recordings"]]
@@ -241,7 +245,7 @@ def _dis_flow_and_baseline(args: argparse.Namespace) -> tuple[Any, dict[str, Any
 
 def _drive(args: argparse.Namespace, runs: list[Any], record: dict[str, Any], dis_flow: Any
            ) -> list[Any]:
-    """The closed-loop drives of ``runs``, one line each on stderr unless --no-progress."""
+    """The closed-loop drives of ``runs``, one line each on stderr with progress."""
     # lazy: start-up time -- the closed loop pulls in the simulator and OpenCV
     from ttimpact_ros.evaluate.closed_loop import runs as closed_loop_runs
 
@@ -251,7 +255,7 @@ def _drive(args: argparse.Namespace, runs: list[Any], record: dict[str, Any], di
                                              dis_calibrations={}, dis_flow=dis_flow,
                                              derotate=args.derotate)
         out.append(r)
-        if not args.no_progress:
+        if progress_enabled(args):
             print(f"  {spec.name}: {r.t_s.size} frames in {r.seconds:.0f} s", file=sys.stderr)
     return out
 
@@ -396,7 +400,7 @@ def run(args: argparse.Namespace) -> int:
     values: dict[str, Any] = {}
     if args.params:
         values = read_parameter_file(args.params)
-    algorithm = args.algorithm or int(values.get("algorithm", 4))
+    algorithm = args.algorithm or int(values.get("algorithm", DEFAULT_ALGORITHM))
     specs = args.receptive_fields or values.get("receptive_fields")
     rfs = parse_receptive_fields(specs) if specs else None
     meta: dict[str, Any] = {"algorithm": algorithm, "fixed": fixed}

@@ -28,9 +28,11 @@ defaults above.
 from __future__ import annotations
 
 import argparse
+import sys
 
 from ttimpact_ros.core.config_files import find_config
 from ttimpact_ros.processing.processor_schema import read_parameter_file
+from ttimpact_ros.tools.arguments import add_progress_argument, progress_enabled
 
 COMMAND = "calibrate-looming"
 HELP = ("fit the frontal looming field's calibration on head-on drives, judged on held-out "
@@ -60,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", choices=("tti", "dis"), default="tti",
                         help="fit the processor's motion energy (default) or DIS flow as "
                              "--base (a DIS ring fit) records it")
+    add_progress_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -79,10 +82,14 @@ def run(args: argparse.Namespace) -> int:
     def log(line: str) -> None:
         print(line, flush=True)
 
+    def drive_log(line: str) -> None:     # one line per world: progress
+        if progress_enabled(args):
+            print(line, file=sys.stderr, flush=True)
+
     names, fit_runs = lc.drives(args.fit_seed, args.fit_worlds, args.fields, args.field_tau_s,
-                                params, dis_flow, log=log)
+                                params, dis_flow, log=drive_log)
     _, held = lc.drives(args.held_seed, args.held_worlds, args.fields, args.field_tau_s,
-                        params, dis_flow, log=log)
+                        params, dis_flow, log=drive_log)
     cals, meta, judged = lc.fit_looming(names, fit_runs, held, args.noise_margin, args.method,
                                         log)
     ship.update(cals)

@@ -39,6 +39,11 @@ def _subcommand_modules() -> list[ModuleType]:
     return mods
 
 
+def subcommand_names() -> list[str]:
+    """Every ``ttimpact`` subcommand, in the order ``--help`` lists them."""
+    return [mod.COMMAND for mod in _subcommand_modules()]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ttimpact", description="Insect-inspired time-to-impact tools (ttimpact_ros)."

@@ -12,11 +12,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tqdm import tqdm
-
 from ttimpact_ros.io.bag import one_line
 from ttimpact_ros.io.sinks import DEFAULT_IMAGE_TOPIC, FrameSink
-from ttimpact_ros.tools.arguments import add_source_arguments, open_source_cli
+from ttimpact_ros.tools.arguments import (add_progress_argument, add_source_arguments,
+                                          open_source_cli, progress_bar)
 from ttimpact_ros.tools.cli import CliError
 
 COMMAND = "convert"
@@ -35,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame-id", default="camera_optical_frame",
                         help="bag output: header.frame_id (default camera_optical_frame)")
     parser.add_argument("--max-frames", type=int, help="stop after this many frames")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(parser)
     add_source_arguments(parser)
 
 
@@ -55,8 +54,7 @@ def run(args: argparse.Namespace) -> int:
         total = info.frames
         if args.max_frames is not None:
             total = min(total, args.max_frames) if total is not None else args.max_frames
-        bar = tqdm(total=total, unit="frame", disable=True if args.no_progress else None,
-                   desc="convert", file=sys.stderr, leave=False)
+        bar = progress_bar(args, total=total, unit="frame", desc="convert")
         try:
             for t, frame in src:
                 if args.max_frames is not None and sink.frames >= args.max_frames:

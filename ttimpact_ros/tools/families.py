@@ -7,10 +7,11 @@ adaptation time. Per family: whether the median target response falls monotonica
 Gadj, Spearman rho, the separation of the weakest target from the background, the stationary
 CLEAR rate (the recordings' last 50 frames, standing still, through the processor's estimator
 with ``--calibration``), and accuracy where the ground truth is defined (frames in which the
-target covers the receptive field; the estimate at the target peak). ``--readout
-interpolation`` reads the processor's default ``left`` field by the interpolation readout
-instead (#5's default: seconds from the geometry, no calibration; the statistics then rank
-its rate, 1 / seconds).
+target covers the receptive field; the estimate at the target peak). The default readout is
+the processor's: its default ``left`` field read by the interpolation readout (#5's default:
+seconds from the geometry, no calibration; the statistics then rank its rate, 1 / seconds);
+``--readout energy`` reads the paper's field through a calibration curve instead
+(``--calibration``, ``--also``).
 
 Frames are rendered once into the evaluation cache (``--cache``, default ``$TTIMPACT_CACHE`` or
 ``~/.cache/ttimpact``); all eleven families are 358,473 frames per evaluation (about 2
@@ -28,15 +29,20 @@ from typing import Any, Mapping
 
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
-from ttimpact_ros.processing.readouts import READOUTS, EnergyReadout
-from ttimpact_ros.tools.arguments import start_values
+from ttimpact_ros.processing.processor_schema import processor_defaults
+from ttimpact_ros.processing.readouts import READOUTS, EnergyReadout, readout_class
+from ttimpact_ros.tools.arguments import add_progress_argument, progress_enabled, start_values
+
+#: The processor's default readout (of its default algorithm), this command's default.
+DEFAULT_READOUT: str = str(processor_defaults()["readout"])
 
 COMMAND = "families"
 HELP = "evaluate an algorithm on the scene families (tuned-on vs held-out), one row per family"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--algorithm", type=int, default=DEFAULT_ALGORITHM, choices=ALGORITHMS)
+    parser.add_argument("--algorithm", type=int, default=DEFAULT_ALGORITHM, choices=ALGORITHMS,
+                        help=f"the algorithm (default {DEFAULT_ALGORITHM}, the processor's)")
     parser.add_argument("--params", type=Path, default=None,
                         help="parameter YAML (e.g. a tuner's algorithm<N>_tuned.yaml) or a "
                              "tuner log.json laid over the algorithm's preset")
@@ -46,17 +52,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="families marked tuned-on (default: the protocol's: "
                              "grass pink dim3 near200)")
     parser.add_argument("--calibration", default=None,
-                        help="'auto' (the curve shipped for the algorithm), 'fit' (eq. 18 "
-                             "fitted on the tuned-on families only) or a calibration file; "
-                             "default: auto, or fit with --params")
+                        help="with --readout energy: 'auto' (the curve shipped for the "
+                             "algorithm), 'fit' (eq. 18 fitted on the tuned-on families only) "
+                             "or a calibration file; default: auto, or fit with --params")
     parser.add_argument("--also", nargs="+", metavar="CAL", default=[],
-                        help="more calibrations (auto, fit or files) whose CLEAR rate and "
-                             "accuracy are reported beside (same traces)")
-    parser.add_argument("--readout", choices=tuple(READOUTS), default=EnergyReadout.name,
-                        help="'energy': the paper's field left (2 x 8) through a calibration "
-                             "curve; 'interpolation': the processor's default left field "
-                             "(6 x 12) read by the interpolation readout, seconds from the "
-                             "geometry (no calibration; #5's default)")
+                        help="with --readout energy: more calibrations (auto, fit or files) "
+                             "whose CLEAR rate and accuracy are reported beside (same traces)")
+    parser.add_argument("--readout", choices=tuple(READOUTS), default=DEFAULT_READOUT,
+                        help="'interpolation': the processor's default left field (6 x 12) "
+                             "read by the interpolation readout, seconds from the geometry "
+                             "(no calibration); 'energy': the paper's field left (2 x 8) "
+                             f"through a calibration curve (default {DEFAULT_READOUT}, the "
+                             "processor's)")
     parser.add_argument("--field", default=None, metavar="SPEC",
                         help="with --readout interpolation: the window read instead of the "
                              "processor's default left field, e.g. the paper's left:90:0:2:8")
@@ -67,7 +74,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the full report (with per-recording responses) here")
     parser.add_argument("--cache", type=Path, default=None, help="frame cache directory")
     parser.add_argument("--jobs", type=int, default=1, help="processes rendering missing frames")
-    parser.add_argument("--progress", action="store_true", help="progress bars")
+    add_progress_argument(parser)
 
 
 def _fmt(x: Any, spec: str = ".3g") -> str:
@@ -120,12 +127,15 @@ def run(args: argparse.Namespace) -> int:
     params = None
     if args.params is not None:
         params = start_values(args.algorithm, args.params)
+    if args.calibration and readout_class(args.readout).by_geometry:
+        raise ValueError(f"--calibration applies to --readout {EnergyReadout.name}; the "
+                         f"{args.readout} readout needs no calibration")
     calibration = args.calibration or ("fit" if args.params is not None else "auto")
     t0 = time.perf_counter()
     report = evaluate_families(args.algorithm, params, families=args.families,
                                tuned_on=tuple(args.tuned_on or TUNED_ON),
                                calibration=calibration, also=args.also, quick=args.quick,
-                               cache_dir=args.cache, jobs=args.jobs, progress=args.progress,
+                               cache_dir=args.cache, jobs=args.jobs, progress=progress_enabled(args),
                                readout=args.readout, field_spec=args.field)
     report["params_file"] = str(args.params) if args.params else None
     report["seconds"] = round(time.perf_counter() - t0, 1)

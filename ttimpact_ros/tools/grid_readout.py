@@ -17,6 +17,8 @@ import argparse
 import json
 from pathlib import Path
 
+from ttimpact_ros.tools.arguments import add_progress_argument, progress_enabled
+
 COMMAND = "grid-readout"
 HELP = ("the interpolation readout's statistics and calibration-free accuracy on a recording "
         "grid (default: the paper's); JSON")
@@ -30,13 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "`ttimpact simulate` recordings")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT",
                         help="write the report")
+    add_progress_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     # lazy: start-up time -- the evaluation stack pulls in the simulator
     from ttimpact_ros.evaluate.grid_readout import grid_readout, summary
 
-    report = grid_readout(args.grid, args.field)
+    report = grid_readout(args.grid, args.field, progress=progress_enabled(args))
     print(json.dumps(summary(report), indent=1, default=float))
     if args.json is not None:
         args.json.write_text(json.dumps(report, indent=1, default=float) + "\n")

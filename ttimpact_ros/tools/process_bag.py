@@ -32,12 +32,11 @@ import argparse
 import sys
 from typing import Any
 
-from tqdm import tqdm
-
 from ttimpact_ros.io.bag import BagError, one_line, read_yaw_rates
 from ttimpact_ros.processing.offline import OfflineProcessor, process_source
-from ttimpact_ros.tools.arguments import (add_processor_arguments, add_source_arguments,
-                                          open_source_cli, overrides_from_args,
+from ttimpact_ros.tools.arguments import (add_processor_arguments, add_progress_argument,
+                                          add_source_arguments, open_source_cli,
+                                          overrides_from_args, progress_bar,
                                           warn_untrusted_calibration)
 from ttimpact_ros.tools.cli import CliError
 
@@ -61,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-frames", type=int, help="stop after this many input frames")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace OUT (and the CSV) once the new output is complete")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(parser)
     add_source_arguments(parser)
 
 
@@ -83,8 +82,7 @@ def run(args: argparse.Namespace) -> int:
         total = src.info.frames
         if args.max_frames is not None:
             total = min(total, args.max_frames) if total is not None else args.max_frames
-        with tqdm(total=total, unit="frame", desc="process-bag", file=sys.stderr,
-                  disable=True if args.no_progress else None, leave=False) as bar:
+        with progress_bar(args, total=total, unit="frame", desc="process-bag") as bar:
             try:
                 summary = process_source(src, args.out, processor=proc, storage=args.storage,
                                          csv_path=args.csv, lptc=not args.no_lptc,

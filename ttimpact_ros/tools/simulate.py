@@ -27,12 +27,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from tqdm import tqdm
-
 from ttimpact_ros.io.recording import write_simulation
 from ttimpact_ros.sim import experiment as ex
 from ttimpact_ros.sim.camera import AnnularCamera
 from ttimpact_ros.sim.sensor import SensorModel
+from ttimpact_ros.tools.arguments import add_progress_argument, progress_bar
 
 COMMAND = "simulate"
 HELP = "render simulated rail recordings (one, or the paper's grid) to .ttrec files"
@@ -81,6 +80,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="decimated recordings: stamp frames at the camera rate "
                         "(playback, default) or at their capture times")
     parser.add_argument("--jobs", type=int, default=1, help="parallel worker processes")
+    add_progress_argument(parser)
 
 
 def _recordings(args: argparse.Namespace) -> list[Any]:
@@ -188,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
         name = rec.name + ("_clip" if args.clip else "") + ("_raw" if args.raw else "")
         jobs.append(_Job(rec, start, stop, str(out / f"{name}.ttrec"), bool(args.raw),
                          not args.no_noise, float(args.flicker)))
-    with tqdm(total=total, unit="frame", desc="simulate", disable=None) as bar:
+    with progress_bar(args, total=total, unit="frame", desc="simulate") as bar:
         if args.jobs == 1 or len(jobs) == 1:
             shapes = [_render_one(job, bar.update) for job in jobs]
         else:

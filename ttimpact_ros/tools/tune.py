@@ -13,6 +13,9 @@ a Ray cluster (``--engine ray [--address ...]``). Writes into ``--out``:
   ``--params-file``/SetParameters;
 - ``checkpoint.pkl`` after every generation (``--resume`` continues from it);
 - ``fitness.png`` with ``--plot`` (``--resume --plot`` on a finished run only redraws it).
+
+Prints a JSON summary on stdout (the best fitness, the YAML, the counts); the progress, one bar
+tick per generation with the fitness so far, goes to stderr.
 """
 from __future__ import annotations
 
@@ -23,8 +26,9 @@ import sys
 from pathlib import Path
 from typing import Any, Mapping
 
+from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS, preset
-from ttimpact_ros.tools.arguments import start_values
+from ttimpact_ros.tools.arguments import add_progress_argument, progress_bar, start_values
 from ttimpact_ros.tools.parameter_files import processor_yaml
 
 COMMAND = "tune"
@@ -32,7 +36,9 @@ HELP = "tune an algorithm's parameters (CMA-ES / DE, local or Ray) to maximise G
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--algorithm", type=int, default=4, choices=ALGORITHMS)
+    parser.add_argument("--algorithm", type=int, default=DEFAULT_ALGORITHM, choices=ALGORITHMS,
+                        help=f"the algorithm tuned (default {DEFAULT_ALGORITHM}, the "
+                             "processor's; the paper's #4: --algorithm 4)")
     parser.add_argument("--grid", default="quick",
                         help="'quick', 'paper', a directory with manifest.json, or "
                              "'families[:NAME,...]' (scene families pooled; default the "
@@ -79,6 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                                           "cheaper but ranked poorly in docs/families.md)")
     parser.add_argument("--resume", action="store_true", help="continue from --out's checkpoint")
     parser.add_argument("--plot", action="store_true", help="draw fitness vs generation")
+    add_progress_argument(parser)
 
 
 def command_line(args: argparse.Namespace) -> str:
@@ -166,10 +173,12 @@ def run(args: argparse.Namespace) -> int:
                                   str(args.cache) if args.cache else None, args.contrast_limit)
     engine = make_engine(args.engine, args.workers, args.address)
 
+    bar = progress_bar(args, total=args.generations, unit="generation", desc="tune")
+
     def progress(rec: dict[str, Any]) -> None:
-        print(f"generation {rec['generation']:3d}: best {rec['best_fitness']:.4g}, "
-              f"generation best {rec['generation_best']:.4g}, median {rec['median_fitness']:.4g}"
-              f" ({rec['evaluations']} evaluations, {rec['elapsed_s']:.0f} s)", flush=True)
+        bar.set_postfix(best=f"{rec['best_fitness']:.4g}", median=f"{rec['median_fitness']:.4g}",
+                        evaluations=rec["evaluations"], refresh=False)
+        bar.update(1)
 
     try:
         start = start_values(args.algorithm, args.start)
@@ -185,6 +194,7 @@ def run(args: argparse.Namespace) -> int:
                       racing=racing)
         result = tuner.run(resume=args.resume)
     finally:
+        bar.close()
         engine.close()
     note = (f"tuned by `ttimpact tune --algorithm {args.algorithm} --grid {args.grid}`: "
             f"Gadj {result.best_fitness:.4g} after {len(result.generations)} generations, "

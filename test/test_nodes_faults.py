@@ -47,6 +47,7 @@ def _left(msg):
 
 
 def _ros():
+    import ttimpact_msgs.msg  # noqa: F401  (required: an import error fails, never skips)
 
 
 @pytest.fixture(scope="module")

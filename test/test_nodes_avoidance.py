@@ -10,7 +10,6 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
@@ -146,6 +145,7 @@ def _state(diag, name="avoidance_node"):
     return None
 
 
+@pytest.mark.slow
 def test_avoidance_node_commands_and_fail_safe(probe):
     cmds = probe.subscribe(Twist, "cmd_vel", qos.reliable_qos(200))
     diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
@@ -198,6 +198,7 @@ def test_avoidance_node_commands_and_fail_safe(probe):
         assert node.alive()
 
 
+@pytest.mark.slow
 def test_avoidance_node_publishes_twist_stamped_with_stamp_and_frame(probe):
     """enable_stamped_cmd_vel: TwistStamped (Jazzy's diff_drive_controller), stamped with the
     node's clock and cmd_vel_frame_id; the diagnostics name the estimates' frame."""
@@ -231,6 +232,7 @@ def test_avoidance_node_publishes_twist_stamped_with_stamp_and_frame(probe):
         assert node.alive()
 
 
+@pytest.mark.slow
 def test_camera_sim_robot_follows_cmd_vel_and_stops_on_timeout(probe):
     odom = probe.subscribe(Odometry, "/test_sim_odom", qos.reliable_qos(500))
     cmd_pub = probe.publisher(Twist, "cmd_vel", qos.reliable_qos(10))

@@ -48,7 +48,7 @@ def _left(msg):
 
 
 def _ros():
-    pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
+    import ttimpact_msgs.msg  # noqa: F401  (required: an import error fails, never skips)
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +75,7 @@ WARN, ERROR = 1, 2
 
 
 # -- the camera stops -------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_camera_stops_for_2_s(probe):
     from diagnostic_msgs.msg import DiagnosticArray
@@ -150,6 +151,7 @@ def test_camera_stops_for_2_s(probe):
 
 
 # -- the processor is killed and restarted ----------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_processor_killed_and_restarted_mid_stream(probe):
     from sensor_msgs.msg import Image
@@ -225,6 +227,7 @@ def _storm_set(k: int, atomic: bool) -> dict:
     return values
 
 
+@pytest.mark.slow
 @pytest.mark.ros
 def test_parameter_storm(probe):
     from sensor_msgs.msg import Image
@@ -404,6 +407,7 @@ def test_a_change_that_cannot_be_built_is_set_back():
 
 
 # -- clock: use_sim_time, /clock from the replay, a reset --------------------------------------
+@pytest.mark.slow
 @pytest.mark.ros
 def test_use_sim_time_with_replay_clock_and_a_clock_reset(probe, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-pytest.importorskip("ttimpact_msgs.msg", reason="ttimpact_msgs not built")
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -158,6 +157,7 @@ def _finite_share(msgs: list, side: str, start_s: float = T0 + (N_STILL + 50) * 
     return sum(hits) / len(hits)
 
 
+@pytest.mark.slow
 def test_a_turn_on_the_spot_reads_as_an_approach_unless_compensated(probe):
     raw, raw_fig = _run(probe, compensate=False)
     comp, comp_fig = _run(probe, compensate=True)

@@ -25,6 +25,8 @@ MODULE_KEYS = {
     "numpy": "python3-numpy", "scipy": "python3-scipy", "cv2": "python3-opencv",
     "yaml": "python3-yaml", "skimage": "python3-skimage", "tqdm": "python3-tqdm",
     "matplotlib": "python3-matplotlib", "numba": "python3-numba",
+    # llvmlite is numba's compiler back end, installed with it (the fused kernels' intrinsics)
+    "llvmlite": "python3-numba",
     "rosbags": "python3-rosbags-pip", "cma": "python3-cma-pip", "lz4": "python3-lz4",
     # zstd: the standard library's from Python 3.14, the backport before
     "compression": "python3-backports-zstd-pip", "backports": "python3-backports-zstd-pip",

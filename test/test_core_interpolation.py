@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core.derotation import shift_columns
-from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings, rate_to_tti,
+from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings,
+                                             displacement_from_gradient_ratio, rate_to_tti,
                                              translation_sign)
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 
@@ -41,18 +42,52 @@ def test_a_drifting_texture_gives_its_speed_divided_by_the_sine_of_the_azimuth()
     rate = _run(frames, RING)[-20:].mean(0)
     omega = u * (2 * math.pi / 180) * FPS       # rad/s
     # the pattern moves to decreasing columns: towards the tail on the LEFT half (an
-    # approach), towards the heading on the RIGHT half (receding: a negative rate, +inf s).
-    # The central difference attenuates the gradient of this fine texture (correlated over
-    # 1.5 px) and so overstates the speed by about a tenth (the estimate errs early)
+    # approach), towards the heading on the RIGHT half (receding: a negative rate, +inf s)
     for j, az in enumerate((90.0, 45.0, 135.0)):
         expect = omega / math.sin(math.radians(az))
-        assert 1.0 <= rate[j] / expect <= 1.15, (az, rate[j] / expect)
-    assert 1.0 <= -rate[3] / omega <= 1.15
-    assert rate_to_tti(rate[0]) == pytest.approx(1 / omega, rel=0.15)
+        assert rate[j] / expect == pytest.approx(1.0, abs=0.05), (az, rate[j] / expect)
+    assert -rate[3] / omega == pytest.approx(1.0, abs=0.05)
+    assert rate_to_tti(rate[0]) == pytest.approx(1 / omega, rel=0.05)
     assert rate_to_tti(rate[3]) == math.inf
-    # the same bias at a quarter of the speed: the rate is proportional to the speed
+    # the rate is proportional to the speed
     slow = _run([shift_columns(tex, k * u / 4) for k in range(120)], RING[:1])[-20:, 0].mean()
     assert slow / rate[0] == pytest.approx(0.25, rel=0.04)
+
+
+def test_the_central_difference_overstates_the_speed_of_fine_texture() -> None:
+    """The estimator before the matched filters: on this texture (correlated over 1.5 px) it
+    reads 10-20 % fast; either fix alone leaves part of it."""
+    tex = _texture()
+    u = 0.2
+    frames = [shift_columns(tex, k * u) for k in range(120)]
+    expect = u * (2 * math.pi / 180) * FPS
+    ratios = {}
+    for derivative in ("central", "matched"):
+        for corr in (False, True):
+            s = InterpolationSettings(derivative=derivative, displacement_correction=corr)
+            ratios[derivative, corr] = _run(frames, RING[:1], settings=s)[-20:, 0].mean() / expect
+    assert 1.10 <= ratios["central", False] <= 1.20, ratios
+    assert ratios["central", True] > 1.05 and ratios["matched", False] > 1.02, ratios
+    assert ratios["matched", True] == pytest.approx(1.0, abs=0.02), ratios
+    with pytest.raises(ValueError, match="derivative"):
+        InterpolationSettings(derivative="sobel")
+
+
+def test_the_displacement_correction_inverts_the_two_frame_ratio_of_a_grating() -> None:
+    for k in (0.3, 1.0, 2.0):
+        for d in (0.1, 0.5, 1.2):
+            u = 2.0 * math.tan(k * d / 2) / k            # difference / derivative of the mean
+            got = displacement_from_gradient_ratio(np.array([u, -u]), np.array([k * k] * 2))
+            assert got == pytest.approx([d, -d], rel=1e-9)
+    assert displacement_from_gradient_ratio(np.array([0.7]), np.array([0.0]))[0] == 0.7
+    # a grating through the readout: the exact speed up to 1 px per gap
+    cols = np.arange(180)
+    for cycles in (10, 30):
+        tex = np.broadcast_to(0.5 + 0.2 * np.sin(2 * math.pi * cycles * cols / 180),
+                              (36, 180)).astype(np.float32)
+        u = 0.2                                  # 1 px over the 5-frame gap
+        rate = _run([shift_columns(tex, k * u) for k in range(60)], RING[:1])[-10:, 0].mean()
+        assert rate / (u * (2 * math.pi / 180) * FPS) == pytest.approx(1.0, abs=0.02), cycles
 
 
 def test_the_rate_does_not_depend_on_contrast_or_on_uneven_frame_intervals() -> None:
@@ -140,7 +175,7 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert math.isnan(out[0][0]["time_to_impact_s"]) and out[0][0]["level"] == LEVEL_UNKNOWN
     left = [e[0]["time_to_impact_s"] for e in out[-50:]]
     expect = 1.0 / (u * (2 * math.pi / 180) * FPS)          # 2.86 s
-    assert 0.85 * expect <= np.median(left) <= expect          # errs early (the derivative)
+    assert np.median(left) == pytest.approx(expect, rel=0.05)
     assert out[-1][0]["motion_energy"] == pytest.approx(1 / left[-1])     # the rate, 1/s
     assert out[-1][0]["confidence"] == pytest.approx(1.0)
     assert all(e[1]["time_to_impact_s"] == math.inf for e in out[-50:])    # receding

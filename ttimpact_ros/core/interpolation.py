@@ -14,11 +14,19 @@ The speed comes from the gradient constraint ``I_t + u I_x = 0`` solved by least
 the field's window (the image interpolation of Srinivasan 1994, proposed for the honeybee's
 odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
 
-* ``I_x``: the horizontal derivative (central difference, :func:`_column_derivative`) of
-  the photoreceptor image blurred by ``blur_px`` (a Gaussian, circular in azimuth), averaged
-  over the two frames compared;
+* ``I_x``: the horizontal derivative of the photoreceptor image blurred by ``blur_px`` (a
+  Gaussian, circular in azimuth), averaged over the two frames compared;
 * ``I_t``: the change of the blurred image since the frame ``gap_frames`` back (a longer
   base than one frame: at 100 Hz the image of a 3 s approach moves 0.1 px per frame);
+* the two are *matched* (Farid & Simoncelli 2004): ``I_x`` is their 5-tap derivative filter
+  and ``I_t`` is prefiltered across the columns by its 5-tap partner, so that both see the
+  same spatial frequency response and their ratio is the speed at every frequency (the
+  central difference alone attenuates the gradient of fine texture by ``sin(k) / k`` and so
+  overstates the speed: docs/bias.md);
+* the two-frame difference measures ``2 tan(k d / 2)`` where the speed needs ``k d`` (``d``:
+  the displacement over the gap), so ``u`` is corrected by the sampling model: ``d = 2
+  atan(k_e u / 2) / k_e``, with ``k_e^2 = sum(I_xx^2) / sum(I_x^2)`` the window's mean squared
+  frequency (exact for a grating, second-order right for any spectrum);
 * ``u = -sum(s I_x I_t) / sum(I_x^2)`` with ``s`` the sign of the column flow forward
   translation gives (towards the tail, :func:`translation_sign`), so ``u > 0`` is an
   approach and noise has zero mean; ``omega = u * (2 pi / n_cols) / (time of the gap)``;
@@ -53,12 +61,13 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import correlate1d, gaussian_filter1d
 
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField, FieldMeans
 
-__all__ = ["GradientFlow", "InterpolationSettings", "rate_to_tti", "translation_sign"]
+__all__ = ["DERIVATIVES", "GradientFlow", "InterpolationSettings",
+           "displacement_from_gradient_ratio", "rate_to_tti", "translation_sign"]
 
 
 def translation_sign(n_cols: int) -> np.ndarray:
@@ -77,8 +86,17 @@ class InterpolationSettings:
     tau_s: float = 0.2
     blur_px: float = 1.0
     min_t: float = 2.0
+    #: the spatial derivative pair: ``"matched"`` (Farid & Simoncelli's 5-tap filters, the
+    #: speed at every frequency) or ``"central"`` (the central difference on ``I_x`` and no
+    #: prefilter on ``I_t``: the speed overstated on fine texture, docs/bias.md)
+    derivative: str = "matched"
+    #: whether the two-frame difference's ``2 tan(k d / 2)`` is undone (module docstring)
+    displacement_correction: bool = True
 
     def __post_init__(self) -> None:
+        if self.derivative not in DERIVATIVES:
+            raise ValueError(f"derivative must be one of {', '.join(DERIVATIVES)}, got "
+                             f"{self.derivative!r}")
         if not (isinstance(self.gap_frames, (int, np.integer)) and 1 <= self.gap_frames <= 100):
             raise ValueError(f"gap_frames must be an integer in [1, 100], got {self.gap_frames!r}")
         for name, low in (("tau_s", 0.0), ("blur_px", 0.0), ("min_t", 0.0)):
@@ -87,14 +105,36 @@ class InterpolationSettings:
                 raise ValueError(f"{name} must be finite and >= {low}, got {v!r}")
 
 
-def _column_derivative(x: np.ndarray) -> np.ndarray:
-    """d x / d column on the circle of columns: the central difference. It attenuates the
-    gradient of fine texture by ``sin(k) / k`` and so overstates the speed (seconds err
-    short, by 5-11 % on texture correlated over 1.5-2 px). The exact (spectral) derivative
-    was measured too and scored lower on the fit drives (``within_25pct`` 0.748 against
-    0.818, mean per drive; docs/accuracy.md): in the simulated worlds a window mixes a near
-    surface with farther background, which reads long, and the overstatement offsets it."""
-    return (0.5 * (np.roll(x, -1, -1) - np.roll(x, 1, -1))).astype(np.float32)
+#: Farid & Simoncelli (2004), Table 1, 5 taps: the prefilter and the first and second
+#: derivative matched to it, as correlation taps at column offsets -2..2; the first
+#: derivative's response is ``k`` times the prefilter's within 0.4 % up to 1 rad/px, 3 % at 2.
+_FS_PREFILTER = np.array([0.030320, 0.249724, 0.439911, 0.249724, 0.030320], np.float32)
+_FS_DERIV1 = np.array([-0.104550, -0.292315, 0.0, 0.292315, 0.104550], np.float32)
+_FS_DERIV2 = np.array([0.232905, 0.002668, -0.471147, 0.002668, 0.232905], np.float32)
+#: the central difference and its second difference
+_CD_DERIV1 = np.array([-0.5, 0.0, 0.5], np.float32)
+_CD_DERIV2 = np.array([1.0, -2.0, 1.0], np.float32)
+#: per ``derivative`` setting: (prefilter of ``I_t`` or None, first, second derivative)
+DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
+    "matched": (_FS_PREFILTER, _FS_DERIV1, _FS_DERIV2),
+    "central": (None, _CD_DERIV1, _CD_DERIV2),
+}
+
+
+def _columns(x: np.ndarray, taps: np.ndarray) -> np.ndarray:
+    """``taps`` correlated along the circle of columns (the last axis)."""
+    return correlate1d(x, taps, axis=-1, mode="wrap")
+
+
+def displacement_from_gradient_ratio(u: np.ndarray, k2: np.ndarray) -> np.ndarray:
+    """The displacement ``d`` (px) whose two-frame gradient ratio is ``u``: for a grating of
+    frequency ``k`` the difference of two frames ``d`` apart over the derivative of their
+    mean is ``2 tan(k d / 2) / k``, so ``d = 2 atan(k u / 2) / k`` with ``k = sqrt(k2)``;
+    ``k2`` -> 0 gives ``d = u``."""
+    k = np.sqrt(np.maximum(np.asarray(k2, float), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = 2.0 * np.arctan(0.5 * k * u) / k
+    return np.where(k > 1e-9, d, u)
 
 
 def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
@@ -132,7 +172,7 @@ class GradientFlow:
         self._means = FieldMeans(read)
         self._sin = np.array([abs(math.sin(math.radians(float(rf.azimuth_deg)))) for rf in read])
         self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
-        self._avg: np.ndarray | None = None          # (fields read, 3) low-passed means
+        self._avg: np.ndarray | None = None          # (fields read, 4) low-passed means
         self._shape: tuple[int, int] | None = None
         self._npx = np.zeros(len(read))
         self._sign = np.zeros(0, np.float32)
@@ -181,23 +221,32 @@ class GradientFlow:
             return rate, t_stat
         old, t_old = self._buf[0]
         span = self._t - t_old
+        prefilter, deriv1, deriv2 = DERIVATIVES[st.derivative]
         it = img - old
-        ix = _column_derivative(0.5 * (img + old))
+        if prefilter is not None:
+            it = _columns(it, prefilter)
+        mean = 0.5 * (img + old)
+        ix = _columns(mean, deriv1)
         maps = [ix * it, ix * ix, it * it]
+        if st.displacement_correction:
+            ixx = _columns(mean, deriv2)
+            maps.append(ixx * ixx)
         if to_camera is not None:
             maps = [to_camera(m) for m in maps]
         maps[0] = maps[0] * self._sign               # along translation, at camera azimuths
-        means = self._means(np.stack(maps))          # (fields read, 3)
+        means = self._means(np.stack(maps))          # (fields read, 3 or 4)
         if self._avg is None or st.tau_s <= 0:
             self._avg = means
         else:
             a = 1.0 - math.exp(-float(dt) / st.tau_s)
             self._avg += a * (means - self._avg)
-        mxt, mxx, mtt = self._avg.T
+        mxt, mxx, mtt = self._avg.T[:3]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = -mxt / mxx                                     # columns per gap
             res = np.maximum(mtt - mxt * mxt / mxx, 1e-30 / self._npx)   # per pixel
             ts = np.abs(u) / np.sqrt(res / (mxx * self._npx))
+            if st.displacement_correction:
+                u = displacement_from_gradient_ratio(u, self._avg[:, 3] / mxx)
             omega = u * (2.0 * math.pi / n_cols) / span        # rad/s towards the tail
             r = np.where(self._sin > 1e-6, omega / self._sin, np.nan)
         bad = ~np.isfinite(r)

@@ -205,3 +205,22 @@ def test_the_readout_benchmark_prints_both_readouts() -> None:
     assert r["default_readout"] == "interpolation" and set(r["fps"]) == {"interpolation",
                                                                          "energy"}
     assert all(v > 0 for v in r["fps"].values()) and r["ratio_interpolation_to_energy_time"] > 0
+
+
+def test_the_column_filters_are_the_correlations_they_claim() -> None:
+    from scipy.ndimage import correlate1d
+
+    from ttimpact_ros.core.interpolation import DERIVATIVES, _columns
+
+    x = _texture(3)
+    for prefilter, deriv1, deriv2 in DERIVATIVES.values():
+        taps = [t for t in (prefilter, deriv1, deriv2) if t is not None]
+        for t in taps:           # _columns reads a zero centre as antisymmetric
+            c = len(t) // 2
+            assert np.array_equal(t[:c], -t[:c:-1] if t[c] == 0 else t[:c:-1])
+        for got, t in zip(_columns(x, *taps), taps):
+            assert np.allclose(got, correlate1d(x, t, axis=-1, mode="wrap"), atol=1e-6)
+    p, d1, _ = DERIVATIVES["matched"]
+    ramp = np.tile(np.arange(180, dtype=np.float32), (2, 1))
+    assert _columns(ramp, d1)[0][0, 90] == pytest.approx(1.0, abs=0.005)   # d/dx of x
+    assert float(p.sum()) == pytest.approx(1.0, abs=1e-4)

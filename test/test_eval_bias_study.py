@@ -63,3 +63,25 @@ def test_summarize_family_gives_median_signed_errors_of_the_seconds() -> None:
     assert s["peak_a"] == pytest.approx(-0.1)            # 1.6 s for 2 s, 4 s for 4 s
     assert s["inside_b"] == math.inf                     # 2 s for 2 s, +inf for 4 s
     assert s["surface_vs_axis"] == pytest.approx(-0.075)  # -45/450, -45/900
+
+
+def test_the_bias_tool_prints_the_tables_and_refuses_too_few_frames() -> None:
+    import argparse
+
+    from ttimpact_ros.tools import bias
+
+    drift = [{"factor": f, "sigma_px": 1.0, "speed_px_per_frame": 0.1, "with": w,
+              "without": 1.0, "effect": e}
+             for f, w, e in (("central difference (vs matched)", 1.15, 0.12),
+                             ("estimator central", 1.15, math.nan))]
+    summary = {"recordings": 8, "surface_vs_axis": -0.06, "peak_central": -0.126,
+               "peak_matched+corr": -0.017, "inside_central": -0.106,
+               "inside_matched+corr": math.inf}
+    text = bias.tables({"drift": drift, "families": {"grass": {"summary": summary}}})
+    assert "| central difference (vs matched) | +12.0 % |" in text
+    assert "| estimator central | +15.0 % |" in text
+    assert "| grass | 8 | -12.6 % | -1.7 % | -10.6 % | — | -6.0 % |" in text
+    parser = argparse.ArgumentParser()
+    bias.add_arguments(parser)
+    with pytest.raises(SystemExit, match="150"):
+        bias.run(parser.parse_args(["--frames", "100"]))

@@ -23,13 +23,14 @@ odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
   same spatial frequency response and their ratio is the speed at every frequency (the
   central difference alone attenuates the gradient of fine texture by ``sin(k) / k`` and so
   overstates the speed: docs/bias.md);
-* the two-frame difference measures ``2 tan(k d / 2)`` where the speed needs ``k d`` (``d``:
-  the displacement over the gap), so ``u`` is corrected by the sampling model: ``d = 2
-  atan(k_e u / 2) / k_e``, with ``k_e^2 = sum(I_xx^2) / sum(I_x^2)`` the window's mean squared
-  frequency (exact for a grating, second-order right for any spectrum);
 * ``u = -sum(s I_x I_t) / sum(I_x^2)`` with ``s`` the sign of the column flow forward
   translation gives (towards the tail, :func:`translation_sign`), so ``u > 0`` is an
   approach and noise has zero mean; ``omega = u * (2 pi / n_cols) / (time of the gap)``;
+* the two-frame difference measures ``2 tan(k d / 2)`` where the speed needs ``k d`` (``d``:
+  the displacement over the gap), so ``u`` is corrected by the sampling model: ``d = 2
+  atan(k_e u / 2) / k_e``, with ``k_e^2 = sum(I_xx^2) / sum(I_x^2)`` the window's mean squared
+  frequency (exact for a grating, second-order right for any spectrum), and ``omega`` is
+  read from ``d``;
 * the window sums are low-passed with ``tau_s`` (a weighted least squares over the recent
   past) before the ratio;
 * no motion reads as no motion: the estimate counts only while its t statistic
@@ -61,7 +62,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.ndimage import correlate1d, gaussian_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField, FieldMeans
@@ -121,9 +122,32 @@ DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
 }
 
 
-def _columns(x: np.ndarray, taps: np.ndarray) -> np.ndarray:
-    """``taps`` correlated along the circle of columns (the last axis)."""
-    return correlate1d(x, taps, axis=-1, mode="wrap")
+def _columns(x: np.ndarray, *taps: np.ndarray) -> list[np.ndarray]:
+    """Each of ``taps`` (odd length, symmetric or antisymmetric: every filter of
+    :data:`DERIVATIVES`) correlated along the circle of columns (the last axis): ``out[...,
+    c] = sum_j taps[j] x[..., c + j - h]``. The sums and differences of the column pairs
+    ``c +- j`` are formed once for all of them (about twice as fast as
+    ``scipy.ndimage.correlate1d`` on a 36 x 180 image)."""
+    h = max(len(t) for t in taps) // 2
+    n = x.shape[-1]
+    xp = np.concatenate([x[..., n - h:], x, x[..., :h]], axis=-1)
+    pairs: dict[tuple[int, bool], np.ndarray] = {}
+
+    def pair(j: int, odd: bool) -> np.ndarray:
+        if (j, odd) not in pairs:
+            right, left = xp[..., h + j:h + j + n], xp[..., h - j:h - j + n]
+            pairs[j, odd] = right - left if odd else right + left
+        return pairs[j, odd]
+
+    out = []
+    for t in taps:
+        c = len(t) // 2
+        odd = t[c] == 0.0                  # antisymmetric (a derivative), else symmetric
+        acc = np.zeros_like(x) if odd else float(t[c]) * x
+        for j in range(1, c + 1):
+            acc += float(t[c + j]) * pair(j, odd)
+        out.append(acc)
+    return out
 
 
 def displacement_from_gradient_ratio(u: np.ndarray, k2: np.ndarray) -> np.ndarray:
@@ -224,12 +248,12 @@ class GradientFlow:
         prefilter, deriv1, deriv2 = DERIVATIVES[st.derivative]
         it = img - old
         if prefilter is not None:
-            it = _columns(it, prefilter)
+            it = _columns(it, prefilter)[0]
         mean = 0.5 * (img + old)
-        ix = _columns(mean, deriv1)
+        ix, ixx = _columns(mean, deriv1, deriv2) if st.displacement_correction else \
+            (_columns(mean, deriv1)[0], None)
         maps = [ix * it, ix * ix, it * it]
-        if st.displacement_correction:
-            ixx = _columns(mean, deriv2)
+        if ixx is not None:
             maps.append(ixx * ixx)
         if to_camera is not None:
             maps = [to_camera(m) for m in maps]

@@ -263,25 +263,31 @@ def figure(report: Mapping[str, Any], path: str) -> None:
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.2), dpi=100)
     rows = [r for r in report["drift"] if r["factor"].startswith("estimator ")]
-    for name, ls in (("central", "--"), ("matched+corr", "-")):
-        for sigma in sorted({r["sigma_px"] for r in rows}):
+    speeds = sorted({r["speed_px_per_frame"] for r in rows})
+    for i, sigma in enumerate(sorted({r["sigma_px"] for r in rows})):
+        for name, ls in (("central", "--"), ("matched+corr", "-")):
             pts = sorted((r["speed_px_per_frame"], r["with"]) for r in rows
                          if r["factor"] == f"estimator {name}" and r["sigma_px"] == sigma)
-            a.plot(*zip(*pts), ls, marker="o", ms=3,
-                   label=f"{name}, σ {sigma:g} px" if name == "central" or sigma == 1.0
-                   else None)
-    a.axhspan(0.95, 1.05, color="0.9")
-    a.set(xlabel="speed (px/frame)", ylabel="rate read / true", xscale="log",
-          title="drifting texture")
-    a.legend(fontsize=6)
+            a.plot(*zip(*pts), ls, color=f"C{i}", marker="o", ms=3,
+                   label=f"σ {sigma:g} px" if name == "central" else None)
+    a.axhspan(0.95, 1.05, color="0.9", zorder=0)
+    a.set_xscale("log")
+    a.set_xticks(speeds, [f"{v:g}" for v in speeds])
+    a.minorticks_off()
+    a.set(xlabel="speed (px/frame)", ylabel="rate read / true",
+          title="drifting texture: central (--), matched+corr (—)")
+    a.title.set_fontsize(9)
+    a.legend(fontsize=7)
     fams = list(report["families"])
     x = np.arange(len(fams))
     for off, name in ((-0.2, "central"), (0.2, "matched+corr")):
         b.bar(x + off, [100 * report["families"][f]["summary"][f"peak_{name}"] for f in fams],
-              0.4, label=name)
-    b.axhspan(-5, 5, color="0.9")
+              0.4, label=name, zorder=2)
+    b.axhspan(-5, 5, color="0.9", zorder=0)
+    b.axhline(0, color="k", lw=0.5, zorder=1)
     b.set_xticks(x, fams, rotation=60, fontsize=7)
     b.set(ylabel="peak seconds: median signed error (%)", title="rail families")
+    b.title.set_fontsize(9)
     b.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)

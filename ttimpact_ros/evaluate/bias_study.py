@@ -37,7 +37,8 @@ from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 __all__ = ["ESTIMATORS", "drift_ratio", "factor_rows", "family_bias", "ramp_ratio",
            "smooth_texture", "summarize_family"]
 
-#: The estimators compared: the readout before this study, each fix alone, and both.
+#: The estimators compared: the central difference alone, each fix alone, and both (the
+#: readout's).
 ESTIMATORS: dict[str, InterpolationSettings] = {
     "central": InterpolationSettings(derivative="central", displacement_correction=False),
     "central+corr": InterpolationSettings(derivative="central"),
@@ -258,8 +259,9 @@ def _plt():
 
 
 def figure(report: Mapping[str, Any], path: str) -> None:
-    """Two panels: the drifting texture's rate ratio against its speed (before / after),
-    and each family's median signed error of the peak seconds (before / after, ±5 %)."""
+    """Two panels: the drifting texture's rate ratio against its speed (central
+    difference / the readout's estimator), and each family's median signed error of the peak
+    seconds (the same two, ±5 %)."""
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(8.0, 3.2), dpi=100)
     rows = [r for r in report["drift"] if r["factor"].startswith("estimator ")]

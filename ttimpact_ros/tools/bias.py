@@ -5,9 +5,10 @@ docs/bias.md).
 A drifting texture of known speed is read with one factor changed at a time (the spatial
 derivative, the two-frame difference, the blur, the photoreceptor, the gap, the low-pass on a
 speed ramp, the window); then each family's recordings (docs/families.md; ``--quick``
-recordings unless ``--full``) are read by the estimator before and after the matched filters,
-from the same photoreceptor stream. Prints the tables; ``--json`` writes the report,
-``--figure`` its figure. About a minute for the drift, 20 s per quick family with its frames
+recordings unless ``--full``) are read by the estimators of ``bias_study.ESTIMATORS`` (the
+central difference, each fix alone, and the readout's: the matched filters with the
+displacement correction) from the same photoreceptor stream. Prints the tables; ``--json``
+writes the report, ``--figure`` its figure. About a minute for the drift, 20 s per quick family with its frames
 cached::
 
     ttimpact bias --families grass pink dim3 near200 brick ridges coarse dim10 noise2x \\

@@ -224,3 +224,17 @@ def test_the_column_filters_are_the_correlations_they_claim() -> None:
     ramp = np.tile(np.arange(180, dtype=np.float32), (2, 1))
     assert _columns(ramp, d1)[0][0, 90] == pytest.approx(1.0, abs=0.005)   # d/dx of x
     assert float(p.sum()) == pytest.approx(1.0, abs=1e-4)
+
+
+def test_the_matched_derivative_is_k_times_its_prefilter() -> None:
+    from ttimpact_ros.core.interpolation import DERIVATIVES
+
+    p, d1, d2 = DERIVATIVES["matched"]
+    n = np.arange(-2, 3)
+    for k, tol in ((0.5, 0.004), (1.0, 0.004), (2.0, 0.035)):
+        pk = float(np.sum(p * np.cos(k * n)))
+        assert float(np.sum(d1 * np.sin(k * n))) / (k * pk) == pytest.approx(1.0, abs=tol)
+        assert -float(np.sum(d2 * np.cos(k * n))) / (k * k * pk) == pytest.approx(1.0, abs=0.07)
+    # the central difference's response is sin(k), not k: 16 % short at 1 rad/px
+    c = DERIVATIVES["central"][1]
+    assert float(np.sum(c * np.sin(1.0 * np.arange(-1, 2)))) == pytest.approx(math.sin(1.0))

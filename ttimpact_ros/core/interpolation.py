@@ -106,8 +106,9 @@ class InterpolationSettings:
                 raise ValueError(f"{name} must be finite and >= {low}, got {v!r}")
 
 
-#: Farid & Simoncelli (2004), Table 1, 5 taps: the prefilter and the first and second
-#: derivative matched to it, as correlation taps at column offsets -2..2; the first
+#: Farid & Simoncelli (2004, "Differentiation of discrete multidimensional signals", IEEE
+#: Trans. Image Processing 13(4)), 5 taps: the prefilter and the first and second derivative
+#: matched to it, as correlation taps at column offsets -2..2; the first
 #: derivative's response is ``k`` times the prefilter's within 0.4 % up to 1 rad/px, 3 % at 2.
 _FS_PREFILTER = np.array([0.030320, 0.249724, 0.439911, 0.249724, 0.030320], np.float32)
 _FS_DERIV1 = np.array([-0.104550, -0.292315, 0.0, 0.292315, 0.104550], np.float32)
@@ -196,7 +197,7 @@ class GradientFlow:
         self._means = FieldMeans(read)
         self._sin = np.array([abs(math.sin(math.radians(float(rf.azimuth_deg)))) for rf in read])
         self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
-        self._avg: np.ndarray | None = None          # (fields read, 4) low-passed means
+        self._avg: np.ndarray | None = None          # (fields read, 3 or 4) low-passed means
         self._shape: tuple[int, int] | None = None
         self._npx = np.zeros(len(read))
         self._sign = np.zeros(0, np.float32)

@@ -85,3 +85,14 @@ def test_the_bias_tool_prints_the_tables_and_refuses_too_few_frames() -> None:
     bias.add_arguments(parser)
     with pytest.raises(SystemExit, match="150"):
         bias.run(parser.parse_args(["--frames", "100"]))
+
+
+def test_the_bias_tool_records_its_command() -> None:
+    import argparse
+
+    from ttimpact_ros.tools import bias
+
+    parser = argparse.ArgumentParser()
+    bias.add_arguments(parser)
+    args = parser.parse_args(["--families", "grass", "near200", "--full", "--json", "o.json"])
+    assert bias.command_line(args) == "ttimpact bias --families grass near200 --full --json o.json"

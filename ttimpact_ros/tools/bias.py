@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shlex
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -66,6 +67,21 @@ def tables(report: Mapping[str, Any]) -> str:
     return "\n".join(out)
 
 
+def command_line(args: argparse.Namespace) -> str:
+    """The command that reproduces this run (recorded in the JSON)."""
+    parts = ["ttimpact", COMMAND]
+    if args.families:
+        parts += ["--families", *args.families]
+    if args.full:
+        parts.append("--full")
+    if args.frames != 300:
+        parts += ["--frames", str(args.frames)]
+    for flag, path in (("--json", args.json), ("--figure", args.figure)):
+        if path is not None:
+            parts += [flag, str(path)]
+    return shlex.join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     # lazy: start-up time -- the study pulls in the pipeline, the renderer and the processor
     from ttimpact_ros.evaluate.bias_study import figure, study
@@ -73,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     if args.frames < 150:
         raise SystemExit("--frames must be at least 150 (the first 100 are skipped)")
     report = study(args.families, quick=not args.full, n_frames=args.frames)
+    report["command"] = command_line(args)
     print(tables(report))
     print(f"low-pass on a speed ramp (rate read / true, median): {report['ramp']}")
     print(f"window (rate read / true at 0.03 px/frame, mean and peak): {report['window']}")

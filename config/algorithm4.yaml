@@ -36,6 +36,8 @@ processor_node:
     interp_tau_s: 0.2
     # readout 'interpolation': standard deviation of the Gaussian blur before the gradients (0 = none); [0, 5] px
     interp_blur_px: 1.0
+    # readout 'interpolation': the spatial derivative pair. 'central' (the default) = the central difference on I_x, no prefilter on I_t: it overstates the speed on fine texture (the rail families read 12-20 % short), which in the closed-loop drives offsets the long reading of windows that mix a near surface with the background behind it (held out within 25 %: 0.803); 'matched' = Farid & Simoncelli's matched 5-tap filters with the two-frame difference's sampling error undone: unbiased on a texture of known speed (within 2 %; the rail families within 3 %) but 0.728 held out, reading long (docs/bias.md); one of central, matched
+    interp_derivative: "central"
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
     interp_min_t: 2.0
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s

@@ -3,13 +3,14 @@ seconds from the geometry. Known motions of a synthetic texture give known rates
 noisy texture gives none; contrast does not matter; an expansion gives its rate."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from ttimpact_ros.core.derotation import shift_columns
-from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings,
+from ttimpact_ros.core.interpolation import (MATCHED, GradientFlow, InterpolationSettings,
                                              displacement_from_gradient_ratio, rate_to_tti,
                                              translation_sign)
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
@@ -31,7 +32,7 @@ def _texture(seed: int = 0, contrast: float = 0.3) -> np.ndarray:
 
 def _run(frames: list[np.ndarray], fields: list[str], dt: float = 1 / FPS,
          settings: InterpolationSettings | None = None) -> np.ndarray:
-    flow = GradientFlow(parse_receptive_fields(fields), settings)
+    flow = GradientFlow(parse_receptive_fields(fields), settings or MATCHED)
     return np.array([flow.step(f, dt)[0] for f in frames])
 
 
@@ -112,7 +113,7 @@ def test_a_still_noisy_texture_reads_no_motion() -> None:
     clear = np.mean(rate == 0.0, axis=0)    # 0 = +inf seconds
     assert np.all(clear >= 0.99), clear
     # without the t-statistic gate the noise reads as motion (< 10 s) now and then
-    raw = _run(frames, RING, settings=InterpolationSettings(min_t=0.0))[100:]
+    raw = _run(frames, RING, settings=dataclasses.replace(MATCHED, min_t=0.0))[100:]
     assert np.mean(raw > 0.1) > 0.05, np.mean(raw > 0.1)
 
 
@@ -151,14 +152,18 @@ def _native(img: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(img * 4095), 0, 4095).astype(np.uint16)
 
 
-def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live() -> None:
+@pytest.mark.parametrize("derivative", ["central", "matched"])
+def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live(
+        derivative: str) -> None:
     from ttimpact_ros.processing import FrameProcessor, processor_values
     from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN
 
     fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
     assert processor_values()["readout"] == "interpolation"          # #5's default
+    assert processor_values()["interp_derivative"] == "central"
     assert processor_values(algorithm=4)["readout"] == "energy"      # the paper's readout
-    proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy"}))
+    proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy",
+                                            "interp_derivative": derivative}))
     assert proc.readout.name == "energy" and proc.calibration.geometry == ()
     tex = _texture(contrast=0.4)
     u = 0.1                                 # columns per frame: left approaches, right recedes
@@ -175,7 +180,10 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert math.isnan(out[0][0]["time_to_impact_s"]) and out[0][0]["level"] == LEVEL_UNKNOWN
     left = [e[0]["time_to_impact_s"] for e in out[-50:]]
     expect = 1.0 / (u * (2 * math.pi / 180) * FPS)          # 2.86 s
-    assert np.median(left) == pytest.approx(expect, rel=0.05)
+    if derivative == "matched":
+        assert np.median(left) == pytest.approx(expect, rel=0.05)
+    else:     # the central difference overstates this fine texture's speed: it errs early
+        assert 0.85 * expect <= np.median(left) <= 0.97 * expect
     assert out[-1][0]["motion_energy"] == pytest.approx(1 / left[-1])     # the rate, 1/s
     assert out[-1][0]["confidence"] == pytest.approx(1.0)
     assert all(e[1]["time_to_impact_s"] == math.inf for e in out[-50:])    # receding

@@ -67,7 +67,7 @@ from .fused import panorama_blur
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField, FieldMeans
 
-__all__ = ["DERIVATIVES", "GradientFlow", "InterpolationSettings",
+__all__ = ["DERIVATIVES", "MATCHED", "GradientFlow", "InterpolationSettings",
            "displacement_from_gradient_ratio", "rate_to_tti", "translation_sign"]
 
 
@@ -90,9 +90,9 @@ class InterpolationSettings:
     #: the spatial derivative pair: ``"matched"`` (Farid & Simoncelli's 5-tap filters, the
     #: speed at every frequency) or ``"central"`` (the central difference on ``I_x`` and no
     #: prefilter on ``I_t``: the speed overstated on fine texture, docs/bias.md)
-    derivative: str = "matched"
+    derivative: str = "central"
     #: whether the two-frame difference's ``2 tan(k d / 2)`` is undone (module docstring)
-    displacement_correction: bool = True
+    displacement_correction: bool = False
 
     def __post_init__(self) -> None:
         if self.derivative not in DERIVATIVES:
@@ -121,6 +121,10 @@ DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
     "matched": (_FS_PREFILTER, _FS_DERIV1, _FS_DERIV2),
     "central": (None, _CD_DERIV1, _CD_DERIV2),
 }
+
+#: The unbiased estimator (docs/bias.md; the processor's ``interp_derivative: matched``): the
+#: matched 5-tap pair with the two-frame difference's sampling error undone.
+MATCHED = InterpolationSettings(derivative="matched", displacement_correction=True)
 
 
 def _columns(x: np.ndarray, *taps: np.ndarray) -> list[np.ndarray]:

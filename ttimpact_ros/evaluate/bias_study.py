@@ -28,7 +28,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from ttimpact_ros.core.derotation import shift_columns
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
-from ttimpact_ros.core.interpolation import GradientFlow, InterpolationSettings
+from ttimpact_ros.core.interpolation import MATCHED, GradientFlow, InterpolationSettings
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.responses import segment_response
@@ -37,13 +37,13 @@ from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 __all__ = ["ESTIMATORS", "drift_ratio", "factor_rows", "family_bias", "ramp_ratio",
            "smooth_texture", "summarize_family"]
 
-#: The estimators compared: the central difference alone, each fix alone, and both (the
-#: readout's).
+#: The estimators compared: the central difference alone (the processor's default,
+#: ``interp_derivative: central``), each fix alone, and both (``interp_derivative: matched``).
 ESTIMATORS: dict[str, InterpolationSettings] = {
     "central": InterpolationSettings(derivative="central", displacement_correction=False),
-    "central+corr": InterpolationSettings(derivative="central"),
-    "matched": InterpolationSettings(displacement_correction=False),
-    "matched+corr": InterpolationSettings(),
+    "central+corr": InterpolationSettings(derivative="central", displacement_correction=True),
+    "matched": InterpolationSettings(derivative="matched", displacement_correction=False),
+    "matched+corr": MATCHED,
 }
 #: The processor's default ``left`` field (6 x 12 at 90 deg) and the paper's 2 x 8.
 FIELD = "left:90:0:6:12"
@@ -98,7 +98,7 @@ def drift_ratio(sigma_px: float, speed_px_per_frame: float,
         raise ValueError(f"speed_px_per_frame must be > 0, got {speed_px_per_frame!r}")
     frames = _frames(smooth_texture(sigma_px, seed), speed_px_per_frame * np.arange(n_frames),
                      photoreceptor)
-    rate = _rates(frames, settings or InterpolationSettings(), field)[skip:]
+    rate = _rates(frames, settings or MATCHED, field)[skip:]
     return float((np.nanmax(rate) if peak else np.nanmean(rate))
                  / _true_rate(speed_px_per_frame, field))
 
@@ -113,7 +113,7 @@ def ramp_ratio(sigma_px: float, settings: InterpolationSettings | None = None, *
     speed = start_px * (1.0 + rise_per_s * t)
     shifts = np.concatenate([[0.0], np.cumsum(speed[1:])])
     rate = _rates(_frames(smooth_texture(sigma_px, seed), shifts, True),
-                  settings or InterpolationSettings())
+                  settings or MATCHED)
     return float(np.nanmedian(rate[skip:] / _true_rate(speed[skip:])))
 
 

@@ -162,7 +162,8 @@ class InterpolationReadout(EnergyReadout):
     ``flow``: the running :class:`GradientFlow` to carry over (see :meth:`prepared`)."""
 
     name = "interpolation"
-    keys = ("interp_gap_frames", "interp_tau_s", "interp_blur_px", "interp_min_t")
+    keys = ("interp_gap_frames", "interp_tau_s", "interp_blur_px", "interp_min_t",
+            "interp_derivative")
     by_geometry = True
 
     def __init__(self, values: Mapping[str, Any], receptive_fields: Sequence[BaseReceptiveField],
@@ -171,10 +172,13 @@ class InterpolationReadout(EnergyReadout):
                  flow: GradientFlow | None = None) -> None:
         super().__init__(values, receptive_fields, integrator=integrator,
                          estimators=estimators)
-        # the settings are the schema's interp_* parameters, named without the prefix
+        # the settings are the schema's interp_* parameters, named without the prefix; the
+        # matched pair comes with its sampling correction, the central one without (the
+        # estimator the study compares it with, docs/bias.md)
+        settings = {k.removeprefix("interp_"): values[k] for k in self.keys}
+        settings["displacement_correction"] = settings["derivative"] == "matched"
         self.flow = flow if flow is not None else GradientFlow(
-            self.receptive_fields,
-            InterpolationSettings(**{k.removeprefix("interp_"): values[k] for k in self.keys}))
+            self.receptive_fields, InterpolationSettings(**settings))
         self.max_tti_s = float(values["calibration.max_tti_s"])
         self.warmup_s = float(values["warmup_s"])
         self.thresholds = level_thresholds(values)

@@ -214,6 +214,13 @@ def case_tune(tmp_path, capsys, tiny_manifest, **_) -> None:
     assert log["config"]["algorithm"] == algorithm
 
 
+def case_bias(tmp_path, capsys, **_) -> None:
+    out, _err = _run(capsys, "bias", "--frames", "150", "--json", tmp_path / "b.json")
+    assert "| central difference (vs matched) |" in out
+    report = json.loads((tmp_path / "b.json").read_text())
+    assert report["command"].startswith("ttimpact bias") and report["families"] == {}
+
+
 def case_figure(tmp_path, capsys, **_) -> None:
     png, shown = tmp_path / "f.png", tmp_path / "f.json"
     _out, err = _run(capsys, "figure", "--out", png, "--json", shown, "--seconds", "1")
@@ -223,7 +230,7 @@ def case_figure(tmp_path, capsys, **_) -> None:
 
 #: One case per subcommand (its name), each taking pytest fixtures by keyword.
 CASES: dict[str, Callable[..., None]] = {
-    "accuracy": case_accuracy, "avoid": case_avoid, "bench": case_bench,
+    "accuracy": case_accuracy, "avoid": case_avoid, "bench": case_bench, "bias": case_bias,
     "calibrate": case_calibrate, "calibrate-looming": case_calibrate_looming,
     "convert": case_convert, "demo": case_demo, "families": case_families,
     "figure": case_figure,

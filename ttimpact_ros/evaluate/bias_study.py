@@ -11,7 +11,7 @@ in two settings:
   bias. One factor is changed at a time (:func:`factor_rows`): the spatial derivative, the
   two-frame difference, the blur, the photoreceptor, the low-pass on a speed ramp, the
   window.
-* **The rail families** (:func:`family_bias`, docs/families.md): each recording's target peak
+* **The rail families** (:func:`family_bias`, docs/results/families.md): each recording's target peak
   (the statistic the families report) and the median rate while the target's axis is inside
   the field, for several estimators from one photoreceptor stream, against ``L / v`` (the
   paper's ground truth, ``L`` to the target's axis) and ``(L - R) / v`` (the pipe's nearest
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -231,11 +231,13 @@ def summarize_family(rows: Sequence[Mapping[str, Any]],
 def study(families: Sequence[str] = (), *, quick: bool = True,
           sigmas: Sequence[float] = (0.7, 1.0, 1.5, 3.0),
           speeds: Sequence[float] = (0.03, 0.1, 0.2, 0.4), n_frames: int = 300,
-          cache_dir: str | None = None) -> dict[str, Any]:
+          cache_dir: str | None = None,
+          progress: Callable[[str], Any] | None = None) -> dict[str, Any]:
     """The whole study: the drifting texture's factors (:func:`factor_rows`), the low-pass
     on a speed ramp (:func:`ramp_ratio`), the window's noise on the peak (the same drift,
     the paper's 2 x 8 against 6 x 12), and per family of ``families`` the recordings and
-    their summary (:func:`family_bias`, :func:`summarize_family`)."""
+    their summary (:func:`family_bias`, :func:`summarize_family`); ``progress`` is called
+    with the name of each part as it is done."""
     report: dict[str, Any] = {
         "drift": factor_rows(sigmas, speeds, n_frames),
         "ramp": {str(tau): ramp_ratio(1.0, replace(ESTIMATORS["matched+corr"], tau_s=tau))
@@ -245,9 +247,13 @@ def study(families: Sequence[str] = (), *, quick: bool = True,
                        for stat in ("mean", "peak")} for f in (FIELD, NARROW_FIELD)},
         "families": {},
     }
+    if progress is not None:
+        progress("drifting texture")
     for name in families:
         rows = family_bias(name, quick=quick, cache_dir=cache_dir)
         report["families"][name] = {"summary": summarize_family(rows), "recordings": rows}
+        if progress is not None:
+            progress(f"family {name}")
     return report
 
 

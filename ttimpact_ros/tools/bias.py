@@ -4,7 +4,7 @@ docs/bias.md).
 
 A drifting texture of known speed is read with one factor changed at a time (the spatial
 derivative, the two-frame difference, the blur, the photoreceptor, the gap, the low-pass on a
-speed ramp, the window); then each family's recordings (docs/families.md; ``--quick``
+speed ramp, the window); then each family's recordings (docs/results/families.md; ``--quick``
 recordings unless ``--full``) are read by the estimators of ``bias_study.ESTIMATORS`` (the
 central difference, each fix alone, and the readout's: the matched filters with the
 displacement correction) from the same photoreceptor stream. Prints the tables; ``--json``
@@ -23,13 +23,15 @@ import shlex
 from pathlib import Path
 from typing import Any, Mapping
 
+from ttimpact_ros.tools.arguments import add_progress_argument, progress_bar
+
 COMMAND = "bias"
 HELP = "the interpolation readout's systematic error, factor by factor (drift, families)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--families", nargs="*", default=[], metavar="NAME",
-                        help="rail families to read (docs/families.md; default none)")
+                        help="rail families to read (docs/results/families.md; default none)")
     parser.add_argument("--full", action="store_true",
                         help="every recording of each family (default: the quick subset)")
     parser.add_argument("--frames", type=int, default=300,
@@ -38,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write the report")
     parser.add_argument("--figure", type=Path, default=None, metavar="PNG",
                         help="write the figure")
+    add_progress_argument(parser)
 
 
 def _pct(x: float) -> str:
@@ -88,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.frames < 150:
         raise SystemExit("--frames must be at least 150 (the first 100 are skipped)")
-    report = study(args.families, quick=not args.full, n_frames=args.frames)
+    with progress_bar(args, total=1 + len(args.families), desc="bias", unit="part") as bar:
+        report = study(args.families, quick=not args.full, n_frames=args.frames,
+                       progress=lambda _part: bar.update(1))
     report["command"] = command_line(args)
     print(tables(report))
     print(f"low-pass on a speed ramp (rate read / true, median): {report['ramp']}")

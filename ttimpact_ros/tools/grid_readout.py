@@ -9,7 +9,7 @@ per TTI group, the no-motion rates, the per-frame and peak accuracy without any 
 ``--json`` writes the whole report. About 14 core-minutes with the paper grid's frames cached
 (they are rendered first otherwise)::
 
-    ttimpact grid-readout --json docs/evaluation/paper_grid_interpolation.json
+    ttimpact grid-readout --json docs/results/data/paper/paper_grid_interpolation.json
 """
 from __future__ import annotations
 

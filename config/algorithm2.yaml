@@ -36,6 +36,12 @@ processor_node:
     interp_blur_px: 1.0
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
     interp_min_t: 2.0
+    # how looming fields read their seconds: 'energy' = their motion energy through the calibration curve; 'expansion' (ours) = the image's scaling about the heading over 0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN where the window has too little texture to see an approach at level_warning_s (processing/frontal.py); one of energy, expansion
+    frontal_readout: "energy"
+    # frontal_readout 'expansion': smallest t statistic rate / standard error for an approach; below it the field reads +inf, or UNKNOWN where even a warning-level approach would not have passed; [0, 100]
+    frontal_min_t: 4.0
+    # frontal_readout 'expansion': time constant of the low-pass of each looming field's rate (0 = off); [0, 5] s
+    frontal_tau_s: 0.2
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

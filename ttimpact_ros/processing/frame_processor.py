@@ -46,7 +46,9 @@ from ttimpact_ros.io.image_codec import UnsupportedEncoding, image_to_array
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
-                                                direction_agreement, field_in_flow_gap)
+                                                direction_agreement, field_in_flow_gap,
+                                                level_thresholds)
+from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
 from ttimpact_ros.processing.readouts import Readout, calibration_for, readout_class
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
@@ -192,6 +194,8 @@ class FrameProcessor:
                                  self.receptive_fields)
         #: how the fields' seconds are read (``readout``; :mod:`.readouts`), chosen once
         self.readout: Readout = readout_class(v["readout"])(v, self.receptive_fields)
+        #: the looming fields' expansion readout (``frontal_readout: expansion``), or None
+        self.frontal: FrontalScale | None = _frontal_for(v, self.receptive_fields)
         self._lens: Any = None
         self._frontend: Any = None
         self._frontend_mode: str | None = None
@@ -301,6 +305,8 @@ class FrameProcessor:
         if prep.readout is not None:
             self.readout = prep.readout
             self.readout.adopt(prep.changes)
+        if any(k.startswith("frontal_") or k == "receptive_fields" for k in prep.changes):
+            self.frontal = _frontal_for(prep.values, self.receptive_fields)
         if prep.lens is not None and self._lens is None:
             self._lens = prep.lens
         if prep.front_end is not None:
@@ -474,11 +480,15 @@ class FrameProcessor:
         if restart:
             self.pipeline.reset()
             self.readout.reset()
+            if self.frontal is not None:
+                self.frontal.reset()
         try:
             out = self.pipeline.step(work, dt, stages=stages, yaw_rad=yaw_rad)
         except ValueError as exc:
             raise FrameRejected("pipeline_rejected", str(exc)) from None
         self.readout.step(out, dt)
+        if self.frontal is not None:
+            self.frontal.step(work, stamp, yaw_rad)
         if restart:
             self._stream_start = stamp
         self._last_stamp = stamp
@@ -486,10 +496,19 @@ class FrameProcessor:
         running_s = stamp - start  # a stream may start at stamp 0.0
         estimates = []
         gap = float(self.settings.min_flow_angle_deg)
+        frontal = self._frontal_index()
         for j, rf in enumerate(self.receptive_fields):
             energy = self.readout.value(j)
             direction = flow_direction_deg(*out.flow[rf.name])
-            if field_in_flow_gap(rf, gap):
+            if j in frontal:
+                energy = self.frontal.fits[frontal[j]].rate
+                est = self.frontal.estimate(
+                    frontal[j], running_s, warmup_s=float(self.values["warmup_s"]),
+                    max_tti_s=float(self.values["calibration.max_tti_s"]),
+                    thresholds=level_thresholds(self.values))
+                tti, conf, level, agree = est.time_to_impact_s, est.confidence, est.level, \
+                    math.nan
+            elif field_in_flow_gap(rf, gap):
                 # no translational flow to measure there (estimation module docstring)
                 tti, conf, level, agree = math.nan, 0.0, LEVEL_UNKNOWN, math.nan
             else:
@@ -505,6 +524,26 @@ class FrameProcessor:
                 "flow_direction_deg": direction, "direction_agreement": agree})
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
+
+
+    def _frontal_index(self) -> dict[int, int]:
+        """Field index -> its index in the expansion readout (the looming fields)."""
+        if self.frontal is None:
+            return {}
+        names = [rf.name for rf in self.frontal.receptive_fields]
+        return {j: names.index(rf.name) for j, rf in enumerate(self.receptive_fields)
+                if rf.name in names}
+
+
+def _frontal_for(values: Mapping[str, Any], rfs: Sequence[BaseReceptiveField]
+                 ) -> FrontalScale | None:
+    """The expansion readout of the looming fields of ``rfs`` when ``frontal_readout`` is
+    ``expansion`` and there are some (None otherwise)."""
+    looming = [rf for rf in rfs if not rf.needs_translational_flow]
+    if values.get("frontal_readout") != "expansion" or not looming:
+        return None
+    return FrontalScale(looming, FrontalSettings(min_t=float(values["frontal_min_t"]),
+                                                 tau_s=float(values["frontal_tau_s"])))
 
 
 def _expected_direction(rf: BaseReceptiveField) -> float:

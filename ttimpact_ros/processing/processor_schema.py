@@ -157,6 +157,19 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _f("interp_min_t", 2.0, 0.0, 100.0, "",
        "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
        "to report motion; below it the field reads +inf (no evidence of an approach)"),
+    _c("frontal_readout", "energy", ("energy", "expansion"),
+       "how looming fields read their seconds: 'energy' = their motion energy through the "
+       "calibration curve; 'expansion' (ours) = the image's scaling about the heading over "
+       "0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN "
+       "where the window has too little texture to see an approach at level_warning_s "
+       "(processing/frontal.py)"),
+    _f("frontal_min_t", 4.0, 0.0, 100.0, "",
+       "frontal_readout 'expansion': smallest t statistic rate / standard error for an "
+       "approach; below it the field reads +inf, or UNKNOWN where even a warning-level "
+       "approach would not have passed"),
+    _f("frontal_tau_s", 0.2, 0.0, 5.0, "s",
+       "frontal_readout 'expansion': time constant of the low-pass of each looming field's "
+       "rate (0 = off)"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

@@ -1,0 +1,116 @@
+"""The frontal expansion readout (processing/frontal.py): a synthetic approach with a known
+time, a still camera (with and without a brightness step), a uniform wall, and its wiring into
+the frame processor (frontal_readout: expansion)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter, map_coordinates
+
+from ttimpact_ros.core.geometry import azimuth_of_column, elevation_of_row
+from ttimpact_ros.core.receptive_field import AHEAD_LOOMING_SPEC, parse_receptive_fields
+from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_UNKNOWN, LEVEL_WARNING
+from ttimpact_ros.processing.frame_processor import FrameProcessor
+from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
+from ttimpact_ros.processing.processor_schema import processor_values
+
+FPS = 100.0
+LEVELS = (1.0, 2.0, 5.0)
+_TEX = gaussian_filter(np.random.default_rng(1).random((400, 400)), 3, mode="wrap")
+_TEX = 0.2 + 0.6 * (_TEX - _TEX.min()) / (_TEX.max() - _TEX.min())
+_AZ = np.radians(azimuth_of_column(np.arange(180.0)))
+_EL = np.radians(elevation_of_row(np.arange(36.0)))
+
+
+def plane_image(z_mm: float, *, gain: float = 1.0, uniform: bool = False) -> np.ndarray:
+    """The working image of a textured fronto-parallel wall ``z_mm`` ahead (40 mm texels),
+    the rest of the panorama a grey 0.5."""
+    x = np.tan(_AZ)[None, :] * z_mm
+    y = np.tan(_EL)[:, None] * z_mm / np.cos(_AZ)[None, :]
+    u, v = 200 + x / 40.0, 200 - y / 40.0
+    img = map_coordinates(_TEX, [v * np.ones_like(u), u * np.ones_like(v)], order=1,
+                          mode="wrap")
+    if uniform:
+        img[:] = 0.4
+    img[:, np.abs(_AZ) > 1.2] = 0.5
+    return np.clip(gain * img, 0.0, 1.0).astype(np.float32)
+
+
+def noisy(img: np.ndarray, rng: np.random.Generator, sd: float = 0.004) -> np.ndarray:
+    return np.clip(img + rng.normal(0.0, sd, img.shape), 0.0, 1.0).astype(np.float32)
+
+
+def readout() -> FrontalScale:
+    return FrontalScale(parse_receptive_fields([AHEAD_LOOMING_SPEC]))
+
+
+def estimates(frames, fs: FrontalScale | None = None):
+    fs = fs or readout()
+    out = []
+    for k, img in enumerate(frames):
+        fs.step(img, k / FPS)
+        out.append(fs.estimate(0, k / FPS, warmup_s=0.0, max_tti_s=10.0, thresholds=LEVELS))
+    return out
+
+
+def test_a_synthetic_approach_reads_its_time_to_contact() -> None:
+    rng = np.random.default_rng(2)
+    v_mm_s, z0 = 250.0, 2000.0
+    n = 300
+    est = estimates(noisy(plane_image(z0 - v_mm_s * k / FPS), rng) for k in range(n))
+    for k in (100, 200, 299):
+        truth = (z0 - v_mm_s * k / FPS) / v_mm_s
+        assert est[k].time_to_impact_s == pytest.approx(truth, rel=0.2), k
+    # 2000 - 747.5 mm at 250 mm/s: 5.0 s, at the monitor level's edge; a WARNING 2 s out
+    assert est[299].level != LEVEL_WARNING
+
+def test_a_still_camera_reads_clear_also_through_a_brightness_step() -> None:
+    rng = np.random.default_rng(3)
+    img = plane_image(2000.0)
+    frames = [noisy(img if k < 150 else plane_image(2000.0, gain=1.4), rng) for k in range(300)]
+    est = estimates(frames)
+    levels = np.array([e.level for e in est[50:]])
+    assert np.mean(levels == LEVEL_CLEAR) >= 0.99
+    assert all(math.isinf(e.time_to_impact_s) for e in est[50:])
+
+
+def test_a_uniform_wall_reads_unknown_with_zero_confidence() -> None:
+    rng = np.random.default_rng(4)
+    est = estimates(noisy(plane_image(1500.0 - 2.5 * k, uniform=True), rng) for k in range(200))
+    assert all(e.level == LEVEL_UNKNOWN and e.confidence == 0.0 and
+               math.isnan(e.time_to_impact_s) for e in est)
+
+
+def test_no_image_yet_reads_unknown_and_reset_forgets() -> None:
+    fs = readout()
+    assert math.isnan(fs.fits[0].rate)
+    estimates([plane_image(2000.0)] * 50, fs)
+    assert fs.fits[0].rate == pytest.approx(0.0, abs=0.02)
+    fs.reset()
+    est = fs.estimate(0, 1.0, warmup_s=0.0, max_tti_s=10.0, thresholds=LEVELS)
+    assert est.level == LEVEL_UNKNOWN and est.confidence == 0.0
+
+
+@pytest.mark.parametrize("bad", [dict(baselines_s=()), dict(baselines_s=(0.4, 0.1)),
+                                 dict(min_t=-1.0), dict(tau_s=math.nan)])
+def test_bad_settings_are_refused(bad) -> None:
+    with pytest.raises(ValueError):
+        FrontalSettings(**bad)
+
+
+def test_the_processor_publishes_the_expansion_for_the_looming_field() -> None:
+    rng = np.random.default_rng(5)
+    proc = FrameProcessor(processor_values({"frontal_readout": "expansion"}))
+    assert proc.frontal is not None
+    v_mm_s, z0 = 250.0, 2000.0
+    for k in range(260):
+        z = z0 if k < 60 else z0 - v_mm_s * (k - 60) / FPS
+        res = proc.process(k / FPS, noisy(plane_image(z), rng))
+    ahead = next(e for e in res.estimates if e["receptive_field"] == "ahead")
+    truth = (z0 - v_mm_s * 2.0) / v_mm_s
+    assert ahead["time_to_impact_s"] == pytest.approx(truth, rel=0.2)
+    assert ahead["motion_energy"] == pytest.approx(1.0 / ahead["time_to_impact_s"])
+    # the default keeps the energy readout for looming fields
+    assert FrameProcessor(processor_values({})).frontal is None

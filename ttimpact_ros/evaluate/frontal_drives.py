@@ -1,0 +1,203 @@
+"""Head-on and oblique drives at one wall, to judge the frontal field (``ttimpact frontal``).
+
+A drive: a room as the benchmark's (:mod:`ttimpact_ros.sim.courses`: photographed walls, a
+photographed floor, ceiling fixtures on a grid) with one 4 m wide panel crossing the heading
+:data:`WALL_MM` ahead, square to it (0 deg) or turned by 45 deg, of one texture family of the
+benchmark (``bark``, ``photo``, ``fabric``, ``uniform``), at an overall brightness of the
+benchmark's range (:data:`BRIGHTNESS`: its lowest, middle and highest draw). The robot stands
+:data:`STILL_S` (a still camera, the first frames after the start included), then drives
+straight at :data:`CRUISE_M_S` until its :data:`BODY_MM` body touches the wall; the truth is
+``L / v`` along the heading at the camera's height. Per frame the frontal field's seconds
+and level are recorded, through the whole :class:`FrameProcessor` (so what is judged is what
+the processor publishes).
+
+Scores per drive (:func:`score`): the frames moving with truth in [0.5, 4] s and their share
+within 25 %; the false alarms (WARNING or ALERT while the truth is over twice
+``level_warning_s``); the still frames' CLEAR share; whether a WARNING came before the truth
+fell under 1 s.
+"""
+from __future__ import annotations
+
+import math
+import types
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+
+from ttimpact_ros.evaluate.closed_loop.episode import Renderer
+from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
+from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_WARNING
+from ttimpact_ros.processing.frame_processor import FrameProcessor
+from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.sim.camera import PanoramicCamera
+from ttimpact_ros.sim.clearance import clearance_mm
+from ttimpact_ros.sim.courses import (CAMERA_HEIGHT_MM, TEXTURE_FAMILIES, AvoidWorld, _room,
+                                      _surface_texture)
+from ttimpact_ros.sim.motion import Pose2D
+from ttimpact_ros.sim.scene import AreaLight, Panel, Scene, irradiance
+
+__all__ = ["ANGLES_DEG", "BRIGHTNESS", "drive", "score", "summarise", "wall_world"]
+
+FPS, STILL_S, CRUISE_M_S, BODY_MM = 100.0, 2.0, 0.25, 150.0
+#: Distance (mm) from the start to the wall along the heading: 12 s at the cruise speed.
+WALL_MM: float = 3000.0
+#: Wall angles (deg between the wall's normal and the heading).
+ANGLES_DEG: tuple[float, ...] = (0.0, 45.0)
+#: Overall brightness (the benchmark draws 0.5-1.4 of its reference irradiance).
+BRIGHTNESS: tuple[float, ...] = (0.5, 1.0, 1.4)
+#: Truth range (s) of the accuracy score, and the true time a warning must come before.
+SCORED_S: tuple[float, float] = (0.5, 4.0)
+WARN_BEFORE_S: float = 1.0
+#: The still frames scored from this time on (s): the frontal readout has no baseline before
+#: its longest (0.4 s) has passed, and reads UNKNOWN there.
+STILL_SCORED_FROM_S: float = 1.0
+
+
+def wall_world(texture: str, angle_deg: float, brightness: float, seed: int,
+               index: int = 0) -> AvoidWorld:
+    """The drive's world (module docstring); ``seed``/``index`` draw the textures (the
+    wall's, the room's) from ``default_rng([seed, index, 24])``."""
+    if texture not in TEXTURE_FAMILIES:
+        raise ValueError(f"unknown texture {texture!r} (known: {', '.join(TEXTURE_FAMILIES)})")
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(index), 24])
+    room = _room(rng, -1500.0, WALL_MM + 3000.0, -3000.0, 3000.0, 3500.0)
+    a = math.radians(float(angle_deg))
+    half = 2000.0
+    # the wall's line through (WALL_MM, 0), its normal turned by the angle from -x
+    dx, dy = math.sin(a), math.cos(a)
+    height = 2200.0
+    tex = _surface_texture(texture, rng, (2.0 * half, height), wrap=False)
+    wall = Panel(WALL_MM - half * dx, -half * dy, WALL_MM + half * dx, half * dy, 0.0, height,
+                 tex, name="wall")
+    lights = tuple(AreaLight(float(x), float(y), 3000.0, samples_per_side=2)
+                   for x in np.arange(room.x0_mm + 1500.0, room.x1_mm, 3000.0)
+                   for y in (-1500.0, 1500.0))
+    ref = irradiance(np.array([[WALL_MM / 2.0, room.y0_mm + 0.01, CAMERA_HEIGHT_MM]]),
+                     np.array([[0.0, 1.0, 0.0]]), lights)[0]
+    scene = Scene(room=room, panels=(wall,), lights=lights, ambient=0.2,
+                  irradiance_scale=float(brightness) / ref, shadows=False,
+                  lightmap_mm={"cylinder": 20.0, "panel": 20.0, "wall": 250.0, "floor": 100.0},
+                  name=f"frontal-{texture}-{angle_deg:g}deg-b{brightness:g}(seed={seed})")
+    return AvoidWorld(int(seed), int(index), "frontal", scene, Pose2D(0.0, 0.0, 0.0),
+                      (WALL_MM, 0.0), (texture,),
+                      {"brightness": float(brightness), "angle_deg": float(angle_deg)})
+
+
+def render_drive(world: AvoidWorld, lod_bias: float = 0.0) -> types.SimpleNamespace:
+    """The raw frames (uint16), times, yaws and truths of the drive in ``world``;
+    ``lod_bias``: the camera's mip-level bias (:class:`PanoramicCamera`)."""
+    height = float(PanoramicCamera().height_mm)
+    ren = Renderer(world)
+    ren.camera = PanoramicCamera(lod_bias=lod_bias)
+    rob = Unicycle(0.0, 0.0, 0.0, max_accel_m_s2=1.0)
+    frames, t_s, truth = [], [], []
+    k = 0
+    while float(clearance_mm(world.scene, rob.x_mm, rob.y_mm)) >= BODY_MM:
+        t = k / FPS
+        frames.append(ren.capture(rob.pose, t, k))
+        v = rob.v_m_s * 1000.0
+        L = world.scene.range_at(rob.x_mm, rob.y_mm, math.degrees(rob.heading_rad), height)
+        t_s.append(t)
+        truth.append(L / v if v > 0 else math.inf)
+        rob.step(CRUISE_M_S if t >= STILL_S else 0.0, 0.0, 1.0 / FPS)
+        k += 1
+    return types.SimpleNamespace(frames=np.array(frames), t_s=np.array(t_s),
+                                 truth_s=np.array(truth), yaw_rad=np.zeros(len(t_s)))
+
+
+def drive(recorded: types.SimpleNamespace, params: Mapping[str, Any], field: str = "ahead"
+          ) -> types.SimpleNamespace:
+    """Field ``field``'s seconds and levels over a rendered drive, through a
+    :class:`FrameProcessor` of processor parameters ``params`` (over the defaults)."""
+    proc = FrameProcessor(processor_values(dict(params)))
+    tti, level, conf = [], [], []
+    for t, raw, yaw in zip(recorded.t_s, recorded.frames, recorded.yaw_rad):
+        res = proc.process(float(t), raw, yaw_rad=float(yaw))
+        est = next(e for e in res.estimates if e["receptive_field"] == field)
+        tti.append(est["time_to_impact_s"])
+        level.append(est["level"])
+        conf.append(est["confidence"])
+    return types.SimpleNamespace(t_s=recorded.t_s, truth_s=recorded.truth_s,
+                                 tti_s=np.array(tti), level=np.array(level),
+                                 confidence=np.array(conf))
+
+
+def score(run: types.SimpleNamespace, level_warning_s: float = 2.0) -> dict[str, Any]:
+    """The drive's scores (module docstring)."""
+    moving = run.t_s >= STILL_S
+    T, E, lv = run.truth_s, run.tti_s, run.level
+    inside = moving & (T >= SCORED_S[0]) & (T <= SCORED_S[1])
+    within = np.abs(E[inside] - T[inside]) <= 0.25 * T[inside]
+    far = T > 2.0 * level_warning_s                   # the still frames' truth is +inf
+    alarms = lv[far] >= LEVEL_WARNING
+    warned = moving & (lv >= LEVEL_WARNING) & (T >= WARN_BEFORE_S)
+    still = ~moving & (run.t_s >= STILL_SCORED_FROM_S)
+    return {"frames_scored": int(inside.sum()),
+            "within_25pct": float(within.mean()) if within.size else math.nan,
+            "finite": float(np.isfinite(E[inside]).mean()) if inside.any() else math.nan,
+            "unknown": float(np.isnan(E[inside]).mean()) if inside.any() else math.nan,
+            "frames_far": int(far.sum()), "false_alarms": int(alarms.sum()),
+            "false_alarm_rate": float(alarms.mean()) if alarms.size else math.nan,
+            "still_frames": int(still.sum()),
+            "still_clear": float(np.mean(lv[still] == LEVEL_CLEAR)) if still.any() else math.nan,
+            "warned_before_1s": bool(warned.any()),
+            "first_warning_truth_s": float(T[warned][0]) if warned.any() else math.nan}
+
+
+def summarise(rows: Iterable[Mapping[str, Any]], key: Callable[[Mapping[str, Any]], str]
+              ) -> dict[str, dict[str, Any]]:
+    """Pooled scores per group ``key(row)``: frame-weighted shares and the drives warned."""
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(key(r), []).append(r)
+    out = {}
+    for name, rs in groups.items():
+        n_in = sum(r["frames_scored"] for r in rs)
+        n_far = sum(r["frames_far"] for r in rs)
+        n_still = sum(r["still_frames"] for r in rs)
+        out[name] = {
+            "drives": len(rs), "frames_scored": n_in,
+            "within_25pct": _pooled(rs, "within_25pct", "frames_scored"),
+            "unknown": _pooled(rs, "unknown", "frames_scored"),
+            "false_alarm_rate": sum(r["false_alarms"] for r in rs) / n_far if n_far else math.nan,
+            "still_clear": _pooled(rs, "still_clear", "still_frames") if n_still else math.nan,
+            "warned_before_1s": sum(bool(r["warned_before_1s"]) for r in rs)}
+    return out
+
+
+def _pooled(rows: list[Mapping[str, Any]], share: str, weight: str) -> float:
+    w = sum(r[weight] for r in rows if not math.isnan(r[share]))
+    return sum(r[share] * r[weight] for r in rows if not math.isnan(r[share])) / w \
+        if w else math.nan
+
+
+def run_grid(seeds: Iterable[int], methods: Mapping[str, Mapping[str, Any]], *,
+             textures: Iterable[str] = TEXTURE_FAMILIES, angles_deg: Iterable[float] = ANGLES_DEG,
+             brightness: Iterable[float] = BRIGHTNESS,
+             log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Every drive of the grid (textures x angles x brightness x seeds), each rendered once
+    and read by each method (name -> processor parameters over the defaults): the per-drive
+    scores and their summaries per method and texture, angle or brightness."""
+    rows = []
+    for seed in seeds:
+        for tex in textures:
+            for ang in angles_deg:
+                for b in brightness:
+                    rec = render_drive(wall_world(tex, ang, b, seed))
+                    for name, params in methods.items():
+                        sc = score(drive(rec, params))
+                        rows.append({"method": name, "texture": tex, "angle_deg": ang,
+                                     "brightness": b, "seed": seed, **sc})
+                        if log is not None:
+                            log(f"{name} {tex} {ang:g} deg b{b:g} s{seed}: within "
+                                f"{sc['within_25pct']:.2f} false {sc['false_alarm_rate']:.3f} "
+                                f"still {sc['still_clear']:.2f}")
+    out: dict[str, Any] = {"drives": rows, "summary": {}}
+    for name in methods:
+        mine = [r for r in rows if r["method"] == name]
+        out["summary"][name] = {
+            "texture": summarise(mine, lambda r: r["texture"]),
+            "texture_angle": summarise(mine, lambda r: f"{r['texture']} {r['angle_deg']:g}"),
+            "brightness": summarise(mine, lambda r: f"{r['brightness']:g}"),
+            "all": summarise(mine, lambda r: "all")["all"]}
+    return out

@@ -36,7 +36,7 @@ processor_node:
     interp_blur_px: 1.0
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
     interp_min_t: 2.0
-    # how looming fields read their seconds: 'energy' = their motion energy through the calibration curve; 'expansion' (ours) = the image's scaling about the heading over 0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN where the window has too little texture to see an approach at level_warning_s (processing/frontal.py); one of energy, expansion
+    # how looming fields read their seconds: 'energy' = their motion energy through the calibration curve; 'expansion' (ours) = the image's scaling about the heading over 0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN where the window's texture is near the noise or too weak to see an approach at level_warning_s (processing/frontal.py); one of energy, expansion
     frontal_readout: "energy"
     # frontal_readout 'expansion': smallest t statistic rate / standard error for an approach; below it the field reads +inf, or UNKNOWN where even a warning-level approach would not have passed; [0, 100]
     frontal_min_t: 4.0

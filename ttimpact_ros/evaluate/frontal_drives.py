@@ -83,12 +83,15 @@ def wall_world(texture: str, angle_deg: float, brightness: float, seed: int,
                       {"brightness": float(brightness), "angle_deg": float(angle_deg)})
 
 
-def render_drive(world: AvoidWorld, lod_bias: float = 0.0) -> types.SimpleNamespace:
+def render_drive(world: AvoidWorld, oversample: tuple[int, int] | None = None
+                 ) -> types.SimpleNamespace:
     """The raw frames (uint16), times, yaws and truths of the drive in ``world``;
-    ``lod_bias``: the camera's mip-level bias (:class:`PanoramicCamera`)."""
+    ``oversample``: the camera's supersampling (:class:`PanoramicCamera`; None: its
+    default, the benchmark's)."""
     height = float(PanoramicCamera().height_mm)
     ren = Renderer(world)
-    ren.camera = PanoramicCamera(lod_bias=lod_bias)
+    if oversample is not None:
+        ren.camera = PanoramicCamera(oversample=oversample)
     rob = Unicycle(0.0, 0.0, 0.0, max_accel_m_s2=1.0)
     frames, t_s, truth = [], [], []
     k = 0
@@ -172,20 +175,28 @@ def _pooled(rows: list[Mapping[str, Any]], share: str, weight: str) -> float:
 
 
 def run_grid(seeds: Iterable[int], methods: Mapping[str, Mapping[str, Any]], *,
+             cameras: Mapping[str, tuple[int, int] | None] | None = None,
              textures: Iterable[str] = TEXTURE_FAMILIES, angles_deg: Iterable[float] = ANGLES_DEG,
              brightness: Iterable[float] = BRIGHTNESS,
              log: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Every drive of the grid (textures x angles x brightness x seeds), each rendered once
-    and read by each method (name -> processor parameters over the defaults): the per-drive
-    scores and their summaries per method and texture, angle or brightness."""
+    """Every drive of the grid (textures x angles x brightness x seeds), rendered once per
+    camera (name -> its supersampling, None: the benchmark's; default that one alone) and
+    read by each method (``"name"`` -> processor parameters over the defaults; a method named
+    ``"name@camera"`` runs on that camera only, a plain name on every camera): the
+    per-drive scores and their summaries per method (``"name@camera"``) and texture, angle
+    or brightness."""
+    cameras = {"default": None} if cameras is None else dict(cameras)
+    runs = [(f"{m.split('@')[0]}@{cam}", params, cam) for m, params in methods.items()
+            for cam in cameras if "@" not in m or m.split("@")[1] == cam]
     rows = []
     for seed in seeds:
         for tex in textures:
             for ang in angles_deg:
                 for b in brightness:
-                    rec = render_drive(wall_world(tex, ang, b, seed))
-                    for name, params in methods.items():
-                        sc = score(drive(rec, params))
+                    recs = {cam: render_drive(wall_world(tex, ang, b, seed), os)
+                            for cam, os in cameras.items()}
+                    for name, params, cam in runs:
+                        sc = score(drive(recs[cam], params))
                         rows.append({"method": name, "texture": tex, "angle_deg": ang,
                                      "brightness": b, "seed": seed, **sc})
                         if log is not None:
@@ -193,7 +204,7 @@ def run_grid(seeds: Iterable[int], methods: Mapping[str, Mapping[str, Any]], *,
                                 f"{sc['within_25pct']:.2f} false {sc['false_alarm_rate']:.3f} "
                                 f"still {sc['still_clear']:.2f}")
     out: dict[str, Any] = {"drives": rows, "summary": {}}
-    for name in methods:
+    for name, _, _ in runs:
         mine = [r for r in rows if r["method"] == name]
         out["summary"][name] = {
             "texture": summarise(mine, lambda r: r["texture"]),

@@ -13,30 +13,41 @@ exact for a constant speed whatever the baseline (no lag), short (the safe side)
 robot brakes and long while it accelerates.
 
 :class:`FrontalScale` measures ``s`` per looming field: the field's window of the current
-image is matched against the image ``D`` seconds back warped by a scaling about the heading
-(``tan phi_o = (tan phi - c) / s``, ``tan e_o = tan e / s``) plus an offset ``b``, by
-Gauss-Newton least squares on ``(ln s, c, b)``; ``c`` absorbs a small shift (an
-uncompensated turn, a heading slightly off the axis) and is even in ``tan phi`` where ``ln s``
-is odd, so neither takes the other's share. Several baselines are fitted; the estimate is
-the longest one whose scale is still small enough for the warp (``s - 1 <= MAX_SCALE_STEP``):
-a long baseline where the expansion is slow (a fraction of a pixel per frame at 3 s), a short
-one close in.
+image is matched against the image ``D`` seconds back warped by a horizontal scaling about
+the heading (``tan phi_o = (tan phi - c) / s``) plus one offset per row, by Gauss-Newton
+least squares on ``(ln s, c, b_row)``:
+
+* ``c`` absorbs a small shift (an uncompensated turn, a heading slightly off the axis); it is
+  even in ``tan phi`` where ``ln s`` is odd, so neither takes the other's share;
+* the row offsets absorb a global brightness change and what the vertical expansion does to
+  a vertical brightness gradient (the light on a wall falls towards the floor); the vertical
+  scaling itself is not fitted: on the simulator's frames a 2D scaling fitted worse (its
+  renderer looks textures up by the nearest texel vertically);
+* each row is weighted by ``1 / max(its contrast, the median row's)``, so one row of high
+  contrast (a wall's base line on the floor) cannot steer the fit.
+
+Several baselines are fitted; the estimate is the longest one whose scale is still small
+enough for the warp (``s - 1 <= MAX_SCALE_STEP``): a long baseline where the expansion is
+slow (a fraction of a pixel per frame at 3 s), a short one close in. The rate is low-passed
+over ``tau_s`` (successive fits share no image, so their noise averages out).
 
 The image compared is the *photoreceptor's input* (the working image), as a log intensity
 (docs/avoid.md, "The frontal cone"): brightness constancy ``I(x + u, t + D) = I(x, t)`` holds
-for it up to a global gain, which the log turns into the offset ``b``. The photoreceptor's
-output violates it: its adaptation removes a still texture and leaves a contrast that grows
-with the image speed, so the window's pattern changes with the approach's speed and not only
-by its scaling.
+for it up to a global gain, which the log turns into an offset. The photoreceptor's output
+violates it: its adaptation removes a still texture and leaves mostly its own transients and
+a contrast that grows with the image speed.
 
-Evidence and "unknown": the fit's standard error ``se`` of the rate ``r = (s - 1) / D``
-(from the residual and the gradient energy of the window) decides what a frame may claim:
+Evidence and "unknown". A fit counts only where the window has texture above the noise
+(:data:`MIN_TEXTURE_RATIO`), and the field claims nothing until its low-pass has averaged
+:data:`MATURE_TAUS` ``tau_s`` of fits without a gap. The standard error ``se`` of the rate
+``r = (s - 1) / D`` is the larger of the fit's and the scatter of the window's rows (where
+the image does not change as one scaling, the rows disagree). Then:
 
 * ``r / se >= min_t`` and ``r > 0``: an approach, ``tau = 1 / r``;
 * otherwise, when an approach at the warning level (``r = 1 / level_warning_s``) would have
   passed that test (``min_t * se <= 1 / level_warning_s``): nothing approaching, ``+inf``;
-* otherwise (a uniform surface, a dark scene: too little gradient to see even a close
-  approach): NaN, UNKNOWN, confidence 0 -- never "far".
+* otherwise, and wherever there is no mature fit (a uniform surface, a dark scene, a texture
+  at the noise's level): NaN, UNKNOWN, confidence 0 -- never "far".
 
 The window's column and row coordinates are the camera's; with the camera's yaw the older
 image is first turned to the current heading (exact derotation of a vertical-axis turn).
@@ -64,10 +75,16 @@ __all__ = ["FrontalFit", "FrontalScale", "FrontalSettings"]
 MAX_SCALE_STEP: float = 0.5
 #: Gauss-Newton iterations per baseline and frame (each starts from the last frame's scale).
 GN_ITERATIONS: int = 4
-#: Smallest ratio of the window's variance to the fit's residual variance for a fit to count:
-#: where the old image explains no more of the new one than noise would (a uniform surface:
-#: the ratio is about 1/2, the two images' noise), there is no texture to scale.
-MIN_TEXTURE_RATIO: float = 4.0
+#: Smallest ratio of the window's variance within its rows to the fit's residual variance for
+#: a fit to count. The residual holds the noise of both images (``2 n^2``), the window its
+#: texture and one image's noise (``T^2 + n^2``): a uniform surface gives 1/2, and 1.5 asks
+#: for a texture of at least twice the noise's variance.
+MIN_TEXTURE_RATIO: float = 1.5
+#: Continuous fits (in ``tau_s``) the low-pass must have averaged before the field claims
+#: anything: one fit alone, or the first after a gap, is not evidence (where the texture is
+#: near the noise, its standard error understates the error -- the regressor, the old
+#: image's gradient, is noisy too -- and the gaps are where that happens).
+MATURE_TAUS: float = 2.0
 #: Log-intensity floor: intensities (in [0, 1]) below about one 12-bit step are read as it.
 LOG_FLOOR: float = 1.0 / 4096.0
 
@@ -109,6 +126,8 @@ class FrontalFit:
     baseline_s: float = math.nan
     #: the low-passed variance of one frame's fit (:meth:`FrontalScale._smoothed`)
     var1: float = math.inf
+    #: how long (s) the fits have run without a gap (the low-pass's age)
+    age_s: float = 0.0
 
     def t_stat(self) -> float:
         return self.rate / self.se if self.se > 0 and math.isfinite(self.se) else 0.0
@@ -122,6 +141,8 @@ class _Window:
         rr, cc = np.meshgrid(np.arange(rows.start, rows.stop), np.asarray(cols), indexing="ij")
         self.rows, self.cols = rr.ravel(), cc.ravel()
         self.row_index = self.rows - rows.start
+        self.n_window_rows = rows.stop - rows.start
+        self.row_onehot = np.eye(self.n_window_rows)[self.row_index]
         self.n_rows, self.n_cols = n_rows, n_cols
         self.tan_az = np.tan(np.radians(azimuth_of_column(self.cols.astype(float), n_cols)))
         # columns per radian of azimuth (columns fall as the azimuth grows)
@@ -203,7 +224,8 @@ class FrontalScale:
         rate = prev.rate + a * (fit.rate - prev.rate)
         # the running variance of one fit, low-passed alike; the average's is a / (2 - a) of it
         var1 = prev.var1 + a * (fit.se ** 2 - prev.var1)
-        return FrontalFit(rate, math.sqrt(var1 * a / (2.0 - a)), fit.baseline_s, var1)
+        return FrontalFit(rate, math.sqrt(var1 * a / (2.0 - a)), fit.baseline_s, var1,
+                          prev.age_s + dt)
 
     def _old_frame(self, t: float, baseline: float
                    ) -> tuple[float, float, np.ndarray, np.ndarray] | None:
@@ -244,7 +266,7 @@ class FrontalScale:
         """Field ``j``'s estimate after the last :meth:`step` (module docstring: an approach,
         nothing approaching, or unknown); ``thresholds``: ``(alert, warning, monitor)`` s."""
         fit = self.fits[j]
-        if math.isnan(fit.rate):
+        if math.isnan(fit.rate) or fit.age_s < MATURE_TAUS * self.settings.tau_s:
             return Estimate(math.nan, 0.0, LEVEL_UNKNOWN)
         warning_rate = 1.0 / thresholds[1] if thresholds[1] > 0 else math.inf
         tstat = fit.t_stat()
@@ -273,15 +295,19 @@ def _scale_fit(win: _Window, target: np.ndarray,
                old: tuple[np.ndarray, np.ndarray], dyaw: float, a0: float
                ) -> tuple[float, float] | None:
     """Gauss-Newton fit of ``target`` (the window's current log intensities) by the old
-    image scaled by ``exp(a)`` about the heading and the horizon, turned by ``dyaw`` (rad,
-    the yaw change since), shifted by ``c`` (in ``tan phi``) and offset by ``b``. Returns
+    image scaled horizontally by ``exp(a)`` about the heading, turned by ``dyaw`` (rad, the
+    yaw change since), shifted by ``c`` (in ``tan phi``) and offset row by row, each row
+    weighted by :func:`_row_weights`. Returns
     ``(a, se(a))`` or None (no texture (:data:`MIN_TEXTURE_RATIO`), or a singular or
     non-finite fit)."""
     x_old, gc_old = old
-    p = np.array([a0, 0.0, 0.0])
+    n_par = 2 + win.n_window_rows
+    p = np.zeros(n_par)
+    p[0] = a0
     n = target.size
+    w = _row_weights(win, target)
     for _ in range(GN_ITERATIONS):
-        a, c, b = p
+        a, c = p[0], p[1]
         inv = math.exp(-a)
         xo = (win.tan_az - c) * inv
         phi_o = np.arctan(xo)
@@ -291,8 +317,8 @@ def _scale_fit(win: _Window, target: np.ndarray,
         d_phi = _sample(gc_old, win.rows, cols) * win.col_per_rad
         ja = -d_phi * xo / (1.0 + xo * xo)
         jc = -d_phi * inv / (1.0 + xo * xo)
-        J = np.stack([ja, jc, np.ones(n)], axis=1)
-        r = target - (pred + b)
+        J = np.concatenate([ja[:, None], jc[:, None], win.row_onehot], axis=1) * w[:, None]
+        r = (target - (pred + p[2:][win.row_index])) * w
         JtJ = J.T @ J
         try:
             step = np.linalg.solve(JtJ, J.T @ r)
@@ -304,18 +330,33 @@ def _scale_fit(win: _Window, target: np.ndarray,
         if abs(step[0]) < 1e-4:
             break
     resid = r - J @ step
-    dof = max(1, n - 3)
+    dof = max(1, n - n_par)
     sigma2 = float(resid @ resid) / dof
-    if not float(np.var(target)) >= MIN_TEXTURE_RATIO * sigma2:
+    row_mean = np.bincount(win.row_index, target) / np.bincount(win.row_index)
+    texture = (target - row_mean[win.row_index]) * w
+    if not float(texture @ texture) / n >= MIN_TEXTURE_RATIO * sigma2:
         return None
     try:
         cov = np.linalg.inv(JtJ) * sigma2
     except np.linalg.LinAlgError:
         return None
-    var_a = max(float(cov[0, 0]), _row_spread(win, ja, resid))
+    var_a = max(float(cov[0, 0]), _row_spread(win, J[:, 0], resid))
     if not (math.isfinite(p[0]) and math.isfinite(var_a) and var_a >= 0):
         return None
     return float(p[0]), math.sqrt(var_a)
+
+
+def _row_weights(win: _Window, target: np.ndarray) -> np.ndarray:
+    """Per pixel, the weight of its row: ``1 / max(row contrast, median row contrast)``, so
+    that no row of more than the median contrast outweighs the others (the base line of a
+    wall on the floor, a bright edge: a change that is not the wall's scaling would steer the
+    whole fit), while rows of little contrast keep their own small weight."""
+    rows = win.row_index
+    n = np.bincount(rows)
+    mean = np.bincount(rows, target) / n
+    sd = np.sqrt(np.maximum(np.bincount(rows, target * target) / n - mean * mean, 0.0))
+    floor = max(float(np.median(sd)), 1e-6)
+    return (1.0 / np.maximum(sd, floor))[rows]
 
 
 def _row_spread(win: _Window, ja: np.ndarray, resid: np.ndarray) -> float:

@@ -161,8 +161,8 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "how looming fields read their seconds: 'energy' = their motion energy through the "
        "calibration curve; 'expansion' (ours) = the image's scaling about the heading over "
        "0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN "
-       "where the window has too little texture to see an approach at level_warning_s "
-       "(processing/frontal.py)"),
+       "where the window's texture is near the noise or too weak to see an approach at "
+       "level_warning_s (processing/frontal.py)"),
     _f("frontal_min_t", 4.0, 0.0, 100.0, "",
        "frontal_readout 'expansion': smallest t statistic rate / standard error for an "
        "approach; below it the field reads +inf, or UNKNOWN where even a warning-level "

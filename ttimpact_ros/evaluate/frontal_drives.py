@@ -31,10 +31,10 @@ from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.clearance import clearance_mm
-from ttimpact_ros.sim.courses import (CAMERA_HEIGHT_MM, TEXTURE_FAMILIES, AvoidWorld, _room,
-                                      _surface_texture)
+from ttimpact_ros.sim.courses import (TEXTURE_FAMILIES, AvoidWorld, _room, _surface_texture,
+                                      even_lights)
 from ttimpact_ros.sim.motion import Pose2D
-from ttimpact_ros.sim.scene import AreaLight, Panel, Scene, irradiance
+from ttimpact_ros.sim.scene import Panel, Scene
 
 __all__ = ["ANGLES_DEG", "BRIGHTNESS", "drive", "score", "summarise", "wall_world"]
 
@@ -69,11 +69,7 @@ def wall_world(texture: str, angle_deg: float, brightness: float, seed: int,
     tex = _surface_texture(texture, rng, (2.0 * half, height), wrap=False)
     wall = Panel(WALL_MM - half * dx, -half * dy, WALL_MM + half * dx, half * dy, 0.0, height,
                  tex, name="wall")
-    lights = tuple(AreaLight(float(x), float(y), 3000.0, samples_per_side=2)
-                   for x in np.arange(room.x0_mm + 1500.0, room.x1_mm, 3000.0)
-                   for y in (-1500.0, 1500.0))
-    ref = irradiance(np.array([[WALL_MM / 2.0, room.y0_mm + 0.01, CAMERA_HEIGHT_MM]]),
-                     np.array([[0.0, 1.0, 0.0]]), lights)[0]
+    lights, ref = even_lights(room, (-1500.0, 1500.0), WALL_MM / 2.0)
     scene = Scene(room=room, panels=(wall,), lights=lights, ambient=0.2,
                   irradiance_scale=float(brightness) / ref, shadows=False,
                   lightmap_mm={"cylinder": 20.0, "panel": 20.0, "wall": 250.0, "floor": 100.0},

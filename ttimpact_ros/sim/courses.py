@@ -51,8 +51,8 @@ from .textures import (PHOTOS, AlbedoMap, bark_skin, fabric_albedo, photo_albedo
 
 __all__ = [
     "GOAL_MM", "QUICK_GOAL_MM", "TEXTURE_FAMILIES", "TEXTURE_WEIGHTS", "WORLD_KINDS",
-    "AvoidWorld", "line_clearance_mm", "make_world", "make_worlds", "nearest_surface",
-    "post_ahead_world",
+    "AvoidWorld", "even_lights", "line_clearance_mm", "make_world", "make_worlds",
+    "nearest_surface", "post_ahead_world",
 ]
 
 #: World kinds, in the order ``index % 3`` picks them.
@@ -320,6 +320,19 @@ def make_world(seed: int, index: int, *, goal_mm: float = GOAL_MM,
     return world
 
 
+def even_lights(room: Room, ys_mm: Sequence[float], ref_x_mm: float
+                ) -> tuple[tuple[AreaLight, ...], float]:
+    """Ceiling fixtures 3 m high every 3 m along ``x`` (from 1.5 m inside the room) in rows
+    at ``ys_mm``, and the irradiance they give the south wall at ``ref_x_mm`` and the camera's
+    height (the reference a scene's ``irradiance_scale`` divides by)."""
+    lights = tuple(AreaLight(float(x), float(y), 3000.0, samples_per_side=2)
+                   for x in np.arange(room.x0_mm + 1500.0, room.x1_mm, 3000.0)
+                   for y in ys_mm)
+    ref = irradiance(np.array([[ref_x_mm, room.y0_mm + 0.01, CAMERA_HEIGHT_MM]]),
+                     np.array([[0.0, 1.0, 0.0]]), lights)[0]
+    return lights, float(ref)
+
+
 def post_ahead_world(*, post_x_mm: float = 2000.0, post_y_mm: float = 0.0,
                      radius_mm: float = 100.0, goal_mm: float = 4000.0,
                      seed: int = 0) -> AvoidWorld:
@@ -331,11 +344,7 @@ def post_ahead_world(*, post_x_mm: float = 2000.0, post_y_mm: float = 0.0,
     skin = bark_skin(circumference_mm=2.0 * math.pi * radius_mm, height_mm=h, texel_mm=4.0)
     post = Cylinder(float(post_x_mm), float(post_y_mm), float(radius_mm), h, skin,
                     seam_deg=180.0, name="post0")
-    lights = tuple(AreaLight(float(x), float(y), 3000.0, samples_per_side=2)
-                   for x in np.arange(room.x0_mm + 1500.0, room.x1_mm, 3000.0)
-                   for y in (-1250.0, 1250.0))
-    ref = irradiance(np.array([[goal_mm / 2.0, room.y0_mm + 0.01, CAMERA_HEIGHT_MM]]),
-                     np.array([[0.0, 1.0, 0.0]]), lights)[0]
+    lights, ref = even_lights(room, (-1250.0, 1250.0), goal_mm / 2.0)
     scene = Scene(room=room, cylinders=(post,), lights=lights, ambient=0.2,
                   irradiance_scale=1.0 / ref, shadows=False,
                   lightmap_mm={"cylinder": 20.0, "panel": 20.0, "wall": 250.0, "floor": 100.0},

@@ -24,17 +24,19 @@ _AZ = np.radians(azimuth_of_column(np.arange(180.0)))
 _EL = np.radians(elevation_of_row(np.arange(36.0)))
 
 
-def plane_image(z_mm: float, *, gain: float = 1.0, uniform: bool = False) -> np.ndarray:
+def plane_image(z_mm: float, *, gain: float = 1.0, uniform: bool = False,
+                yaw_rad: float = 0.0) -> np.ndarray:
     """The working image of a textured fronto-parallel wall ``z_mm`` ahead (40 mm texels),
-    the rest of the panorama a grey 0.5."""
-    x = np.tan(_AZ)[None, :] * z_mm
-    y = np.tan(_EL)[:, None] * z_mm / np.cos(_AZ)[None, :]
+    the rest of the panorama a grey 0.5, seen by a camera turned left by ``yaw_rad``."""
+    az = _AZ + yaw_rad
+    x = np.tan(az)[None, :] * z_mm
+    y = np.tan(_EL)[:, None] * z_mm / np.cos(az)[None, :]
     u, v = 200 + x / 40.0, 200 - y / 40.0
     img = map_coordinates(_TEX, [v * np.ones_like(u), u * np.ones_like(v)], order=1,
                           mode="wrap")
     if uniform:
         img[:] = 0.4
-    img[:, np.abs(_AZ) > 1.2] = 0.5
+    img[:, np.abs(az) > 1.2] = 0.5
     return np.clip(gain * img, 0.0, 1.0).astype(np.float32)
 
 
@@ -74,6 +76,18 @@ def test_a_still_camera_reads_clear_also_through_a_brightness_step() -> None:
     levels = np.array([e.level for e in est[50:]])
     assert np.mean(levels == LEVEL_CLEAR) >= 0.99
     assert all(math.isinf(e.time_to_impact_s) for e in est[50:])
+
+
+def test_a_turning_still_camera_with_its_yaw_reads_clear() -> None:
+    rng = np.random.default_rng(6)
+    fs = readout()
+    levels = []
+    for k in range(200):
+        yaw = math.radians(20.0) * k / FPS          # 20 deg/s: 0.1 px a frame
+        fs.step(noisy(plane_image(2000.0, yaw_rad=yaw), rng), k / FPS, yaw)
+        levels.append(fs.estimate(0, k / FPS, warmup_s=0.0, max_tti_s=10.0,
+                                  thresholds=LEVELS).level)
+    assert np.mean(np.array(levels[60:]) == LEVEL_CLEAR) >= 0.99
 
 
 def test_a_uniform_wall_reads_unknown_with_zero_confidence() -> None:

@@ -128,3 +128,29 @@ def test_the_processor_publishes_the_expansion_for_the_looming_field() -> None:
     assert ahead["motion_energy"] == pytest.approx(1.0 / ahead["time_to_impact_s"])
     # the default keeps the energy readout for looming fields
     assert FrameProcessor(processor_values({})).frontal is None
+
+
+def test_brightness_constancy_holds_for_the_input_and_not_the_photoreceptor() -> None:
+    from ttimpact_ros.evaluate.frontal_drives import brightness_constancy
+    bc = brightness_constancy()
+    assert bc["input_log"]["still_step_0.1s"] < 1e-3
+    assert bc["input_log"]["translation_after_speed_change"] < 1e-3
+    # the adapted output keeps a tiny texture and a brightness step moves it by far more
+    assert bc["photoreceptor"]["spatial_std"] < 0.01 * bc["input_log"]["spatial_std"]
+    assert bc["photoreceptor"]["still_step_0.1s"] > 10.0
+
+
+def test_a_drive_is_scored_on_its_truth_range_its_far_and_its_still_frames() -> None:
+    import types
+    from ttimpact_ros.evaluate.frontal_drives import score
+    t = np.arange(0.0, 10.0, 0.5)                     # still until 2 s
+    truth = np.where(t < 2.0, np.inf, 10.0 - t)       # 8 s at 2 s down to 0.5 s
+    est = np.where(t < 2.0, np.inf, truth)
+    est[(truth > 6.0) & np.isfinite(truth)] = 1.5     # four far frames (8-6.5 s): false alarms
+    level = np.where(est <= 2.0, LEVEL_WARNING, LEVEL_CLEAR)
+    sc = score(types.SimpleNamespace(t_s=t, truth_s=truth, tti_s=est, level=level))
+    inside = (truth >= 0.5) & (truth <= 4.0) & (t >= 2.0)
+    assert sc["frames_scored"] == int(inside.sum()) and sc["within_25pct"] == 1.0
+    assert sc["false_alarms"] == 4 and sc["frames_far"] == int((truth > 4.0).sum())
+    assert sc["still_frames"] == 2 and sc["still_clear"] == 1.0     # from 1 s on
+    assert sc["warned_before_1s"] and sc["first_warning_truth_s"] == 8.0

@@ -23,7 +23,10 @@ import types
 from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
+from scipy.ndimage import gaussian_filter
 
+from ttimpact_ros.core.geometry import N_COLS, N_ROWS
+from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.evaluate.closed_loop.episode import Renderer
 from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
 from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_WARNING
@@ -36,7 +39,8 @@ from ttimpact_ros.sim.courses import (TEXTURE_FAMILIES, AvoidWorld, _room, _surf
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.scene import Panel, Scene
 
-__all__ = ["ANGLES_DEG", "BRIGHTNESS", "drive", "score", "summarise", "wall_world"]
+__all__ = ["ANGLES_DEG", "BRIGHTNESS", "brightness_constancy", "drive", "render_drive", "run_grid",
+           "score", "summarise", "wall_world"]
 
 FPS, STILL_S, CRUISE_M_S, BODY_MM = 100.0, 2.0, 0.25, 150.0
 #: Distance (mm) from the start to the wall along the heading: 12 s at the cruise speed.
@@ -207,4 +211,77 @@ def run_grid(seeds: Iterable[int], methods: Mapping[str, Mapping[str, Any]], *,
             "texture_angle": summarise(mine, lambda r: f"{r['texture']} {r['angle_deg']:g}"),
             "brightness": summarise(mine, lambda r: f"{r['brightness']:g}"),
             "all": summarise(mine, lambda r: "all")["all"]}
+    return out
+
+
+# -- brightness constancy, stage by stage ------------------------------------------------------
+#: Stage outputs tested by :func:`brightness_constancy` (the input as a log intensity).
+CONSTANCY_STAGES: tuple[str, ...] = ("input_log", "photoreceptor", "lamina")
+
+
+def _constancy_frame(tex: np.ndarray, shift_px: float, gain: float) -> np.ndarray:
+    """A 36 x 180 working image sampled from the 8x wider texture ``tex`` shifted by
+    ``shift_px`` working pixels, times ``gain``."""
+    width = tex.shape[1]
+    x = (np.arange(N_COLS) + shift_px) * (width / N_COLS)
+    out = np.stack([np.interp(x, np.arange(width), row, period=width) for row in tex])
+    return (gain * out).astype(np.float32)
+
+
+def _constancy_run(tex: np.ndarray, shifts: np.ndarray, gains: np.ndarray, dt: float
+                   ) -> list[dict[str, np.ndarray]]:
+    pipe = Pipeline(5, {})
+    outs = []
+    for s, g in zip(shifts, gains):
+        frame = _constancy_frame(tex, float(s), float(g))
+        st = pipe.step(frame, dt, stages=True).stages
+        out = {k: np.array(st[k], np.float64) for k in CONSTANCY_STAGES if k in st}
+        out["input_log"] = np.log(frame.astype(np.float64))
+        outs.append(out)
+    return outs
+
+
+def _shifted(img: np.ndarray, d: float) -> np.ndarray:
+    x = np.arange(img.shape[1]) + d
+    return np.stack([np.interp(x, np.arange(img.shape[1]), r, period=img.shape[1]) for r in img])
+
+
+def brightness_constancy(seed: int = 3) -> dict[str, dict[str, float]]:
+    """Does each stage's output obey ``I(x + u, t + D) = I(x, t)``? #5's pipeline at 100 Hz on
+    a random texture (log contrast about 0.14), two tests (docs/avoid.md, "The frontal cone"):
+
+    * a still camera whose brightness steps by x1.5 after 2 s: the output's change 0.1 s and
+      0.5 s after the step over its spatial std (the input's log: its mean removed, the gain
+      being an offset there);
+    * a translation of 0.1 px a frame for 2 s, then 0.2 px: the residual of the constancy
+      over 10 frames over the change the motion makes, steady and after the speed change,
+      and the output's contrast after over before.
+    """
+    rng = np.random.default_rng(seed)
+    tex = gaussian_filter(rng.random((N_ROWS, 8 * N_COLS)), (1.0, 8.0), mode="wrap")
+    tex = 0.2 + 0.4 * (tex - tex.min()) / (tex.max() - tex.min())
+    n, step, dt, lag = 300, 200, 0.01, 10
+    still = _constancy_run(tex, np.zeros(n), np.r_[np.ones(step), np.full(n - step, 1.5)], dt)
+    shifts = np.r_[np.arange(step) * 0.1, step * 0.1 + np.arange(1, n - step + 1) * 0.2]
+    moving = _constancy_run(tex, shifts, np.ones(n), dt)
+    out = {}
+    for k in CONSTANCY_STAGES:
+        ref = still[step - 1][k]
+        sd = float(ref.std())
+
+        def change(i: int) -> float:
+            d = still[i][k] - ref
+            d = d - d.mean() if k == "input_log" else d
+            return float(np.sqrt(np.mean(d ** 2)) / sd)
+
+        def residual(i: int, u: float) -> float:
+            new, old = moving[i + lag][k], moving[i][k]
+            return float(np.sqrt(np.mean((new - _shifted(old, u)) ** 2))
+                         / np.sqrt(np.mean((new - old) ** 2)))
+
+        out[k] = {"spatial_std": sd, "still_step_0.1s": change(step + 10),
+                  "still_step_0.5s": change(step + 50),
+                  "translation_steady": residual(150, lag * 0.1),
+                  "translation_after_speed_change": residual(260, lag * 0.2),
+                  "contrast_2x_over_1x": float(moving[290][k].std() / moving[190][k].std())}
     return out

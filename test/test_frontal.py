@@ -154,3 +154,16 @@ def test_a_drive_is_scored_on_its_truth_range_its_far_and_its_still_frames() -> 
     assert sc["false_alarms"] == 4 and sc["frames_far"] == int((truth > 4.0).sum())
     assert sc["still_frames"] == 2 and sc["still_clear"] == 1.0     # from 1 s on
     assert sc["warned_before_1s"] and sc["first_warning_truth_s"] == 8.0
+
+
+def test_the_expansion_readout_is_switched_live_and_named_in_the_calibration() -> None:
+    proc = FrameProcessor(processor_values({}))
+    assert "ahead" in proc.calibration.curves and not proc.calibration.expansion
+    proc.apply({"frontal_readout": "expansion"})
+    assert proc.frontal is not None
+    choice = proc.calibration
+    assert choice.expansion == ("ahead",) and "ahead" not in choice.curves
+    assert "by the image's expansion (frontal_readout 'expansion', no curve): ahead" \
+        in choice.describe()
+    proc.apply({"frontal_readout": "energy"})
+    assert proc.frontal is None and "ahead" in proc.calibration.curves

@@ -176,6 +176,9 @@ class CalibrationChoice:
     #: fields whose seconds come from the geometry (readout ``interpolation``,
     #: :mod:`ttimpact_ros.core.interpolation`): no curve, so not in ``curves``
     geometry: tuple[str, ...] = ()
+    #: looming fields whose seconds come from the image's expansion (``frontal_readout:
+    #: expansion``, :mod:`ttimpact_ros.processing.frontal`): no curve, so not in ``curves``
+    expansion: tuple[str, ...] = ()
 
     @property
     def uncalibrated(self) -> list[str]:
@@ -243,6 +246,9 @@ class CalibrationChoice:
             out = (f"{n} ring field{'s' if n != 1 else ''} from the geometry (readout "
                    f"'interpolation': 1 / measured rate, no fitted curve); the other fields: "
                    + (out if self.curves else "none"))
+        if self.expansion:
+            out += (f"; by the image's expansion (frontal_readout 'expansion', no curve): "
+                    f"{', '.join(self.expansion)}")
         if self.no_flow:
             out += f"; heading/tail (UNKNOWN, no translational flow): {', '.join(self.no_flow)}"
         if self.integration_mismatch:

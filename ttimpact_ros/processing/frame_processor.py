@@ -23,6 +23,7 @@ the live state (it may run in another thread while frames are processed), and
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -182,7 +183,13 @@ class FrameProcessor:
     def calibration(self) -> CalibrationChoice:
         """Which energy -> time curves the estimators use (for logs and diagnostics); fields
         at the heading or the tail (``min_flow_angle_deg``) are listed as ``no_flow``."""
-        return calibration_for(self.values, self.receptive_fields)
+        choice = calibration_for(self.values, self.receptive_fields)
+        if self.frontal is None:
+            return choice
+        names = tuple(rf.name for rf in self.frontal.receptive_fields)
+        return dataclasses.replace(
+            choice, curves={n: c for n, c in choice.curves.items() if n not in names},
+            expansion=names)
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)

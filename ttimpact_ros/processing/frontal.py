@@ -117,9 +117,8 @@ class FrontalSettings:
 
 @dataclass(frozen=True)
 class FrontalFit:
-    """One field's measurement after a frame: the rate ``r = (s - 1) / D`` (1/s; NaN: none
-    yet), its standard error, the baseline ``D`` (s) it came from and the rate an approach
-    would have needed to be seen (``min_t * se``)."""
+    """One field's measurement after a frame (low-passed): the rate ``r = (s - 1) / D`` (1/s;
+    NaN: no fit), its standard error and the baseline ``D`` (s) of the last fit."""
 
     rate: float = math.nan
     se: float = math.inf

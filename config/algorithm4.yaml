@@ -42,6 +42,8 @@ processor_node:
     frontal_min_t: 4.0
     # frontal_readout 'expansion': time constant of the low-pass of each looming field's rate (0 = off); [0, 5] s
     frontal_tau_s: 0.2
+    # frontal_readout 'expansion': also fit the left and right halves of each looming window and report the fastest approach a part claims (a thin near obstacle is not averaged with the far background); bool
+    frontal_halves: false
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

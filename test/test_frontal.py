@@ -167,3 +167,28 @@ def test_the_expansion_readout_is_switched_live_and_named_in_the_calibration() -
         in choice.describe()
     proc.apply({"frontal_readout": "energy"})
     assert proc.frontal is None and "ahead" in proc.calibration.curves
+
+
+def test_a_near_obstacle_on_one_side_is_read_by_its_half() -> None:
+    """A near surface left of the heading, a far one right: the halves report the near
+    surface's time, the whole window alone a longer one."""
+    rng = np.random.default_rng(7)
+    left = (_AZ > 0)[None, :]
+    v_mm_s, near0, far0 = 250.0, 1000.0, 6000.0
+
+    def frame(k: int) -> np.ndarray:
+        d = v_mm_s * k / FPS
+        return noisy(np.where(left, plane_image(near0 - d), plane_image(far0 - d)), rng)
+
+    out = {}
+    for halves in (True, False):
+        fs = FrontalScale(parse_receptive_fields([AHEAD_LOOMING_SPEC]),
+                          FrontalSettings(halves=halves))
+        for k in range(120):                        # a camera that knows it does not turn
+            fs.step(frame(k), k / FPS, 0.0)
+        out[halves] = fs.estimate(0, 2.0, warmup_s=0.0, max_tti_s=10.0,
+                                  thresholds=LEVELS).time_to_impact_s
+    truth = (near0 - v_mm_s * 119 / FPS) / v_mm_s
+    # the columns next to the heading, in both halves, still mix in the far surface
+    assert out[True] == pytest.approx(truth, rel=0.5)
+    assert out[True] < 0.7 * out[False]

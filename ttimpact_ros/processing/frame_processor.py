@@ -550,7 +550,8 @@ def _frontal_for(values: Mapping[str, Any], rfs: Sequence[BaseReceptiveField]
     if values.get("frontal_readout") != "expansion" or not looming:
         return None
     return FrontalScale(looming, FrontalSettings(min_t=float(values["frontal_min_t"]),
-                                                 tau_s=float(values["frontal_tau_s"])))
+                                                 tau_s=float(values["frontal_tau_s"]),
+                                                 halves=bool(values["frontal_halves"])))
 
 
 def _expected_direction(rf: BaseReceptiveField) -> float:

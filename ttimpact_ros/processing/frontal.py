@@ -62,7 +62,7 @@ from typing import Sequence
 import numpy as np
 from scipy.ndimage import gaussian_filter, map_coordinates
 
-from ttimpact_ros.core.geometry import azimuth_of_column, column_of_azimuth
+from ttimpact_ros.core.geometry import azimuth_of_column, column_of_azimuth, deg_per_column
 from ttimpact_ros.core.receptive_field import BaseReceptiveField
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimate, level_of,
                                                 warmup_factor)
@@ -102,6 +102,9 @@ class FrontalSettings:
     #: time constant (s) of the low-pass of each field's rate (0: off); successive frames'
     #: fits share no image, so their noise is independent and averages out
     tau_s: float = 0.2
+    #: also fit each half of the window (left and right of the heading) and report the
+    #: fastest approach a part claims
+    halves: bool = False
 
     def __post_init__(self) -> None:
         b = tuple(float(x) for x in self.baselines_s)
@@ -135,8 +138,12 @@ class FrontalFit:
 class _Window:
     """A field's pixels with their tangent coordinate about the heading."""
 
-    def __init__(self, rf: BaseReceptiveField, n_rows: int, n_cols: int) -> None:
+    def __init__(self, rf: BaseReceptiveField, n_rows: int, n_cols: int, side: int = 0) -> None:
         rows, cols = rf.window(n_rows, n_cols)
+        if side:
+            # one half of the window, with the columns next to the heading on both halves
+            az = np.asarray(azimuth_of_column(np.asarray(cols, float), n_cols))
+            cols = np.asarray(cols)[side * az >= -deg_per_column(n_cols)]
         rr, cc = np.meshgrid(np.arange(rows.start, rows.stop), np.asarray(cols), indexing="ij")
         self.rows, self.cols = rr.ravel(), cc.ravel()
         self.row_index = self.rows - rows.start
@@ -167,19 +174,22 @@ class FrontalScale:
         self.settings = settings if settings is not None else FrontalSettings()
         self._windows: dict[tuple[int, int], list[_Window]] = {}
         self._history: deque[tuple[float, float, np.ndarray, np.ndarray]] = deque()
-        self._start: list[dict[float, float]] = [{} for _ in self.receptive_fields]
-        self.fits: list[FrontalFit] = [FrontalFit() for _ in self.receptive_fields]
-        self._last_t: float | None = None
+        #: each field's parts: the whole window, then its left and right halves
+        self._parts = [(j, side) for j in range(len(self.receptive_fields))
+                       for side in ((0, 1, -1) if self.settings.halves else (0,))]
+        self.reset()
 
     def reset(self) -> None:
         self._history.clear()
-        self._start = [{} for _ in self.receptive_fields]
-        self.fits = [FrontalFit() for _ in self.receptive_fields]
-        self._last_t = None
+        self._start: list[dict[float, float]] = [{} for _ in self._parts]
+        self._part_fits: list[FrontalFit] = [FrontalFit() for _ in self._parts]
+        self.fits: list[FrontalFit] = [FrontalFit() for _ in self.receptive_fields]
+        self._last_t: float | None = None
 
     def _window_list(self, shape: tuple[int, int]) -> list[_Window]:
         if shape not in self._windows:
-            self._windows[shape] = [_Window(rf, *shape) for rf in self.receptive_fields]
+            self._windows[shape] = [_Window(self.receptive_fields[j], *shape, side)
+                                    for j, side in self._parts]
         return self._windows[shape]
 
     def _prepare(self, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -205,12 +215,15 @@ class FrontalScale:
             self._history.popleft()
         windows = self._window_list(img.shape)
         dt = t - self._last_t if self._last_t is not None else 0.0
-        fits = [self._smoothed(self.fits[j], self._fit_field(j, win, new[0], t, yaw), dt)
-                for j, win in enumerate(windows)]
+        self._shift: dict[tuple[int, float], float] = {}
+        self._yaw_known = yaw_rad is not None
+        self._part_fits = [self._smoothed(self._part_fits[i],
+                                          self._fit_field(i, win, new[0], t, yaw), dt)
+                           for i, win in enumerate(windows)]
         self._history.append((t, yaw, *new))
         self._last_t = t
-        self.fits = fits
-        return fits
+        self.fits = [self._part_fits[self._chosen_part(j)] for j in range(len(self.fits))]
+        return self.fits
 
     def _smoothed(self, prev: FrontalFit, fit: FrontalFit, dt: float) -> FrontalFit:
         """The first-order low-pass of the rate with its variance (of independent fits: the
@@ -238,6 +251,11 @@ class FrontalScale:
 
     def _fit_field(self, j: int, win: _Window, new: np.ndarray, t: float, yaw: float
                    ) -> FrontalFit:
+        """Part ``j``'s fit on the longest usable baseline. A half window does not fit the
+        shift (it is nearly collinear with the scale there): 0 where the yaw is known, else
+        the one its whole window found on the same baseline this frame (none: no fit)."""
+        field, side = self._parts[j]
+        whole = self._parts.index((field, 0))
         chosen = FrontalFit()
         target = new[win.rows, win.cols]
         for baseline in self.settings.baselines_s:
@@ -246,11 +264,19 @@ class FrontalScale:
                 break
             d = t - old[0]
             a0 = self._start[j].get(baseline, 0.0)
-            fit = _scale_fit(win, target, old[2:], yaw - old[1], a0)
+            # with the yaw known the shift is 0 (the turn is compensated); otherwise the
+            # whole window's, which an asymmetric scene biases (its |x| part is even)
+            c_fixed = (0.0 if self._yaw_known else self._shift.get((whole, baseline))) \
+                if side else None
+            if side and c_fixed is None:
+                continue
+            fit = _scale_fit(win, target, old[2:], yaw - old[1], a0, c_fixed)
             if fit is None:
                 self._start[j].pop(baseline, None)
                 continue
-            a, se_a = fit
+            a, se_a, c = fit
+            if not side:
+                self._shift[(j, baseline)] = c
             if not -MAX_SCALE_STEP < a <= math.log1p(MAX_SCALE_STEP):
                 self._start[j].pop(baseline, None)
                 continue
@@ -259,6 +285,19 @@ class FrontalScale:
             se = s * se_a / d
             chosen = FrontalFit((s - 1.0) / d, se, d, se * se)
         return chosen
+
+    def _claims(self, fit: FrontalFit) -> bool:
+        """Whether a (mature) fit claims an approach."""
+        return (fit.age_s >= MATURE_TAUS * self.settings.tau_s and fit.rate > 0
+                and fit.t_stat() >= self.settings.min_t)
+
+    def _chosen_part(self, j: int) -> int:
+        """The part field ``j`` reports: of the parts that claim an approach the fastest one
+        (a near obstacle filling half the window, the far background the other), else the
+        whole window."""
+        parts = [i for i, (k, _) in enumerate(self._parts) if k == j]
+        claiming = [i for i in parts if self._claims(self._part_fits[i])]
+        return max(claiming, key=lambda i: self._part_fits[i].rate) if claiming else parts[0]
 
     def estimate(self, j: int, running_s: float, *, warmup_s: float, max_tti_s: float,
                  thresholds: tuple[float, float, float]) -> Estimate:
@@ -291,22 +330,29 @@ def _sample(img: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
 
 
 def _scale_fit(win: _Window, target: np.ndarray,
-               old: tuple[np.ndarray, np.ndarray], dyaw: float, a0: float
-               ) -> tuple[float, float] | None:
+               old: tuple[np.ndarray, np.ndarray], dyaw: float, a0: float,
+               c_fixed: float | None = None) -> tuple[float, float, float] | None:
     """Gauss-Newton fit of ``target`` (the window's current log intensities) by the old
     image scaled horizontally by ``exp(a)`` about the heading, turned by ``dyaw`` (rad, the
     yaw change since), shifted by ``c`` (in ``tan phi``) and offset row by row, each row
-    weighted by :func:`_row_weights`. Returns
-    ``(a, se(a))`` or None (no texture (:data:`MIN_TEXTURE_RATIO`), or a singular or
-    non-finite fit)."""
+    weighted by :func:`_row_weights`; ``c_fixed``: the shift given (a half window, where
+    shift and scale are nearly collinear, takes the whole window's). Returns ``(a, se(a), c)``
+    or None (no texture (:data:`MIN_TEXTURE_RATIO`), or a singular or non-finite fit).
+"""
     x_old, gc_old = old
-    n_par = 2 + win.n_window_rows
+    free_c = c_fixed is None
+    n_par = 1 + int(free_c) + win.n_window_rows
     p = np.zeros(n_par)
     p[0] = a0
+    c = 0.0 if free_c else float(c_fixed)
     n = target.size
     w = _row_weights(win, target)
     for _ in range(GN_ITERATIONS):
-        a, c = p[0], p[1]
+        a = p[0]
+        if free_c:
+            c = p[1]
+        if not abs(a) < 1.0:            # diverged: no scale this far from 1 is used anyway
+            return None
         inv = math.exp(-a)
         xo = (win.tan_az - c) * inv
         phi_o = np.arctan(xo)
@@ -316,8 +362,9 @@ def _scale_fit(win: _Window, target: np.ndarray,
         d_phi = _sample(gc_old, win.rows, cols) * win.col_per_rad
         ja = -d_phi * xo / (1.0 + xo * xo)
         jc = -d_phi * inv / (1.0 + xo * xo)
-        J = np.concatenate([ja[:, None], jc[:, None], win.row_onehot], axis=1) * w[:, None]
-        r = (target - (pred + p[2:][win.row_index])) * w
+        cols_j = [ja[:, None], jc[:, None]] if free_c else [ja[:, None]]
+        J = np.concatenate(cols_j + [win.row_onehot], axis=1) * w[:, None]
+        r = (target - (pred + p[n_par - win.n_window_rows:][win.row_index])) * w
         JtJ = J.T @ J
         try:
             step = np.linalg.solve(JtJ, J.T @ r)
@@ -342,7 +389,7 @@ def _scale_fit(win: _Window, target: np.ndarray,
     var_a = max(float(cov[0, 0]), _row_spread(win, J[:, 0], resid))
     if not (math.isfinite(p[0]) and math.isfinite(var_a) and var_a >= 0):
         return None
-    return float(p[0]), math.sqrt(var_a)
+    return float(p[0]), math.sqrt(var_a), float(c)
 
 
 def _row_weights(win: _Window, target: np.ndarray) -> np.ndarray:

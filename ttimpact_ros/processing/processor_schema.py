@@ -170,6 +170,10 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _f("frontal_tau_s", 0.2, 0.0, 5.0, "s",
        "frontal_readout 'expansion': time constant of the low-pass of each looming field's "
        "rate (0 = off)"),
+    _b("frontal_halves", False,
+       "frontal_readout 'expansion': also fit the left and right halves of each looming "
+       "window and report the fastest approach a part claims (a thin near obstacle is not "
+       "averaged with the far background)"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

@@ -77,3 +77,17 @@ def test_the_link_check_catches_a_broken_link(tmp_path: Path) -> None:
     assert links == ["nope.md", "p.md#missing"]
     assert not (tmp_path / "nope.md").exists() and "missing" not in _anchors(page)
     assert "here" in _anchors(page)
+
+
+def test_every_node_executable_has_its_section_in_nodes_md() -> None:
+    """docs/nodes.md documents each executable image_proc-style: a section per console
+    script (the ``ttimpact`` CLI aside), each naming its subscribed and published topics."""
+    import tomllib
+
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    text = (ROOT / "docs" / "nodes.md").read_text()
+    sections = dict(re.findall(r"(?ms)^## (\S+)\n(.*?)(?=^## |\Z)", text))
+    assert set(sections) == set(scripts) - {"ttimpact"}
+    for name, body in sections.items():
+        if name != "ttimpact_composed":
+            assert "**Published topics**" in body and "**Parameters**" in body, name

@@ -23,7 +23,8 @@ from ttimpact_ros.core.config_files import REPO_CONFIG_DIR
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import (ALGORITHMS, SCHEMA, SCHEMA_BY_NAME, check_tuned,
                                       markdown_table, tuned_values)
-from ttimpact_ros.nodes.node_params import AVOIDANCE_PARAMS, SCAN_PARAMS
+from ttimpact_ros.nodes.node_params import (AVOIDANCE_PARAMS, CAMERA_PARAMS, REPLAY_PARAMS,
+                                            SCAN_PARAMS, UNWRAP_PARAMS)
 from ttimpact_ros.processing.processor_schema import PROCESSOR_PARAMS, yaml_value
 from ttimpact_ros.tools.parameter_files import processor_yaml, range_text, tuned_note
 
@@ -58,6 +59,14 @@ def _node_tables() -> dict[str, tuple[str, Any]]:
     """Other nodes with a generated parameter file: title -> (node name, parameters)."""
     return {"Scan node (`scan_node`)": ("scan_node", SCAN_PARAMS),
             "Avoidance node (`avoidance_node`)": ("avoidance_node", AVOIDANCE_PARAMS)}
+
+
+def _source_node_tables() -> dict[str, Any]:
+    """The nodes whose parameters are documented but not written to a file of their own
+    (their launch files take the processor's file, with a section each): title -> params."""
+    return {"Camera node (`camera_node`)": CAMERA_PARAMS,
+            "Replay node (`replay_node`)": REPLAY_PARAMS,
+            "Unwrap node (`unwrap_node`)": UNWRAP_PARAMS}
 
 
 def node_yaml(node: str, params: Any) -> str:
@@ -96,6 +105,8 @@ def parameters_markdown() -> str:
             + node_markdown_table()
             + "".join(f"\n\n## {title}\n\n" + node_markdown_table(params)
                       for title, (_, params) in _node_tables().items())
+            + "".join(f"\n\n## {title}\n\n" + node_markdown_table(params)
+                      for title, params in _source_node_tables().items())
             + "\n\n## Tuned presets\n\n" + tuned_markdown()
             + "\n\n## Pipeline (every stage)\n\n" + markdown_table() + "\n")
 

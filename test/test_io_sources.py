@@ -170,18 +170,54 @@ def test_bag_honours_step_and_big_endian_and_skips_foreign_messages(tmp_path):
     assert len(got) == 1 and got[0][0] == pytest.approx(5.00000025)
     np.testing.assert_array_equal(got[0][1], f)
     assert len(src.skipped) == 2
-    assert "'rgb8'" in src.skipped[0] and "'/cam'" in src.skipped[0]
+    assert "in rgb8, stream is mono16" in src.skipped[0] and "'/cam'" in src.skipped[0]
 
 
 def test_bag_first_message_in_unsupported_encoding_is_rejected_by_name(tmp_path):
-    with BagWriter(tmp_path / "rgb") as w:
-        w.write("/color", _image(w.typestore, b"\0" * (H * W * 3), encoding="rgb8",
+    with BagWriter(tmp_path / "c3") as w:
+        w.write("/color", _image(w.typestore, b"\0" * (H * W * 3), encoding="8UC3",
                                  step=W * 3, big=False), 1)
-    with pytest.raises(UnsupportedEncoding, match=r"'/color'.*'rgb8'"):
-        open_source(tmp_path / "rgb")
-    res = cli("info", str(tmp_path / "rgb"), "--json")
-    assert res.returncode == 2 and "rgb8" in res.stderr and "/color" in res.stderr
+    with pytest.raises(UnsupportedEncoding, match=r"'/color'.*'8UC3'"):
+        open_source(tmp_path / "c3")
+    res = cli("info", str(tmp_path / "c3"), "--json")
+    assert res.returncode == 2 and "8UC3" in res.stderr and "/color" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("encoding", ["bgr8", "rgb16", "bayer_rggb8", "yuyv"])
+def test_a_colour_bag_yields_its_luminance_as_the_processor_converts_it(tmp_path, encoding):
+    """A colour, 16-bit colour, Bayer or YUV topic replays as its luminance: the frames the
+    live processor would compute (image_to_luminance), mono8 or mono16, the recorded
+    encoding named in the info."""
+    from ttimpact_ros.io.image_codec import image_to_luminance
+
+    rng = np.random.default_rng(3)
+    deep = encoding.endswith("16")
+    full = 4095 if deep else 255
+    rgb = rng.integers(0, full, (H, W, 3)).astype(np.uint16 if deep else np.uint8)
+    if encoding == "bgr8":
+        data, step = rgb[..., ::-1].tobytes(), W * 3
+    elif encoding == "rgb16":
+        data, step = rgb.astype("<u2").tobytes(), W * 6
+    elif encoding == "bayer_rggb8":
+        data, step = rgb[..., 0].tobytes(), W
+    else:                                         # yuyv: Y U Y V per pixel pair
+        data, step = rng.integers(0, 255, (H, W * 2)).astype(np.uint8).tobytes(), W * 2
+    with BagWriter(tmp_path / "c") as w:
+        msgs = [_image(w.typestore, data, encoding=encoding, step=step, big=False, nsec=k)
+                for k in range(3)]
+        for k, m in enumerate(msgs):
+            w.write("/cam", m, k + 1)
+    src = open_source(tmp_path / "c")
+    got = list(src)
+    assert len(got) == 3 and not src.skipped
+    assert src.info.encoding == ("mono16" if deep else "mono8")
+    assert src.info.recorded_encoding == encoding
+    assert src.info.to_dict()["recorded_encoding"] == encoding
+    expect = image_to_luminance(msgs[0])
+    for _, frame in got:
+        np.testing.assert_array_equal(frame, expect)
+    assert frame.dtype == (np.uint16 if deep else np.uint8) and frame.std() > 0
 
 
 def test_bag_with_several_topics_and_a_custom_message_type(tmp_path):

@@ -2,10 +2,13 @@
 frame source; reading and writing bags is :mod:`ttimpact_ros.io.bag`.
 
 The timestamp of a frame is its ``header.stamp`` (when the light hit the sensor), or the
-bag's receive time when the stamp is zero. A message in another encoding, or of another size
-than the first, is skipped and reported in ``skipped`` (the first readable message decides: an
-unsupported encoding there raises :class:`~ttimpact_ros.io.image_codec.UnsupportedEncoding`
-naming topic and encoding).
+bag's receive time when the stamp is zero. A colour, YUV 4:2:2 or Bayer topic yields its
+luminance, converted exactly as the processor converts a live image
+(:func:`~ttimpact_ros.io.image_codec.image_to_luminance`: mono8, or mono16 for the 16-bit
+encodings; ``info.recorded_encoding`` names what was recorded). A message in another
+encoding, or of another size than the first, is skipped and reported in ``skipped`` (the first
+readable message decides: an unsupported encoding there raises
+:class:`~ttimpact_ros.io.image_codec.UnsupportedEncoding` naming topic and encoding).
 
 Damaged bags: a message that cannot be deserialised or decoded is skipped and
 reported; a bag rosbags cannot open (a recording cut short, a truncated last chunk) is read
@@ -24,8 +27,8 @@ import numpy as np
 from ttimpact_ros.core.intensity import default_bit_depth
 from ttimpact_ros.io.bag import (IMAGE_TYPE, BagError, SalvagedBag, bag_topics, one_line,
                                  open_bag_reader, seconds_of_stamp)
-from ttimpact_ros.io.image_codec import ENCODING_DTYPES, UnsupportedEncoding, encoding_dtype, \
-    image_to_array
+from ttimpact_ros.io.image_codec import (ENCODING_DTYPES, LUMINANCE_ENCODINGS,
+                                         UnsupportedEncoding, image_to_luminance)
 from ttimpact_ros.io.sources.frame_source import FrameSource, SourceInfo
 
 
@@ -86,8 +89,10 @@ class BagSource(FrameSource):
         if isinstance(reader, SalvagedBag):
             warnings = (f"{self.path}: damaged bag, read directly from its storage files "
                         f"({n} messages in complete records on '{topic}')", *reader.damage)
-        dtype = encoding_dtype(first.encoding, topic)        # UnsupportedEncoding if not
-        arr = image_to_array(first, topic=topic)
+        arr = image_to_luminance(first, topic=topic)        # UnsupportedEncoding if not
+        dtype = arr.dtype
+        native = first.encoding in ENCODING_DTYPES
+        encoding = first.encoding if native else ("mono16" if dtype == np.uint16 else "mono8")
         if dtype.kind == "f":
             bits = 32
         elif bit_depth is not None:
@@ -100,8 +105,9 @@ class BagSource(FrameSource):
         self._encoding = first.encoding
         self._info = SourceInfo(
             kind="bag", path=self.path, width=int(arr.shape[1]), height=int(arr.shape[0]),
-            encoding=first.encoding, bit_depth=bits, fps=fps, frames=int(n),
-            duration_s=span_s, topic=topic, topics=topics, warnings=warnings)
+            encoding=encoding, bit_depth=bits, fps=fps, frames=int(n),
+            duration_s=span_s, topic=topic, topics=topics, warnings=warnings,
+            recorded_encoding=None if native else first.encoding)
 
     def _decode(self, reader: Any, conn: Any, t_ns: int, raw: bytes) -> Any:
         try:
@@ -117,7 +123,7 @@ class BagSource(FrameSource):
         for reader, conn, t_ns, raw in self._raw_messages(report=errors.append):
             try:
                 msg = self._decode(reader, conn, t_ns, raw)
-                image_to_array(msg, topic=self.topic)
+                image_to_luminance(msg, topic=self.topic)
                 return msg
             except UnsupportedEncoding:
                 return msg
@@ -173,12 +179,12 @@ class BagSource(FrameSource):
                 continue
             if msg.encoding != self._encoding:
                 self.skipped.append(str(UnsupportedEncoding(msg.encoding, self.topic))
-                                    if msg.encoding not in ENCODING_DTYPES else
+                                    if msg.encoding not in LUMINANCE_ENCODINGS else
                                     f"topic '{self.topic}': message at {t_ns} ns in "
                                     f"{msg.encoding}, stream is {self._encoding}; skipped")
                 continue
             try:
-                arr = image_to_array(msg, topic=self.topic)
+                arr = image_to_luminance(msg, topic=self.topic)
             except ValueError as exc:
                 self.skipped.append(f"topic '{self.topic}': message at {t_ns} ns: {exc}; "
                                     "skipped")

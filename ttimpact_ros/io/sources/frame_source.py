@@ -40,6 +40,10 @@ class SourceInfo:
         Bags: every topic with ``type`` and ``count``.
     warnings : tuple of str
         Recoverable problems found while opening (interrupted recording, skipped frames...).
+    recorded_encoding : str or None
+        Bags: the recorded encoding when the frames are its luminance (a colour, YUV or
+        Bayer topic, converted as the processor converts it); None when the frames are the
+        recorded ones.
     """
 
     kind: str
@@ -54,6 +58,7 @@ class SourceInfo:
     topic: str | None = None
     topics: dict[str, dict[str, Any]] | None = None
     warnings: tuple[str, ...] = field(default=())
+    recorded_encoding: str | None = None
 
     @property
     def dtype(self) -> np.dtype:
@@ -66,6 +71,8 @@ class SourceInfo:
         if self.kind != "bag":
             d.pop("topic")
             d.pop("topics")
+        if self.recorded_encoding is None:
+            d.pop("recorded_encoding")
         return d
 
 

@@ -7,20 +7,25 @@ import math
 import subprocess
 import sys
 
-from ttimpact_ros.evaluate.front_figure import SHOWN_S, _shown, drive_frames
+import numpy as np
+
+from ttimpact_ros.evaluate.front_figure import SHOWN_S, drive, frame_image, shown_frame
 from ttimpact_ros.processing.estimation import LEVEL_NAMES
 
 
-def test_drive_frames_carry_estimates_and_truth_for_every_field():
-    proc, frames = drive_frames(seconds=2.5)
-    n = len(proc.receptive_fields)
-    assert len(frames) == 300                      # 0.5 s still + 2.5 s driving at 100 fps
-    assert all(len(f.estimates) == n and f.truth_s.shape == (n,) for f in frames)
+def test_the_drive_carries_estimates_and_truth_for_every_field():
+    values, run = drive(seconds=2.5)
+    n = len(values["receptive_fields"])
+    assert run.t_s.shape == (300,)                 # 0.5 s still + 2.5 s driving at 100 fps
+    assert run.estimates["tti"].shape == run.truth_s.shape == run.levels["tti"].shape == (300, n)
     # standing still nothing approaches; driving, some side field truly has a time
-    assert all(not math.isfinite(t) for t in frames[10].truth_s)
-    assert any(math.isfinite(t) and t < SHOWN_S for t in frames[-1].truth_s)
-    shown = _shown(frames, float(proc.values["warmup_s"]))
-    assert shown.t_s >= float(proc.values["warmup_s"]) + 0.5
+    assert all(not math.isfinite(t) for t in run.truth_s[10])
+    assert any(math.isfinite(t) and t < SHOWN_S for t in run.truth_s[-1])
+    k = shown_frame(run, float(values["warmup_s"]))
+    assert run.t_s[k] >= float(values["warmup_s"]) + 0.5
+    image = frame_image(run, k)
+    assert image.shape == (36, 180) and 0.0 <= image.min() < image.max() <= 1.0
+    np.testing.assert_array_equal(image, frame_image(run, k))    # the same noise draw
 
 
 def test_figure_command_writes_png_and_json(tmp_path):

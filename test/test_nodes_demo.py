@@ -88,3 +88,16 @@ def test_demo_calibration_line_is_what_the_processor_uses(algorithm):
     if algorithm == 5:
         assert shown.geometry and "from the geometry" in text
         assert "uncalibrated" not in text
+
+
+def test_demo_calibration_line_names_the_fields_read_by_expansion():
+    """With the frontal expansion readout the demo's line, the processor's and ``ttimpact
+    avoid``'s are one (calibration_for): the looming field by expansion, no curve for it."""
+    from ttimpact_ros.processing.frame_processor import FrameProcessor
+    from ttimpact_ros.processing.processor_schema import processor_values
+    from ttimpact_ros.tools.demo import processor_calibration
+
+    values = processor_values({"frontal_readout": "expansion"})
+    shown = processor_calibration(values)
+    assert shown == FrameProcessor(values).calibration
+    assert shown.expansion == ("ahead",) and "ahead" not in shown.curves

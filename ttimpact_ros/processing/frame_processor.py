@@ -23,7 +23,6 @@ the live state (it may run in another thread while frames are processed), and
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import subprocess
@@ -184,13 +183,7 @@ class FrameProcessor:
     def calibration(self) -> CalibrationChoice:
         """Which energy -> time curves the estimators use (for logs and diagnostics); fields
         at the heading or the tail (``min_flow_angle_deg``) are listed as ``no_flow``."""
-        choice = calibration_for(self.values, self.receptive_fields)
-        if self.frontal is None:
-            return choice
-        names = tuple(rf.name for rf in self.frontal.receptive_fields)
-        return dataclasses.replace(
-            choice, curves={n: c for n, c in choice.curves.items() if n not in names},
-            expansion=names)
+        return calibration_for(self.values, self.receptive_fields)
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)

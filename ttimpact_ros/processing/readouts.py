@@ -242,13 +242,17 @@ def calibration_for(values: Mapping[str, Any],
     """:func:`~ttimpact_ros.processing.estimation.resolve_calibration` for receptive-field
     objects and the readout of ``values``: the fields at the heading or the tail
     (``min_flow_angle_deg``) are left out of the curves and listed as ``no_flow``, those the
-    readout reads from the geometry as ``geometry`` -- what the processor reports in its logs
+    readout reads from the geometry as ``geometry``, the looming fields read by expansion
+    (``frontal_readout: expansion``) as ``expansion`` -- what the processor reports in its logs
     and diagnostics."""
     rfs = list(receptive_fields)
     gap = float(values["min_flow_angle_deg"])
     no_flow = tuple(rf.name for rf in rfs if field_in_flow_gap(rf, gap))
     cls = readout_class(values["readout"])
     geometry = tuple(rf.name for rf in rfs if rf.name not in no_flow and cls.reads_geometry(rf))
-    choice = resolve_calibration(values, [rf.name for rf in rfs
-                                          if rf.name not in no_flow and rf.name not in geometry])
-    return dataclasses.replace(choice, no_flow=no_flow, geometry=geometry)
+    # the looming fields read by the image's expansion (processing/frontal.py) use no curve
+    expansion = tuple(rf.name for rf in rfs if not rf.needs_translational_flow) \
+        if values.get("frontal_readout") == "expansion" else ()
+    choice = resolve_calibration(values, [rf.name for rf in rfs if rf.name not in
+                                          (*no_flow, *geometry, *expansion)])
+    return dataclasses.replace(choice, no_flow=no_flow, geometry=geometry, expansion=expansion)

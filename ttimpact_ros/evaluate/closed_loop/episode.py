@@ -284,8 +284,7 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
                   dis_preset=dis_preset)
     if source.avoids:
         run.false_warnings = FalseWarnings(
-            world, level_thresholds(values)[1],
-            [not rf.needs_translational_flow for rf in ring_fields(values)])
+            world, run.levels[1], [not rf.needs_translational_flow for rf in ring_fields(values)])
     dt = 1.0 / ep.fps
     with single_cv2_thread():
         for k in range(n_settle + n_drive):

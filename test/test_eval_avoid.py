@@ -216,6 +216,27 @@ def test_oracle_avoids_a_post_dead_ahead_where_none_collides(values: dict) -> No
     assert sum(rec["state_steps"].values()) == oracle.t_s.size
 
 
+def test_planner_goes_round_a_post_dead_ahead_on_the_oracles_ranges(values: dict) -> None:
+    """``controller: planner``: the oracle's seconds through the memory (ranges v tau) and the
+    local planner pass a post dead ahead and reach the goal; a method without lag keeps the
+    raw speed, the processor's seconds lag by its low-pass and half its gap."""
+    from ttimpact_ros.evaluate.closed_loop.methods import METHODS
+
+    w = post_ahead_world(post_x_mm=2000.0, radius_mm=120.0, goal_mm=4000.0)
+    ep = run_episode(w, "oracle", values,
+                     episode=EpisodeConfig(settle_s=0.0, time_limit_s=30.0,
+                                           controller="planner"))
+    assert not ep.collided and ep.reached
+    assert np.abs(ep.y_mm).max() > 200.0             # round the post, not through it
+    assert ep.min_clearance_mm > 50.0                # the 100 mm margin, less the turn's cut
+    assert ep.mean_speed_mm_s > 150.0
+    assert METHODS["oracle"].speed_lag_s(values, 100.0) == 0.0
+    assert METHODS["tti"].speed_lag_s(values, 100.0) == pytest.approx(
+        values["interp_tau_s"] + 0.5 * values["interp_gap_frames"] / 100.0)
+    with pytest.raises(ValueError, match="controller must be one of reactive, planner"):
+        EpisodeConfig(controller="nav2")
+
+
 def test_dis_transfer_geometry() -> None:
     assert dis_transfer(0.5, 90.0, 0.3) == 0.5
     assert dis_transfer(0.4, 30.0, 0.3) == pytest.approx(0.5)     # 0.3 + 0.1 / 0.5
@@ -463,3 +484,15 @@ def test_false_warnings_count_warnings_the_truth_does_not_back() -> None:
     fw.observe(robot, warn)
     assert fw.frames == [1, 3]
     assert fw.counts["looming"] == [1, 3] and fw.counts["bark"] == [1, 3]
+
+
+def test_cli_controller_planner_is_recorded_in_the_report(tmp_path: Path) -> None:
+    path = tmp_path / "planner.json"
+    assert main(["avoid", "--quick", "--methods", "oracle", "--controller", "planner",
+                 "--json", str(path), "--quiet"]) == 0
+    report = json.loads(path.read_text())
+    assert "--controller planner" in report["command"]
+    assert report["settings"]["episode"]["controller"] == "planner"
+    assert report["methods"]["oracle"]["collision_rate"] == 0.0
+    with pytest.raises(SystemExit):
+        main(["avoid", "--quick", "--controller", "nav2"])

@@ -264,3 +264,59 @@ def test_camera_sim_robot_follows_cmd_vel_and_stops_on_timeout(probe):
         yaw = [2 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w)
                for m in (a, b)]
         assert yaw[1] - yaw[0] == pytest.approx(0.5 * dt, rel=0.1)
+
+
+def _odometry_at(x: float, y: float, yaw: float, vx: float) -> Odometry:
+    o = odometry(time.time(), vx)
+    o.pose.pose.position.x, o.pose.pose.position.y = float(x), float(y)
+    o.pose.pose.orientation.z, o.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    return o
+
+
+@pytest.mark.slow
+def test_avoidance_node_planner_steers_around_remembered_points_and_empties_on_a_jump(probe):
+    """controller: planner -- a wall seen ahead (0.7 m at 0.25 m/s) turns the robot and
+    slows it; the wall stays remembered after the estimates go clear; an odometry jump
+    empties the memory (counted, logged), and the robot cruises again."""
+    ns = "/test_planner"
+    cmds = probe.subscribe(Twist, f"{ns}/cmd_vel", qos.reliable_qos(200))
+    diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
+    est_pub = probe.publisher(TimeToImpactArray, f"{ns}/tti/estimate", qos.reliable_qos(10))
+    odom_pub = probe.publisher(Odometry, f"{ns}/odom", qos.sensor_qos(10))
+    params = {"controller": "planner", "odom_topic": "odom", "rate_hz": 20.0,
+              "memory_max_age_s": 20.0, "memory_decay_s": 20.0}
+    with NodeProcess("avoidance", params, extra_ros_args=["-r", f"__ns:={ns}"]) as node:
+        assert probe.wait_for_subscribers(est_pub, timeout=20), node.output()
+        assert probe.wait_for_subscribers(odom_pub, timeout=20), node.output()
+        assert probe.wait_matched(cmds), node.output()
+
+        def drive(fields: dict[float, float], seconds: float, x: float = 0.0) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                odom_pub.publish(_odometry_at(x, 0.0, 0.0, 0.25))
+                est_pub.publish(estimates(time.time(), fields))
+                time.sleep(0.05)
+
+        drive({90.0: math.inf, -90.0: math.inf, 0.0: math.inf}, 1.0)
+        c = cmds.messages[-1]
+        assert (c.linear.x, c.angular.z) == (pytest.approx(0.25), 0.0), node.output()
+        drive({0.0: 2.8, 11.0: 2.8, -11.0: 2.8}, 1.0)           # a wall 0.7 m ahead
+        c = cmds.messages[-1]
+        assert c.angular.z != 0.0 and 0.0 < c.linear.x < 0.25, (c, node.output())
+        drive({0.0: math.inf, 90.0: math.inf}, 0.5)             # live fields clear: remembered
+        assert cmds.messages[-1].angular.z != 0.0
+        assert diag.wait_for(lambda ms: int((_state(diag, f"{ns[1:]}/avoidance_node") or {})
+                                            .get("memory.points", "0")) > 10, 5)
+        drive({0.0: math.inf, 90.0: math.inf}, 0.5, x=3.0)      # odometry jumps 3 m
+        c = cmds.messages[-1]
+        assert (c.linear.x, c.angular.z) == (pytest.approx(0.25), 0.0), node.output()
+        assert diag.wait_for(lambda ms: (_state(diag, f"{ns[1:]}/avoidance_node") or {})
+                             .get("memory.cleared.odometry_jump") == "1", 5), node.output()
+        assert "obstacle memory: odometry_jump" in node.output()
+        assert node.alive()
+
+
+def test_avoidance_node_planner_needs_odometry():
+    with NodeProcess("avoidance", {"controller": "planner"}) as node:
+        assert node.wait(30) not in (None, 0), node.output()
+        assert "controller: planner needs an odom_topic" in node.output()

@@ -4,8 +4,14 @@
 instead, stamped with the node's clock at publication and ``cmd_vel_frame_id`` in the header,
 as Jazzy's diff_drive_controller takes on ``~/cmd_vel``.
 
-Slows on MONITOR, turns away from the side with the shortest time on WARNING, stops (and
-turns in place) on ALERT. A command is published at ``rate_hz`` whatever arrives -- a zero
+``controller: reactive`` (the default) slows on MONITOR, turns away from the side with the
+shortest time on WARNING, stops (and turns in place) on ALERT. ``controller: planner``
+(:mod:`ttimpact_ros.processing.local_planner`) keeps every confident estimate as a point at
+``speed x seconds`` in an obstacle memory moved by the odometry of ``odom_topic`` (required
+then; only while the speed is steady over ``memory_speed_lag_s``, the estimates' lag), and steers straight ahead where its corridor is free, else towards the nearest free
+heading; bad odometry empties the memory (counted in the diagnostics, logged). Both run on
+the node's steady clock: the memory places an estimate set at the odometry pose it arrives
+after (a latency of one odometry period, a few mm at walking speed). A command is published at ``rate_hz`` whatever arrives -- a zero
 one (``failsafe``) when no estimates were received for ``stale_timeout_s`` or none ever, so a
 base without its own command timeout stops too. Staleness is judged by arrival time on the
 steady clock, not by the image stamps (a bag replayed with old stamps, or ``use_sim_time``,
@@ -22,6 +28,7 @@ import math
 import sys
 import time
 from collections import Counter
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -34,6 +41,8 @@ from ttimpact_msgs.msg import TimeToImpactArray
 from ttimpact_ros.io.topics import CMD_VEL_TOPIC
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate)
+from ttimpact_ros.processing.local_planner import PLANNER_MEMORY, LocalPlanner, PlannerConfig
+from ttimpact_ros.processing.obstacle_memory import MemoryConfig, ObstacleMemory, SpeedLag
 
 from . import qos
 from .node_params import AVOIDANCE_PARAMS
@@ -41,11 +50,34 @@ from .param_bridge import ParamBridge
 from .spin import run_node
 
 _CONFIG_KEYS = tuple(AvoidanceConfig.__dataclass_fields__)
+_MEMORY_KEYS = ("decay_s", "max_age_s", "max_range_m")
 
 
 def avoidance_config(values: Mapping[str, Any]) -> AvoidanceConfig:
     """The :class:`AvoidanceConfig` of the node's parameter values (``ValueError``)."""
     return AvoidanceConfig(**{k: float(values[k]) for k in _CONFIG_KEYS})
+
+
+def planner_config(values: Mapping[str, Any]) -> PlannerConfig:
+    """The :class:`PlannerConfig` of the node's ``planner_*`` values, its cruise speed and
+    stale timeout the controller's (``ValueError``)."""
+    kw = {k: float(values[f"planner_{k}"]) for k in PlannerConfig.__dataclass_fields__
+          if f"planner_{k}" in values}
+    return PlannerConfig(cruise_speed_m_s=float(values["cruise_speed_m_s"]),
+                         stale_timeout_s=float(values["stale_timeout_s"]), **kw)
+
+
+def memory_config(values: Mapping[str, Any]) -> MemoryConfig:
+    """The planner's :class:`MemoryConfig` with the node's ``memory_*`` values
+    (``ValueError``)."""
+    return replace(PLANNER_MEMORY, **{k: float(values[f"memory_{k}"]) for k in _MEMORY_KEYS})
+
+
+def check_values(values: Mapping[str, Any]) -> None:
+    """Every rule of the node's settings (a refused parameter change names the one broken)."""
+    avoidance_config(values)
+    planner_config(values)
+    memory_config(values)
 
 
 def direction_estimates(msg: Any) -> list[DirectionEstimate]:
@@ -60,9 +92,20 @@ class AvoidanceNode(Node):
 
     def __init__(self, node_name: str = "avoidance_node", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        self.params = ParamBridge(self, AVOIDANCE_PARAMS, check=avoidance_config)
+        self.params = ParamBridge(self, AVOIDANCE_PARAMS, check=check_values)
         v = self.params.values
         self.controller = AvoidanceController(avoidance_config(v))
+        self.planner: LocalPlanner | None = None
+        self.memory: ObstacleMemory | None = None
+        if v["controller"] == "planner":
+            if not v["odom_topic"]:
+                raise ValueError("controller: planner needs an odom_topic (the memory is moved "
+                                 "by odometry)")
+            self.planner = LocalPlanner(planner_config(v))
+            self.memory = ObstacleMemory(memory_config(v))
+        self.speed_lag = SpeedLag(float(v["memory_speed_lag_s"]))
+        self._memory_events = 0
+        self.unsteady = 0      # estimate sets not remembered: the speed was changing
         self.counts: Counter[str] = Counter()
         self.last_command = Command(0.0, 0.0, "failsafe", "starting")
         self.received = 0
@@ -99,13 +142,40 @@ class AvoidanceNode(Node):
             self.get_logger().warning(f"estimates rejected: {exc}", throttle_duration_sec=5.0)
             return
         stamp = float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
-        self.controller.update(stamp, ests, received_s=time.monotonic())
+        now = time.monotonic()
+        self.controller.update(stamp, ests, received_s=now)
+        if self.planner is not None and self.memory is not None:
+            # speed and pose: the latest odometry's (none yet: nothing can be placed)
+            speed = self.speed_lag.range_speed() if self._odom_t is not None else None
+            if speed is not None:
+                self.memory.add(now, ests, speed)
+                self._log_memory_events()
+            else:
+                self.unsteady += 1
+            self.planner.mark_update(now)
         self.received += 1
         self._last_frame_id = msg.header.frame_id
 
     def _on_odom(self, msg: Odometry) -> None:
         self._odom_t = time.monotonic()
         self._odom_speed = float(msg.twist.twist.linear.x)
+        self.speed_lag.update(self._odom_t, self._odom_speed)
+        if self.memory is not None:
+            q = msg.pose.pose.orientation
+            yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+            self.memory.move(self._odom_t, float(msg.pose.pose.position.x),
+                             float(msg.pose.pose.position.y), yaw)
+            self._log_memory_events()
+
+    def _log_memory_events(self) -> None:
+        """Log what the memory refused or cleared since the last call (counted in
+        ``memory.cleared``)."""
+        assert self.memory is not None
+        while self.memory.events:
+            reason, detail = self.memory.events.popleft()
+            self._memory_events += 1
+            self.get_logger().warning(f"obstacle memory: {reason}: {detail}",
+                                      throttle_duration_sec=2.0)
 
     def _tick(self) -> None:
         if not self.context.ok():   # SIGINT/SIGTERM shut the context down under a due timer
@@ -113,8 +183,14 @@ class AvoidanceNode(Node):
         if self.params.has_pending:
             self.params.take_pending()
             self.controller.reconfigure(avoidance_config(self.params.values))
+            if self.planner is not None and self.memory is not None:
+                self.planner.reconfigure(planner_config(self.params.values))
+                self.memory.config = memory_config(self.params.values)
         now = time.monotonic()
-        cmd = self.controller.command(now)
+        if self.planner is not None and self.memory is not None:
+            cmd = self.planner.command(now, *self.memory.points(now))
+        else:
+            cmd = self.controller.command(now)
         if self.params["require_odometry"] and cmd.state != "failsafe":
             age = math.inf if self._odom_t is None else now - self._odom_t
             if age > self.params["max_odom_age_s"]:
@@ -155,7 +231,13 @@ class AvoidanceNode(Node):
                   "angular_rad_s": f"{cmd.angular_rad_s:.3f}",
                   "estimates_received": str(self.received),
                   "estimates_rejected": str(self.rejected),
-                  "odometry_speed_m_s": f"{self._odom_speed:.3f}"}
+                  "odometry_speed_m_s": f"{self._odom_speed:.3f}",
+                  "controller": self.params["controller"]}
+        if self.memory is not None:
+            values["memory.points"] = str(len(self.memory))
+            values["memory.unsteady_sets"] = str(self.unsteady)
+            for reason, n in sorted(self.memory.cleared.items()):
+                values[f"memory.cleared.{reason}"] = str(n)
         for k in ("cruise", "slow", "turn", "stop", "failsafe"):
             values[f"commands.{k}"] = str(self.counts[k])
         st.values = [KeyValue(key=k, value=val) for k, val in values.items()]

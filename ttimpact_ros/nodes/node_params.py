@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 from ttimpact_ros.io.topics import DEFAULT_FRAME_ID, ESTIMATE_TOPIC, IMU_TOPIC, ODOM_TOPIC
 from ttimpact_ros.processing.avoidance import AvoidanceConfig
+from ttimpact_ros.processing.local_planner import CONTROLLERS, PlannerConfig
+from ttimpact_ros.processing.obstacle_memory import MemoryConfig
 from ttimpact_ros.processing.processor_schema import NodeParam
 from ttimpact_ros.processing.processor_schema import bool_param as _b
 from ttimpact_ros.processing.processor_schema import choice_param as _c
@@ -203,6 +205,16 @@ def _avoid(name: str, low: float, high: float, unit: str, description: str) -> N
     return _f(name, getattr(AvoidanceConfig(), name), low, high, unit, description)
 
 
+def _plan(name: str, low: float, high: float, unit: str, description: str) -> NodeParam:
+    """An avoidance_node ``planner_*`` parameter whose default is :class:`PlannerConfig`'s."""
+    return _f(f"planner_{name}", getattr(PlannerConfig(), name), low, high, unit, description)
+
+
+def _mem(name: str, low: float, high: float, unit: str, description: str) -> NodeParam:
+    """An avoidance_node ``memory_*`` parameter whose default is :class:`MemoryConfig`'s."""
+    return _f(f"memory_{name}", getattr(MemoryConfig(), name), low, high, unit, description)
+
+
 #: ``avoidance_node``: estimates -> cmd_vel (:mod:`ttimpact_ros.processing.avoidance`; every
 #: AvoidanceConfig field is a parameter of the same name and default).
 AVOIDANCE_PARAMS: tuple[NodeParam, ...] = (
@@ -224,6 +236,34 @@ AVOIDANCE_PARAMS: tuple[NodeParam, ...] = (
            "receptive fields with |azimuth| <= this are considered"),
     _avoid("min_confidence", 0.0, 1.0, "", "estimates with lower confidence are ignored"),
     _f("rate_hz", 20.0, 0.5, 1000.0, "Hz", "cmd_vel publication rate", read_only=True),
+    _c("controller", "reactive", CONTROLLERS,
+       "reactive: the rules on each estimate set's levels; planner: steer around the "
+       "obstacle memory's points (ranges speed x seconds moved by odometry; needs "
+       "odom_topic)", read_only=True),
+    _plan("body_radius_m", 0.0, 10.0, "m", "planner: the robot's radius"),
+    _plan("margin_m", 0.0, 10.0, "m", "planner: clearance kept beyond the body"),
+    _plan("horizon_m", 0.01, 100.0, "m", "planner: free distances are capped here"),
+    _plan("clear_distance_m", 0.0, 100.0, "m",
+          "planner: a heading whose corridor is free this far is acceptable (<= horizon)"),
+    _plan("slow_distance_m", 0.0, 100.0, "m", "planner: full speed with this much room ahead"),
+    _plan("stop_distance_m", 0.0, 100.0, "m",
+          "planner: less room ahead -> stop and turn in place (< slow_distance_m)"),
+    _plan("min_speed_factor", 0.0, 1.0, "",
+          "planner: the slowest forward speed while not stopped, x cruise (a robot standing "
+          "still measures no flow)"),
+    _plan("min_weight", 1e-3, 1e4, "",
+          "planner: summed point weight that blocks a corridor (a flicker is one point)"),
+    _plan("heading_gain", 0.0, 100.0, "1/s", "planner: yaw rate per radian of heading error"),
+    _plan("max_turn_rate_rad_s", 0.0, 20.0, "rad/s", "planner: the largest yaw rate"),
+    _plan("turn_cost", 0.0, 100.0, "1/rad",
+          "planner: cost per radian of change from the last heading (no dithering)"),
+    _mem("decay_s", 0.01, 600.0, "s", "planner: a remembered point weighs exp(-age / this)"),
+    _mem("max_age_s", 0.01, 600.0, "s", "planner: remembered points are forgotten after this"),
+    _mem("max_range_m", 0.01, 100.0, "m", "planner: farther points are not remembered"),
+    _f("memory_speed_lag_s", 0.225, 0.0, 10.0, "s",
+       "planner: how late the estimates follow the speed (the processor's interp_tau_s plus "
+       "half its interp_gap_frames): ranges are taken only while the odometry's speed and "
+       "its low-pass over this agree within 15 %"),
     _b("enable_stamped_cmd_vel", False,
        "publish geometry_msgs/TwistStamped instead of Twist on cmd_vel (Jazzy's "
        "diff_drive_controller takes only TwistStamped; Nav2's parameter of the same name)",
@@ -232,7 +272,8 @@ AVOIDANCE_PARAMS: tuple[NodeParam, ...] = (
        "enable_stamped_cmd_vel: header.frame_id of the commands, the base frame the twist is "
        "in (REP-105)"),
     _s("odom_topic", "", "nav_msgs/Odometry input ('' = none): its speed is reported in "
-       "the diagnostics; with require_odometry, stale odometry stops the robot",
+       "the diagnostics; with require_odometry, stale odometry stops the robot; the "
+       "planner moves its memory by it",
        read_only=True),
     _b("require_odometry", False,
        "fail safe also when odometry is older than max_odom_age_s (needs odom_topic)"),

@@ -29,7 +29,63 @@ import numpy as np
 from ttimpact_ros.processing.avoidance import DirectionEstimate, level_of, wrap_deg
 from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN
 
-__all__ = ["MemoryConfig", "ObstacleMemory"]
+__all__ = ["MemoryConfig", "ObstacleMemory", "SpeedLag"]
+
+
+class SpeedLag:
+    """Whether the forward speed has been steady over the estimates' lag, and its value.
+
+    The range of an estimate is ``v tau``; a readout that low-passes its rate ``v / L`` with
+    a time constant ``T`` reads ``v_T / L`` (``v_T`` the speed through the same first-order
+    low-pass), and at the start, where its low-pass is seeded, something between. Either
+    way, while the robot accelerates or brakes no single speed turns its seconds into the
+    range: with the raw speed a braking robot places every surface too near (``v`` falls at
+    once, ``tau`` only after ``T``) and stops for obstacles it made up, with the lagged one an
+    accelerating robot does the same. So a range is taken only while the raw and the lagged
+    speed agree within ``tolerance`` (:meth:`range_speed`); the memory keeps what it had
+    meanwhile. ``tau_s = 0``: the raw speed is always steady (an estimate without lag, e.g.
+    the truth)."""
+
+    def __init__(self, tau_s: float, tolerance: float = 0.15) -> None:
+        tau, tol = float(tau_s), float(tolerance)
+        if not (math.isfinite(tau) and tau >= 0.0):
+            raise ValueError(f"SpeedLag tau_s must be finite and >= 0, got {tau_s!r}")
+        if not (math.isfinite(tol) and tol >= 0.0):
+            raise ValueError(f"SpeedLag tolerance must be finite and >= 0, got {tolerance!r}")
+        self.tau_s, self.tolerance = tau, tol
+        self.reset()
+
+    def reset(self) -> None:
+        self._t: float | None = None
+        self.value = math.nan
+        self.raw = math.nan
+
+    def update(self, stamp_s: float, speed_m_s: float) -> float:
+        """The lagged speed at ``stamp_s`` after the raw ``speed_m_s``; a stamp that goes back
+        or a speed that is not finite restarts it (NaN until a finite speed comes)."""
+        t, v = float(stamp_s), float(speed_m_s)
+        if not (math.isfinite(t) and math.isfinite(v)) or (self._t is not None and t < self._t):
+            self.reset()
+            if not (math.isfinite(t) and math.isfinite(v)):
+                return self.value
+        if self._t is None or self.tau_s == 0.0 or not math.isfinite(self.value):
+            self.value = v
+        else:
+            a = 1.0 - math.exp(-(t - self._t) / self.tau_s)
+            self.value += a * (v - self.value)
+        self._t, self.raw = t, v
+        return self.value
+
+    def range_speed(self) -> float | None:
+        """The speed to turn the latest seconds into ranges, or None while the speed is
+        changing (the raw and lagged speeds differ by more than ``tolerance`` of the
+        larger) or unknown."""
+        v, vl = self.raw, self.value
+        if not (math.isfinite(v) and math.isfinite(vl)):
+            return None
+        if abs(v - vl) > self.tolerance * max(abs(v), abs(vl)):
+            return None
+        return vl
 
 
 @dataclass(frozen=True)
@@ -46,6 +102,7 @@ class MemoryConfig:
     max_step_rad: float = 1.0     # ... or turning further
     max_gap_s: float = 1.0        # ... or coming after a longer gap
     sector_deg: float = 11.25     # half-width of the sector a direction reads
+    add_period_s: float = 0.0     # frames closer than this after the last one kept are skipped
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -59,6 +116,9 @@ class MemoryConfig:
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ValueError(f"MemoryConfig.min_confidence must be in [0, 1], got "
                              f"{self.min_confidence!r}")
+        if self.add_period_s < 0:
+            raise ValueError(f"MemoryConfig.add_period_s must be >= 0, got "
+                             f"{self.add_period_s!r}")
         if self.min_speed_m_s < 0 or int(self.max_points) != self.max_points or \
                 self.max_points < 1:
             raise ValueError("MemoryConfig.min_speed_m_s must be >= 0 and max_points an "
@@ -74,6 +134,7 @@ class ObstacleMemory:
         #: the latest (reason, detail) of each refusal or clearing, for the caller's log
         self.events: deque[tuple[str, str]] = deque(maxlen=100)
         self._pose: tuple[float, float, float, float] | None = None   # t, x, y, yaw
+        self._added_s = -math.inf     # stamp of the last frame whose points were kept
         self.clear()
 
     def clear(self, reason: str = "", detail: str = "") -> None:
@@ -140,6 +201,9 @@ class ObstacleMemory:
             return 0
         if v < c.min_speed_m_s:
             return 0
+        if t - self._added_s < c.add_period_s:
+            return 0       # a frame rate above what the memory keeps (max_points / max_age)
+        self._added_s = t
         az, r = [], []
         for e in estimates:
             tau = e.time_to_impact_s
@@ -167,6 +231,14 @@ class ObstacleMemory:
             self.x, self.y, self.t = self.x[keep], self.y[keep], self.t[keep]
 
     # -- read back -----------------------------------------------------------------------
+    def points(self, now_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, y, weight)`` of the points still remembered at ``now_s`` (robot frame, m;
+        weight ``exp(-age / decay_s)``), what :class:`~.local_planner.LocalPlanner` plans
+        against."""
+        self.forget(now_s)
+        weight = np.exp(-(float(now_s) - self.t) / self.config.decay_s)
+        return self.x.copy(), self.y.copy(), weight
+
     def estimates(self, now_s: float, speed_m_s: float, azimuths_deg: Sequence[float],
                   thresholds: tuple[float, float, float]) -> list[DirectionEstimate]:
         """Per direction of ``azimuths_deg``: the nearest remembered point within

@@ -20,6 +20,7 @@ import shlex
 import sys
 from typing import Any
 
+from ttimpact_ros.processing.local_planner import CONTROLLERS
 from ttimpact_ros.processing.readouts import calibration_for
 from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, add_progress_argument,
                                           overrides_from_args, progress_enabled,
@@ -61,6 +62,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the controller also considers an obstacle memory (what the "
                              "fields saw, moved by the robot's odometry; "
                              "processing/obstacle_memory.py) read ahead within +/-45 deg")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="reactive",
+                        help="reactive: the example controller on each frame's levels; "
+                             "planner: steer around the obstacle memory's points "
+                             "(processing/local_planner.py)")
     add_processor_and_dis_arguments(parser)
     parser.add_argument("--explain", action="store_true",
                         help="one row per collision: the surface, the field that should have "
@@ -158,6 +163,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--explain")
     if args.memory:
         parts.append("--memory")
+    if args.controller != "reactive":
+        parts += ["--controller", args.controller]
     for item in args.param:
         parts += ["-p", item]
     return " ".join(shlex.quote(p) for p in parts)
@@ -225,7 +232,8 @@ def run(args: argparse.Namespace) -> int:
     limit = args.time_limit if args.time_limit is not None else (
         QUICK_TIME_LIMIT_S if args.quick else TIME_LIMIT_S)
     episode = EpisodeConfig(fps=args.fps, time_limit_s=limit, body_radius_mm=args.body_radius,
-                            gate_mode=args.gate, derotate=args.derotate, memory=args.memory)
+                            gate_mode=args.gate, derotate=args.derotate, memory=args.memory,
+                            controller=args.controller)
     overrides, algorithm = overrides_from_args(args)
     if "tti" in methods:
         values = benchmark_values(overrides, algorithm)

@@ -19,7 +19,9 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, wrap_deg)
 from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LEVEL_WARNING, level_thresholds
-from ttimpact_ros.processing.obstacle_memory import ObstacleMemory
+from ttimpact_ros.processing.local_planner import (CONTROLLERS, PLANNER_MEMORY, LocalPlanner,
+                                                   PlannerConfig)
+from ttimpact_ros.processing.obstacle_memory import ObstacleMemory, SpeedLag
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.clearance import clearance_mm
 from ttimpact_ros.sim.courses import AvoidWorld, nearest_surface
@@ -31,7 +33,7 @@ from .explain import WINDOW_S, StepWindow
 from .methods import ALL_METHODS, METHODS, Method, ring_fields
 from .robot import Unicycle
 
-__all__ = ["BENCHMARK_CONTROLLER", "GATE_MODES", "QUICK_TIME_LIMIT_S", "STATES", "TIME_LIMIT_S",
+__all__ = ["BENCHMARK_CONTROLLER", "CONTROLLERS", "GATE_MODES", "QUICK_TIME_LIMIT_S", "STATES", "TIME_LIMIT_S",
            "Episode", "EpisodeConfig", "Renderer", "run_episode"]
 
 #: Controller states (``Command.state``) counted in ``state_share``.
@@ -77,6 +79,7 @@ class EpisodeConfig:
     gate_mode: str = "all"                 # "all" fields, the "side" the turn adds flow to, "off"
     derotate: bool = False                 # tti, dis: the heading with each frame (a perfect gyro)
     memory: bool = False                   # an obstacle memory on the robot's (perfect) odometry
+    controller: str = "reactive"           # CONTROLLERS; "planner" plans on the memory
     max_accel_m_s2: float = 1.0
     max_yaw_accel_rad_s2: float = 4.0
 
@@ -94,6 +97,9 @@ class EpisodeConfig:
         if self.gate_mode not in GATE_MODES:
             raise ValueError(f"EpisodeConfig.gate_mode must be one of {', '.join(GATE_MODES)}, "
                              f"got {self.gate_mode!r}")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"EpisodeConfig.controller must be one of "
+                             f"{', '.join(CONTROLLERS)}, got {self.controller!r}")
         if self.settle_s is not None and not self.settle_s >= 0:
             raise ValueError(f"EpisodeConfig.settle_s must be >= 0, got {self.settle_s!r}")
         if not math.isfinite(self.fps):
@@ -276,9 +282,10 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
     ctrl = controller if controller is not None else AvoidanceController(
         controller_config if controller_config is not None else BENCHMARK_CONTROLLER)
     ctrl.reset()
-    run = _Drive(world, ep, ctrl, level_thresholds(values))
-    start_dist = run.goal_distance_mm()
     kind = METHODS[method]
+    run = _Drive(world, ep, ctrl, level_thresholds(values),
+                 speed_lag_s=kind.speed_lag_s(values, ep.fps))
+    start_dist = run.goal_distance_mm()
     renderer = Renderer(world) if kind.rendered else None
     source = kind(values, world, dis_calibrations=dis_calibrations, dis_flow=dis_flow,
                   dis_preset=dis_preset)
@@ -309,9 +316,14 @@ class _Drive:
     held, the last avoiding manoeuvre, and the per-step record."""
 
     def __init__(self, world: AvoidWorld, ep: EpisodeConfig, ctrl: AvoidanceController,
-                 levels: tuple[float, float, float]) -> None:
+                 levels: tuple[float, float, float], speed_lag_s: float = 0.0) -> None:
         self.world, self.ep, self.ctrl, self.levels = world, ep, ctrl, levels
-        self.memory = ObstacleMemory() if ep.memory else None
+        self.speed_lag = SpeedLag(speed_lag_s)
+        self.planner = LocalPlanner(PlannerConfig(
+            cruise_speed_m_s=ctrl.config.cruise_speed_m_s,
+            body_radius_m=ep.body_radius_mm / 1000.0)) if ep.controller == "planner" else None
+        self.memory = ObstacleMemory(PLANNER_MEMORY if self.planner is not None else None) \
+            if ep.memory or self.planner is not None else None
         self.robot = Unicycle(world.start.x_mm, world.start.y_mm, world.start.heading_rad,
                               max_accel_m_s2=ep.max_accel_m_s2,
                               max_yaw_accel_rad_s2=ep.max_yaw_accel_rad_s2)
@@ -361,11 +373,33 @@ class _Drive:
         if ests is not None:
             if self.false_warnings is not None:
                 self.false_warnings.observe(robot, ests)
+            if self.planner is not None:
+                self.seen = ests
+                return self._plan(t, ests)
             if self.memory is not None:
                 ests = self._with_memory(t, ests)
             self.ctrl.update(t, ests)
             self.seen = ests
+        elif self.planner is not None:
+            return self._plan(t, None)
         return self.ctrl.command(t)
+
+    def _plan(self, t: float, ests: list[DirectionEstimate] | None) -> Command:
+        """The planner's command: the memory moved by the odometry of step ``t`` and given
+        this frame's estimates (None: a rejected frame, nothing new), steering towards the
+        goal."""
+        mem, robot, planner = self.memory, self.robot, self.planner
+        assert mem is not None and planner is not None
+        mem.move(t, robot.x_mm / 1000.0, robot.y_mm / 1000.0, robot.heading_rad)
+        self.speed_lag.update(t, robot.v_m_s)
+        speed = self.speed_lag.range_speed()     # None while the speed changes
+        if ests is not None:
+            if speed is not None:
+                mem.add(t, ests, speed)
+            planner.mark_update(t)
+        gx, gy = self.world.goal_xy_mm
+        goal = math.atan2(gy - robot.y_mm, gx - robot.x_mm) - robot.heading_rad
+        return planner.command(t, *mem.points(t), preferred_rad=goal)
 
     def _with_memory(self, t: float, ests: list[DirectionEstimate]
                      ) -> list[DirectionEstimate]:
@@ -386,6 +420,8 @@ class _Drive:
         ep, robot = self.ep, self.robot
         if cmd is None:                              # "none": no avoidance
             cmd = Command(self.ctrl.config.cruise_speed_m_s, 0.0, "cruise", "no avoidance")
+        elif self.planner is not None:               # the planner steers, goal included
+            return cmd, cmd.angular_rad_s
         if self.held is not None and t - self.held_t < ep.hold_s and \
                 _SEVERITY.get(cmd.state, 0) <= _SEVERITY[self.held.state] and \
                 cmd.state != "failsafe":

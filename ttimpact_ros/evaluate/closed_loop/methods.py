@@ -69,6 +69,18 @@ class Method:
     avoids: ClassVar[bool] = True
     #: whether it reads the DIS reference's calibration file (``dis_calibrations``)
     needs_dis: ClassVar[bool] = False
+    #: whether its seconds are low-passed like the interpolation readout's
+    #: (:meth:`speed_lag_s`)
+    smoothed: ClassVar[bool] = False
+
+    @classmethod
+    def speed_lag_s(cls, values: Mapping[str, Any], fps: float) -> float:
+        """How late its seconds follow the truth (s): the readout's low-pass plus half its
+        frame gap for a smoothed method, else 0 -- what the obstacle memory lags the speed by
+        (:class:`~ttimpact_ros.processing.obstacle_memory.SpeedLag`)."""
+        if not cls.smoothed:
+            return 0.0
+        return float(values["interp_tau_s"]) + 0.5 * float(values["interp_gap_frames"]) / fps
 
     def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
                  dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
@@ -87,6 +99,7 @@ class TtiMethod(Method):
     """``tti``: this package -- each frame through the processor (its defaults)."""
 
     rendered = True
+    smoothed = True
 
     def __init__(self, values: Mapping[str, Any], world: AvoidWorld, **kw: Any) -> None:
         super().__init__(values, world)

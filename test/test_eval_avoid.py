@@ -231,8 +231,9 @@ def test_planner_goes_round_a_post_dead_ahead_on_the_oracles_ranges(values: dict
     assert ep.min_clearance_mm > 50.0                # the 100 mm margin, less the turn's cut
     assert ep.mean_speed_mm_s > 150.0
     assert METHODS["oracle"].speed_lag_s(values, 100.0) == 0.0
-    assert METHODS["tti"].speed_lag_s(values, 100.0) == pytest.approx(
-        values["interp_tau_s"] + 0.5 * values["interp_gap_frames"] / 100.0)
+    for smoothed in ("tti", "dis_geometry"):     # both low-pass as the readout does
+        assert METHODS[smoothed].speed_lag_s(values, 100.0) == pytest.approx(
+            values["interp_tau_s"] + 0.5 * values["interp_gap_frames"] / 100.0)
     with pytest.raises(ValueError, match="controller must be one of reactive, planner"):
         EpisodeConfig(controller="nav2")
 

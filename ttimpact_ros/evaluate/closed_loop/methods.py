@@ -196,6 +196,8 @@ class DisGeometryMethod(DisMethod):
     field keeps the DIS file's curve, as the processor's keeps its energy curve.
     """
 
+    smoothed = True   # the interpolation readout's low-pass, so its lag
+
     def __init__(self, values: Mapping[str, Any], world: AvoidWorld, *,
                  dis_calibrations: Mapping[str, LogisticCalibration] | None = None,
                  dis_flow: DisSettings | None = None, dis_preset: str = "medium") -> None:

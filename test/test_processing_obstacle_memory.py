@@ -119,14 +119,11 @@ def test_bad_estimates_are_refused() -> None:
         MemoryConfig(max_age_s=math.inf)
 
 
-def test_add_period_keeps_one_frame_per_period_and_points_report_their_weights() -> None:
-    mem = ObstacleMemory(MemoryConfig(add_period_s=0.05))
+def test_points_report_the_robot_frame_positions_and_their_weights() -> None:
+    mem = ObstacleMemory()
     mem.move(0.0, 0.0, 0.0, 0.0)
-    kept = [mem.add(0.01 * k, [DirectionEstimate(90.0, 4.0, LEVEL_CLEAR, 1.0)], 0.25)
-            for k in range(10)]
-    assert kept == [1, 0, 0, 0, 0, 1, 0, 0, 0, 0]
+    for t in (0.0, 0.05):
+        assert mem.add(t, [DirectionEstimate(90.0, 4.0, LEVEL_CLEAR, 1.0)], 0.25) == 1
     x, y, w = mem.points(1.0)
     assert np.allclose(y, 1.0) and np.allclose(x, 0.0, atol=1e-12)
     assert w == pytest.approx(np.exp(-np.array([1.0, 0.95]) / 2.0))
-    with pytest.raises(ValueError, match="add_period_s must be >= 0"):
-        MemoryConfig(add_period_s=-1.0)

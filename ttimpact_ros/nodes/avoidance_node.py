@@ -8,12 +8,13 @@ as Jazzy's diff_drive_controller takes on ``~/cmd_vel``.
 shortest time on WARNING, stops (and turns in place) on ALERT. ``controller: planner``
 (:mod:`ttimpact_ros.processing.local_planner`) keeps every confident estimate as a point at
 ``speed x seconds`` in an obstacle memory moved by the odometry of ``odom_topic`` (required
-then; only while the speed is steady over ``memory_speed_lag_s``, the estimates' lag), and steers straight ahead where its corridor is free, else towards the nearest free
+then; ranges only while the speed is steady over ``memory_speed_lag_s``, the estimates'
+lag), and steers straight ahead where its corridor is free, else towards the nearest free
 heading; bad odometry empties the memory (counted in the diagnostics, logged). Both run on
 the node's steady clock: the memory places an estimate set at the odometry pose it arrives
-after (a latency of one odometry period, a few mm at walking speed). A command is published at ``rate_hz`` whatever arrives -- a zero
-one (``failsafe``) when no estimates were received for ``stale_timeout_s`` or none ever, so a
-base without its own command timeout stops too. Staleness is judged by arrival time on the
+after (a latency of one odometry period, a few mm at walking speed). A command is published
+at ``rate_hz`` whatever arrives -- a zero one (``failsafe``) when no estimates were received
+for ``stale_timeout_s`` or none ever, so a base without its own command timeout stops too. Staleness is judged by arrival time on the
 steady clock, not by the image stamps (a bag replayed with old stamps, or ``use_sim_time``,
 must not read as stale or fresh by accident). Optional odometry (``odom_topic``): its speed
 goes to the diagnostics; with ``require_odometry`` odometry older than ``max_odom_age_s``
@@ -28,7 +29,6 @@ import math
 import sys
 import time
 from collections import Counter
-from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,7 +41,7 @@ from ttimpact_msgs.msg import TimeToImpactArray
 from ttimpact_ros.io.topics import CMD_VEL_TOPIC
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate)
-from ttimpact_ros.processing.local_planner import PLANNER_MEMORY, LocalPlanner, PlannerConfig
+from ttimpact_ros.processing.local_planner import LocalPlanner, PlannerConfig
 from ttimpact_ros.processing.obstacle_memory import MemoryConfig, ObstacleMemory, SpeedLag
 
 from . import qos
@@ -68,9 +68,8 @@ def planner_config(values: Mapping[str, Any]) -> PlannerConfig:
 
 
 def memory_config(values: Mapping[str, Any]) -> MemoryConfig:
-    """The planner's :class:`MemoryConfig` with the node's ``memory_*`` values
-    (``ValueError``)."""
-    return replace(PLANNER_MEMORY, **{k: float(values[f"memory_{k}"]) for k in _MEMORY_KEYS})
+    """The :class:`MemoryConfig` of the node's ``memory_*`` values (``ValueError``)."""
+    return MemoryConfig(**{k: float(values[f"memory_{k}"]) for k in _MEMORY_KEYS})
 
 
 def check_values(values: Mapping[str, Any]) -> None:
@@ -97,13 +96,14 @@ class AvoidanceNode(Node):
         self.controller = AvoidanceController(avoidance_config(v))
         self.planner: LocalPlanner | None = None
         self.memory: ObstacleMemory | None = None
+        self.speed_lag: SpeedLag | None = None
         if v["controller"] == "planner":
             if not v["odom_topic"]:
                 raise ValueError("controller: planner needs an odom_topic (the memory is moved "
                                  "by odometry)")
             self.planner = LocalPlanner(planner_config(v))
             self.memory = ObstacleMemory(memory_config(v))
-        self.speed_lag = SpeedLag(float(v["memory_speed_lag_s"]))
+            self.speed_lag = SpeedLag(float(v["memory_speed_lag_s"]))
         self._memory_events = 0
         self.unsteady = 0      # estimate sets not remembered: the speed was changing
         self.counts: Counter[str] = Counter()
@@ -144,7 +144,7 @@ class AvoidanceNode(Node):
         stamp = float(msg.header.stamp.sec) + float(msg.header.stamp.nanosec) * 1e-9
         now = time.monotonic()
         self.controller.update(stamp, ests, received_s=now)
-        if self.planner is not None and self.memory is not None:
+        if self.planner is not None and self.memory is not None and self.speed_lag is not None:
             # speed and pose: the latest odometry's (none yet: nothing can be placed)
             speed = self.speed_lag.range_speed() if self._odom_t is not None else None
             if speed is not None:
@@ -159,8 +159,8 @@ class AvoidanceNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         self._odom_t = time.monotonic()
         self._odom_speed = float(msg.twist.twist.linear.x)
-        self.speed_lag.update(self._odom_t, self._odom_speed)
-        if self.memory is not None:
+        if self.memory is not None and self.speed_lag is not None:
+            self.speed_lag.update(self._odom_t, self._odom_speed)
             q = msg.pose.pose.orientation
             yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
             self.memory.move(self._odom_t, float(msg.pose.pose.position.x),

@@ -33,6 +33,12 @@ Per command (a vector-field-histogram step, in the robot frame, REP-103):
 
 :meth:`LocalPlanner.command` returns the same :class:`~.avoidance.Command` (state
 ``cruise``, ``slow``, ``turn``, ``stop`` or ``failsafe``) as the reactive controller.
+
+It plans on the memory's defaults: every frame's points, at most 2000 (at 100 Hz the newest
+1.2 s of 17 fields, about 3 s of the 5-7 fields with a finite time in a typical frame).
+Keeping one frame in five so that 4 s fit let the tti robot hit 24 of 25 worlds of design
+seed 0: each surface gave a fifth of the points, too few to reach ``min_weight``
+(docs/results/closed_loop.md, "The local planner").
 """
 from __future__ import annotations
 
@@ -42,19 +48,12 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ttimpact_ros.processing.avoidance import Command
-from ttimpact_ros.processing.obstacle_memory import MemoryConfig
 
-__all__ = ["CONTROLLERS", "PLANNER_MEMORY", "LocalPlanner", "PlannerConfig", "free_distances"]
+__all__ = ["CONTROLLERS", "LocalPlanner", "PlannerConfig", "free_distances"]
 
 #: The example controllers: the reactive one on each frame's levels (:mod:`.avoidance`) and
 #: this planner on the obstacle memory.
 CONTROLLERS: tuple[str, ...] = ("reactive", "planner")
-#: The memory the planner plans on: every frame's points, at most 2000 (at 100 Hz the newest
-#: 1.2 s of 17 fields, about 3 s of the 5-7 fields with a finite time in a typical frame).
-#: Keeping one frame in five (``add_period_s = 0.05``) so that 4 s fit let the tti robot hit
-#: 24 of 25 worlds of design seed 0 (each surface gave a fifth of the points, too few to
-#: reach ``min_weight``); a wider memory with a weight per second of evidence is not tried.
-PLANNER_MEMORY = MemoryConfig()
 
 
 @dataclass(frozen=True)

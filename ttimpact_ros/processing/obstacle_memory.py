@@ -102,7 +102,6 @@ class MemoryConfig:
     max_step_rad: float = 1.0     # ... or turning further
     max_gap_s: float = 1.0        # ... or coming after a longer gap
     sector_deg: float = 11.25     # half-width of the sector a direction reads
-    add_period_s: float = 0.0     # frames closer than this after the last one kept are skipped
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -116,9 +115,6 @@ class MemoryConfig:
         if not 0.0 <= self.min_confidence <= 1.0:
             raise ValueError(f"MemoryConfig.min_confidence must be in [0, 1], got "
                              f"{self.min_confidence!r}")
-        if self.add_period_s < 0:
-            raise ValueError(f"MemoryConfig.add_period_s must be >= 0, got "
-                             f"{self.add_period_s!r}")
         if self.min_speed_m_s < 0 or int(self.max_points) != self.max_points or \
                 self.max_points < 1:
             raise ValueError("MemoryConfig.min_speed_m_s must be >= 0 and max_points an "
@@ -134,7 +130,6 @@ class ObstacleMemory:
         #: the latest (reason, detail) of each refusal or clearing, for the caller's log
         self.events: deque[tuple[str, str]] = deque(maxlen=100)
         self._pose: tuple[float, float, float, float] | None = None   # t, x, y, yaw
-        self._added_s = -math.inf     # stamp of the last frame whose points were kept
         self.clear()
 
     def clear(self, reason: str = "", detail: str = "") -> None:
@@ -201,9 +196,6 @@ class ObstacleMemory:
             return 0
         if v < c.min_speed_m_s:
             return 0
-        if t - self._added_s < c.add_period_s:
-            return 0       # a frame rate above what the memory keeps (max_points / max_age)
-        self._added_s = t
         az, r = [], []
         for e in estimates:
             tau = e.time_to_impact_s

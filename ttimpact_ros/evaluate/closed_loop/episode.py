@@ -19,8 +19,7 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, wrap_deg)
 from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LEVEL_WARNING, level_thresholds
-from ttimpact_ros.processing.local_planner import (CONTROLLERS, PLANNER_MEMORY, LocalPlanner,
-                                                   PlannerConfig)
+from ttimpact_ros.processing.local_planner import CONTROLLERS, LocalPlanner, PlannerConfig
 from ttimpact_ros.processing.obstacle_memory import ObstacleMemory, SpeedLag
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.clearance import clearance_mm
@@ -33,8 +32,8 @@ from .explain import WINDOW_S, StepWindow
 from .methods import ALL_METHODS, METHODS, Method, ring_fields
 from .robot import Unicycle
 
-__all__ = ["BENCHMARK_CONTROLLER", "CONTROLLERS", "GATE_MODES", "QUICK_TIME_LIMIT_S", "STATES", "TIME_LIMIT_S",
-           "Episode", "EpisodeConfig", "Renderer", "run_episode"]
+__all__ = ["BENCHMARK_CONTROLLER", "CONTROLLERS", "GATE_MODES", "QUICK_TIME_LIMIT_S", "STATES",
+           "TIME_LIMIT_S", "Episode", "EpisodeConfig", "Renderer", "run_episode"]
 
 #: Controller states (``Command.state``) counted in ``state_share``.
 STATES: tuple[str, ...] = ("cruise", "slow", "turn", "stop", "failsafe")
@@ -322,8 +321,7 @@ class _Drive:
         self.planner = LocalPlanner(PlannerConfig(
             cruise_speed_m_s=ctrl.config.cruise_speed_m_s,
             body_radius_m=ep.body_radius_mm / 1000.0)) if ep.controller == "planner" else None
-        self.memory = ObstacleMemory(PLANNER_MEMORY if self.planner is not None else None) \
-            if ep.memory or self.planner is not None else None
+        self.memory = ObstacleMemory() if ep.memory or self.planner is not None else None
         self.robot = Unicycle(world.start.x_mm, world.start.y_mm, world.start.heading_rad,
                               max_accel_m_s2=ep.max_accel_m_s2,
                               max_yaw_accel_rad_s2=ep.max_yaw_accel_rad_s2)
@@ -347,6 +345,12 @@ class _Drive:
     def goal_distance_mm(self) -> float:
         gx, gy = self.world.goal_xy_mm
         return math.hypot(gx - self.robot.x_mm, gy - self.robot.y_mm)
+
+    def goal_bearing_rad(self) -> float:
+        """The goal's bearing from the robot's heading (rad, not wrapped)."""
+        gx, gy = self.world.goal_xy_mm
+        robot = self.robot
+        return math.atan2(gy - robot.y_mm, gx - robot.x_mm) - robot.heading_rad
 
     def observe(self, source: Method, renderer: Renderer | None, t: float, k: int
                 ) -> Command:
@@ -397,9 +401,7 @@ class _Drive:
             if speed is not None:
                 mem.add(t, ests, speed)
             planner.mark_update(t)
-        gx, gy = self.world.goal_xy_mm
-        goal = math.atan2(gy - robot.y_mm, gx - robot.x_mm) - robot.heading_rad
-        return planner.command(t, *mem.points(t), preferred_rad=goal)
+        return planner.command(t, *mem.points(t), preferred_rad=self.goal_bearing_rad())
 
     def _with_memory(self, t: float, ests: list[DirectionEstimate]
                      ) -> list[DirectionEstimate]:
@@ -434,9 +436,7 @@ class _Drive:
         elif cmd.state in ("cruise", "slow") and t - self.last_avoid_t >= ep.commit_s:
             # the controller does not steer: seek the goal, once the last avoiding
             # manoeuvre is commit_s old (else it turns straight back into the obstacle)
-            gx, gy = self.world.goal_xy_mm
-            err = wrap_deg(math.degrees(math.atan2(gy - robot.y_mm, gx - robot.x_mm)
-                                        - robot.heading_rad))
+            err = wrap_deg(math.degrees(self.goal_bearing_rad()))
             w = max(-ep.goal_turn_rad_s, min(ep.goal_turn_rad_s,
                                              ep.goal_gain * math.radians(err)))
         return cmd, w

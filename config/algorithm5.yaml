@@ -48,6 +48,8 @@ processor_node:
     frontal_tau_s: 0.2
     # frontal_readout 'expansion': also fit the left and right halves of each looming window and report the fastest approach a part claims (a thin near obstacle is not averaged with the far background); bool
     frontal_halves: false
+    # a looming field whose window's RMS contrast (standard deviation / mean of the input image there) falls below this reads WARNING with NaN seconds: a surface without texture fills the view ahead and no motion can be measured on it (0 = off); [0, 1]
+    blank_contrast: 0.035
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

@@ -221,6 +221,14 @@ def case_bias(tmp_path, capsys, **_) -> None:
     assert report["command"].startswith("ttimpact bias") and report["families"] == {}
 
 
+def case_blank_view(tmp_path, capsys, **_) -> None:
+    out, _err = _run(capsys, "blank-view", "--json", tmp_path / "b.json")
+    assert "uniform" in out and "bark" in out
+    report = json.loads((tmp_path / "b.json").read_text())
+    assert report["command"].startswith("ttimpact blank-view --seeds 0 1 2")
+    assert report["seeds"] == [0, 1, 2] and report["rows"]
+
+
 def case_figure(tmp_path, capsys, **_) -> None:
     png, shown = tmp_path / "f.png", tmp_path / "f.json"
     _out, err = _run(capsys, "figure", "--out", png, "--json", shown, "--seconds", "1")
@@ -231,6 +239,7 @@ def case_figure(tmp_path, capsys, **_) -> None:
 #: One case per subcommand (its name), each taking pytest fixtures by keyword.
 CASES: dict[str, Callable[..., None]] = {
     "accuracy": case_accuracy, "avoid": case_avoid, "bench": case_bench, "bias": case_bias,
+    "blank-view": case_blank_view,
     "calibrate": case_calibrate, "calibrate-looming": case_calibrate_looming,
     "convert": case_convert, "demo": case_demo, "families": case_families,
     "figure": case_figure,
@@ -286,9 +295,10 @@ def test_help_states_the_default(command: str, capsys: pytest.CaptureFixture[str
         assert f"default {DEFAULTS['readout']}, the processor's" in text
 
 
-#: Commands that finish in seconds (info, params, one figure), or print live results (demo):
+#: Commands that finish in seconds (info, params, one figure, the blank-view survey), or print
+#: live results (demo):
 #: no progress option.
-NO_PROGRESS = {"info", "params", "load-params", "demo", "bench", "figure"}
+NO_PROGRESS = {"info", "params", "load-params", "demo", "bench", "figure", "blank-view"}
 
 
 def test_every_long_command_takes_progress_and_no_progress() -> None:

@@ -682,6 +682,8 @@ class ProcessorNode(Node):
             "uncalibrated_receptive_fields": ",".join(calibration.uncalibrated),
             "no_flow_receptive_fields": ",".join(calibration.no_flow),
             "calibration_mismatch": ",".join(calibration.mismatched),
+            # looming field-frames read WARNING for a view without texture (blank_contrast)
+            "blank_view_field_frames": str(self.frames.blank_frames),
         }
         for encoding, n in sorted(st.by_encoding.items()):
             values[f"frames.{encoding}"] = str(n)

@@ -46,7 +46,7 @@ from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, Unsu
                                          compressed_to_luminance, image_to_luminance)
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
-from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice,
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, LEVEL_WARNING, CalibrationChoice,
                                                 direction_agreement, field_in_flow_gap,
                                                 level_thresholds)
 from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
@@ -197,6 +197,8 @@ class FrameProcessor:
         self.readout: Readout = readout_class(v["readout"])(v, self.receptive_fields)
         #: the looming fields' expansion readout (``frontal_readout: expansion``), or None
         self.frontal: FrontalScale | None = _frontal_for(v, self.receptive_fields)
+        #: field-frames a looming field read WARNING for a blank view (``blank_contrast``)
+        self.blank_frames = 0
         self._lens: Any = None
         self._frontend: Any = None
         self._frontend_mode: str | None = None
@@ -516,6 +518,7 @@ class FrameProcessor:
         running_s = stamp - start  # a stream may start at stamp 0.0
         estimates = []
         frontal = self._frontal_index()
+        blank_below = float(self.values["blank_contrast"])
         for j, name, azimuth, elevation, no_flow, expected in self._field_plan():
             energy = self.readout.value(j)
             direction = flow_direction_deg(*out.flow[name])
@@ -534,6 +537,12 @@ class FrameProcessor:
                 agree = direction_agreement(direction, expected)
                 est = self.readout.estimate(j, running_s, agree)
                 tti, conf, level = est.time_to_impact_s, est.confidence, est.level
+            if blank_below > 0.0 and not self.receptive_fields[j].needs_translational_flow \
+                    and window_contrast(self.receptive_fields[j], work) < blank_below:
+                # nothing in the view ahead can move in the image: a blank surface fills it,
+                # near enough to hide everything behind it (a far scene has texture)
+                tti, conf, level = math.nan, 1.0, LEVEL_WARNING
+                self.blank_frames += 1
             estimates.append({
                 "receptive_field": name, "azimuth_deg": azimuth, "elevation_deg": elevation,
                 "time_to_impact_s": float(tti),
@@ -564,6 +573,16 @@ class FrameProcessor:
         names = [rf.name for rf in self.frontal.receptive_fields]
         return {j: names.index(rf.name) for j, rf in enumerate(self.receptive_fields)
                 if rf.name in names}
+
+
+def window_contrast(rf: BaseReceptiveField, image: np.ndarray) -> float:
+    """The RMS contrast of ``image`` in ``rf``'s window: the standard deviation of the pixels
+    (as the field weighs them) over their mean; 0 for a window with no light."""
+    m = float(rf.mean(image))
+    if not m > 0.0:
+        return 0.0
+    var = float(rf.mean(np.square(image, dtype=np.float64))) - m * m
+    return math.sqrt(max(var, 0.0)) / m
 
 
 def _frontal_for(values: Mapping[str, Any], rfs: Sequence[BaseReceptiveField]

@@ -97,6 +97,14 @@ def string_array_param(name: str, default: list[str], description: str, *,
 #: heading and the tail.
 MIN_FLOW_ANGLE_DEG: float = 30.0
 
+#: Default of ``blank_contrast``: the RMS contrast of the looming window below which the view
+#: ahead counts as blank. Rendered head-on at 0.45-4 m from the walls of the benchmark's
+#: design worlds (seeds 0-2, `docs/results/closed_loop.md`, "A blank wall ahead"): uniform
+#: walls read 0.016-0.032 within 1 m and the paper's cloth 0.011-0.074, while bark and
+#: photographs read 0.036 and above at every distance and every surface 0.065 and above at
+#: 4 m.
+BLANK_CONTRAST: float = 0.035
+
 #: ``rotation_source`` values; :func:`rotation_sources` says which sources each one reads.
 ROTATION_SOURCES: tuple[str, ...] = ("none", "odom", "imu", "auto")
 
@@ -192,6 +200,10 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "frontal_readout 'expansion': also fit the left and right halves of each looming "
        "window and report the fastest approach a part claims (a thin near obstacle is not "
        "averaged with the far background)"),
+    _f("blank_contrast", BLANK_CONTRAST, 0.0, 1.0, "",
+       "a looming field whose window's RMS contrast (standard deviation / mean of the input "
+       "image there) falls below this reads WARNING with NaN seconds: a surface without "
+       "texture fills the view ahead and no motion can be measured on it (0 = off)"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

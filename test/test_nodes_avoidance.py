@@ -307,6 +307,11 @@ def test_avoidance_node_planner_steers_around_remembered_points_and_empties_on_a
         assert cmds.messages[-1].angular.z != 0.0
         assert diag.wait_for(lambda ms: int((_state(diag, f"{ns[1:]}/avoidance_node") or {})
                                             .get("memory.points", "0")) > 10, 5)
+        kv = _state(diag, f"{ns[1:]}/avoidance_node") or {}
+        # the wall's points: 2.8 s x 0.25 m/s ahead, within the fields' +-11 deg
+        assert float(kv["memory.nearest_ahead_m"]) == pytest.approx(0.7, abs=0.05), kv
+        assert abs(int(kv["memory.nearest_ahead_bearing_deg"])) <= 11, kv
+        assert float(kv["planner.free_ahead_m"]) < 0.7 and kv["planner.heading_deg"] != "+0", kv
         drive({0.0: math.inf, 90.0: math.inf}, 0.5, x=3.0)      # odometry jumps 3 m
         c = cmds.messages[-1]
         assert (c.linear.x, c.angular.z) == (pytest.approx(0.25), 0.0), node.output()

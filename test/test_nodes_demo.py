@@ -44,18 +44,31 @@ def test_closed_loop_demo_drives_the_robot_by_cmd_vel():
     lines = res.stdout.splitlines()
     header = next(i for i, line in enumerate(lines) if line.lstrip().startswith("t [s]"))
     assert "clear [m]" in lines[header] and "est" in lines[header] and "true" in lines[header]
+    assert "ahead [s]" in lines[header] and "near@deg" in lines[header], lines[header]
     rows = [line.split() for line in lines[header + 1:]
-            if not line.startswith(("summary", "rotation compensation"))]
+            if not line.startswith(("summary", "rotation compensation", "frontal field",
+                                    "obstacle memory"))]
     assert len(rows) >= 4, res.stdout
     states = {"cruise", "slow", "turn", "stop", "failsafe"}
     for r in rows:
-        # t, state, v, w, clearance, "est", 17 levels (the ring + ahead), "true", 17 (or '-')
-        assert len(r) == 9 and r[1] in states and r[5] == "est" and r[7] == "true", r
-        assert len(r[6]) == 17 and set(r[6]) <= set(".mWA?"), r
-        assert len(r[8]) == 17 and set(r[8]) <= set(".mWA?-"), r
+        # t, state, v, w, clearance, ahead's seconds and level, the memory's points, its
+        # nearest point ahead and the planner's room, "est", 17 levels (the ring + ahead),
+        # "true", 17 (or '-')
+        assert len(r) == 14 and r[1] in states and r[10] == "est" and r[12] == "true", r
+        assert len(r[11]) == 17 and set(r[11]) <= set(".mWA?"), r
+        assert len(r[13]) == 17 and set(r[13]) <= set(".mWA?-"), r
         assert float(r[4]) > 0.0                         # true clearance, metres
-        assert r[6][8] == "?"                             # the heading: no flow, UNKNOWN
+        assert r[11][8] == "?"                            # the heading: no flow, UNKNOWN
+        assert r[6] in ".mWA?" and (r[5] in ("inf", "n/a") or float(r[5]) > 0), r
+        if r[7] != "-":                                   # the diagnostics came in
+            assert r[8] == "none" or 0.0 < float(r[8].split("@")[0]) < 10.0, r
+            # the planner's room (capped at its horizon); none before its first command
+            assert 0.0 <= float(r[9]) <= 1.5 or (r[9] == "nan" and r[1] == "failsafe"), r
     assert any(r[1] == "cruise" and float(r[2]) > 0 for r in rows), res.stdout
+    assert max(int(r[7]) for r in rows if r[7] != "-") > 10, res.stdout  # points remembered
+    assert "(controller: planner)" in res.stdout
+    assert any(line.startswith("frontal field 'ahead': ") and "%" in line for line in lines)
+    assert any(line.startswith("obstacle memory: ") for line in lines), res.stdout
     summary = next(line for line in lines if line.startswith("summary:"))
     driven = float(summary.split()[1])
     assert driven > 0.3, summary                          # cmd_vel moved the robot

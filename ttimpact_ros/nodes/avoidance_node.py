@@ -31,6 +31,8 @@ import time
 from collections import Counter
 from typing import Any, Mapping, Sequence
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -84,6 +86,22 @@ def direction_estimates(msg: Any) -> list[DirectionEstimate]:
     of range, a negative time) raise ``ValueError``."""
     return [DirectionEstimate(float(e.azimuth_deg), float(e.time_to_impact_s), int(e.level),
                               float(e.confidence)) for e in msg.estimates]
+
+
+def nearest_ahead(x_m: np.ndarray, y_m: np.ndarray, body_radius_m: float) -> dict[str, str]:
+    """The diagnostics' ``memory.nearest_ahead_m`` and ``memory.nearest_ahead_bearing_deg``
+    (robot frame, + left): the nearest remembered point within +-90 deg of the heading, the
+    half the planner steers in, and outside the body (the planner ignores a point inside
+    it); ``inf`` and ``nan`` where there is none."""
+    ahead = (x_m >= 0.0) & (np.hypot(x_m, y_m) >= body_radius_m)
+    if not ahead.any():
+        return {"memory.nearest_ahead_m": "inf", "memory.nearest_ahead_bearing_deg": "nan"}
+    x, y = x_m[ahead], y_m[ahead]
+    r = np.hypot(x, y)
+    k = int(np.argmin(r))
+    bearing = round(math.degrees(math.atan2(y[k], x[k]))) + 0   # + 0: no "-0"
+    return {"memory.nearest_ahead_m": f"{r[k]:.2f}",
+            "memory.nearest_ahead_bearing_deg": f"{bearing:+d}"}
 
 
 class AvoidanceNode(Node):
@@ -233,11 +251,16 @@ class AvoidanceNode(Node):
                   "estimates_rejected": str(self.rejected),
                   "odometry_speed_m_s": f"{self._odom_speed:.3f}",
                   "controller": self.params["controller"]}
-        if self.memory is not None:
-            values["memory.points"] = str(len(self.memory))
+        if self.memory is not None and self.planner is not None:
+            x, y, _ = self.memory.points(time.monotonic())
+            values["memory.points"] = str(x.size)
+            values.update(nearest_ahead(x, y, self.planner.config.body_radius_m))
             values["memory.unsteady_sets"] = str(self.unsteady)
             for reason, n in sorted(self.memory.cleared.items()):
                 values[f"memory.cleared.{reason}"] = str(n)
+        if self.planner is not None:
+            values["planner.heading_deg"] = f"{round(self.planner.heading_deg) + 0:+d}"
+            values["planner.free_ahead_m"] = f"{self.planner.free_ahead_m:.2f}"
         for k in ("cruise", "slow", "turn", "stop", "failsafe"):
             values[f"commands.{k}"] = str(self.counts[k])
         st.values = [KeyValue(key=k, value=val) for k, val in values.items()]

@@ -183,6 +183,17 @@ class LocalPlanner:
     def candidates_deg(self) -> np.ndarray:
         return np.degrees(self._candidates)
 
+    @property
+    def heading_deg(self) -> float:
+        """The heading (robot frame, degrees) the last command steered towards."""
+        return math.degrees(self._last_heading)
+
+    @property
+    def free_ahead_m(self) -> float:
+        """The corridor's free distance straight ahead at the last command (NaN before one;
+        :attr:`PlannerConfig.horizon_m` where nothing blocks it)."""
+        return float(self.free_m[np.argmin(np.abs(self._candidates))])
+
     def command(self, now_s: float, x_m: np.ndarray, y_m: np.ndarray, weight: np.ndarray,
                 preferred_rad: float = 0.0) -> Command:
         """The command at ``now_s`` for the remembered points ``(x_m, y_m)`` (robot frame)

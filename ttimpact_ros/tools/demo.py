@@ -9,15 +9,21 @@ processor -- ``ttimpact_composed`` in a child process, or ``camera_node`` and
 
 ``--closed-loop`` (what ``make demo`` runs): the simulated robot is driven by ``/cmd_vel``
 as a unicycle (``camera_node`` with ``sim_motion: cmd_vel``), and ``avoidance_node`` closes
-the loop: camera -> processor (the default ring of 16 receptive fields) -> avoidance_node ->
-cmd_vel -> robot. Each line shows the controller's state and command, the robot's
-*clearance* (the true distance from the camera to the nearest surface, from the simulator's
-geometry) and the ring's levels, estimated (``est``) and true (``true``: the level of
-``L / v`` with ``L`` the simulator's range along each field's azimuth and ``v`` the robot's
-speed, the processor's thresholds), one character per field from the rear on the left
-(+180 deg) through the heading to the rear on the right: ``.`` CLEAR, ``m`` MONITOR,
-``W`` WARNING, ``A`` ALERT, ``?`` UNKNOWN, ``-`` no ground truth (robot standing).
-A summary (distance, mean speed, minimum clearance, contacts, time per state) ends the run.
+the loop: camera -> processor (the default ring of 16 receptive fields and the frontal
+looming field ``ahead``) -> avoidance_node -> cmd_vel -> robot. The controller is the
+planner on the obstacle memory (``--controller planner``, the default here; ``reactive`` is
+the node's own default, which keeps no memory). Each line shows the controller's state and
+command; the robot's *clearance* (the true distance from the camera to the nearest surface,
+from the simulator's geometry); the frontal field's seconds and level; the memory (points
+remembered, the nearest one ahead as ``range@bearing``, + left) and the planner's free room
+straight ahead (m, capped at its 1.5 m horizon), from ``avoidance_node``'s diagnostics; and
+the ring's levels, estimated (``est``) and true (``true``: the level of ``L / v`` with ``L``
+the simulator's range along each field's azimuth and ``v`` the robot's speed, the
+processor's thresholds), one character per field from the rear on the left (+180 deg)
+through the heading to the rear on the right: ``.`` CLEAR, ``m`` MONITOR, ``W`` WARNING,
+``A`` ALERT, ``?`` UNKNOWN, ``-`` no ground truth (robot standing). A summary (distance,
+mean speed, minimum clearance, contacts, time per state, the frontal field's levels, the
+memory's last state) ends the run.
 The processor removes the robot's own rotation with the yaw rate of the simulated robot's
 gyro on ``/imu/data``, and of its ``/odom`` where the gyro is stale (``rotation_source:
 auto``; ``--no-yaw-compensation`` turns it off); the summary's last line gives the odometry
@@ -39,6 +45,7 @@ from ttimpact_ros.core.presets import DEFAULT_ALGORITHM
 from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.io.topics import IMU_TOPIC
 from ttimpact_ros.processing.avoidance import level_of
+from ttimpact_ros.processing.local_planner import CONTROLLERS
 from ttimpact_ros.processing.estimation import (LEVEL_ALERT, LEVEL_CLEAR, LEVEL_MONITOR,
                                                 LEVEL_NAMES, LEVEL_UNKNOWN, LEVEL_WARNING,
                                                 CalibrationChoice)
@@ -72,6 +79,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="closed loop: do not remove the robot's own rotation (by default "
                              "the processor runs with rotation_source auto on the simulated "
                              "robot's gyro, /imu/data, and its /odom)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="planner",
+                        help="closed loop: avoidance_node's controller (default planner: it "
+                             "steers on the obstacle memory, which the live print shows)")
     parser.add_argument("--robot-radius", type=float, default=0.1,
                         help="closed loop: the simulated robot's radius (m); a clearance "
                              "below it is a contact, where the robot's bumper stops it")
@@ -131,6 +141,8 @@ class _DriveLog:
     state: str = "-"
     state_time: dict[str, int] = field(default_factory=dict)
     yaw_figures: dict[str, str] = field(default_factory=dict)
+    avoidance: dict[str, str] = field(default_factory=dict)   # avoidance_node's diagnostics
+    ahead_levels: dict[str, int] = field(default_factory=dict)  # the frontal field's lines
 
     def add_odometry(self, odom: Any, scene: Any, poses: dict[tuple[int, int], Any]) -> None:
         """The new odometry messages: distance, speed, clearance, time in the current state;
@@ -165,6 +177,7 @@ class _DriveLog:
                 kv = {k.key: k.value for k in st.values}
                 if "avoidance" in st.name:
                     self.state = kv.get("state", self.state)
+                    self.avoidance = kv
                 elif "odometry_received" in kv:
                     self.yaw_figures = kv
                 elif "sim_contacts" in kv:
@@ -173,6 +186,7 @@ class _DriveLog:
             diag.trim(10)
 
     def print_summary(self, robot_radius: float) -> None:
+        """The run's summary lines (module doc)."""
         mean_v = sum(self.speeds) / len(self.speeds) if self.speeds else math.nan
         frames = max(1, sum(self.state_time.values()))
         shares = ", ".join(f"{k} {100.0 * v / frames:.0f} %"
@@ -180,6 +194,18 @@ class _DriveLog:
         print(f"summary: {self.distance_m:.2f} m driven, mean speed {mean_v:.3f} m/s, minimum "
               f"clearance {self.min_clear:.3f} m, {self.contacts} frame(s) in contact (bumper: "
               f"clearance < {robot_radius:g} m); time per state: {shares}", flush=True)
+        lines = max(1, sum(self.ahead_levels.values()))
+        levels = ", ".join(f"{k} {100.0 * v / lines:.0f} %"
+                           for k, v in sorted(self.ahead_levels.items()))
+        print(f"frontal field '{FRONTAL_FIELD}': {levels or 'not in the estimates'} of the "
+              "printed lines", flush=True)
+        a = self.avoidance
+        if "memory.points" in a:
+            cleared = ", ".join(f"{k.split('.', 2)[2]} {v}" for k, v in sorted(a.items())
+                                if k.startswith("memory.cleared.")) or "never"
+            print(f"obstacle memory: {a['memory.points']} points at the end, the nearest ahead "
+                  f"{memory_text(a)[1]}; estimate sets not placed (speed changing) "
+                  f"{a.get('memory.unsteady_sets', '?')}; emptied: {cleared}", flush=True)
         y = self.yaw_figures
         if y:
             print(f"rotation compensation: {y.get('yaw_compensation', '?')}, odometry "
@@ -191,8 +217,27 @@ class _DriveLog:
                   f"{y.get('frames_processed', '?')}", flush=True)
 
 
-def _ring_lines(now: float, estimate: Any, pose: Any, cmd: Any, scene: Any, state: str,
-                thresholds: tuple[float, float, float]) -> tuple[str, str]:
+#: The frontal looming field of the processor's default ``receptive_fields``.
+FRONTAL_FIELD = "ahead"
+
+
+def memory_text(avoidance: dict[str, str]) -> tuple[str, str, str]:
+    """The memory's and the planner's columns from ``avoidance_node``'s diagnostics: the
+    points remembered, the nearest one ahead (``range@bearing``, m and degrees, + left;
+    ``none``) and the planner's free distance straight ahead (m); ``-`` for a controller
+    without a memory."""
+    if "memory.points" not in avoidance:
+        return "-", "-", "-"
+    near = avoidance.get("memory.nearest_ahead_m", "inf")
+    if near == "inf":
+        near = "none"
+    else:
+        near = f"{near}@{avoidance.get('memory.nearest_ahead_bearing_deg')}"
+    return avoidance["memory.points"], near, avoidance.get("planner.free_ahead_m", "-")
+
+
+def _ring_lines(now: float, estimate: Any, pose: Any, cmd: Any, scene: Any,
+                log: _DriveLog, thresholds: tuple[float, float, float]) -> tuple[str, str]:
     """The closed loop's column header and its line for one estimate and the pose of its
     frame (module doc)."""
     # lazy: the simulator, only once the loopback check passed
@@ -208,11 +253,20 @@ def _ring_lines(now: float, estimate: Any, pose: Any, cmd: Any, scene: Any, stat
     names = [ring_field_name(x.azimuth_deg) for x in ordered]
     marks = "".join("L" if n == "left" else "F" if n == "front" else
                     "R" if n == "right" else " " for n in names)
+    ahead = next((x for x in estimate.estimates if x.receptive_field == FRONTAL_FIELD), None)
+    if ahead is None:
+        ahead_s, ahead_lv = "     -", "-"
+    else:
+        ahead_s, ahead_lv = _fmt_tti(ahead.time_to_impact_s), LEVEL_CHARS.get(ahead.level, "?")
+        name = LEVEL_NAMES.get(ahead.level, "?")
+        log.ahead_levels[name] = log.ahead_levels.get(name, 0) + 1
+    points, near, room = memory_text(log.avoidance)
     header = (f"{'t [s]':>6}  {'state':<8} {'v [m/s]':>7} {'w [rad/s]':>9} "
-              f"{'clear [m]':>9}  {'est ' + marks:<{len(marks) + 4}}  "
-              f"{'true ' + marks}")
-    line = (f"{now:6.1f}  {state:<8} {cmd.linear.x:7.3f} {cmd.angular.z:9.3f} "
+              f"{'clear [m]':>9}  {'ahead [s]':>11}  {'mem':>4} {'near@deg':>9} "
+              f"{'room [m]':>8}  {'est ' + marks:<{len(marks) + 4}}  {'true ' + marks}")
+    line = (f"{now:6.1f}  {log.state:<8} {cmd.linear.x:7.3f} {cmd.angular.z:9.3f} "
             f"{clearance_mm(scene, pos.x * 1000.0, pos.y * 1000.0) / 1000.0:9.3f}  "
+            f"{ahead_s:>9} {ahead_lv}  {points:>4} {near:>9} {room:>8}  "
             f"est {ring_text([x.level for x in ordered])}  "
             f"true {ring_text(truth)}")
     return header, line
@@ -245,10 +299,14 @@ def _avoidance_loop_nodes(args: argparse.Namespace, odom_topic: str
                  NodeProcess("camera", camera)]
     else:
         procs = [NodeProcess("composed", {**pvalues, **camera}, params_file=pfile)]
-    procs.append(NodeProcess("avoidance", {"odom_topic": odom_topic}))
+    # diagnostics twice per printed line: the memory's columns stay current
+    procs.append(NodeProcess("avoidance", {
+        "odom_topic": odom_topic, "controller": args.controller,
+        "diagnostics_period_s": max(0.1, min(1.0, 0.5 / args.print_hz))}))
     print(f"ttimpact demo --closed-loop: simulated robot among textured posts at {args.rate:g} "
           f"fps -> processor (algorithm #{args.algorithm}, {len(fields)} receptive fields) -> "
-          "avoidance_node -> cmd_vel -> robot; Ctrl-C to stop", flush=True)
+          f"avoidance_node (controller: {args.controller}) -> cmd_vel -> robot; Ctrl-C to "
+          "stop", flush=True)
     print(f"calibration: {calibration.describe()}", flush=True)
     source = f"on (yaw rate of the gyro on {IMU_TOPIC}, else of {odom_topic})"
     print(f"rotation compensation: {source if yaw_comp else 'off'}", flush=True)
@@ -309,7 +367,7 @@ def run_avoidance_loop(args: argparse.Namespace) -> int:
             if o is None:
                 continue          # the pose of that frame is not in yet: next time
             c = cmds.messages[-1] if cmds.messages else Twist()
-            header, line = _ring_lines(now, e, o, c, scene, log.state, thresholds)
+            header, line = _ring_lines(now, e, o, c, scene, log, thresholds)
             if not header_done:
                 print(header)
                 header_done = True

@@ -70,6 +70,18 @@ def test_a_wall_ahead_turns_towards_the_open_side_and_slows() -> None:
     assert planner().command(0.0, x, y, w).angular_rad_s < 0.0
 
 
+def test_the_last_choice_is_readable_for_diagnostics() -> None:
+    p = planner()
+    assert math.isnan(p.free_ahead_m) and p.heading_deg == 0.0       # no command yet
+    x, y, w = wall(0.8, -1.0, 0.3)              # open on the left
+    p.command(0.0, x, y, w)
+    # the corridor (0.25 m half-width) meets the wall 0.8 - 0.25 m ahead
+    assert p.free_ahead_m == pytest.approx(0.55, abs=0.02)
+    assert p.heading_deg > 0.0 and p.heading_deg % 5.0 == pytest.approx(0.0, abs=1e-9)
+    p.command(0.0, np.zeros(0), np.zeros(0), np.zeros(0))
+    assert p.free_ahead_m == 1.5 and p.heading_deg == 0.0            # the horizon, ahead
+
+
 def test_a_wall_close_ahead_stops_and_turns_in_place() -> None:
     x, y, w = wall(0.35, -1.5, 1.5)             # 0.10 m of room: below stop_distance_m
     cmd = planner().command(0.0, x, y, w)

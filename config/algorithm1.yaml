@@ -32,7 +32,7 @@ processor_node:
     readout: "energy"
     # readout 'interpolation': frames between the two images compared; [1, 100] frame
     interp_gap_frames: 5
-    # readout 'interpolation': time constant of the low-pass of each field's least-squares sums (0 = off); [0, 5] s
+    # readout 'interpolation': time constant of the low-pass of the least-squares products, per pixel of the (world-fixed, when derotating) image (0 = off); [0, 5] s
     interp_tau_s: 0.2
     # readout 'interpolation': standard deviation of the Gaussian blur before the gradients (0 = none); [0, 5] px
     interp_blur_px: 1.0

@@ -117,6 +117,30 @@ def test_a_still_noisy_texture_reads_no_motion() -> None:
     assert np.mean(raw > 0.1) > 0.05, np.mean(raw > 0.1)
 
 
+def test_a_turning_field_reads_what_is_in_its_window_now() -> None:
+    """The low-pass runs per pixel of the world-fixed image: after a turn the field reports
+    the surfaces now in its window at once, not a decaying mix of what swept through it."""
+    still, moving = _texture(seed=1), _texture(seed=2)
+    band = np.zeros(180, bool)
+    band[60:120] = True                           # an approaching surface; the rest static
+    u = 0.2
+    world = [np.where(band, shift_columns(moving, k * u), still) for k in range(160)]
+    shift = {"cols": 0.0}
+    flow = GradientFlow(parse_receptive_fields(RING[:1]), MATCHED)   # left: columns 87-92
+    rates = []
+    for k, frame in enumerate(world):
+        # the camera turns by 80 deg between frames 59 and 60, and back between 99 and 100
+        shift["cols"] = 40.0 if 60 <= k < 100 else 0.0
+        rates.append(flow.step(frame, 1 / FPS,
+                               to_camera=lambda m: shift_columns(m, -shift["cols"]))[0][0])
+    rates = np.array(rates)
+    expect = u * (2 * math.pi / 180) * FPS        # the band at 90 deg: omega / sin 90
+    assert rates[40:60].mean() / expect == pytest.approx(1.0, abs=0.05)
+    assert np.all(rates[60:100] == 0.0), rates[60:70]     # a static wall: nothing approaching
+    # turned back: the band's own recent past, with no second warm-up
+    assert rates[100] / expect == pytest.approx(1.0, abs=0.1), rates[100:105] / expect
+
+
 def test_a_looming_field_is_not_read() -> None:
     tex = _texture()
     frames = [shift_columns(tex, 0.1 * k) for k in range(20)]

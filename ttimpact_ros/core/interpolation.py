@@ -31,8 +31,11 @@ odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
   atan(k_e u / 2) / k_e``, with ``k_e^2 = sum(I_xx^2) / sum(I_x^2)`` the window's mean squared
   frequency (exact for a grating, second-order right for any spectrum), and ``omega`` is
   read from ``d``;
-* the window sums are low-passed with ``tau_s`` (a weighted least squares over the recent
-  past) before the ratio;
+* the per-pixel products are low-passed with ``tau_s`` (a weighted least squares over the
+  recent past) before the window sums and the ratio, on the pipeline's image: world-fixed
+  when it derotates, so a turning camera's field averages the recent past of the surfaces
+  now in its window, not a mix of those that swept through it (a post the turn carried out
+  of the window stops counting at once);
 * no motion reads as no motion: the estimate counts only while its t statistic
   ``|u| / se(u)`` (``se^2`` = the residual variance of the constraint over ``sum(I_x^2)``)
   is at least ``min_t``; below it the field reports rate 0 (+inf, nothing approaching). A
@@ -49,7 +52,8 @@ processor keeps the energy readout and its calibration for them.
 
 Rotation: the pipeline's frames are world-fixed when it gets the camera's yaw
 (:mod:`.derotation`), so the photoreceptor image this readout compares holds translation
-only; the per-pixel products are read back at the camera's azimuths, like the LPTC map.
+only; the low-passed per-pixel products are read back at the camera's azimuths, like the
+LPTC map.
 
 The rate a field reports (``1 / s``) is ``omega / |sin theta|``: the inverse of its time to
 impact; :func:`rate_to_tti` maps it to seconds.
@@ -181,7 +185,7 @@ def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
 class GradientFlow:
     """Streaming readout: one photoreceptor image in, each field's rate (1/s) and t statistic
     out (module docstring). State: the last ``gap_frames`` blurred images with their times
-    and each field's low-passed window means; :meth:`reset` forgets them (the next
+    and the low-passed per-pixel products; :meth:`reset` forgets them (the next
     ``gap_frames`` frames report NaN).
 
     Parameters
@@ -201,7 +205,8 @@ class GradientFlow:
         self._means = FieldMeans(read)
         self._sin = np.array([abs(math.sin(math.radians(float(rf.azimuth_deg)))) for rf in read])
         self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
-        self._avg: np.ndarray | None = None          # (fields read, 3 or 4) low-passed means
+        self._avg: np.ndarray | None = None          # (3 or 4, rows, cols) low-passed products
+        self._prod: np.ndarray | None = None         # this frame's products (reused buffer)
         self._shape: tuple[int, int] | None = None
         self._npx = np.zeros(len(read))
         self._sign = np.zeros(0, np.float32)
@@ -256,25 +261,36 @@ class GradientFlow:
         mean = 0.5 * (img + old)
         ix, ixx = _columns(mean, deriv1, deriv2) if st.displacement_correction else \
             (_columns(mean, deriv1)[0], None)
-        maps = [ix * it, ix * ix, it * it]
+        shape = (3 if ixx is None else 4, n_rows, n_cols)
+        if self._prod is None or self._prod.shape != shape:
+            self._prod = np.empty(shape, np.float32)
+        prod = self._prod
+        np.multiply(ix, it, out=prod[0])
+        np.multiply(ix, ix, out=prod[1])
+        np.multiply(it, it, out=prod[2])
         if ixx is not None:
-            maps.append(ixx * ixx)
-        if to_camera is not None:
-            maps = [to_camera(m) for m in maps]
-        maps[0] = maps[0] * self._sign               # along translation, at camera azimuths
-        means = self._means(np.stack(maps))          # (fields read, 3 or 4)
-        if self._avg is None or st.tau_s <= 0:
-            self._avg = means
+            np.multiply(ixx, ixx, out=prod[3])
+        # the low-pass runs per pixel on the pipeline's (world-fixed, when it derotates)
+        # image, before the fields are read: a turning camera's field then averages over the
+        # recent past of what is in its window now, not of what swept through it
+        if self._avg is None or self._avg.shape != shape or st.tau_s <= 0:
+            self._avg = prod.copy()
         else:
-            a = 1.0 - math.exp(-float(dt) / st.tau_s)
-            self._avg += a * (means - self._avg)
-        mxt, mxx, mtt = self._avg.T[:3]
+            prod -= self._avg
+            prod *= np.float32(1.0 - math.exp(-float(dt) / st.tau_s))
+            self._avg += prod
+        lp = list(self._avg)
+        if to_camera is not None:
+            lp = [to_camera(m) for m in lp]
+        lp[0] = lp[0] * self._sign                   # along translation, at camera azimuths
+        avg = self._means(np.stack(lp))              # (fields read, 3 or 4)
+        mxt, mxx, mtt = avg.T[:3]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = -mxt / mxx                                     # columns per gap
             res = np.maximum(mtt - mxt * mxt / mxx, 1e-30 / self._npx)   # per pixel
             ts = np.abs(u) / np.sqrt(res / (mxx * self._npx))
             if st.displacement_correction:
-                u = displacement_from_gradient_ratio(u, self._avg[:, 3] / mxx)
+                u = displacement_from_gradient_ratio(u, avg[:, 3] / mxx)
             omega = u * (2.0 * math.pi / n_cols) / span        # rad/s towards the tail
             r = np.where(self._sin > 1e-6, omega / self._sin, np.nan)
         bad = ~np.isfinite(r)

@@ -166,8 +166,8 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _i("interp_gap_frames", 5, 1, 100, "frame",
        "readout 'interpolation': frames between the two images compared"),
     _f("interp_tau_s", 0.2, 0.0, 5.0, "s",
-       "readout 'interpolation': time constant of the low-pass of each field's "
-       "least-squares sums (0 = off)"),
+       "readout 'interpolation': time constant of the low-pass of the least-squares "
+       "products, per pixel of the (world-fixed, when derotating) image (0 = off)"),
     _f("interp_blur_px", 1.0, 0.0, 5.0, "px",
        "readout 'interpolation': standard deviation of the Gaussian blur before the "
        "gradients (0 = none)"),

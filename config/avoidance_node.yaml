@@ -67,5 +67,9 @@ avoidance_node:
     require_odometry: false
     # odometry received longer ago than this is stale; [0.001, 60] s
     max_odom_age_s: 0.5
+    # commanded forward (>= 0.05 m/s) while the odometry's speed stays under 0.02 m/s this long -> blocked: turn in place for stall_turn_s instead of pushing on (a stopped camera sees nothing approaching); needs odom_topic; 0 = off; [0, 60] s
+    stall_timeout_s: 1.0
+    # how long a blocked robot turns in place (at alert_turn_rate_rad_s) before driving on; [0, 60] s
+    stall_turn_s: 1.5
     # period of /diagnostics (also published at once on every state change); [0.1, 60] s (read-only)
     diagnostics_period_s: 1.0

@@ -325,3 +325,44 @@ def test_avoidance_node_planner_needs_odometry():
     with NodeProcess("avoidance", {"controller": "planner"}) as node:
         assert node.wait(30) not in (None, 0), node.output()
         assert "controller: planner needs an odom_topic" in node.output()
+
+
+@pytest.mark.slow
+def test_avoidance_node_turns_in_place_when_blocked_and_drives_on_once_free(probe):
+    """Estimates all clear (a stopped camera sees nothing approaching) while the odometry
+    says the commanded robot stands: after stall_timeout_s a turn in place, counted; moving
+    again after stall_turn_s, it cruises."""
+    ns = "/test_stall"
+    cmds = probe.subscribe(Twist, f"{ns}/cmd_vel", qos.reliable_qos(200))
+    diag = probe.subscribe(DiagnosticArray, "/diagnostics", qos.reliable_qos(100))
+    est_pub = probe.publisher(TimeToImpactArray, f"{ns}/tti/estimate", qos.reliable_qos(10))
+    odom_pub = probe.publisher(Odometry, f"{ns}/odom", qos.sensor_qos(10))
+    params = {"odom_topic": "odom", "rate_hz": 20.0, "stall_timeout_s": 0.8,
+              "stall_turn_s": 1.0}
+    with NodeProcess("avoidance", params, extra_ros_args=["-r", f"__ns:={ns}"]) as node:
+        assert probe.wait_for_subscribers(est_pub, timeout=20), node.output()
+        assert probe.wait_for_subscribers(odom_pub, timeout=20), node.output()
+        assert probe.wait_matched(cmds), node.output()
+
+        def drive(speed: float, seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                odom_pub.publish(odometry(time.time(), speed))
+                est_pub.publish(estimates(time.time(), {90.0: math.inf, -90.0: math.inf}))
+                time.sleep(0.05)
+
+        drive(0.25, 0.5)                                  # moving as commanded: cruise
+        c = cmds.messages[-1]
+        assert (c.linear.x, c.angular.z) == (pytest.approx(0.25), 0.0), node.output()
+        drive(0.0, 0.3)                                   # stuck, not yet stall_timeout_s
+        assert cmds.messages[-1].linear.x == pytest.approx(0.25)
+        drive(0.0, 0.8)                                   # stuck for longer: blocked
+        c = cmds.messages[-1]
+        assert c.linear.x == 0.0 and abs(c.angular.z) == pytest.approx(1.0), node.output()
+        assert diag.wait_for(lambda ms: (_state(diag, f"{ns[1:]}/avoidance_node") or {})
+                             .get("stalls") == "1", 5), node.output()
+        assert "blocked: commanded forward" in node.output()
+        drive(0.25, 1.2)                                  # free again: the turn ends, cruise
+        c = cmds.messages[-1]
+        assert (c.linear.x, c.angular.z) == (pytest.approx(0.25), 0.0), node.output()
+        assert node.alive()

@@ -72,6 +72,8 @@ def test_closed_loop_demo_drives_the_robot_by_cmd_vel():
     summary = next(line for line in lines if line.startswith("summary:"))
     driven = float(summary.split()[1])
     assert driven > 0.3, summary                          # cmd_vel moved the robot
+    words = summary.split()
+    assert words[words.index("blocked") + 1].isdigit(), summary   # the stall watch's count
     # the robot's own rotation removed with its gyro, else its odometry (docs/ros.md)
     assert "rotation compensation: on (yaw rate of the gyro on /imu/data, else of /odom)" \
         in res.stdout

@@ -8,7 +8,8 @@ import math
 import pytest
 
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
-                                               DirectionEstimate, level_of, wrap_deg)
+                                               DirectionEstimate, StallWatch, level_of,
+                                               wrap_deg)
 from ttimpact_ros.processing.estimation import (LEVEL_ALERT, LEVEL_CLEAR, LEVEL_MONITOR,
                                                 LEVEL_UNKNOWN, LEVEL_WARNING, Estimator)
 
@@ -255,3 +256,37 @@ def test_node_parameter_files_and_examples_are_in_sync() -> None:
     assert src["inf_is_valid"] is True and src["clearing"] is True and src["marking"] is True
     assert src["obstacle_max_range"] < range_max - 1e-4 <= src["raytrace_max_range"]
     assert src["max_obstacle_height"] > 0.35      # the scan lies at the camera's height
+
+
+def test_stall_watch_blocks_a_robot_that_does_not_move_when_commanded() -> None:
+    w = StallWatch(timeout_s=1.0, turn_s=1.5)
+    t = 0.0
+    while t < 0.95:                                  # pushing, not yet a second
+        w.update(t, 0.25, 0.0)
+        t += 0.05
+    assert not w.blocked(t) and w.stalls == 0
+    w.update(1.0, 0.25, 0.0)
+    assert w.blocked(1.0) and w.stalls == 1
+    assert w.blocked(2.45) and not w.blocked(2.5)    # turns for turn_s, then drives again
+    w.update(2.6, 0.25, 0.0)                         # still stuck: a second stall a second on
+    w.update(3.55, 0.25, 0.0)
+    assert not w.blocked(3.55)
+    w.update(3.6, 0.25, 0.01)
+    assert w.blocked(3.6) and w.stalls == 2
+
+
+def test_stall_watch_ignores_moving_stopping_and_unknown_odometry() -> None:
+    w = StallWatch(timeout_s=1.0)
+    for k in range(60):                              # moving as commanded
+        w.update(k * 0.05, 0.25, 0.24)
+    for k in range(60, 120):                         # told to stop, and stopped
+        w.update(k * 0.05, 0.0, 0.0)
+    for k in range(120, 180):                        # odometry unknown: nothing judged
+        w.update(k * 0.05, 0.25, math.nan)
+    assert w.stalls == 0 and not w.blocked(9.0)
+    off = StallWatch(timeout_s=0.0)
+    for k in range(100):
+        off.update(k * 0.05, 0.25, 0.0)
+    assert off.stalls == 0
+    with pytest.raises(ValueError, match="StallWatch.timeout_s must be finite and >= 0"):
+        StallWatch(timeout_s=-1.0)

@@ -18,7 +18,10 @@ for ``stale_timeout_s`` or none ever, so a base without its own command timeout 
 steady clock, not by the image stamps (a bag replayed with old stamps, or ``use_sim_time``,
 must not read as stale or fresh by accident). Optional odometry (``odom_topic``): its speed
 goes to the diagnostics; with ``require_odometry`` odometry older than ``max_odom_age_s``
-also stops the robot.
+also stops the robot. With odometry, a robot commanded forward that does not move for
+``stall_timeout_s`` (a bumper, a wall it never saw: a stopped camera sees nothing
+approaching) turns in place for ``stall_turn_s`` instead of pushing on (state ``stop``,
+reason ``blocked``; counted as ``stalls``).
 
 State: ``/diagnostics`` (``<node>: avoidance``: state, reason, command, counts) every
 ``diagnostics_period_s`` and at once on every change of state.
@@ -42,7 +45,7 @@ from ttimpact_msgs.msg import TimeToImpactArray
 
 from ttimpact_ros.io.topics import CMD_VEL_TOPIC
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
-                                               DirectionEstimate)
+                                               DirectionEstimate, StallWatch)
 from ttimpact_ros.processing.local_planner import LocalPlanner, PlannerConfig
 from ttimpact_ros.processing.obstacle_memory import MemoryConfig, ObstacleMemory, SpeedLag
 
@@ -145,6 +148,10 @@ class AvoidanceNode(Node):
                                                       qos.sensor_qos(20))
         elif v["require_odometry"]:
             raise ValueError("require_odometry needs an odom_topic")
+        # without odometry nothing tells a blocked robot from a free one
+        self.stall = StallWatch(float(v["stall_timeout_s"]), float(v["stall_turn_s"])) \
+            if v["odom_topic"] else None
+        self._turn_sign = 1.0     # the last turn's direction: a blocked robot turns that way
         # steady clock: the fail safe must run whatever /clock does
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / v["rate_hz"], self._tick, clock=steady)
@@ -204,6 +211,9 @@ class AvoidanceNode(Node):
             if self.planner is not None and self.memory is not None:
                 self.planner.reconfigure(planner_config(self.params.values))
                 self.memory.config = memory_config(self.params.values)
+            if self.stall is not None:
+                self.stall.timeout_s = float(self.params["stall_timeout_s"])
+                self.stall.turn_s = float(self.params["stall_turn_s"])
         now = time.monotonic()
         if self.planner is not None and self.memory is not None:
             cmd = self.planner.command(now, *self.memory.points(now))
@@ -213,6 +223,10 @@ class AvoidanceNode(Node):
             age = math.inf if self._odom_t is None else now - self._odom_t
             if age > self.params["max_odom_age_s"]:
                 cmd = Command(0.0, 0.0, "failsafe", f"odometry stale ({age:.2f} s)")
+        if self.stall is not None and cmd.state != "failsafe":
+            cmd = self._unless_blocked(now, cmd)
+        if cmd.angular_rad_s != 0.0:
+            self._turn_sign = math.copysign(1.0, cmd.angular_rad_s)
         self._pub.publish(self.command_msg(cmd.linear_m_s, cmd.angular_rad_s))
         self.counts[cmd.state] += 1
         changed = cmd.state != self.last_command.state
@@ -223,6 +237,18 @@ class AvoidanceNode(Node):
             else:
                 self.get_logger().info(f"{cmd.state}: {cmd.reason}")
             self._publish_diagnostics()
+
+    def _unless_blocked(self, now: float, cmd: Command) -> Command:
+        """``cmd``, or an in-place turn while the stall watch says the robot is blocked."""
+        assert self.stall is not None
+        fresh = self._odom_t is not None and now - self._odom_t <= self.params["max_odom_age_s"]
+        measured = abs(self._odom_speed) if fresh else math.nan
+        self.stall.update(now, cmd.linear_m_s, measured)
+        if not self.stall.blocked(now):
+            return cmd
+        return Command(0.0, self._turn_sign * float(self.params["alert_turn_rate_rad_s"]),
+                       "stop", f"blocked: commanded forward, odometry {measured:.3f} m/s for "
+                       f"{self.stall.timeout_s:g} s; turning in place")
 
     def command_msg(self, linear_m_s: float, angular_rad_s: float) -> Twist | TwistStamped:
         """The command as the configured type: ``Twist``, or ``TwistStamped`` stamped now (the
@@ -251,6 +277,8 @@ class AvoidanceNode(Node):
                   "estimates_rejected": str(self.rejected),
                   "odometry_speed_m_s": f"{self._odom_speed:.3f}",
                   "controller": self.params["controller"]}
+        if self.stall is not None:
+            values["stalls"] = str(self.stall.stalls)
         if self.memory is not None and self.planner is not None:
             x, y, _ = self.memory.points(time.monotonic())
             values["memory.points"] = str(x.size)

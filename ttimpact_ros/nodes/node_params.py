@@ -279,6 +279,12 @@ AVOIDANCE_PARAMS: tuple[NodeParam, ...] = (
        "fail safe also when odometry is older than max_odom_age_s (needs odom_topic)"),
     _f("max_odom_age_s", 0.5, 0.001, 60.0, "s",
        "odometry received longer ago than this is stale"),
+    _f("stall_timeout_s", 1.0, 0.0, 60.0, "s",
+       "commanded forward (>= 0.05 m/s) while the odometry's speed stays under 0.02 m/s this "
+       "long -> blocked: turn in place for stall_turn_s instead of pushing on (a stopped "
+       "camera sees nothing approaching); needs odom_topic; 0 = off"),
+    _f("stall_turn_s", 1.5, 0.0, 60.0, "s",
+       "how long a blocked robot turns in place (at alert_turn_rate_rad_s) before driving on"),
     _f("diagnostics_period_s", 1.0, 0.1, 60.0, "s",
        "period of /diagnostics (also published at once on every state change)",
        read_only=True),

@@ -29,6 +29,10 @@ report UNKNOWN anyway: no translational flow there). On a tie -- or when the sid
 differ by no more than ``turn_hysteresis_s`` -- the previous turn direction is kept (no
 dithering between two walls of a corridor); the first turn without a preference goes left.
 
+A robot that stops against something it did not see measures no image motion, so its
+estimates read "nothing approaching": :class:`StallWatch` (odometry against the commands)
+tells the caller to turn in place instead of pushing on.
+
 The level thresholds are the processor's (``level_alert_s`` <= ``level_warning_s`` <=
 ``level_monitor_s``); a consumer with seconds only gets levels from
 :meth:`ttimpact_ros.processing.estimation.Estimator.level` (or :func:`level_of` here).
@@ -257,3 +261,56 @@ class AvoidanceController:
                            f"clear: {levels.count(LEVEL_CLEAR)} of {n} fields known")
         return Command(c.cruise_speed_m_s * c.unknown_speed_factor, 0.0, "cruise",
                        f"no known level in {n} considered fields")
+
+
+class StallWatch:
+    """Notices a robot that does not move although commanded to: a stopped camera sees no
+    image motion, so every field reads "nothing approaching" (``+inf``) and a controller
+    on the estimates alone would go on pushing into what stopped it (a bumper, a wall it
+    never saw, a wheel stuck).
+
+    :meth:`update` takes each command's forward speed and the odometry's measured one; once
+    the commanded speed has been at least ``min_command_m_s`` while the measured one stayed
+    below ``min_speed_m_s`` for ``timeout_s``, the robot is *blocked*: :meth:`blocked`
+    is true for ``turn_s`` (the caller turns in place, away from it if it can tell), after
+    which the watch starts again. ``timeout_s = 0`` switches it off."""
+
+    def __init__(self, timeout_s: float = 1.0, turn_s: float = 1.5,
+                 min_command_m_s: float = 0.05, min_speed_m_s: float = 0.02) -> None:
+        for name, v in (("timeout_s", timeout_s), ("turn_s", turn_s),
+                        ("min_command_m_s", min_command_m_s), ("min_speed_m_s", min_speed_m_s)):
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"StallWatch.{name} must be finite and >= 0, got {v!r}")
+        self.timeout_s, self.turn_s = float(timeout_s), float(turn_s)
+        self.min_command_m_s, self.min_speed_m_s = float(min_command_m_s), float(min_speed_m_s)
+        self.stalls = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the pushing and any turn in progress (the count is kept)."""
+        self._since: float | None = None     # pushing without moving since this time
+        self._until: float | None = None     # blocked (turning) until this time
+
+    def update(self, now_s: float, commanded_m_s: float, measured_m_s: float) -> None:
+        """One command (its forward speed) and the latest odometry speed at ``now_s``; a
+        non-finite speed or time restarts the watch (nothing can be judged)."""
+        now, cmd, meas = float(now_s), float(commanded_m_s), float(measured_m_s)
+        if self.timeout_s == 0.0 or not all(map(math.isfinite, (now, cmd, meas))):
+            self.reset()
+            return
+        if self._until is not None:
+            if now < self._until:
+                return
+            self._until = None
+        if cmd >= self.min_command_m_s and abs(meas) < self.min_speed_m_s:
+            if self._since is None:
+                self._since = now
+            elif now - self._since >= self.timeout_s:
+                self._until, self._since = now + self.turn_s, None
+                self.stalls += 1
+        else:
+            self._since = None
+
+    def blocked(self, now_s: float) -> bool:
+        """Whether the robot counts as blocked at ``now_s`` (turn in place instead)."""
+        return self._until is not None and float(now_s) < self._until

@@ -22,8 +22,8 @@ the simulator's range along each field's azimuth and ``v`` the robot's speed, th
 processor's thresholds), one character per field from the rear on the left (+180 deg)
 through the heading to the rear on the right: ``.`` CLEAR, ``m`` MONITOR, ``W`` WARNING,
 ``A`` ALERT, ``?`` UNKNOWN, ``-`` no ground truth (robot standing). A summary (distance,
-mean speed, minimum clearance, contacts, time per state, the frontal field's levels, the
-memory's last state) ends the run.
+mean speed, minimum clearance, contacts, time per state, the times ``avoidance_node`` found
+the robot blocked, the frontal field's levels, the memory's last state) ends the run.
 The processor removes the robot's own rotation with the yaw rate of the simulated robot's
 gyro on ``/imu/data``, and of its ``/odom`` where the gyro is stale (``rotation_source:
 auto``; ``--no-yaw-compensation`` turns it off); the summary's last line gives the odometry
@@ -193,7 +193,9 @@ class _DriveLog:
                            for k, v in sorted(self.state_time.items()))
         print(f"summary: {self.distance_m:.2f} m driven, mean speed {mean_v:.3f} m/s, minimum "
               f"clearance {self.min_clear:.3f} m, {self.contacts} frame(s) in contact (bumper: "
-              f"clearance < {robot_radius:g} m); time per state: {shares}", flush=True)
+              f"clearance < {robot_radius:g} m); time per state: {shares}; blocked "
+              f"{self.avoidance.get('stalls', '?')} time(s) (commanded forward, the odometry "
+              "still: turned in place)", flush=True)
         lines = max(1, sum(self.ahead_levels.values()))
         levels = ", ".join(f"{k} {100.0 * v / lines:.0f} %"
                            for k, v in sorted(self.ahead_levels.items()))

@@ -96,13 +96,12 @@ def nearest_ahead(x_m: np.ndarray, y_m: np.ndarray, body_radius_m: float) -> dic
     (robot frame, + left): the nearest remembered point within +-90 deg of the heading, the
     half the planner steers in, and outside the body (the planner ignores a point inside
     it); ``inf`` and ``nan`` where there is none."""
-    ahead = (x_m >= 0.0) & (np.hypot(x_m, y_m) >= body_radius_m)
-    if not ahead.any():
+    r = np.hypot(x_m, y_m)
+    ahead = np.flatnonzero((x_m >= 0.0) & (r >= body_radius_m))
+    if ahead.size == 0:
         return {"memory.nearest_ahead_m": "inf", "memory.nearest_ahead_bearing_deg": "nan"}
-    x, y = x_m[ahead], y_m[ahead]
-    r = np.hypot(x, y)
-    k = int(np.argmin(r))
-    bearing = round(math.degrees(math.atan2(y[k], x[k]))) + 0   # + 0: no "-0"
+    k = ahead[np.argmin(r[ahead])]
+    bearing = round(math.degrees(math.atan2(y_m[k], x_m[k]))) + 0   # + 0: no "-0"
     return {"memory.nearest_ahead_m": f"{r[k]:.2f}",
             "memory.nearest_ahead_bearing_deg": f"{bearing:+d}"}
 
@@ -219,12 +218,12 @@ class AvoidanceNode(Node):
             cmd = self.planner.command(now, *self.memory.points(now))
         else:
             cmd = self.controller.command(now)
-        if self.params["require_odometry"] and cmd.state != "failsafe":
-            age = math.inf if self._odom_t is None else now - self._odom_t
-            if age > self.params["max_odom_age_s"]:
-                cmd = Command(0.0, 0.0, "failsafe", f"odometry stale ({age:.2f} s)")
+        odom_age = math.inf if self._odom_t is None else now - self._odom_t
+        if self.params["require_odometry"] and cmd.state != "failsafe" and \
+                odom_age > self.params["max_odom_age_s"]:
+            cmd = Command(0.0, 0.0, "failsafe", f"odometry stale ({odom_age:.2f} s)")
         if self.stall is not None and cmd.state != "failsafe":
-            cmd = self._unless_blocked(now, cmd)
+            cmd = self._unless_blocked(now, cmd, odom_age)
         if cmd.angular_rad_s != 0.0:
             self._turn_sign = math.copysign(1.0, cmd.angular_rad_s)
         self._pub.publish(self.command_msg(cmd.linear_m_s, cmd.angular_rad_s))
@@ -238,11 +237,12 @@ class AvoidanceNode(Node):
                 self.get_logger().info(f"{cmd.state}: {cmd.reason}")
             self._publish_diagnostics()
 
-    def _unless_blocked(self, now: float, cmd: Command) -> Command:
-        """``cmd``, or an in-place turn while the stall watch says the robot is blocked."""
+    def _unless_blocked(self, now: float, cmd: Command, odom_age: float) -> Command:
+        """``cmd``, or an in-place turn while the stall watch says the robot is blocked
+        (stale odometry, ``odom_age`` s old, judges nothing)."""
         assert self.stall is not None
-        fresh = self._odom_t is not None and now - self._odom_t <= self.params["max_odom_age_s"]
-        measured = abs(self._odom_speed) if fresh else math.nan
+        measured = abs(self._odom_speed) if odom_age <= self.params["max_odom_age_s"] \
+            else math.nan
         self.stall.update(now, cmd.linear_m_s, measured)
         if not self.stall.blocked(now):
             return cmd
@@ -279,14 +279,13 @@ class AvoidanceNode(Node):
                   "controller": self.params["controller"]}
         if self.stall is not None:
             values["stalls"] = str(self.stall.stalls)
-        if self.memory is not None and self.planner is not None:
+        if self.memory is not None and self.planner is not None:   # controller: planner
             x, y, _ = self.memory.points(time.monotonic())
             values["memory.points"] = str(x.size)
             values.update(nearest_ahead(x, y, self.planner.config.body_radius_m))
             values["memory.unsteady_sets"] = str(self.unsteady)
             for reason, n in sorted(self.memory.cleared.items()):
                 values[f"memory.cleared.{reason}"] = str(n)
-        if self.planner is not None:
             values["planner.heading_deg"] = f"{round(self.planner.heading_deg) + 0:+d}"
             values["planner.free_ahead_m"] = f"{self.planner.free_ahead_m:.2f}"
         for k in ("cruise", "slow", "turn", "stop", "failsafe"):

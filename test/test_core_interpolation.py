@@ -117,6 +117,37 @@ def test_a_still_noisy_texture_reads_no_motion() -> None:
     assert np.mean(raw > 0.1) > 0.05, np.mean(raw > 0.1)
 
 
+def test_sub_windows_read_the_nearest_surface_of_a_mixed_window() -> None:
+    """A window whose columns see a near surface (fast) and the background behind it
+    (slow): the whole window reads less than either would alone -- the boundary's gradient
+    does not move -- and a part clear of the boundary reads the near surface; a still, noisy
+    camera still reads nothing with the parts."""
+    near, far = _texture(seed=3), _texture(seed=4)
+    near_cols = np.arange(180) < 90                 # the left field covers columns 87-92
+    fast, slow = 0.2, 0.05
+    frames = [np.where(near_cols, shift_columns(near, k * fast), shift_columns(far, k * slow))
+              for k in range(120)]
+    per_col = (2 * math.pi / 180) * FPS             # rad/s per column a frame, at 90 deg
+
+    def speed(parts: int) -> float:
+        settings = dataclasses.replace(MATCHED, subwindows=parts)
+        return float(_run(frames, RING[:1], settings=settings)[-10:, 0].mean() / per_col)
+
+    whole, halves, thirds = speed(1), speed(2), speed(3)
+    assert whole < 0.5 * fast, whole
+    # halves of 3 columns: the blur and the 5-tap derivative carry the boundary into both
+    assert whole * 1.3 < halves < fast, (whole, halves)
+    # thirds of 2 columns: columns 87-88 are clear of it
+    assert thirds == pytest.approx(fast, rel=0.1), thirds
+    tex = _texture(contrast=0.02)
+    rng = np.random.default_rng(1)
+    noise = [tex + rng.normal(0, 0.01, tex.shape).astype(np.float32) for _ in range(400)]
+    rate = _run(noise, RING, settings=dataclasses.replace(MATCHED, subwindows=2))[100:]
+    assert np.all(np.mean(rate == 0.0, axis=0) >= 0.97), np.mean(rate == 0.0, axis=0)
+    with pytest.raises(ValueError, match="subwindows"):
+        InterpolationSettings(subwindows=0)
+
+
 def test_a_turning_field_reads_what_is_in_its_window_now() -> None:
     """The low-pass runs per pixel of the world-fixed image: after a turn the field reports
     the surfaces now in its window at once, not a decaying mix of what swept through it."""
@@ -270,3 +301,21 @@ def test_the_matched_derivative_is_k_times_its_prefilter() -> None:
     # the central difference's response is sin(k), not k: 16 % short at 1 rad/px
     c = DERIVATIVES["central"][1]
     assert float(np.sum(c * np.sin(1.0 * np.arange(-1, 2)))) == pytest.approx(math.sin(1.0))
+
+
+@pytest.mark.parametrize("settings", [InterpolationSettings(), MATCHED,
+                                      dataclasses.replace(MATCHED, subwindows=2, tau_s=0.0)])
+def test_the_fused_products_are_the_numpy_ones(settings: InterpolationSettings,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """The numba pass of the per-pixel products and the low-pass (when numba is installed)
+    gives the numpy path's rates to float32 rounding."""
+    from ttimpact_ros.core import _kernels
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed: the numpy path is the only one")
+    tex = _texture(seed=5)
+    frames = [shift_columns(tex, 0.15 * k) + 0.002 * np.sin(k) for k in range(40)]
+    fused = _run(frames, RING, settings=settings)
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    plain = _run(frames, RING, settings=settings)
+    assert np.isnan(fused[:5]).all() and np.isfinite(fused[5:]).all()
+    np.testing.assert_allclose(fused[5:], plain[5:], rtol=1e-4, atol=1e-6)

@@ -700,6 +700,76 @@ def scipy_gaussian_panorama(x, w, out):
             o[j] = np.float32(acc[j])
 
 
+@_jit(**_OPTS)
+def interp_products(img, old, pre, d1, d2, avg, a, init):
+    """The interpolation readout's per-pixel least-squares products, low-passed in place
+    (:class:`~ttimpact_ros.core.interpolation.GradientFlow`): with ``I_t = pre * (img -
+    old)`` (the column correlation by ``pre``; the plain difference when ``pre`` is empty),
+    ``I_x = d1 * mean`` and ``I_xx = d2 * mean`` of ``mean = (img + old) / 2`` (columns
+    circular), ``avg[0..2] = I_x I_t, I_x^2, I_t^2`` and, when ``d2`` is not empty,
+    ``avg[3] = I_xx^2``, each advanced by ``avg += a (p - avg)`` (set to ``p`` on
+    ``init``). All taps have odd length; ``img``, ``old`` are ``(rows, cols)`` float32."""
+    nr, nc = img.shape
+    hp, h1, h2 = pre.size // 2, d1.size // 2, d2.size // 2
+    h = max(hp, max(h1, h2))
+    w = nc + 2 * h
+    diff = np.empty(w, np.float32)
+    mean = np.empty(w, np.float32)
+    it = np.empty(nc, np.float32)
+    ix = np.empty(nc, np.float32)
+    ixx = np.empty(nc, np.float32)
+    half = np.float32(0.5)
+    # row by row, each tap a pass over unit-stride slices (what LLVM vectorises)
+    for i in range(nr):
+        x, y = img[i], old[i]
+        for e in range(h):
+            diff[e] = x[nc - h + e] - y[nc - h + e]
+            mean[e] = half * (x[nc - h + e] + y[nc - h + e])
+            diff[h + nc + e] = x[e] - y[e]
+            mean[h + nc + e] = half * (x[e] + y[e])
+        dm, mm = diff[h:h + nc], mean[h:h + nc]
+        for j in range(nc):
+            dm[j] = x[j] - y[j]
+            mm[j] = half * (x[j] + y[j])
+        if pre.size:
+            it[:] = 0.0
+            for t in range(pre.size):
+                tap, src = pre[t], diff[h - hp + t:h - hp + t + nc]
+                for j in range(nc):
+                    it[j] += tap * src[j]
+        else:
+            it[:] = dm
+        ix[:] = 0.0
+        for t in range(d1.size):
+            tap, src = d1[t], mean[h - h1 + t:h - h1 + t + nc]
+            for j in range(nc):
+                ix[j] += tap * src[j]
+        a0, a1, a2 = avg[0, i], avg[1, i], avg[2, i]
+        if init:
+            for j in range(nc):
+                a0[j] = ix[j] * it[j]
+                a1[j] = ix[j] * ix[j]
+                a2[j] = it[j] * it[j]
+        else:
+            for j in range(nc):
+                a0[j] += a * (ix[j] * it[j] - a0[j])
+                a1[j] += a * (ix[j] * ix[j] - a1[j])
+                a2[j] += a * (it[j] * it[j] - a2[j])
+        if d2.size:
+            ixx[:] = 0.0
+            for t in range(d2.size):
+                tap, src = d2[t], mean[h - h2 + t:h - h2 + t + nc]
+                for j in range(nc):
+                    ixx[j] += tap * src[j]
+            a3 = avg[3, i]
+            if init:
+                for j in range(nc):
+                    a3[j] = ixx[j] * ixx[j]
+            else:
+                for j in range(nc):
+                    a3[j] += a * (ixx[j] * ixx[j] - a3[j])
+
+
 class NotCompiled(RuntimeError):
     """Raised inside :func:`compiled_only` by a kernel call that would need compiling (or
     loading from numba's disk cache) first."""

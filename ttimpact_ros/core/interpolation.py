@@ -67,9 +67,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import _kernels
 from .fused import panorama_blur
 from .mli import horizontal_sign
-from .receptive_field import BaseReceptiveField, FieldMeans
+from .receptive_field import BaseReceptiveField
 
 __all__ = ["DERIVATIVES", "MATCHED", "GradientFlow", "InterpolationSettings",
            "displacement_from_gradient_ratio", "rate_to_tti", "translation_sign"]
@@ -97,6 +98,11 @@ class InterpolationSettings:
     derivative: str = "central"
     #: whether the two-frame difference's ``2 tan(k d / 2)`` is undone (module docstring)
     displacement_correction: bool = False
+    #: the window's columns split into this many parts, each solved alone beside the whole
+    #: window; the field reports the fastest approach among those that pass ``min_t`` (the
+    #: nearest surface of a window that mixes a near one with the background; 1 = the whole
+    #: window only)
+    subwindows: int = 1
 
     def __post_init__(self) -> None:
         if self.derivative not in DERIVATIVES:
@@ -104,6 +110,8 @@ class InterpolationSettings:
                              f"{self.derivative!r}")
         if not (isinstance(self.gap_frames, (int, np.integer)) and 1 <= self.gap_frames <= 100):
             raise ValueError(f"gap_frames must be an integer in [1, 100], got {self.gap_frames!r}")
+        if not (isinstance(self.subwindows, (int, np.integer)) and 1 <= self.subwindows <= 16):
+            raise ValueError(f"subwindows must be an integer in [1, 16], got {self.subwindows!r}")
         for name, low in (("tau_s", 0.0), ("blur_px", 0.0), ("min_t", 0.0)):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= low):
@@ -120,6 +128,8 @@ _FS_DERIV2 = np.array([0.232905, 0.002668, -0.471147, 0.002668, 0.232905], np.fl
 #: the central difference and its second difference
 _CD_DERIV1 = np.array([-0.5, 0.0, 0.5], np.float32)
 _CD_DERIV2 = np.array([1.0, -2.0, 1.0], np.float32)
+#: no taps: "no prefilter" / "no second derivative" for the fused kernel
+_NO_TAPS = np.zeros(0, np.float32)
 #: per ``derivative`` setting: (prefilter of ``I_t`` or None, first, second derivative)
 DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
     "matched": (_FS_PREFILTER, _FS_DERIV1, _FS_DERIV2),
@@ -201,16 +211,21 @@ class GradientFlow:
         # looming fields are not read (module docstring): no window sums for them
         self._read = np.array([rf.needs_translational_flow for rf in self.receptive_fields],
                               bool)
-        read = [rf for rf, r in zip(self.receptive_fields, self._read) if r]
-        self._means = FieldMeans(read)
-        self._sin = np.array([abs(math.sin(math.radians(float(rf.azimuth_deg)))) for rf in read])
+        self._rfs = [rf for rf, r in zip(self.receptive_fields, self._read) if r]
         self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
         self._avg: np.ndarray | None = None          # (3 or 4, rows, cols) low-passed products
-        self._prod: np.ndarray | None = None         # this frame's products (reused buffer)
+        self._prod: np.ndarray | None = None         # this frame's products (numpy path)
         self._shape: tuple[int, int] | None = None
-        self._npx = np.zeros(len(read))
-        self._sign = np.zeros(0, np.float32)
         self._t = 0.0
+        # the windows summed each frame: first every read field's, then (settings.subwindows
+        # > 1) their parts; all flat pixel indices in one array with each window's offsets,
+        # its pixel count and |sin azimuth|
+        self._idx = np.zeros(0, np.intp)
+        self._offsets = np.zeros(1, np.intp)
+        self._npx = np.zeros(0)
+        self._sin = np.zeros(0)
+        self._sign = np.zeros(0, np.float32)
+        self._part_of = np.zeros((len(self._rfs), 0), np.intp)   # (field, slot) -> window
 
     def reset(self) -> None:
         self._buf.clear()
@@ -218,13 +233,32 @@ class GradientFlow:
         self._t = 0.0
 
     def _new_shape(self, n_rows: int, n_cols: int) -> None:
-        counts = []
-        for rf in self._means.rfs:
+        windows, sins, parts = [], [], []
+        for rf in self._rfs:
             idx = rf.flat_indices(n_rows, n_cols)
             if idx is None:
                 raise ValueError(f"receptive field {rf.name!r} has no pixel window to read")
-            counts.append(idx.size)
-        self._npx = np.array(counts, float)
+            windows.append(idx)
+            sins.append(abs(math.sin(math.radians(float(rf.azimuth_deg)))))
+        for f, rf in enumerate(self._rfs if self.settings.subwindows > 1 else ()):
+            # flat_indices runs row by row, so the window is (rows, columns) after reshape
+            rows, _ = rf.window(n_rows, n_cols)
+            win = windows[f].reshape(rows.stop - rows.start, -1)
+            mine = []
+            for cols in np.array_split(np.arange(win.shape[1]), self.settings.subwindows):
+                if cols.size:
+                    mine.append(len(windows))
+                    windows.append(win[:, cols].ravel())
+                    sins.append(sins[f])
+            parts.append(mine)
+        self._idx = np.concatenate(windows).astype(np.intp)
+        self._offsets = np.cumsum([0] + [w.size for w in windows]).astype(np.intp)
+        self._npx = np.diff(self._offsets).astype(float)
+        self._sin = np.array(sins)
+        slots = max((len(m) for m in parts), default=0)
+        # a field with fewer parts than the most repeats its last one (the maximum is alike)
+        self._part_of = np.array([m + m[-1:] * (slots - len(m)) for m in parts],
+                                 np.intp).reshape(len(parts), slots)
         self._sign = translation_sign(n_cols)
         self._shape = (n_rows, n_cols)
         self.reset()
@@ -254,14 +288,51 @@ class GradientFlow:
             return rate, t_stat
         old, t_old = self._buf[0]
         span = self._t - t_old
+        self._products(img, old, dt)
+        lp = list(self._avg)
+        if to_camera is not None:
+            lp = [to_camera(m) for m in lp]
+        lp[0] = lp[0] * self._sign                   # along translation, at camera azimuths
+        r, ts = self._solve(self._window_means(np.stack(lp)), self._npx, self._sin, n_cols,
+                            span)
+        n_read = len(self._rfs)
+        if self._part_of.size:
+            # each part alone: a part the window's mean diluted (a near post in front of the
+            # far background) is read at its own speed, and the field reports the fastest
+            # approach that passes the t gate, the whole window's included
+            ok = np.where(np.isfinite(r) & (ts >= st.min_t), r, -np.inf)
+            cand = np.concatenate([ok[:n_read, None], ok[self._part_of]], axis=1)
+            best = np.argmax(cand, axis=1)
+            take = (best > 0) & np.isfinite(cand[np.arange(n_read), best])
+            pick = self._part_of[take, best[take] - 1]
+            r[:n_read][take], ts[:n_read][take] = r[pick], ts[pick]
+        r, ts = r[:n_read], ts[:n_read]
+        r[np.isfinite(r) & (ts < st.min_t)] = 0.0
+        rate[self._read], t_stat[self._read] = r, np.nan_to_num(ts, nan=0.0)
+        return rate, t_stat
+
+    def _products(self, img: np.ndarray, old: np.ndarray, dt: float) -> None:
+        """Advance the low-passed per-pixel products ``self._avg`` by this frame's (module
+        docstring): one numba pass when numba is installed, else numpy (the same sums to
+        float32 rounding)."""
+        st = self.settings
         prefilter, deriv1, deriv2 = DERIVATIVES[st.derivative]
+        shape = (4 if st.displacement_correction else 3,) + img.shape
+        init = self._avg is None or self._avg.shape != shape or st.tau_s <= 0
+        a = 1.0 if st.tau_s <= 0 else 1.0 - math.exp(-float(dt) / st.tau_s)
+        if _kernels.AVAILABLE:
+            if init:
+                self._avg = np.empty(shape, np.float32)
+            _kernels.interp_products(img, old, _NO_TAPS if prefilter is None else prefilter,
+                                     deriv1, deriv2 if st.displacement_correction else _NO_TAPS,
+                                     self._avg, np.float32(a), init)
+            return
         it = img - old
         if prefilter is not None:
             it = _columns(it, prefilter)[0]
         mean = 0.5 * (img + old)
         ix, ixx = _columns(mean, deriv1, deriv2) if st.displacement_correction else \
             (_columns(mean, deriv1)[0], None)
-        shape = (3 if ixx is None else 4, n_rows, n_cols)
         if self._prod is None or self._prod.shape != shape:
             self._prod = np.empty(shape, np.float32)
         prod = self._prod
@@ -273,28 +344,39 @@ class GradientFlow:
         # the low-pass runs per pixel on the pipeline's (world-fixed, when it derotates)
         # image, before the fields are read: a turning camera's field then averages over the
         # recent past of what is in its window now, not of what swept through it
-        if self._avg is None or self._avg.shape != shape or st.tau_s <= 0:
+        if init:
             self._avg = prod.copy()
         else:
             prod -= self._avg
-            prod *= np.float32(1.0 - math.exp(-float(dt) / st.tau_s))
+            prod *= np.float32(a)
             self._avg += prod
-        lp = list(self._avg)
-        if to_camera is not None:
-            lp = [to_camera(m) for m in lp]
-        lp[0] = lp[0] * self._sign                   # along translation, at camera azimuths
-        avg = self._means(np.stack(lp))              # (fields read, 3 or 4)
+
+    def _window_means(self, maps: np.ndarray) -> np.ndarray:
+        """``(windows, maps)`` float64: every window's mean of each of ``maps`` (``(k, rows,
+        cols)`` float32), numpy's ``mean`` to the bit (:func:`~._kernels.field_means`)."""
+        flat = np.ascontiguousarray(maps).reshape(maps.shape[0], -1)
+        if _kernels.AVAILABLE:
+            out = np.empty((self._npx.size, flat.shape[0]))
+            _kernels.field_means(flat, self._idx, self._offsets, out)
+            return out
+        return np.stack([flat[:, self._idx[a:b]].mean(axis=1, dtype=np.float64)
+                         for a, b in zip(self._offsets[:-1], self._offsets[1:])])
+
+    def _solve(self, avg: np.ndarray, npx: np.ndarray, sin: np.ndarray, n_cols: int,
+               span: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(rate, t_stat)`` of windows from their mean low-passed products ``avg`` (``(n,
+        3 or 4)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2`` and, with the displacement correction,
+        ``I_xx^2``) over ``npx`` pixels each; NaN rate and t 0 where the window has no
+        gradient or lies on the line of travel. The t gate is the caller's."""
         mxt, mxx, mtt = avg.T[:3]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = -mxt / mxx                                     # columns per gap
-            res = np.maximum(mtt - mxt * mxt / mxx, 1e-30 / self._npx)   # per pixel
-            ts = np.abs(u) / np.sqrt(res / (mxx * self._npx))
-            if st.displacement_correction:
+            res = np.maximum(mtt - mxt * mxt / mxx, 1e-30 / npx)   # per pixel
+            ts = np.abs(u) / np.sqrt(res / (mxx * npx))
+            if self.settings.displacement_correction:
                 u = displacement_from_gradient_ratio(u, avg[:, 3] / mxx)
             omega = u * (2.0 * math.pi / n_cols) / span        # rad/s towards the tail
-            r = np.where(self._sin > 1e-6, omega / self._sin, np.nan)
+            r = np.where(sin > 1e-6, omega / sin, np.nan)
         bad = ~np.isfinite(r)
         r[bad], ts[bad] = np.nan, 0.0
-        r[np.isfinite(r) & (ts < st.min_t)] = 0.0
-        rate[self._read], t_stat[self._read] = r, np.nan_to_num(ts, nan=0.0)
-        return rate, t_stat
+        return r, ts

@@ -180,6 +180,11 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "5-tap filters with the two-frame difference's sampling error undone: unbiased on a "
        "texture of known speed (within 2 %; the rail families within 3 %) but 0.728 held out, "
        "reading long (docs/bias.md)"),
+    _i("interp_subwindows", 1, 1, 16, "",
+       "readout 'interpolation': each window's columns split into this many parts, each "
+       "solved alone beside the whole window; the field reports the fastest approach among "
+       "those that pass interp_min_t, so a window that mixes a near surface with the "
+       "background behind it reads the near one (1 = the whole window only)"),
     _f("interp_min_t", 2.0, 0.0, 100.0, "",
        "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
        "to report motion; below it the field reads +inf (no evidence of an approach)"),

@@ -215,7 +215,10 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
 
     fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
     assert processor_values()["readout"] == "interpolation"          # #5's default
-    assert processor_values()["interp_derivative"] == "central"
+    assert processor_values()["interp_derivative"] == "matched"
+    assert processor_values()["interp_subwindows"] == 2
+    assert dataclasses.asdict(InterpolationSettings()) == dataclasses.asdict(
+        dataclasses.replace(MATCHED, subwindows=2))      # the core's defaults are the node's
     assert processor_values(algorithm=4)["readout"] == "energy"      # the paper's readout
     proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy",
                                             "interp_derivative": derivative}))
@@ -303,8 +306,9 @@ def test_the_matched_derivative_is_k_times_its_prefilter() -> None:
     assert float(np.sum(c * np.sin(1.0 * np.arange(-1, 2)))) == pytest.approx(math.sin(1.0))
 
 
-@pytest.mark.parametrize("settings", [InterpolationSettings(), MATCHED,
-                                      dataclasses.replace(MATCHED, subwindows=2, tau_s=0.0)])
+@pytest.mark.parametrize("settings", [
+    InterpolationSettings(derivative="central", displacement_correction=False, subwindows=1),
+    MATCHED, dataclasses.replace(MATCHED, subwindows=2, tau_s=0.0)])
 def test_the_fused_products_are_the_numpy_ones(settings: InterpolationSettings,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     """The numba pass of the per-pixel products and the low-pass (when numba is installed)

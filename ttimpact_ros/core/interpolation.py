@@ -95,14 +95,14 @@ class InterpolationSettings:
     #: the spatial derivative pair: ``"matched"`` (Farid & Simoncelli's 5-tap filters, the
     #: speed at every frequency) or ``"central"`` (the central difference on ``I_x`` and no
     #: prefilter on ``I_t``: the speed overstated on fine texture, docs/bias.md)
-    derivative: str = "central"
+    derivative: str = "matched"
     #: whether the two-frame difference's ``2 tan(k d / 2)`` is undone (module docstring)
-    displacement_correction: bool = False
+    displacement_correction: bool = True
     #: the window's columns split into this many parts, each solved alone beside the whole
     #: window; the field reports the fastest approach among those that pass ``min_t`` (the
     #: nearest surface of a window that mixes a near one with the background; 1 = the whole
     #: window only)
-    subwindows: int = 1
+    subwindows: int = 2
 
     def __post_init__(self) -> None:
         if self.derivative not in DERIVATIVES:
@@ -136,9 +136,11 @@ DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
     "central": (None, _CD_DERIV1, _CD_DERIV2),
 }
 
-#: The unbiased estimator (docs/bias.md; the processor's ``interp_derivative: matched``): the
-#: matched 5-tap pair with the two-frame difference's sampling error undone.
-MATCHED = InterpolationSettings(derivative="matched", displacement_correction=True)
+#: The unbiased estimator on the whole window (docs/bias.md; the processor's
+#: ``interp_derivative: matched`` with ``interp_subwindows: 1``): the matched 5-tap pair with
+#: the two-frame difference's sampling error undone. The defaults add the parts.
+MATCHED = InterpolationSettings(derivative="matched", displacement_correction=True,
+                                subwindows=1)
 
 
 def _columns(x: np.ndarray, *taps: np.ndarray) -> list[np.ndarray]:

@@ -37,13 +37,19 @@ from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 __all__ = ["ESTIMATORS", "drift_ratio", "factor_rows", "family_bias", "ramp_ratio",
            "smooth_texture", "summarize_family"]
 
-#: The estimators compared: the central difference alone (the processor's default,
-#: ``interp_derivative: central``), each fix alone, and both (``interp_derivative: matched``).
+#: The estimators compared on the whole window: the central difference alone (the
+#: processor's default before ``interp_subwindows``), each fix alone, and both
+#: (``interp_derivative: matched``); then the processor's default readout, both fixes with
+#: each window also read in two parts (``interp_subwindows: 2``).
 ESTIMATORS: dict[str, InterpolationSettings] = {
-    "central": InterpolationSettings(derivative="central", displacement_correction=False),
-    "central+corr": InterpolationSettings(derivative="central", displacement_correction=True),
-    "matched": InterpolationSettings(derivative="matched", displacement_correction=False),
+    "central": InterpolationSettings(derivative="central", displacement_correction=False,
+                                     subwindows=1),
+    "central+corr": InterpolationSettings(derivative="central", displacement_correction=True,
+                                          subwindows=1),
+    "matched": InterpolationSettings(derivative="matched", displacement_correction=False,
+                                     subwindows=1),
     "matched+corr": MATCHED,
+    "readout": InterpolationSettings(),
 }
 #: The processor's default ``left`` field (6 x 12 at 90 deg) and the paper's 2 x 8.
 FIELD = "left:90:0:6:12"
@@ -288,9 +294,9 @@ def figure(report: Mapping[str, Any], path: str) -> None:
     a.legend(fontsize=7)
     fams = list(report["families"])
     x = np.arange(len(fams))
-    for off, name in ((-0.2, "central"), (0.2, "matched+corr")):
-        b.bar(x + off, [100 * report["families"][f]["summary"][f"peak_{name}"] for f in fams],
-              0.4, label=name, zorder=2)
+    for off, name in ((-0.27, "central"), (0.0, "matched+corr"), (0.27, "readout")):
+        b.bar(x + off, [100 * report["families"][f]["summary"].get(f"peak_{name}", np.nan)
+                        for f in fams], 0.27, label=name, zorder=2)
     b.axhspan(-5, 5, color="0.9", zorder=0)
     b.axhline(0, color="k", lw=0.5, zorder=1)
     b.set_xticks(x, fams, rotation=60, fontsize=7)

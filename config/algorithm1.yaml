@@ -40,6 +40,8 @@ processor_node:
     interp_derivative: "matched"
     # readout 'interpolation': each window's columns split into this many parts, each solved alone beside the whole window; the field reports the fastest approach among those that pass interp_min_t, so a window that mixes a near surface with the background behind it reads the near one rather than a mean of both (1 = the whole window only; docs/bias.md); [1, 16]
     interp_subwindows: 2
+    # readout 'interpolation': a window's part (interp_subwindows) counts only from this times interp_min_t (the fastest of several estimates is more often noise than one is; 1 = the same gate as the whole window); [1, 10]
+    interp_part_t_factor: 1.0
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
     interp_min_t: 2.0
     # how looming fields read their seconds: 'energy' = their motion energy through the calibration curve; 'expansion' (ours) = the image's scaling about the heading over 0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN where the window's texture is near the noise or too weak to see an approach at level_warning_s (processing/frontal.py); one of energy, expansion

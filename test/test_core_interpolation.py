@@ -146,6 +146,19 @@ def test_sub_windows_read_the_nearest_surface_of_a_mixed_window() -> None:
     assert np.all(np.mean(rate == 0.0, axis=0) >= 0.97), np.mean(rate == 0.0, axis=0)
     with pytest.raises(ValueError, match="subwindows"):
         InterpolationSettings(subwindows=0)
+    # a stricter gate for the parts (part_t_factor) lets fewer noise excursions through
+    # (a gate of 0.5 lets the noise through now and then)
+    strict = _run(noise, RING, settings=dataclasses.replace(MATCHED, subwindows=3, min_t=0.5,
+                                                           part_t_factor=2.0))[100:]
+    lax = _run(noise, RING, settings=dataclasses.replace(MATCHED, subwindows=3,
+                                                        min_t=0.5))[100:]
+    assert np.mean(strict != 0.0) < np.mean(lax != 0.0), (np.mean(strict != 0.0),
+                                                          np.mean(lax != 0.0))
+    assert np.allclose(_run(frames, RING[:1], settings=dataclasses.replace(
+        MATCHED, subwindows=3, part_t_factor=10.0))[10:], _run(frames, RING[:1])[10:],
+        equal_nan=True)                     # no part passes a gate of 20: the whole window
+    with pytest.raises(ValueError, match="part_t_factor"):
+        InterpolationSettings(part_t_factor=0.5)
 
 
 def test_a_turning_field_reads_what_is_in_its_window_now() -> None:

@@ -103,6 +103,9 @@ class InterpolationSettings:
     #: nearest surface of a window that mixes a near one with the background; 1 = the whole
     #: window only)
     subwindows: int = 2
+    #: a part counts only from ``part_t_factor * min_t``: the fastest of several estimates is
+    #: more often a noise excursion than one estimate is, so its gate may be stricter
+    part_t_factor: float = 1.0
 
     def __post_init__(self) -> None:
         if self.derivative not in DERIVATIVES:
@@ -112,7 +115,8 @@ class InterpolationSettings:
             raise ValueError(f"gap_frames must be an integer in [1, 100], got {self.gap_frames!r}")
         if not (isinstance(self.subwindows, (int, np.integer)) and 1 <= self.subwindows <= 16):
             raise ValueError(f"subwindows must be an integer in [1, 16], got {self.subwindows!r}")
-        for name, low in (("tau_s", 0.0), ("blur_px", 0.0), ("min_t", 0.0)):
+        for name, low in (("tau_s", 0.0), ("blur_px", 0.0), ("min_t", 0.0),
+                          ("part_t_factor", 1.0)):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= low):
                 raise ValueError(f"{name} must be finite and >= {low}, got {v!r}")
@@ -302,7 +306,9 @@ class GradientFlow:
             # each part alone: a part the window's mean diluted (a near post in front of the
             # far background) is read at its own speed, and the field reports the fastest
             # approach that passes the t gate, the whole window's included
-            ok = np.where(np.isfinite(r) & (ts >= st.min_t), r, -np.inf)
+            gate = np.full(r.size, st.min_t * st.part_t_factor)
+            gate[:n_read] = st.min_t
+            ok = np.where(np.isfinite(r) & (ts >= gate), r, -np.inf)
             cand = np.concatenate([ok[:n_read, None], ok[self._part_of]], axis=1)
             best = np.argmax(cand, axis=1)
             take = (best > 0) & np.isfinite(cand[np.arange(n_read), best])

@@ -184,6 +184,10 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "those that pass interp_min_t, so a window that mixes a near surface with the "
        "background behind it reads the near one rather than a mean of both (1 = the whole "
        "window only; docs/bias.md)"),
+    _f("interp_part_t_factor", 1.0, 1.0, 10.0, "",
+       "readout 'interpolation': a window's part (interp_subwindows) counts only from this "
+       "times interp_min_t (the fastest of several estimates is more often noise than one "
+       "is; 1 = the same gate as the whole window)"),
     _f("interp_min_t", 2.0, 0.0, 100.0, "",
        "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
        "to report motion; below it the field reads +inf (no evidence of an approach)"),

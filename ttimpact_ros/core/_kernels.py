@@ -700,6 +700,18 @@ def scipy_gaussian_panorama(x, w, out):
             o[j] = np.float32(acc[j])
 
 
+@_jit(inline="always", **_OPTS)
+def _row_taps(taps, ext, start, out):
+    """``out[j] = sum_t taps[t] ext[start + t + j]``, one unit-stride pass per tap (what LLVM
+    vectorises)."""
+    n = out.size
+    out[:] = 0.0
+    for t in range(taps.size):
+        tap, src = taps[t], ext[start + t:start + t + n]
+        for j in range(n):
+            out[j] += tap * src[j]
+
+
 @_jit(**_OPTS)
 def interp_products(img, old, pre, d1, d2, avg, a, init):
     """The interpolation readout's per-pixel least-squares products, low-passed in place
@@ -719,7 +731,7 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
     ix = np.empty(nc, np.float32)
     ixx = np.empty(nc, np.float32)
     half = np.float32(0.5)
-    # row by row, each tap a pass over unit-stride slices (what LLVM vectorises)
+    # row by row: the padded rows, then each filter tap by tap (:func:`_row_taps`)
     for i in range(nr):
         x, y = img[i], old[i]
         for e in range(h):
@@ -732,18 +744,10 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
             dm[j] = x[j] - y[j]
             mm[j] = half * (x[j] + y[j])
         if pre.size:
-            it[:] = 0.0
-            for t in range(pre.size):
-                tap, src = pre[t], diff[h - hp + t:h - hp + t + nc]
-                for j in range(nc):
-                    it[j] += tap * src[j]
+            _row_taps(pre, diff, h - hp, it)
         else:
             it[:] = dm
-        ix[:] = 0.0
-        for t in range(d1.size):
-            tap, src = d1[t], mean[h - h1 + t:h - h1 + t + nc]
-            for j in range(nc):
-                ix[j] += tap * src[j]
+        _row_taps(d1, mean, h - h1, ix)
         a0, a1, a2 = avg[0, i], avg[1, i], avg[2, i]
         if init:
             for j in range(nc):
@@ -756,11 +760,7 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
                 a1[j] += a * (ix[j] * ix[j] - a1[j])
                 a2[j] += a * (it[j] * it[j] - a2[j])
         if d2.size:
-            ixx[:] = 0.0
-            for t in range(d2.size):
-                tap, src = d2[t], mean[h - h2 + t:h - h2 + t + nc]
-                for j in range(nc):
-                    ixx[j] += tap * src[j]
+            _row_taps(d2, mean, h - h2, ixx)
             a3 = avg[3, i]
             if init:
                 for j in range(nc):

@@ -159,6 +159,11 @@ def test_sub_windows_read_the_nearest_surface_of_a_mixed_window() -> None:
         equal_nan=True)                     # no part passes a gate of 20: the whole window
     with pytest.raises(ValueError, match="part_t_factor"):
         InterpolationSettings(part_t_factor=0.5)
+    # more parts than a window has columns: one part per column, none empty
+    narrow = ["left:90:0:2:8"]
+    np.testing.assert_array_equal(
+        _run(frames, narrow, settings=dataclasses.replace(MATCHED, subwindows=5)),
+        _run(frames, narrow, settings=dataclasses.replace(MATCHED, subwindows=2)))
 
 
 def test_a_turning_field_reads_what_is_in_its_window_now() -> None:

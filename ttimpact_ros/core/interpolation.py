@@ -36,6 +36,12 @@ odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
   when it derotates, so a turning camera's field averages the recent past of the surfaces
   now in its window, not a mix of those that swept through it (a post the turn carried out
   of the window stops counting at once);
+* a window is also solved in parts (``subwindows``: its columns split evenly, each part a
+  least squares of its own): a window that holds a near post and the far background behind
+  it reads a gradient-weighted mean of both speeds, a part clear of the post's edge reads
+  the background and one on the post the post, and the field reports the fastest approach
+  among the whole window and its parts that pass the t gate -- the nearest surface, which is
+  what a robot has to avoid (docs/results/closed_loop.md, "Windows read in parts");
 * no motion reads as no motion: the estimate counts only while its t statistic
   ``|u| / se(u)`` (``se^2`` = the residual variance of the constraint over ``sum(I_x^2)``)
   is at least ``min_t``; below it the field reports rate 0 (+inf, nothing approaching). A

@@ -278,6 +278,11 @@ def test_readout_and_its_parameters_are_validated() -> None:
         processor_values({"interp_gap_frames": 0})
     with pytest.raises(ValueError, match="interp_min_t"):
         processor_values({"interp_min_t": -1.0})
+    for bad in (0, 17, 2.5):
+        with pytest.raises(ValueError, match="interp_subwindows"):
+            processor_values({"interp_subwindows": bad})
+    with pytest.raises(ValueError, match="interp_part_t_factor"):
+        processor_values({"interp_part_t_factor": 0.9})
 
 
 def test_the_readout_benchmark_prints_both_readouts() -> None:

@@ -36,10 +36,10 @@ processor_node:
     interp_tau_s: 0.2
     # readout 'interpolation': standard deviation of the Gaussian blur before the gradients (0 = none); [0, 5] px
     interp_blur_px: 1.0
-    # readout 'interpolation': the spatial derivative pair. 'matched' (the default) = Farid & Simoncelli's matched 5-tap filters with the two-frame difference's sampling error undone: unbiased on a texture of known speed (within 2 %; the rail families within 3 %); 'central' = the central difference on I_x, no prefilter on I_t: it overstates the speed of fine texture (the rail families read 12-20 % short), the default before interp_subwindows (docs/bias.md); one of central, matched
-    interp_derivative: "matched"
-    # readout 'interpolation': each window's columns split into this many parts, each solved alone beside the whole window; the field reports the fastest approach among those that pass interp_min_t, so a window that mixes a near surface with the background behind it reads the near one rather than a mean of both (1 = the whole window only; docs/bias.md); [1, 16]
-    interp_subwindows: 2
+    # readout 'interpolation': the spatial derivative pair. 'central' (the default) = the central difference on I_x, no prefilter on I_t: it overstates the speed of fine texture (the rail families read 12-20 % short), which in the closed-loop drives offsets the long reading of windows that mix a near surface with the background behind it (held out within 25 %: 0.803); 'matched' = Farid & Simoncelli's matched 5-tap filters with the two-frame difference's sampling error undone: unbiased on a texture of known speed (within 2 %; the rail families within 3 %), 0.728 held out on the whole window, 0.814 with interp_subwindows: 2 (docs/bias.md); one of central, matched
+    interp_derivative: "central"
+    # readout 'interpolation': each window's columns split into this many parts, each solved alone beside the whole window; the field reports the fastest approach among those that pass interp_min_t, so a window that mixes a near surface with the background behind it reads the near one (1, the default = the whole window only; 2 with interp_derivative: matched reads the seconds unbiased but reads a few milliradians of error in the rotation compensation as motion: docs/bias.md); [1, 16]
+    interp_subwindows: 1
     # readout 'interpolation': a window's part (interp_subwindows) counts only from this times interp_min_t (the fastest of several estimates is more often noise than one is; 1 = the same gate as the whole window); [1, 10]
     interp_part_t_factor: 1.0
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]

@@ -233,10 +233,11 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
 
     fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
     assert processor_values()["readout"] == "interpolation"          # #5's default
-    assert processor_values()["interp_derivative"] == "matched"
-    assert processor_values()["interp_subwindows"] == 2
+    assert processor_values()["interp_derivative"] == "central"
+    assert processor_values()["interp_subwindows"] == 1
     assert dataclasses.asdict(InterpolationSettings()) == dataclasses.asdict(
-        dataclasses.replace(MATCHED, subwindows=2))      # the core's defaults are the node's
+        dataclasses.replace(MATCHED, derivative="central", displacement_correction=False)
+    )                                                     # the core's defaults are the node's
     assert processor_values(algorithm=4)["readout"] == "energy"      # the paper's readout
     proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy",
                                             "interp_derivative": derivative}))

@@ -101,14 +101,14 @@ class InterpolationSettings:
     #: the spatial derivative pair: ``"matched"`` (Farid & Simoncelli's 5-tap filters, the
     #: speed at every frequency) or ``"central"`` (the central difference on ``I_x`` and no
     #: prefilter on ``I_t``: the speed overstated on fine texture, docs/bias.md)
-    derivative: str = "matched"
+    derivative: str = "central"
     #: whether the two-frame difference's ``2 tan(k d / 2)`` is undone (module docstring)
-    displacement_correction: bool = True
+    displacement_correction: bool = False
     #: the window's columns split into this many parts, each solved alone beside the whole
     #: window; the field reports the fastest approach among those that pass ``min_t`` (the
     #: nearest surface of a window that mixes a near one with the background; 1 = the whole
-    #: window only)
-    subwindows: int = 2
+    #: window only, the default)
+    subwindows: int = 1
     #: a part counts only from ``part_t_factor * min_t``: the fastest of several estimates is
     #: more often a noise excursion than one estimate is, so its gate may be stricter
     part_t_factor: float = 1.0
@@ -147,8 +147,8 @@ DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
 }
 
 #: The unbiased estimator on the whole window (docs/bias.md; the processor's
-#: ``interp_derivative: matched`` with ``interp_subwindows: 1``): the matched 5-tap pair with
-#: the two-frame difference's sampling error undone. The defaults add the parts.
+#: ``interp_derivative: matched``): the matched 5-tap pair with the two-frame difference's
+#: sampling error undone.
 MATCHED = InterpolationSettings(derivative="matched", displacement_correction=True,
                                 subwindows=1)
 

@@ -37,10 +37,10 @@ from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 __all__ = ["ESTIMATORS", "drift_ratio", "factor_rows", "family_bias", "ramp_ratio",
            "smooth_texture", "summarize_family"]
 
-#: The estimators compared on the whole window: the central difference alone (the
-#: processor's default before ``interp_subwindows``), each fix alone, and both
-#: (``interp_derivative: matched``); then the processor's default readout, both fixes with
-#: each window also read in two parts (``interp_subwindows: 2``).
+#: The estimators compared: on the whole window the central difference alone (the
+#: processor's default, ``interp_derivative: central``), each fix alone, and both
+#: (``interp_derivative: matched``); then both fixes with each window also read in two parts
+#: (``interp_subwindows: 2``, an option).
 ESTIMATORS: dict[str, InterpolationSettings] = {
     "central": InterpolationSettings(derivative="central", displacement_correction=False,
                                      subwindows=1),
@@ -49,7 +49,8 @@ ESTIMATORS: dict[str, InterpolationSettings] = {
     "matched": InterpolationSettings(derivative="matched", displacement_correction=False,
                                      subwindows=1),
     "matched+corr": MATCHED,
-    "readout": InterpolationSettings(),
+    "parts": InterpolationSettings(derivative="matched", displacement_correction=True,
+                                   subwindows=2),
 }
 #: The processor's default ``left`` field (6 x 12 at 90 deg) and the paper's 2 x 8.
 FIELD = "left:90:0:6:12"
@@ -294,7 +295,7 @@ def figure(report: Mapping[str, Any], path: str) -> None:
     a.legend(fontsize=7)
     fams = list(report["families"])
     x = np.arange(len(fams))
-    for off, name in ((-0.27, "central"), (0.0, "matched+corr"), (0.27, "readout")):
+    for off, name in ((-0.27, "central"), (0.0, "matched+corr"), (0.27, "parts")):
         b.bar(x + off, [100 * report["families"][f]["summary"].get(f"peak_{name}", np.nan)
                         for f in fams], 0.27, label=name, zorder=2)
     b.axhspan(-5, 5, color="0.9", zorder=0)

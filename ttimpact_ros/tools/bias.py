@@ -6,8 +6,8 @@ A drifting texture of known speed is read with one factor changed at a time (the
 derivative, the two-frame difference, the blur, the photoreceptor, the gap, the low-pass on a
 speed ramp, the window); then each family's recordings (docs/results/families.md; ``--quick``
 recordings unless ``--full``) are read by the estimators of ``bias_study.ESTIMATORS`` (the
-central difference, each fix alone, both fixes, and the processor's readout: both fixes with
-each window also read in two parts) from the same photoreceptor stream. Prints the tables; ``--json``
+central difference (the processor's default), each fix alone, both fixes, and both fixes
+with each window also read in two parts) from the same photoreceptor stream. Prints the tables; ``--json``
 writes the report, ``--figure`` its figure. About a minute for the drift, 20 s per quick family with its frames
 cached::
 
@@ -60,7 +60,7 @@ def tables(report: Mapping[str, Any]) -> str:
         vals = [(cells[k]["with"] - 1.0) if factor.startswith("estimator") else
                 cells[k]["effect"] for k in keys]
         out.append(f"| {factor} | " + " | ".join(_pct(v) for v in vals) + " |")
-    names = ("central", "matched+corr", "readout")
+    names = ("central", "matched+corr", "parts")
     out += ["", "| family | recordings | " + " | ".join(f"peak, {n}" for n in names) + " | "
             + " | ".join(f"inside, {n}" for n in names) + " | nearest surface vs axis |",
             "|---|---|" + "---|" * (2 * len(names) + 1)]

@@ -238,6 +238,7 @@ class GradientFlow:
         self._sin = np.zeros(0)
         self._sign = np.zeros(0, np.float32)
         self._part_of = np.zeros((len(self._rfs), 0), np.intp)   # (field, slot) -> window
+        self._gate = np.zeros(0)                     # each window's smallest t statistic
 
     def reset(self) -> None:
         self._buf.clear()
@@ -267,6 +268,8 @@ class GradientFlow:
         self._offsets = np.cumsum([0] + [w.size for w in windows]).astype(np.intp)
         self._npx = np.diff(self._offsets).astype(float)
         self._sin = np.array(sins)
+        self._gate = np.full(len(windows), self.settings.min_t * self.settings.part_t_factor)
+        self._gate[:len(self._rfs)] = self.settings.min_t
         slots = max((len(m) for m in parts), default=0)
         # a field with fewer parts than the most repeats its last one (the maximum is alike)
         self._part_of = np.array([m + m[-1:] * (slots - len(m)) for m in parts],
@@ -305,16 +308,13 @@ class GradientFlow:
         if to_camera is not None:
             lp = [to_camera(m) for m in lp]
         lp[0] = lp[0] * self._sign                   # along translation, at camera azimuths
-        r, ts = self._solve(self._window_means(np.stack(lp)), self._npx, self._sin, n_cols,
-                            span)
+        r, ts = self._solve(self._window_means(np.stack(lp)), n_cols, span)
         n_read = len(self._rfs)
         if self._part_of.size:
             # each part alone: a part the window's mean diluted (a near post in front of the
             # far background) is read at its own speed, and the field reports the fastest
             # approach that passes the t gate, the whole window's included
-            gate = np.full(r.size, st.min_t * st.part_t_factor)
-            gate[:n_read] = st.min_t
-            ok = np.where(np.isfinite(r) & (ts >= gate), r, -np.inf)
+            ok = np.where(np.isfinite(r) & (ts >= self._gate), r, -np.inf)
             cand = np.concatenate([ok[:n_read, None], ok[self._part_of]], axis=1)
             best = np.argmax(cand, axis=1)
             take = (best > 0) & np.isfinite(cand[np.arange(n_read), best])
@@ -376,12 +376,13 @@ class GradientFlow:
         return np.stack([flat[:, self._idx[a:b]].mean(axis=1, dtype=np.float64)
                          for a, b in zip(self._offsets[:-1], self._offsets[1:])])
 
-    def _solve(self, avg: np.ndarray, npx: np.ndarray, sin: np.ndarray, n_cols: int,
+    def _solve(self, avg: np.ndarray, n_cols: int,
                span: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(rate, t_stat)`` of windows from their mean low-passed products ``avg`` (``(n,
-        3 or 4)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2`` and, with the displacement correction,
-        ``I_xx^2``) over ``npx`` pixels each; NaN rate and t 0 where the window has no
+        """``(rate, t_stat)`` of every window (fields, then parts) from its mean low-passed
+        products ``avg`` (``(windows, 3 or 4)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2`` and, with
+        the displacement correction, ``I_xx^2``); NaN rate and t 0 where the window has no
         gradient or lies on the line of travel. The t gate is the caller's."""
+        npx, sin = self._npx, self._sin
         mxt, mxx, mtt = avg.T[:3]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = -mxt / mxx                                     # columns per gap

@@ -34,8 +34,8 @@ from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.responses import segment_response
 from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 
-__all__ = ["ESTIMATORS", "drift_ratio", "factor_rows", "family_bias", "ramp_ratio",
-           "smooth_texture", "summarize_family"]
+__all__ = ["ESTIMATORS", "FAMILY_ESTIMATORS", "drift_ratio", "factor_rows", "family_bias",
+           "ramp_ratio", "smooth_texture", "summarize_family"]
 
 #: The estimators compared: on the whole window the central difference alone (the
 #: processor's default, ``interp_derivative: central``), each fix alone, and both
@@ -52,6 +52,8 @@ ESTIMATORS: dict[str, InterpolationSettings] = {
     "parts": InterpolationSettings(derivative="matched", displacement_correction=True,
                                    subwindows=2),
 }
+#: The estimators the families' table and figure show, side by side.
+FAMILY_ESTIMATORS: tuple[str, ...] = ("central", "matched+corr", "parts")
 #: The processor's default ``left`` field (6 x 12 at 90 deg) and the paper's 2 x 8.
 FIELD = "left:90:0:6:12"
 NARROW_FIELD = "left:90:0:2:8"
@@ -295,9 +297,11 @@ def figure(report: Mapping[str, Any], path: str) -> None:
     a.legend(fontsize=7)
     fams = list(report["families"])
     x = np.arange(len(fams))
-    for off, name in ((-0.27, "central"), (0.0, "matched+corr"), (0.27, "parts")):
+    width = 0.8 / len(FAMILY_ESTIMATORS)
+    for i, name in enumerate(FAMILY_ESTIMATORS):
+        off = (i - (len(FAMILY_ESTIMATORS) - 1) / 2) * width
         b.bar(x + off, [100 * report["families"][f]["summary"].get(f"peak_{name}", np.nan)
-                        for f in fams], 0.27, label=name, zorder=2)
+                        for f in fams], width, label=name, zorder=2)
     b.axhspan(-5, 5, color="0.9", zorder=0)
     b.axhline(0, color="k", lw=0.5, zorder=1)
     b.set_xticks(x, fams, rotation=60, fontsize=7)

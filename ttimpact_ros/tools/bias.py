@@ -60,7 +60,8 @@ def tables(report: Mapping[str, Any]) -> str:
         vals = [(cells[k]["with"] - 1.0) if factor.startswith("estimator") else
                 cells[k]["effect"] for k in keys]
         out.append(f"| {factor} | " + " | ".join(_pct(v) for v in vals) + " |")
-    names = ("central", "matched+corr", "parts")
+    # lazy: start-up time, as in run() -- the study pulls in the pipeline and the renderer
+    from ttimpact_ros.evaluate.bias_study import FAMILY_ESTIMATORS as names
     out += ["", "| family | recordings | " + " | ".join(f"peak, {n}" for n in names) + " | "
             + " | ".join(f"inside, {n}" for n in names) + " | nearest surface vs axis |",
             "|---|---|" + "---|" * (2 * len(names) + 1)]

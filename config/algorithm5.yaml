@@ -28,18 +28,20 @@ processor_node:
     max_frame_gap_s: 0.5
     # time constant of each receptive field's temporal integration before the calibration (first-order low-pass; 0 = off; ours, not the paper's): averages the sensor noise out of the energy so that longer times can be told from none; a calibration holds only for the value it was fitted with (the shipped files: 0; config/calibration_algorithm5_tau02.yaml: 0.2); [0, 5] s
     field_tau_s: 0.0
-    # how a receptive field's seconds are read: 'interpolation' (the default; ours) = the image speed by gradient interpolation on the photoreceptor output, seconds = |sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; looming fields keep the energy and their curve); 'energy' = the pipeline's motion energy through the calibration curve for every field (eq. 18/19; the paper's, and the default of the paper's algorithms #1-#4, with the 2 x 8 ring); one of energy, interpolation
+    # how a receptive field's seconds are read: 'interpolation' (the default; ours) = the image speed by gradient interpolation on the log intensity (interp_signal), seconds = |sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; looming fields keep the energy and their curve); 'energy' = the pipeline's motion energy through the calibration curve for every field (eq. 18/19; the paper's, and the default of the paper's algorithms #1-#4, with the 2 x 8 ring); one of energy, interpolation
     readout: "interpolation"
     # readout 'interpolation': frames between the two images compared; [1, 100] frame
     interp_gap_frames: 5
     # readout 'interpolation': time constant of the low-pass of the least-squares products, per pixel of the (world-fixed, when derotating) image (0 = off); [0, 5] s
     interp_tau_s: 0.2
-    # readout 'interpolation': standard deviation of the Gaussian blur before the gradients (0 = none); [0, 5] px
-    interp_blur_px: 1.0
-    # readout 'interpolation': the spatial derivative pair. 'central' (the default) = the central difference on I_x, no prefilter on I_t: it overstates the speed of fine texture (the rail families read 12-20 % short), which in the closed-loop drives offsets the long reading of windows that mix a near surface with the background behind it (held out within 25 %: 0.803); 'matched' = Farid & Simoncelli's matched 5-tap filters with the two-frame difference's sampling error undone: unbiased on a texture of known speed (within 2 %; the rail families within 3 %), 0.728 held out on the whole window, 0.814 with interp_subwindows: 2 (docs/bias.md); one of central, matched
-    interp_derivative: "central"
-    # readout 'interpolation': each window's columns split into this many parts, each solved alone beside the whole window; the field reports the fastest approach among those that pass interp_min_t, so a window that mixes a near surface with the background behind it reads the near one (1, the default = the whole window only; 2 with interp_derivative: matched reads the seconds unbiased but reads a few milliradians of error in the rotation compensation as motion: docs/bias.md); [1, 16]
-    interp_subwindows: 1
+    # readout 'interpolation': standard deviation of the Gaussian blur before the gradients (0 = none; the matched filters smooth as well, and 1 px cost the design drives 0.13 of their frames within 25 %: docs/bias.md); [0, 5] px
+    interp_blur_px: 0.5
+    # readout 'interpolation': the spatial derivative pair. 'matched' (the default) = Farid & Simoncelli's matched 5-tap filters with the two-frame difference's sampling error undone: unbiased on a texture of known speed (within 2 %; the rail families within 3 %); 'central' = the central difference on I_x, no prefilter on I_t: it overstates the speed of fine texture (the rail families read 12-20 % short), the default until the parts and the log intensity (docs/bias.md); one of central, matched
+    interp_derivative: "matched"
+    # readout 'interpolation': the image compared. 'log_intensity' (the default) = the log of the photoreceptor's input, less the image's mean, on which brightness constancy holds (a still texture reads still, a change of illumination is an offset the mean removes); 'photoreceptor' = the photoreceptor's output, whose adaptation leaves a texture that moved and stopped decaying in place, which reads as motion for about a second (docs/bias.md); one of photoreceptor, log_intensity
+    interp_signal: "log_intensity"
+    # readout 'interpolation': each window's columns split into this many parts, each solved alone beside the whole window; the field reports the fastest approach among those that pass interp_min_t, so a window that mixes a near surface with the background behind it reads the near one rather than a mean of both (1 = the whole window only; docs/bias.md); [1, 16]
+    interp_subwindows: 2
     # readout 'interpolation': a window's part (interp_subwindows) counts only from this times interp_min_t (the fastest of several estimates is more often noise than one is; 1 = the same gate as the whole window); [1, 10]
     interp_part_t_factor: 1.0
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]

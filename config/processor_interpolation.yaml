@@ -1,6 +1,6 @@
 # Processor parameters for the interpolation readout (ours, not the paper's: docs/accuracy.md,
 # "The interpolation readout"): each field's seconds are |sin(azimuth)| / its image speed,
-# measured by gradient interpolation on the photoreceptor output -- no fitted curve. The ring
+# measured by gradient interpolation on the log of the photoreceptor's input -- no fitted curve. The ring
 # of 6 x 12 windows is the readout's choice (by the fit drives' score). These are the processor's
 # defaults for #5 since this readout became the default; the file spells them out for tools and
 # launch files that should not change with a default. Hand-written: the values are schema

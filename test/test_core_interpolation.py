@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from ttimpact_ros.core.derotation import shift_columns
-from ttimpact_ros.core.interpolation import (MATCHED, GradientFlow, InterpolationSettings,
-                                             displacement_from_gradient_ratio, rate_to_tti,
-                                             translation_sign)
+from ttimpact_ros.core.interpolation import (LOG_FLOOR, MATCHED, GradientFlow,
+                                             InterpolationSettings,
+                                             displacement_from_gradient_ratio, log_intensity,
+                                             rate_to_tti, translation_sign)
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 
 FPS = 100.0
@@ -233,11 +234,16 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
 
     fields = ["left:90:0:6:12", "right:-90:0:6:12", "front:0:0:6:12"]
     assert processor_values()["readout"] == "interpolation"          # #5's default
-    assert processor_values()["interp_derivative"] == "central"
-    assert processor_values()["interp_subwindows"] == 1
+    assert processor_values()["interp_derivative"] == "matched"
+    assert processor_values()["interp_subwindows"] == 2
+    assert processor_values()["interp_signal"] == "log_intensity"
     assert dataclasses.asdict(InterpolationSettings()) == dataclasses.asdict(
-        dataclasses.replace(MATCHED, derivative="central", displacement_correction=False)
+        dataclasses.replace(MATCHED, subwindows=2, blur_px=0.5)
     )                                                     # the core's defaults are the node's
+    assert {k.removeprefix("interp_"): v for k, v in processor_values().items()
+            if k.startswith("interp_") and k != "interp_signal"} == {
+        k: v for k, v in dataclasses.asdict(InterpolationSettings()).items()
+        if k != "displacement_correction"}
     assert processor_values(algorithm=4)["readout"] == "energy"      # the paper's readout
     proc = FrameProcessor(processor_values({"receptive_fields": fields, "readout": "energy",
                                             "interp_derivative": derivative}))
@@ -270,6 +276,54 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert proc.readout.name == "energy" and proc.calibration.geometry == ()
 
 
+def test_the_log_intensity_turns_a_gain_into_nothing() -> None:
+    tex = _texture(contrast=0.4)
+    lg = log_intensity(tex)
+    assert lg.dtype == np.float32 and lg.shape == tex.shape
+    assert abs(float(lg.mean(dtype=np.float64))) < 1e-6
+    # the order of the pixels is kept, and half the light is the same image up to the floor
+    assert np.array_equal(np.argsort(lg.ravel(), kind="stable"),
+                          np.argsort(tex.ravel(), kind="stable"))
+    half = log_intensity(0.5 * tex)
+    assert np.max(np.abs(half - lg)) < 2 * LOG_FLOOR / float(tex.min())
+    assert not np.allclose(half, lg, atol=0, rtol=0)          # ... not exactly: the floor
+    # black (and the ringing of a derotated edge below it) stays finite
+    dark = log_intensity(np.array([[0.0, -1e-4, 1.0]], np.float32))
+    assert np.all(np.isfinite(dark)) and dark[0, 0] == dark[0, 1]
+    assert dark[0, 2] - dark[0, 0] == pytest.approx(math.log((1 + LOG_FLOOR) / LOG_FLOOR),
+                                                    rel=1e-5)
+
+
+def _moved_then_still(signal: str, gain_at: int | None = None) -> np.ndarray:
+    """Which ring fields report a finite time, per frame 1.1-3 s into a run in which the
+    texture drifts for 0.5 s (0.3 column a frame, the image of a turn at 0.9 rad/s) from 0.5 s
+    and then stands still (and its light halves at frame ``gain_at``); default readout."""
+    from ttimpact_ros.processing import FrameProcessor, processor_values
+
+    fields = ["left:90:0:6:12", "left45:45:0:6:12", "left135:135:0:6:12", "right:-90:0:6:12",
+              "right45:-45:0:6:12"]
+    proc = FrameProcessor(processor_values({"receptive_fields": fields, "interp_signal": signal}))
+    tex, pos, finite = _texture(seed=0, contrast=0.4), 0.0, []
+    for k in range(300):
+        pos += 0.3 if 50 <= k < 100 else 0.0
+        img = shift_columns(tex, pos) * (0.5 if gain_at is not None and k >= gain_at else 1.0)
+        r = proc.process(k / FPS, _native(img))
+        if k >= 160:         # 0.6 s after the stop: three of the products' time constants
+            finite.append([math.isfinite(e["time_to_impact_s"]) for e in r.estimates])
+    return np.array(finite)
+
+
+def test_a_texture_that_moved_and_stopped_reads_still_on_the_log_intensity() -> None:
+    """The photoreceptor's adaptation leaves the texture's transient decaying in place after
+    it stopped, and its derivative ratio reads as a speed (core/interpolation.py,
+    :func:`log_intensity`); the log of the input does not change once the image stands."""
+    assert not _moved_then_still("log_intensity").any()
+    adapted = _moved_then_still("photoreceptor")
+    assert adapted.any(axis=1).mean() > 0.5, adapted.mean(axis=0)
+    # a change of illumination while it stands is an offset that the mean takes out
+    assert not _moved_then_still("log_intensity", gain_at=200).any()
+
+
 def test_readout_and_its_parameters_are_validated() -> None:
     from ttimpact_ros.processing import processor_values
 
@@ -284,6 +338,8 @@ def test_readout_and_its_parameters_are_validated() -> None:
             processor_values({"interp_subwindows": bad})
     with pytest.raises(ValueError, match="interp_part_t_factor"):
         processor_values({"interp_part_t_factor": 0.9})
+    with pytest.raises(ValueError, match="interp_signal"):
+        processor_values({"interp_signal": "lamina"})
 
 
 def test_the_readout_benchmark_prints_both_readouts() -> None:
@@ -347,3 +403,20 @@ def test_the_fused_products_are_the_numpy_ones(settings: InterpolationSettings,
     plain = _run(frames, RING, settings=settings)
     assert np.isnan(fused[:5]).all() and np.isfinite(fused[5:]).all()
     np.testing.assert_allclose(fused[5:], plain[5:], rtol=1e-4, atol=1e-6)
+
+
+def test_the_pipeline_hands_the_readout_its_world_fixed_input() -> None:
+    """``PipelineOutput.intensity``: the frame the photoreceptor took, at the world-fixed
+    azimuths when a yaw is given (what :func:`log_intensity` reads), ``None`` for a batch."""
+    from ttimpact_ros.core.derotation import yaw_columns
+    from ttimpact_ros.core.pipeline import Pipeline
+
+    tex = _texture(contrast=0.4)
+    out = Pipeline(algorithm=5).step(tex, 1 / FPS)
+    assert out.intensity is not None and np.array_equal(out.intensity, tex)
+    yaw = 0.3
+    turned = Pipeline(algorithm=5).step(tex, 1 / FPS, yaw_rad=yaw)
+    want = np.clip(shift_columns(tex, yaw_columns(yaw, tex.shape[1])), 0.0, 1.0)
+    assert turned.shift_cols == pytest.approx(yaw_columns(yaw, tex.shape[1]))
+    np.testing.assert_allclose(turned.intensity, want, atol=1e-6)
+    assert Pipeline(algorithm=5).step(np.stack([tex, tex]), 1 / FPS).intensity is None

@@ -12,9 +12,12 @@ horizontal range ``L`` moves at ``omega = v sin(theta) / L``, so the field's tim
 
 The speed comes from the gradient constraint ``I_t + u I_x = 0`` solved by least squares over
 the field's window (the image interpolation of Srinivasan 1994, proposed for the honeybee's
-odometry; in computer vision Lucas & Kanade 1981), on the photoreceptor output:
+odometry; in computer vision Lucas & Kanade 1981), on an image for which brightness
+constancy holds: the processor gives it the log of the photoreceptor's *input*
+(:func:`log_intensity`, ``interp_signal``), not the photoreceptor's output, whose adaptation
+makes a texture that moved and stopped read as moving for about a second:
 
-* ``I_x``: the horizontal derivative of the photoreceptor image blurred by ``blur_px`` (a
+* ``I_x``: the horizontal derivative of the image blurred by ``blur_px`` (a
   Gaussian, circular in azimuth), averaged over the two frames compared;
 * ``I_t``: the change of the blurred image since the frame ``gap_frames`` back (a longer
   base than one frame: at 100 Hz the image of a 3 s approach moves 0.1 px per frame);
@@ -57,8 +60,8 @@ neither, so the cause is not the photoreceptor's adaptation alone and is not kno
 processor keeps the energy readout and its calibration for them.
 
 Rotation: the pipeline's frames are world-fixed when it gets the camera's yaw
-(:mod:`.derotation`), so the photoreceptor image this readout compares holds translation
-only; the low-passed per-pixel products are read back at the camera's azimuths, like the
+(:mod:`.derotation`), so the image this readout compares (the pipeline's world-fixed input
+or photoreceptor output) holds translation only; the low-passed per-pixel products are read back at the camera's azimuths, like the
 LPTC map.
 
 The rate a field reports (``1 / s``) is ``omega / |sin theta|``: the inverse of its time to
@@ -78,8 +81,18 @@ from .fused import panorama_blur
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField
 
-__all__ = ["DERIVATIVES", "MATCHED", "GradientFlow", "InterpolationSettings",
-           "displacement_from_gradient_ratio", "rate_to_tti", "translation_sign"]
+__all__ = ["DERIVATIVES", "LOG_FLOOR", "MATCHED", "SIGNALS", "GradientFlow",
+           "InterpolationSettings", "displacement_from_gradient_ratio", "log_intensity",
+           "rate_to_tti", "translation_sign"]
+
+#: The images the readout can compare (the processor's ``interp_signal``): the
+#: photoreceptor's output, or the log of its input (:func:`log_intensity`).
+SIGNALS = ("photoreceptor", "log_intensity")
+
+#: Added to an intensity (in [0, 1]) before its log: the photoreceptor's default dark level
+#: (``pr_dark_level``), so that the sensor's noise in a black region is not magnified
+#: without bound.
+LOG_FLOOR = 1e-3
 
 
 def translation_sign(n_cols: int) -> np.ndarray:
@@ -96,19 +109,19 @@ class InterpolationSettings:
 
     gap_frames: int = 5
     tau_s: float = 0.2
-    blur_px: float = 1.0
+    blur_px: float = 0.5
     min_t: float = 2.0
     #: the spatial derivative pair: ``"matched"`` (Farid & Simoncelli's 5-tap filters, the
     #: speed at every frequency) or ``"central"`` (the central difference on ``I_x`` and no
     #: prefilter on ``I_t``: the speed overstated on fine texture, docs/bias.md)
-    derivative: str = "central"
+    derivative: str = "matched"
     #: whether the two-frame difference's ``2 tan(k d / 2)`` is undone (module docstring)
-    displacement_correction: bool = False
+    displacement_correction: bool = True
     #: the window's columns split into this many parts, each solved alone beside the whole
     #: window; the field reports the fastest approach among those that pass ``min_t`` (the
     #: nearest surface of a window that mixes a near one with the background; 1 = the whole
-    #: window only, the default)
-    subwindows: int = 1
+    #: window only)
+    subwindows: int = 2
     #: a part counts only from ``part_t_factor * min_t``: the fastest of several estimates is
     #: more often a noise excursion than one estimate is, so its gate may be stricter
     part_t_factor: float = 1.0
@@ -146,11 +159,11 @@ DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
     "central": (None, _CD_DERIV1, _CD_DERIV2),
 }
 
-#: The unbiased estimator on the whole window (docs/bias.md; the processor's
-#: ``interp_derivative: matched``): the matched 5-tap pair with the two-frame difference's
-#: sampling error undone.
+#: The unbiased estimator on the whole window, as docs/bias.md studies it (a 1 px blur): the
+#: matched 5-tap pair with the two-frame difference's sampling error undone. The defaults
+#: (the processor's) add the parts and blur half as much.
 MATCHED = InterpolationSettings(derivative="matched", displacement_correction=True,
-                                subwindows=1)
+                                subwindows=1, blur_px=1.0)
 
 
 def _columns(x: np.ndarray, *taps: np.ndarray) -> list[np.ndarray]:
@@ -192,6 +205,25 @@ def displacement_from_gradient_ratio(u: np.ndarray, k2: np.ndarray) -> np.ndarra
     return np.where(k > 1e-9, d, u)
 
 
+def log_intensity(x: np.ndarray, floor: float = LOG_FLOOR) -> np.ndarray:
+    """``log(x + floor)`` less its mean over the image, float32 (a new array): the signal on
+    which the gradient constraint holds.
+
+    On the photoreceptor's output it does not. Its adaptation divides each pixel by a
+    ~0.5 s low-pass of itself, so a still texture fades and what remains after the image
+    moved and stopped is the adaptation's own transient, ``(I - A) / A`` decaying in place
+    with ``tau``. That pattern's derivative ratio reads as a speed ``I_x / (tau I_xx)``,
+    about ``1 / (tau k)`` for texture of frequency ``k``, whatever the size of the movement:
+    after a turn whose compensation was 3 mrad late a 3-column part of a window read
+    3.5-8 s on 16 % of the frames while the camera turned on the spot (docs/bias.md). The
+    log of the input keeps a still texture still, so it reads no motion; a change of
+    illumination multiplies the image, which the log makes an offset and the mean removes.
+    """
+    out = np.log(np.maximum(np.asarray(x, np.float32), np.float32(0)) + np.float32(floor))
+    out -= out.mean(dtype=np.float64)
+    return out
+
+
 def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
     """Seconds to impact for a field's rate (1/s): ``1 / rate``; ``+inf`` for a rate <= 0
     (nothing approaching) or a time beyond ``max_tti_s``; NaN stays NaN."""
@@ -205,10 +237,10 @@ def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
 
 
 class GradientFlow:
-    """Streaming readout: one photoreceptor image in, each field's rate (1/s) and t statistic
-    out (module docstring). State: the last ``gap_frames`` blurred images with their times
-    and the low-passed per-pixel products; :meth:`reset` forgets them (the next
-    ``gap_frames`` frames report NaN).
+    """Streaming readout: one image in (:func:`log_intensity` or a photoreceptor output), each
+    field's rate (1/s) and t statistic out (module docstring). State: the last ``gap_frames``
+    blurred images with their times and the low-passed per-pixel products; :meth:`reset`
+    forgets them (the next ``gap_frames`` frames report NaN).
 
     Parameters
     ----------
@@ -281,7 +313,7 @@ class GradientFlow:
     def step(self, image: np.ndarray, dt: float,
              to_camera: Callable[[np.ndarray], np.ndarray] | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
-        """Read one photoreceptor image (``(rows, cols)`` float32, world-fixed when the
+        """Read one image (``(rows, cols)`` float32, world-fixed when the
         pipeline derotates) taken ``dt`` s after the previous one. ``to_camera`` maps a
         per-pixel map back to the camera's azimuths (the pipeline's derotation; identity when
         ``None``). Returns ``(rate, t_stat)``, one float64 per field: NaN until the buffer

@@ -62,6 +62,10 @@ class PipelineOutput:
         readout beside the EMD reads (:mod:`.interpolation`); ``None`` for a batch.
     shift_cols : the columns the stage images are shifted by from the camera's azimuths
         (0 without a yaw).
+    intensity : a single stream's input to the photoreceptor (the frame, world-fixed when
+        derotated; not to be written to), the signal for which brightness constancy holds:
+        the photoreceptor's adaptation removes a still texture and leaves its own transients
+        (:func:`~.interpolation.log_intensity`); ``None`` for a batch.
     """
 
     lptc: np.ndarray
@@ -70,6 +74,7 @@ class PipelineOutput:
     flow: dict[str, tuple[Any, Any]] = field(default_factory=dict)
     photoreceptor: np.ndarray | None = None
     shift_cols: float = 0.0
+    intensity: np.ndarray | None = None
 
 
 class Pipeline:
@@ -315,7 +320,8 @@ class Pipeline:
             flows = {n: (flow[0, i].astype(np.float64), flow[1, i].astype(np.float64))
                      for i, n in enumerate(names)}
         return PipelineOutput(lptc=lptc, receptive_fields=rf_values, stages=out, flow=flows,
-                              photoreceptor=pr if scalar else None, shift_cols=shift)
+                              photoreceptor=pr if scalar else None, shift_cols=shift,
+                              intensity=x if scalar else None)
 
     def run(self, frames: Iterable[np.ndarray], dt: float | Iterable[float]) -> dict[str, np.ndarray]:
         """Convenience: step through ``frames`` and return each receptive field's trace

@@ -37,20 +37,17 @@ from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 __all__ = ["ESTIMATORS", "FAMILY_ESTIMATORS", "drift_ratio", "factor_rows", "family_bias",
            "ramp_ratio", "smooth_texture", "summarize_family"]
 
-#: The estimators compared: on the whole window the central difference alone (the
-#: processor's default, ``interp_derivative: central``), each fix alone, and both
-#: (``interp_derivative: matched``); then both fixes with each window also read in two parts
-#: (``interp_subwindows: 2``, an option).
+#: The estimators compared, all with the 1 px blur the study was made with: on the whole
+#: window the central difference alone (``interp_derivative: central``, the processor's
+#: default before the parts), each fix alone, and both (``interp_derivative: matched``);
+#: then both fixes with each window also read in two parts (``interp_subwindows: 2``, the
+#: processor's default, which blurs by 0.5 px).
 ESTIMATORS: dict[str, InterpolationSettings] = {
-    "central": InterpolationSettings(derivative="central", displacement_correction=False,
-                                     subwindows=1),
-    "central+corr": InterpolationSettings(derivative="central", displacement_correction=True,
-                                          subwindows=1),
-    "matched": InterpolationSettings(derivative="matched", displacement_correction=False,
-                                     subwindows=1),
+    "central": replace(MATCHED, derivative="central", displacement_correction=False),
+    "central+corr": replace(MATCHED, derivative="central"),
+    "matched": replace(MATCHED, displacement_correction=False),
     "matched+corr": MATCHED,
-    "parts": InterpolationSettings(derivative="matched", displacement_correction=True,
-                                   subwindows=2),
+    "parts": replace(MATCHED, subwindows=2),
 }
 #: The estimators the families' table and figure show, side by side.
 FAMILY_ESTIMATORS: tuple[str, ...] = ("central", "matched+corr", "parts")

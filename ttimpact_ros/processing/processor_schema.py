@@ -22,6 +22,7 @@ from typing import Any, Mapping
 
 import yaml
 
+from ttimpact_ros.core.interpolation import SIGNALS
 from ttimpact_ros.core.presets import DEFAULT_ALGORITHM, PAPER_ALGORITHMS
 from ttimpact_ros.core.receptive_field import (default_receptive_field_specs,
                                                energy_receptive_field_specs,
@@ -158,7 +159,7 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "config/calibration_algorithm5_tau02.yaml: 0.2)"),
     _c("readout", "interpolation", tuple(READOUTS),
        "how a receptive field's seconds are read: 'interpolation' (the default; ours) = the "
-       "image speed by gradient interpolation on the photoreceptor output, seconds = "
+       "image speed by gradient interpolation on the log intensity (interp_signal), seconds = "
        "|sin(azimuth)| / speed from the geometry, no fitted curve (core/interpolation.py; "
        "looming fields keep the energy and their curve); 'energy' = the pipeline's motion "
        "energy through the calibration curve for every field (eq. 18/19; the paper's, and "
@@ -168,25 +169,30 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _f("interp_tau_s", 0.2, 0.0, 5.0, "s",
        "readout 'interpolation': time constant of the low-pass of the least-squares "
        "products, per pixel of the (world-fixed, when derotating) image (0 = off)"),
-    _f("interp_blur_px", 1.0, 0.0, 5.0, "px",
+    _f("interp_blur_px", 0.5, 0.0, 5.0, "px",
        "readout 'interpolation': standard deviation of the Gaussian blur before the "
-       "gradients (0 = none)"),
-    _c("interp_derivative", "central", ("central", "matched"),
-       "readout 'interpolation': the spatial derivative pair. 'central' (the default) = the "
-       "central difference on I_x, no prefilter on I_t: it overstates the speed of fine "
-       "texture (the rail families read 12-20 % short), which in the closed-loop drives "
-       "offsets the long reading of windows that mix a near surface with the background "
-       "behind it (held out within 25 %: 0.803); 'matched' = Farid & Simoncelli's matched "
-       "5-tap filters with the two-frame difference's sampling error undone: unbiased on a "
-       "texture of known speed (within 2 %; the rail families within 3 %), 0.728 held out "
-       "on the whole window, 0.814 with interp_subwindows: 2 (docs/bias.md)"),
-    _i("interp_subwindows", 1, 1, 16, "",
+       "gradients (0 = none; the matched filters smooth as well, and 1 px cost the design "
+       "drives 0.13 of their frames within 25 %: docs/bias.md)"),
+    _c("interp_derivative", "matched", ("central", "matched"),
+       "readout 'interpolation': the spatial derivative pair. 'matched' (the default) = "
+       "Farid & Simoncelli's matched 5-tap filters with the two-frame difference's sampling "
+       "error undone: unbiased on a texture of known speed (within 2 %; the rail families "
+       "within 3 %); 'central' = the central difference on I_x, no prefilter on I_t: it "
+       "overstates the speed of fine texture (the rail families read 12-20 % short), the "
+       "default until the parts and the log intensity (docs/bias.md)"),
+    _c("interp_signal", "log_intensity", SIGNALS,
+       "readout 'interpolation': the image compared. 'log_intensity' (the default) = the "
+       "log of the photoreceptor's input, less the image's mean, on which brightness "
+       "constancy holds (a still texture reads still, a change of illumination is an offset "
+       "the mean removes); 'photoreceptor' = the photoreceptor's output, whose adaptation "
+       "leaves a texture that moved and stopped decaying in place, which reads as motion "
+       "for about a second (docs/bias.md)"),
+    _i("interp_subwindows", 2, 1, 16, "",
        "readout 'interpolation': each window's columns split into this many parts, each "
        "solved alone beside the whole window; the field reports the fastest approach among "
        "those that pass interp_min_t, so a window that mixes a near surface with the "
-       "background behind it reads the near one (1, the default = the whole window only; "
-       "2 with interp_derivative: matched reads the seconds unbiased but reads a few "
-       "milliradians of error in the rotation compensation as motion: docs/bias.md)"),
+       "background behind it reads the near one rather than a mean of both (1 = the whole "
+       "window only; docs/bias.md)"),
     _f("interp_part_t_factor", 1.0, 1.0, 10.0, "",
        "readout 'interpolation': a window's part (interp_subwindows) counts only from this "
        "times interp_min_t (the fastest of several estimates is more often noise than one "

@@ -33,7 +33,8 @@ from typing import Any, ClassVar, Mapping, Sequence
 import numpy as np
 
 from ttimpact_ros.core.derotation import shift_columns
-from ttimpact_ros.core.interpolation import GradientFlow, InterpolationSettings, rate_to_tti
+from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings, log_intensity,
+                                             rate_to_tti)
 from ttimpact_ros.core.pipeline import PipelineOutput
 from ttimpact_ros.core.receptive_field import BaseReceptiveField
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice, Estimate,
@@ -153,11 +154,11 @@ class EnergyReadout(Readout):
 
 class InterpolationReadout(EnergyReadout):
     """Ours (:mod:`ttimpact_ros.core.interpolation`): a ring field reports its rate (1/s,
-    the inverse time to impact) from the image speed on the photoreceptor output and the
-    geometry; seconds ``1 / rate`` (``+inf`` beyond ``calibration.max_tti_s``), the
-    processor's levels, a confidence that ramps over ``warmup_s`` and, for a finite time, with
-    the t statistic (1 from twice ``interp_min_t``). A looming field keeps the energy and its
-    curve (that module says why).
+    the inverse time to impact) from the image speed on the log of the photoreceptor's input
+    (``interp_signal``; or on its output) and the geometry; seconds ``1 / rate`` (``+inf``
+    beyond ``calibration.max_tti_s``), the processor's levels, a confidence that ramps over
+    ``warmup_s`` and, for a finite time, with the t statistic (1 from twice ``interp_min_t``).
+    A looming field keeps the energy and its curve (that module says why).
 
     ``flow``: the running :class:`GradientFlow` to carry over (see :meth:`prepared`)."""
 
@@ -179,6 +180,7 @@ class InterpolationReadout(EnergyReadout):
         settings["displacement_correction"] = settings["derivative"] == "matched"
         self.flow = flow if flow is not None else GradientFlow(
             self.receptive_fields, InterpolationSettings(**settings))
+        self.signal = str(values["interp_signal"])
         self.max_tti_s = float(values["calibration.max_tti_s"])
         self.warmup_s = float(values["warmup_s"])
         self.thresholds = level_thresholds(values)
@@ -199,10 +201,12 @@ class InterpolationReadout(EnergyReadout):
         self.flow.reset()
 
     def step(self, out: PipelineOutput, dt: float) -> None:
-        pr = out.photoreceptor
+        pr = out.photoreceptor if self.signal == "photoreceptor" else out.intensity
         if pr is None:
-            raise ValueError("the interpolation readout reads one stream's photoreceptor "
-                             "image; a batch step has none")
+            raise ValueError("the interpolation readout reads one stream's image; a batch "
+                             "step has none")
+        if self.signal == "log_intensity":
+            pr = log_intensity(pr)
         shift = out.shift_cols
         back = (lambda m: shift_columns(m, -shift)) if shift else None
         rate, self._t_stat = self.flow.step(pr, dt, to_camera=back)

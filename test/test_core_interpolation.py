@@ -420,3 +420,38 @@ def test_the_pipeline_hands_the_readout_its_world_fixed_input() -> None:
     assert turned.shift_cols == pytest.approx(yaw_columns(yaw, tex.shape[1]))
     np.testing.assert_allclose(turned.intensity, want, atol=1e-6)
     assert Pipeline(algorithm=5).step(np.stack([tex, tex]), 1 / FPS).intensity is None
+
+
+@pytest.mark.parametrize("settings", [InterpolationSettings(), MATCHED,
+                                      dataclasses.replace(MATCHED, derivative="central",
+                                                          displacement_correction=False,
+                                                          subwindows=3)])
+def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSettings) -> None:
+    """The two numba passes that turn the windows' mean products into each field's rate and
+    t statistic compute the numpy path's expressions: equal to float64 rounding on real
+    products, and on the edge cases (no gradient, NaN, a window on the line of travel)."""
+    from ttimpact_ros.core import _kernels
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed: the numpy path is the only one")
+    fields = RING + ["front:0:0:6:12"]
+    flow = GradientFlow(parse_receptive_fields(fields), settings)
+    tex = _texture(seed=2)
+    for k in range(8):
+        flow.step(shift_columns(tex, 0.2 * k), 1 / FPS)
+    lp = flow._avg.copy()
+    lp[0] *= flow._sign
+    avg = flow._window_means(lp)
+    rng = np.random.default_rng(0)
+    cases = [avg, avg * rng.uniform(0.5, 2.0, avg.shape)]
+    edge = avg.copy()
+    edge[0, 1] = 0.0                         # no gradient
+    edge[1, 2] = np.nan                      # a NaN residual
+    edge[-1, 0] = -edge[-1, 0]               # a part reading the other way
+    cases.append(edge)
+    for a in cases:
+        fused = flow._read_windows(a.copy(), 180, 5 / FPS, fused=True)
+        plain = flow._read_windows(a.copy(), 180, 5 / FPS, fused=False)
+        for f, p in zip(fused, plain):
+            np.testing.assert_allclose(f, p, rtol=1e-12, atol=0.0)
+    r, ts = flow._read_windows(edge.copy(), 180, 5 / FPS, fused=True)
+    assert np.all(np.isfinite(ts)) and np.isfinite(r[1:len(RING)]).all()

@@ -770,6 +770,57 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
                     a3[j] += a * (ixx[j] * ixx[j] - a3[j])
 
 
+@_jit(**_OPTS)
+def interp_solve(avg, npx, sin, c, span, correction, r, ts):
+    """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 3 or
+    4)`` float64), into ``r`` and ``ts``: the expressions of
+    :meth:`~ttimpact_ros.core.interpolation.GradientFlow._solve`, in its order, one window at
+    a time (``c`` = 2 pi / columns, ``span`` the gap's seconds; NaN rate and t 0 where the
+    window has no gradient or lies on the line of travel)."""
+    for w in range(avg.shape[0]):
+        mxt, mxx, mtt = avg[w, 0], avg[w, 1], avg[w, 2]
+        u = -mxt / mxx
+        res = mtt - mxt * mxt / mxx
+        floor = 1e-30 / npx[w]
+        if res < floor:                     # np.maximum: a NaN stays NaN
+            res = floor
+        t = abs(u) / math.sqrt(res / (mxx * npx[w]))
+        if correction:
+            k2 = avg[w, 3] / mxx
+            k = math.sqrt(k2) if k2 > 0.0 else 0.0
+            if k > 1e-9:
+                u = 2.0 * math.atan(0.5 * k * u) / k
+        rate = u * c / span / sin[w] if sin[w] > 1e-6 else math.nan
+        if math.isfinite(rate):
+            r[w], ts[w] = rate, t
+        else:
+            r[w], ts[w] = math.nan, 0.0
+
+
+@_jit(**_OPTS)
+def interp_pick(r, ts, gate, part_of, n_read, min_t):
+    """Per field ``f < n_read``: the fastest approach among its window and its parts
+    (``part_of[f]``, window indices) whose rate is finite and whose t statistic reaches that
+    window's ``gate`` (ties to the earlier: the whole window first), copied into ``r[f]``,
+    ``ts[f]``; then a finite rate below ``min_t`` becomes 0 (no evidence) and a NaN t
+    statistic 0. The vectorised
+    selection of :meth:`~ttimpact_ros.core.interpolation.GradientFlow.step`."""
+    for f in range(n_read):
+        best, best_v = -1, -math.inf
+        if math.isfinite(r[f]) and ts[f] >= gate[f]:
+            best_v = r[f]
+        for s in range(part_of.shape[1]):
+            w = part_of[f, s]
+            if math.isfinite(r[w]) and ts[w] >= gate[w] and r[w] > best_v:
+                best, best_v = w, r[w]
+        if best >= 0:
+            r[f], ts[f] = r[best], ts[best]
+        if math.isfinite(r[f]) and ts[f] < min_t:
+            r[f] = 0.0
+        if ts[f] != ts[f]:                  # np.nan_to_num
+            ts[f] = 0.0
+
+
 class NotCompiled(RuntimeError):
     """Raised inside :func:`compiled_only` by a kernel call that would need compiling (or
     loading from numba's disk cache) first."""

@@ -219,8 +219,10 @@ def log_intensity(x: np.ndarray, floor: float = LOG_FLOOR) -> np.ndarray:
     log of the input keeps a still texture still, so it reads no motion; a change of
     illumination multiplies the image, which the log makes an offset and the mean removes.
     """
-    out = np.log(np.maximum(np.asarray(x, np.float32), np.float32(0)) + np.float32(floor))
-    out -= out.mean(dtype=np.float64)
+    out = np.maximum(np.asarray(x, np.float32), np.float32(0))
+    out += np.float32(floor)
+    np.log(out, out=out)
+    out -= np.float32(out.sum(dtype=np.float64) / out.size)
     return out
 
 
@@ -313,10 +315,10 @@ class GradientFlow:
     def step(self, image: np.ndarray, dt: float,
              to_camera: Callable[[np.ndarray], np.ndarray] | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
-        """Read one image (``(rows, cols)`` float32, world-fixed when the
-        pipeline derotates) taken ``dt`` s after the previous one. ``to_camera`` maps a
-        per-pixel map back to the camera's azimuths (the pipeline's derotation; identity when
-        ``None``). Returns ``(rate, t_stat)``, one float64 per field: NaN until the buffer
+        """Read one image (``(rows, cols)`` float32, world-fixed when the pipeline derotates)
+        taken ``dt`` s after the previous one. ``to_camera`` maps a stack of per-pixel maps
+        (last axis the columns) back to the camera's azimuths as a new array (the pipeline's
+        derotation; identity when ``None``). Returns ``(rate, t_stat)``, one float64 per field: NaN until the buffer
         holds ``gap_frames`` earlier frames, and always for a looming field."""
         st = self.settings
         img = np.asarray(image, np.float32)
@@ -336,12 +338,28 @@ class GradientFlow:
         old, t_old = self._buf[0]
         span = self._t - t_old
         self._products(img, old, dt)
-        lp = list(self._avg)
-        if to_camera is not None:
-            lp = [to_camera(m) for m in lp]
-        lp[0] = lp[0] * self._sign                   # along translation, at camera azimuths
-        r, ts = self._solve(self._window_means(np.stack(lp)), n_cols, span)
-        n_read = len(self._rfs)
+        # all the products back to the camera in one transform (a new array either way)
+        lp = self._avg.copy() if to_camera is None else to_camera(self._avg)
+        lp[0] *= self._sign                          # along translation, at camera azimuths
+        r, ts = self._read_windows(self._window_means(lp), n_cols, span)
+        rate[self._read], t_stat[self._read] = r, ts
+        return rate, t_stat
+
+    def _read_windows(self, avg: np.ndarray, n_cols: int, span: float,
+                      fused: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Each read field's ``(rate, t_stat)`` from every window's mean products ``avg``
+        (fields, then parts): :meth:`_solve`, then the fastest approach of each field's
+        window and parts that passes the gate, then the gate itself. Two numba passes when
+        numba is installed (``fused``: force either path), else numpy: the same expressions
+        in the same order."""
+        n_read, min_t = len(self._rfs), float(self.settings.min_t)
+        if _kernels.AVAILABLE if fused is None else fused:
+            r, ts = np.empty(avg.shape[0]), np.empty(avg.shape[0])
+            _kernels.interp_solve(avg, self._npx, self._sin, 2.0 * math.pi / n_cols, span,
+                                  self.settings.displacement_correction, r, ts)
+            _kernels.interp_pick(r, ts, self._gate, self._part_of, n_read, min_t)
+            return r[:n_read], ts[:n_read]
+        r, ts = self._solve(avg, n_cols, span)
         if self._part_of.size:
             # each part alone: a part the window's mean diluted (a near post in front of the
             # far background) is read at its own speed, and the field reports the fastest
@@ -353,9 +371,8 @@ class GradientFlow:
             pick = self._part_of[take, best[take] - 1]
             r[:n_read][take], ts[:n_read][take] = r[pick], ts[pick]
         r, ts = r[:n_read], ts[:n_read]
-        r[np.isfinite(r) & (ts < st.min_t)] = 0.0
-        rate[self._read], t_stat[self._read] = r, np.nan_to_num(ts, nan=0.0)
-        return rate, t_stat
+        r[np.isfinite(r) & (ts < min_t)] = 0.0
+        return r, np.nan_to_num(ts, nan=0.0)
 
     def _products(self, img: np.ndarray, old: np.ndarray, dt: float) -> None:
         """Advance the low-passed per-pixel products ``self._avg`` by this frame's (module

@@ -278,7 +278,11 @@ class Pipeline:
         e_h, e_v = self.emd.step(lmc, dt=dt, params=p)
         # the fields' mean EMD outputs, read before the MLI (its inputs; the MLI does not
         # change them, but reading here does not depend on that)
-        flow_in = self._means.pair(camera(e_h), camera(e_v))
+        if shift:        # both back in one transform
+            back = camera(np.stack((e_h, e_v)))
+            flow_in = self._means.pair(back[0], back[1])
+        else:
+            flow_in = self._means.pair(e_h, e_v)
         if record:
             out["emd_h"], out["emd_v"] = e_h.copy(), e_v.copy()
             out["emd_delay"] = self.emd.delay_arm.copy()

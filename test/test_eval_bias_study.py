@@ -77,11 +77,12 @@ def test_the_bias_tool_prints_the_tables_and_refuses_too_few_frames() -> None:
     summary = {"recordings": 8, "surface_vs_axis": -0.06, "peak_central": -0.126,
                "peak_matched+corr": -0.017, "inside_central": -0.106,
                "inside_matched+corr": math.inf, "peak_parts": -0.031,
-               "inside_parts": -0.042}
+               "inside_parts": -0.042, "peak_default": 0.012, "inside_default": 0.02}
     text = bias.tables({"drift": drift, "families": {"grass": {"summary": summary}}})
     assert "| central difference (vs matched) | +12.0 % |" in text
     assert "| estimator central | +15.0 % |" in text
-    assert "| grass | 8 | -12.6 % | -1.7 % | -3.1 % | -10.6 % | — | -4.2 % | -6.0 % |" in text
+    assert ("| grass | 8 | -12.6 % | -1.7 % | -3.1 % | +1.2 % | -10.6 % | — | -4.2 % | +2.0 % "
+            "| -6.0 % |") in text
     del summary["peak_parts"]           # a report from before the readout's column
     assert "| grass | 8 | -12.6 % | -1.7 % | — |" in bias.tables(
         {"drift": drift, "families": {"grass": {"summary": summary}}})

@@ -55,14 +55,17 @@ Looming fields are not read (NaN): at the heading translation gives no sideways 
 affine expansion model ``u = a * s * |theta|`` fitted there was unusable: on the straight
 stretches of the fit drives, with nothing within 4 s ahead, it said <= 2 s on 21 % of the
 frames (3-4 % on the log intensity), and on head-on drives it was within 25 % on 19 % of
-the frames (7-9 %); adding a contrast-gain and an offset term to the least squares changed
-neither, so the cause is not the photoreceptor's adaptation alone and is not known. The
+the frames (7-9 %). Adding a contrast-gain and an offset term to the least squares changed
+neither, which the mechanism behind :func:`log_intensity` explains: the adaptation does not
+scale or offset the image, it leaves the texture of the last movement decaying in place,
+and that reads as motion to any gradient model (the log intensity removed most of those
+false alarms). Why the expansion stays inaccurate on the log intensity is not known. The
 processor keeps the energy readout and its calibration for them.
 
 Rotation: the pipeline's frames are world-fixed when it gets the camera's yaw
 (:mod:`.derotation`), so the image this readout compares (the pipeline's world-fixed input
-or photoreceptor output) holds translation only; the low-passed per-pixel products are read back at the camera's azimuths, like the
-LPTC map.
+or photoreceptor output) holds translation only; the low-passed per-pixel products are read
+back at the camera's azimuths, like the LPTC map.
 
 The rate a field reports (``1 / s``) is ``omega / |sin theta|``: the inverse of its time to
 impact; :func:`rate_to_tti` maps it to seconds.
@@ -318,8 +321,9 @@ class GradientFlow:
         """Read one image (``(rows, cols)`` float32, world-fixed when the pipeline derotates)
         taken ``dt`` s after the previous one. ``to_camera`` maps a stack of per-pixel maps
         (last axis the columns) back to the camera's azimuths as a new array (the pipeline's
-        derotation; identity when ``None``). Returns ``(rate, t_stat)``, one float64 per field: NaN until the buffer
-        holds ``gap_frames`` earlier frames, and always for a looming field."""
+        derotation; identity when ``None``). Returns ``(rate, t_stat)``, one float64 per
+        field: NaN until the buffer holds ``gap_frames`` earlier frames, and always for a
+        looming field."""
         st = self.settings
         img = np.asarray(image, np.float32)
         if img.ndim != 2:

@@ -28,14 +28,15 @@ from scipy.ndimage import gaussian_filter1d
 
 from ttimpact_ros.core.derotation import shift_columns
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
-from ttimpact_ros.core.interpolation import MATCHED, GradientFlow, InterpolationSettings
+from ttimpact_ros.core.interpolation import (MATCHED, GradientFlow, InterpolationSettings,
+                                             log_intensity)
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.responses import segment_response
 from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 
-__all__ = ["ESTIMATORS", "FAMILY_ESTIMATORS", "drift_ratio", "factor_rows", "family_bias",
-           "ramp_ratio", "smooth_texture", "summarize_family"]
+__all__ = ["ESTIMATORS", "FAMILY_ESTIMATORS", "LOG_INTENSITY", "drift_ratio", "factor_rows",
+           "family_bias", "ramp_ratio", "smooth_texture", "summarize_family"]
 
 #: The estimators compared, all with the 1 px blur the study was made with: on the whole
 #: window the central difference alone (``interp_derivative: central``, the processor's
@@ -48,9 +49,15 @@ ESTIMATORS: dict[str, InterpolationSettings] = {
     "matched": replace(MATCHED, displacement_correction=False),
     "matched+corr": MATCHED,
     "parts": replace(MATCHED, subwindows=2),
+    # the processor's readout as it ships: its settings, on the log intensity (below)
+    "default": InterpolationSettings(),
 }
+#: The estimators that read the log of the photoreceptor's input (the processor's
+#: ``interp_signal: log_intensity``) where the families are read; the others, and the
+#: drifting textures, read the photoreceptor's output.
+LOG_INTENSITY: frozenset[str] = frozenset({"default"})
 #: The estimators the families' table and figure show, side by side.
-FAMILY_ESTIMATORS: tuple[str, ...] = ("central", "matched+corr", "parts")
+FAMILY_ESTIMATORS: tuple[str, ...] = ("central", "matched+corr", "parts", "default")
 #: The processor's default ``left`` field (6 x 12 at 90 deg) and the paper's 2 x 8.
 FIELD = "left:90:0:6:12"
 NARROW_FIELD = "left:90:0:2:8"
@@ -177,7 +184,8 @@ def family_bias(family: str, estimators: Mapping[str, InterpolationSettings] | N
     """Per recording of ``family`` (:mod:`ttimpact_ros.evaluate.families`): ``L``, ``v``,
     the ground truth ``L / v``, and per estimator the target peak's rate (the families'
     response) and the median rate while the target's axis is inside the field -- each
-    estimator fed the same photoreceptor stream of the processor's pipeline. A rate the
+    estimator fed the same stream of the processor's pipeline (its photoreceptor output, or
+    the log of its input for those in :data:`LOG_INTENSITY`). A rate the
     processor would report as ``+inf`` (gated, or beyond ``calibration.max_tti_s``) is 0."""
     # lazy: the family evaluation pulls in the renderer and the processor stack
     from ttimpact_ros.evaluate.families import family_evaluation
@@ -196,9 +204,11 @@ def family_bias(family: str, estimators: Mapping[str, InterpolationSettings] | N
         flows = {n: GradientFlow([rf], s) for n, s in est.items()}
         rates = {n: np.empty(frames.shape[0]) for n in est}
         for k in range(frames.shape[0]):
-            pr = proc.pipeline.step(proc.working_image(np.asarray(frames[k])), p.dt).photoreceptor
+            out = proc.pipeline.step(proc.working_image(np.asarray(frames[k])), p.dt)
+            lg = log_intensity(out.intensity) if LOG_INTENSITY & est.keys() else None
             for n, fl in flows.items():
-                rates[n][k] = fl.step(pr, p.dt)[0][0]
+                rates[n][k] = fl.step(lg if n in LOG_INTENSITY else out.photoreceptor,
+                                      p.dt)[0][0]
         rec = p.recording
         inside = _axis_inside(rec, p.segments["target"][0], frames.shape[0],
                               0.5 * rf.width_px * 360.0 / N_COLS)

@@ -314,7 +314,7 @@ def figure(report: Mapping[str, Any], path: str) -> None:
     b.set_xticks(x, fams, rotation=60, fontsize=7)
     b.set(ylabel="peak seconds: median signed error (%)", title="rail families")
     b.title.set_fontsize(9)
-    b.legend(fontsize=7)
+    b.legend(fontsize=7, ncol=4, loc="upper center")  # above the bars, clear of near200
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -426,7 +426,8 @@ def test_the_pipeline_hands_the_readout_its_world_fixed_input() -> None:
                                       dataclasses.replace(MATCHED, derivative="central",
                                                           displacement_correction=False,
                                                           subwindows=3)])
-def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSettings) -> None:
+def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSettings,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """The two numba passes that turn the windows' mean products into each field's rate and
     t statistic compute the numpy path's expressions: equal to float64 rounding on real
     products, and on the edge cases (no gradient, NaN, a window on the line of travel)."""
@@ -448,10 +449,11 @@ def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSett
     edge[1, 2] = np.nan                      # a NaN residual
     edge[-1, 0] = -edge[-1, 0]               # a part reading the other way
     cases.append(edge)
-    for a in cases:
-        fused = flow._read_windows(a.copy(), 180, 5 / FPS, fused=True)
-        plain = flow._read_windows(a.copy(), 180, 5 / FPS, fused=False)
-        for f, p in zip(fused, plain):
+    fused = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    plain = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
+    for got, want in zip(fused, plain):
+        for f, p in zip(got, want):
             np.testing.assert_allclose(f, p, rtol=1e-12, atol=0.0)
-    r, ts = flow._read_windows(edge.copy(), 180, 5 / FPS, fused=True)
+    r, ts = fused[-1]                                        # the edge cases, fused
     assert np.all(np.isfinite(ts)) and np.isfinite(r[1:len(RING)]).all()

@@ -83,6 +83,7 @@ from . import _kernels
 from .fused import panorama_blur
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField
+from .schema import SCHEMA_BY_NAME
 
 __all__ = ["DERIVATIVES", "LOG_FLOOR", "MATCHED", "SIGNALS", "GradientFlow",
            "InterpolationSettings", "displacement_from_gradient_ratio", "log_intensity",
@@ -95,7 +96,7 @@ SIGNALS = ("photoreceptor", "log_intensity")
 #: Added to an intensity (in [0, 1]) before its log: the photoreceptor's default dark level
 #: (``pr_dark_level``), so that the sensor's noise in a black region is not magnified
 #: without bound.
-LOG_FLOOR = 1e-3
+LOG_FLOOR: float = float(SCHEMA_BY_NAME["pr_dark_level"].default)
 
 
 def translation_sign(n_cols: int) -> np.ndarray:
@@ -349,15 +350,14 @@ class GradientFlow:
         rate[self._read], t_stat[self._read] = r, ts
         return rate, t_stat
 
-    def _read_windows(self, avg: np.ndarray, n_cols: int, span: float,
-                      fused: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def _read_windows(self, avg: np.ndarray, n_cols: int,
+                      span: float) -> tuple[np.ndarray, np.ndarray]:
         """Each read field's ``(rate, t_stat)`` from every window's mean products ``avg``
         (fields, then parts): :meth:`_solve`, then the fastest approach of each field's
         window and parts that passes the gate, then the gate itself. Two numba passes when
-        numba is installed (``fused``: force either path), else numpy: the same expressions
-        in the same order."""
+        numba is installed, else numpy: the same expressions in the same order."""
         n_read, min_t = len(self._rfs), float(self.settings.min_t)
-        if _kernels.AVAILABLE if fused is None else fused:
+        if _kernels.AVAILABLE:
             r, ts = np.empty(avg.shape[0]), np.empty(avg.shape[0])
             _kernels.interp_solve(avg, self._npx, self._sin, 2.0 * math.pi / n_cols, span,
                                   self.settings.displacement_correction, r, ts)

@@ -201,15 +201,15 @@ class InterpolationReadout(EnergyReadout):
         self.flow.reset()
 
     def step(self, out: PipelineOutput, dt: float) -> None:
-        pr = out.photoreceptor if self.signal == "photoreceptor" else out.intensity
-        if pr is None:
+        img = out.intensity if self.signal == "log_intensity" else out.photoreceptor
+        if img is None:
             raise ValueError("the interpolation readout reads one stream's image; a batch "
                              "step has none")
         if self.signal == "log_intensity":
-            pr = log_intensity(pr)
+            img = log_intensity(img)
         shift = out.shift_cols
         back = (lambda m: shift_columns(m, -shift)) if shift else None
-        rate, self._t_stat = self.flow.step(pr, dt, to_camera=back)
+        rate, self._t_stat = self.flow.step(img, dt, to_camera=back)
         for j, rf in enumerate(self.receptive_fields):
             self._values[j] = rate[j] if self._geometry[j] else \
                 self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)

@@ -38,11 +38,11 @@ from ttimpact_ros.sim.worlds import PAPER_GEOMETRY
 __all__ = ["ESTIMATORS", "FAMILY_ESTIMATORS", "LOG_INTENSITY", "drift_ratio", "factor_rows",
            "family_bias", "ramp_ratio", "smooth_texture", "summarize_family"]
 
-#: The estimators compared, all with the 1 px blur the study was made with: on the whole
-#: window the central difference alone (``interp_derivative: central``, the processor's
-#: default before the parts), each fix alone, and both (``interp_derivative: matched``);
-#: then both fixes with each window also read in two parts (``interp_subwindows: 2``, the
-#: processor's default, which blurs by 0.5 px).
+#: The estimators compared: with the 1 px blur the study was made with, on the whole window
+#: the central difference alone (``interp_derivative: central``, the processor's default
+#: before the parts), each fix alone, and both (``interp_derivative: matched``), then both
+#: fixes with each window also read in two parts (``interp_subwindows: 2``); and the
+#: processor's default as it ships (its settings: the parts, a 0.5 px blur).
 ESTIMATORS: dict[str, InterpolationSettings] = {
     "central": replace(MATCHED, derivative="central", displacement_correction=False),
     "central+corr": replace(MATCHED, derivative="central"),

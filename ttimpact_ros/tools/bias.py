@@ -6,8 +6,9 @@ A drifting texture of known speed is read with one factor changed at a time (the
 derivative, the two-frame difference, the blur, the photoreceptor, the gap, the low-pass on a
 speed ramp, the window); then each family's recordings (docs/results/families.md; ``--quick``
 recordings unless ``--full``) are read by the estimators of ``bias_study.ESTIMATORS`` (the
-central difference (the processor's default), each fix alone, both fixes, and both fixes
-with each window also read in two parts) from the same photoreceptor stream. Prints the tables; ``--json``
+central difference, each fix alone, both fixes, both fixes with each window also read in two
+parts, and the processor's default) from one stream of the pipeline: the photoreceptor's
+output, or for the default the log of its input. Prints the tables; ``--json``
 writes the report, ``--figure`` its figure. About a minute for the drift, 20 s per quick family with its frames
 cached::
 

@@ -12,8 +12,8 @@ processor_node:
     algorithm: 5
     # receptive fields '[kind/]name:azimuth_deg:elevation_deg:width_px:height_px' (REP-103 azimuth, 36 x 180 working-image pixels); one estimate each. Default: the ring of 16 6 x 12 windows on the horizon every 22.5 deg, read by the interpolation readout, and the frontal looming field looming/ahead:0:0:16:8; the energy readout's calibration holds the paper's 2 x 8 windows (left:90:0:2:8; config/processor_energy.yaml); string array
     receptive_fields: ["right157:-157.5:0:6:12", "right135:-135:0:6:12", "right112:-112.5:0:6:12", "right:-90:0:6:12", "right67:-67.5:0:6:12", "right45:-45:0:6:12", "right22:-22.5:0:6:12", "front:0:0:6:12", "left22:22.5:0:6:12", "left45:45:0:6:12", "left67:67.5:0:6:12", "left:90:0:6:12", "left112:112.5:0:6:12", "left135:135:0:6:12", "left157:157.5:0:6:12", "rear:180:0:6:12", "looming/ahead:0:0:16:8"]
-    # fields whose azimuth lies within this angle of the heading (0) or the tail (180) report NaN / UNKNOWN / confidence 0: translational flow ~ sin(angle) vanishes there and the optical scaling's offset os_offset dominates; [0, 90] deg
-    min_flow_angle_deg: 30.0
+    # fields whose azimuth lies within this angle of the heading (0) or the tail (180) report NaN / UNKNOWN / confidence 0: translational flow ~ sin(angle) vanishes there. 20 (#5's interpolation readout): only the ring's front and rear; the paper's #1-#4 and the energy readout (config/processor_energy.yaml) keep 30, where their curves lose the range to the optical scaling's offset os_offset; [0, 90] deg
+    min_flow_angle_deg: 20.0
     # input image kind: 'annular' full sensor frames are unwrapped with the lens calibration; 'panoramic' frames are resampled to 36 x 180; 'auto' picks annular when the size matches the lens calibration; one of auto, panoramic, annular
     input_mode: "auto"
     # lens calibration YAML for annular input ('' = config/lens.yaml); string (read-only)

@@ -8,6 +8,8 @@
 processor_node:
   ros__parameters:
     readout: "energy"
+    # the gap its curves were fitted with (the 22.5 deg fields keep no calibrated range)
+    min_flow_angle_deg: 30.0
     receptive_fields: [
       "right157:-157.5:0:2:8",
       "right135:-135:0:2:8",

@@ -10,6 +10,7 @@
 processor_node:
   ros__parameters:
     readout: "interpolation"
+    min_flow_angle_deg: 20.0
     receptive_fields: [
       "right157:-157.5:0:6:12",
       "right135:-135:0:6:12",

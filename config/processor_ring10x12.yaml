@@ -1,11 +1,13 @@
 # Processor parameters for the energy readout on a ring of 10 x 12 windows and its calibration (an
 # option: docs/accuracy.md, "Wider windows"). Hand-written: the values are schema parameters
-# (ttimpact params), only three of them set here. Use:
+# (ttimpact params), only four of them set here. Use:
 #   processor_node --ros-args --params-file config/processor_ring10x12.yaml
 #   ttimpact process-bag IN OUT --params-file config/processor_ring10x12.yaml
 processor_node:
   ros__parameters:
     readout: "energy"
+    # the gap its curves were fitted with (the 22.5 deg fields keep no calibrated range)
+    min_flow_angle_deg: 30.0
     receptive_fields: [
       "right157:-157.5:0:10:12",
       "right135:-135:0:10:12",

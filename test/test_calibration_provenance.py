@@ -126,7 +126,7 @@ def test_the_shipped_calibrations_record_the_pipeline_they_map() -> None:
     # the default ring is read from the geometry: the 10 x 12 file's curves do not apply to
     # it, only to the looming field, whose window is the file's
     geo = FrameProcessor(processor_values({"calibration_file": wide["calibration_file"]}))
-    assert len(geo.calibration.geometry) == 10 and not geo.calibration.mismatch   # measured
+    assert len(geo.calibration.geometry) == 14 and not geo.calibration.mismatch   # measured
 
 
 def test_merging_into_a_file_of_another_pipeline_is_refused(tmp_path: Path) -> None:

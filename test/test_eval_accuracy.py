@@ -406,10 +406,10 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
             assert c["frames_within_25pct"] <= c["frames_truth_1_6"] <= c["frames"]
             assert c["false_alarms"] <= c["frames_truth_above_2w"]
             assert c["events"] == c["detected"] + c["missed"] + c["censored"]
-        # (frame, field) pairs of the 10 ring fields outside min_flow_angle_deg of the
-        # heading and the tail and the frontal looming field (the other 6 report nothing by
-        # design: not in the totals)
-        assert block["counts"]["frames"] == 1600 * 11
+        # (frame, field) pairs of the 14 ring fields outside min_flow_angle_deg of the
+        # heading and the tail and the frontal looming field (front and rear report nothing
+        # by design: not in the totals)
+        assert block["counts"]["frames"] == 1600 * 15
         assert block["counts"]["stationary_frames"] == 200      # 2..3 s of both runs
         assert block["counts"]["frames_truth_1_6"] > 400         # the corridor's 4.2 -> 3.8 s
         for g in block["goals"].values():
@@ -428,8 +428,7 @@ def test_quick_json_keys_types_and_ranges(quick_report) -> None:
     # the ring: every field that reports seconds is calibrated by default; the heading and
     # the tail are listed apart
     assert s["calibration"]["uncalibrated"] == []
-    assert s["no_flow_receptive_fields"] == ["right157", "right22", "front", "left22",
-                                             "left157", "rear"]
+    assert s["no_flow_receptive_fields"] == ["front", "rear"]
     assert s["level_warning_s"] == 2.0 and s["seeds"] == [0] and s["speed_mm_s"] == [250.0]
     assert s["quick"] is True
     assert s["dis"]["calibration_file"].endswith("calibration_dis_ring.yaml")

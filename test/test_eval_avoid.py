@@ -349,7 +349,7 @@ def test_the_cli_warns_before_it_drives_on_a_calibration_of_other_energies(capsy
                  "--quiet", "-p", "lmc_gain:=3.0"]) == 0
     err = capsys.readouterr().err
     # the ring reads the geometry; the looming field's curve was fitted with another pipeline
-    assert "ttimpact avoid: warning: calibration: 10 ring fields from the geometry" in err
+    assert "ttimpact avoid: warning: calibration: 14 ring fields from the geometry" in err
     assert "MISMATCH: fitted with another pipeline: lmc_gain 2.638 (running 3) (seconds off)" in err
     assert main(["avoid", "--quick", "--worlds", "1", "--methods", "tti", "--time-limit", "0.2",
                  "--quiet"]) == 0
@@ -365,7 +365,8 @@ def test_dis_reads_its_looming_field_by_the_processors_rule(values: dict) -> Non
     src = DisMethod(values, post_ahead_world(), dis_calibrations=cal, dis_flow=flow)
     plan = {rf.name: est for rf, est, _ in src.plan}
     assert plan["ahead"] is not None and plan["ahead"].calibration is cal["ahead"]
-    assert plan["front"] is None and plan["left22"] is None and plan["rear"] is None
+    assert plan["front"] is None and plan["rear"] is None        # the heading and the tail
+    assert plan["left22"] is not None            # outside the interpolation readout's gap
     assert plan["left45"] is not None and plan["right135"] is not None
     # a file without a looming curve (the paper-grid one names left and right only): the
     # ring's fields get the left curve through the sine geometry, the looming field nothing

@@ -195,17 +195,21 @@ def test_shipped_closed_loop_dis_calibration() -> None:
     assert path.name == "calibration_dis_ring.yaml" and path.is_file()
     cals, flow = load_dis_calibration(path)
     assert flow == DisSettings("medium", 10, "signed", True)
+    import yaml
+
+    meta = yaml.safe_load(path.read_text())["metadata"]
+    # fitted with the energy readout's heading/tail gap (30 deg): the fields outside it have
+    # curves; inside #5's narrower default gap the 22.5 deg fields read the left curve
+    # through the sine geometry, as any field the file does not name
     values = processor_values({})
-    gap = float(values["min_flow_angle_deg"])
+    gap = float(meta["min_flow_angle_deg"])
+    assert gap == 30.0 and float(values["min_flow_angle_deg"]) == 20.0
     measured = {rf.name for rf in parse_receptive_fields(values["receptive_fields"])
                 if not field_in_flow_gap(rf, gap)}
     assert measured <= set(cals) and "ahead" in cals
     for name, c in cals.items():
         assert c.decreasing, name
         assert 1.0 <= c.tti_min < c.tti_max <= 10.0, name
-    import yaml
-
-    meta = yaml.safe_load(path.read_text())["metadata"]
     assert meta["pipeline"] == {"algorithm": "dis"} and meta["responses"] == "dis"
     held = meta["held_out"]["metrics"]["closed_loop"]["left_right"]
     assert 0.0 < held["within_25pct"] <= 1.0 and held["false_alarm_rate"] < 0.05

@@ -23,7 +23,7 @@ from ttimpact_ros.evaluate.closed_loop.dis_reference import load_dis_calibration
 from ttimpact_ros.evaluate.closed_loop.metrics import METRIC_KEYS
 from ttimpact_ros.evaluate.closed_loop.runs import RunResult, RunSpec, run_closed_loop
 from ttimpact_ros.processing.estimation import field_in_flow_gap, in_flow_gap
-from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.processor_schema import ENERGY_MIN_FLOW_ANGLE_DEG, processor_values
 from ttimpact_ros.tools import calibrate
 
 REPO = Path(__file__).resolve().parents[1]
@@ -136,7 +136,10 @@ def test_the_shipped_calibration_covers_the_ring() -> None:
     values = processor_values({})
     path = REPO / "config" / "calibration_algorithm5.yaml"
     cals = load_calibrations(path)
-    gap = values["min_flow_angle_deg"]
+    # the energy readout's curves, fitted with its heading/tail gap (#5's interpolation
+    # readout reads the 22.5 deg fields from the geometry)
+    gap = ENERGY_MIN_FLOW_ANGLE_DEG
+    assert values["min_flow_angle_deg"] < gap
     rfs = parse_receptive_fields(values["receptive_fields"])
     ring = [rf for rf in rfs if rf.kind == "window"]
     measured = [rf.name for rf in ring if not in_flow_gap(rf.azimuth_deg, gap)]

@@ -33,7 +33,10 @@ def test_direction_agreement_is_the_cosine() -> None:
 
 
 def test_flow_gap_around_heading_and_tail() -> None:
-    assert processor_values({})["min_flow_angle_deg"] == 30.0      # the measured default
+    # the measured defaults: #5's interpolation readout blanks only the ring's front and
+    # rear, the energy readout's curves (the paper's algorithms) lose their range at 22.5 deg
+    assert processor_values({})["min_flow_angle_deg"] == 20.0
+    assert processor_values({}, algorithm=4)["min_flow_angle_deg"] == 30.0
     assert in_flow_gap(0.0, 20.0) and in_flow_gap(180.0, 20.0) and in_flow_gap(-170.0, 20.0)
     assert in_flow_gap(19.9, 20.0) and not in_flow_gap(22.5, 20.0)
     assert not in_flow_gap(157.5, 20.0) and in_flow_gap(157.5, 25.0)

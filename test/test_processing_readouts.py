@@ -84,7 +84,7 @@ def test_the_schema_and_the_calibration_choice_follow_the_table() -> None:
     choice = calibration_for(values, rfs)
     cls = readout_class(values["readout"])
     expect = [rf.name for rf in rfs if cls.reads_geometry(rf) and rf.name not in choice.no_flow]
-    assert list(choice.geometry) == expect and len(expect) == 10      # the ring off the gap
+    assert list(choice.geometry) == expect and len(expect) == 14      # the ring off the gap
     energy = calibration_for({**values, "readout": EnergyReadout.name}, rfs)
     assert energy.geometry == ()
 

@@ -105,10 +105,13 @@ def test_a_still_camera_reads_clear_on_every_receptive_field(scene_name: str, ex
     run, proc = _still_run(None, scene, pose, exposure, noise)
     assert len(proc.receptive_fields) == 17            # the default ring + the looming field
     measured = _measured(proc)
-    # 16 ring fields, of which those within min_flow_angle_deg (30) of the heading or the tail,
-    # front, rear and the four 22.5 deg from them, never report seconds; the frontal looming
-    # field (exempt from that rule) must read CLEAR too
-    assert {"left", "right", "ahead"} <= set(measured) and len(measured) == 11
+    # 16 ring fields, of which those within min_flow_angle_deg (20) of the heading or the tail,
+    # front and rear, never report seconds (the 22.5 and 157.5 deg fields do, and must read
+    # CLEAR like the rest); the frontal looming field (exempt from that rule) must read CLEAR
+    # too
+    assert proc.values["min_flow_angle_deg"] == 20.0
+    assert {"left", "right", "left22", "right157", "ahead"} <= set(measured)
+    assert len(measured) == 15
     said = proc.calibration
     assert set(said.geometry) == set(measured) - {"ahead"} and set(said.curves) == {"ahead"}
     for rf in proc.receptive_fields:
@@ -191,13 +194,15 @@ def test_the_processor_defaults_are_calibrated() -> None:
     gap = values["min_flow_angle_deg"]
     assert said.geometry == tuple(rf.name for rf in rfs if rf.needs_translational_flow
                                   and not field_in_flow_gap(rf, gap))
-    assert len(said.geometry) == 10 and set(said.curves) == {"ahead"}
+    assert len(said.geometry) == 14 and set(said.curves) == {"ahead"}
     assert said.uncalibrated == [] and not said.mismatch, said.describe()
-    assert said.describe().startswith("10 ring fields from the geometry")
+    assert said.describe().startswith("14 ring fields from the geometry")
     assert f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml" in said.describe()
     # the energy readout's preset: the ring of the paper's 2 x 8 windows, every field that
     # can report seconds with a curve fitted on its window
     values = processor_values(read_parameter_file(find_config("processor_energy.yaml")))
+    gap = values["min_flow_angle_deg"]
+    assert gap == 30.0            # the gap its curves were fitted with
     rfs = parse_receptive_fields(values["receptive_fields"])
     names = [rf.name for rf in rfs]
     assert len(names) == 17 and "left:90:0:2:8" in values["receptive_fields"]
@@ -233,7 +238,7 @@ def test_process_bag_defaults_give_fitted_seconds() -> None:
     geometry, the looming field through its fit); with the energy readout, fitted seconds
     within the calibrated range for an energy inside it, UNKNOWN for an uncalibrated field."""
     default = OfflineProcessor({})
-    assert default.readout.by_geometry and len(default.calibration.geometry) == 10
+    assert default.readout.by_geometry and len(default.calibration.geometry) == 14
     assert default.calibration.curves["ahead"] is not None and not default.calibration.mismatch
     proc = OfflineProcessor({"receptive_fields": [*FIELDS, "front:0:0:4:8"], "readout": "energy"})
     cal = load_calibrations(REPO / "config" / f"calibration_algorithm{DEFAULT_ALGORITHM}.yaml")

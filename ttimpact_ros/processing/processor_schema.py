@@ -88,15 +88,23 @@ def string_array_param(name: str, default: list[str], description: str, *,
                      tunable=False, read_only=read_only, source="design")
 
 
-#: Default of ``min_flow_angle_deg``, from the ring's closed-loop calibration
-#: (``ttimpact calibrate --closed-loop``): translational flow falls with sin(angle from the
-#: line of travel) -- 0.38 of the perpendicular's at 22.5 deg -- while the optical scaling
-#: divides by no less than its offset ``os_offset``; of the four fields 22.5 deg from the
-#: heading or the tail one kept 0.24 s of calibrated range above 1.5x its no-motion energy
-#: and the others none (docs/accuracy.md, "The ring"), while a 45 deg field kept
-#: 2.46-4.54 s. 30 deg lies between: the ring's 22.5 deg fields report UNKNOWN with the
-#: heading and the tail.
-MIN_FLOW_ANGLE_DEG: float = 30.0
+#: Default of ``min_flow_angle_deg`` for the interpolation readout: it blanks only the
+#: ring's ``front`` and ``rear`` fields (any value in (0, 22.5) does the same on the default
+#: ring). Translational flow falls with sin(angle from the line of travel), 0.38 of the
+#: perpendicular's at 22.5 deg, but the readout's t gate already turns a flow it cannot
+#: tell from noise into "no approach": on the design drives the 22.5 and 157.5 deg fields
+#: read no false alarm and a still camera CLEAR on every frame, and in closed loop (design
+#: seeds 0 and 1) reading them took the collisions from 32 to 19 of 100 worlds
+#: (docs/results/closed_loop.md, "The 22.5 deg fields read"). Where flow vanishes the
+#: field stays silent rather than wrong.
+MIN_FLOW_ANGLE_DEG: float = 20.0
+#: The energy readout's gap (:data:`PAPER_READOUT`, ``config/processor_energy.yaml``): its
+#: curves come from the ring's closed-loop calibration (``ttimpact calibrate
+#: --closed-loop``), where of the four fields 22.5 deg from the heading or the tail one kept
+#: 0.24 s of calibrated range above 1.5x its no-motion energy and the others none (the
+#: optical scaling divides by no less than its offset ``os_offset``; docs/accuracy.md, "The
+#: ring"), while a 45 deg field kept 2.46-4.54 s. 30 deg lies between.
+ENERGY_MIN_FLOW_ANGLE_DEG: float = 30.0
 
 #: Default of ``blank_contrast``: the RMS contrast of the looming window below which the view
 #: ahead counts as blank. Rendered head-on at 0.45-4 m from the walls of the benchmark's
@@ -111,7 +119,8 @@ ROTATION_SOURCES: tuple[str, ...] = ("none", "odom", "imu", "auto")
 
 #: The processor's readout defaults for the paper's algorithms (:func:`processor_defaults`).
 PAPER_READOUT: dict[str, Any] = {"readout": "energy",
-                                 "receptive_fields": energy_receptive_field_specs()}
+                                 "receptive_fields": energy_receptive_field_specs(),
+                                 "min_flow_angle_deg": ENERGY_MIN_FLOW_ANGLE_DEG}
 
 #: Short names for the tables below (and the camera and replay nodes' tables).
 _f, _i, _b, _c, _s, _sa = (float_param, int_param, bool_param, choice_param, string_param,
@@ -131,8 +140,10 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
         "config/processor_energy.yaml)"),
     _f("min_flow_angle_deg", MIN_FLOW_ANGLE_DEG, 0.0, 90.0, "deg",
        "fields whose azimuth lies within this angle of the heading (0) or the tail (180) "
-       "report NaN / UNKNOWN / confidence 0: translational flow ~ sin(angle) vanishes there "
-       "and the optical scaling's offset os_offset dominates"),
+       "report NaN / UNKNOWN / confidence 0: translational flow ~ sin(angle) vanishes there. "
+       "20 (#5's interpolation readout): only the ring's front and rear; the paper's #1-#4 "
+       "and the energy readout (config/processor_energy.yaml) keep 30, where their curves "
+       "lose the range to the optical scaling's offset os_offset"),
     _c("input_mode", "auto", ("auto", "panoramic", "annular"),
        "input image kind: 'annular' full sensor frames are unwrapped with the lens "
        "calibration; 'panoramic' frames are resampled to 36 x 180; 'auto' picks annular when "

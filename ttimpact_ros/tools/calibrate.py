@@ -50,7 +50,8 @@ from ttimpact_ros.core.receptive_field import (energy_receptive_field_specs, pap
 from ttimpact_ros.core.schema import ALGORITHMS
 from ttimpact_ros.processing.estimation import (differing_parameters, field_in_flow_gap,
                                                 pipeline_provenance, resolve_calibration)
-from ttimpact_ros.processing.processor_schema import (pipeline_parameters, processor_values,
+from ttimpact_ros.processing.processor_schema import (ENERGY_MIN_FLOW_ANGLE_DEG,
+                                                      pipeline_parameters, processor_values,
                                                       read_parameter_file)
 from ttimpact_ros.processing.readouts import EnergyReadout
 from ttimpact_ros.tools.arguments import (add_grid_evaluation_arguments, build_grid_evaluation,
@@ -214,6 +215,8 @@ def _closed_loop_values(args: argparse.Namespace, values: dict[str, Any]
     # ring; its default fields are the energy readout's ring (the 2 x 8 windows)
     overrides["readout"] = EnergyReadout.name
     overrides.setdefault("receptive_fields", energy_receptive_field_specs())
+    # and its heading/tail gap (#5's schema default is the interpolation readout's)
+    overrides.setdefault("min_flow_angle_deg", ENERGY_MIN_FLOW_ANGLE_DEG)
     proc_values = processor_values(overrides)
     # energies do not depend on the calibration nor on the heading/tail rule: record every
     # field's, then apply the rule when estimating

@@ -24,7 +24,7 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.geometry import N_COLS
 from ttimpact_ros.core.statistics import mcnemar_exact, wilson_interval
 from ttimpact_ros.processing.avoidance import AvoidanceConfig, AvoidanceController
-from ttimpact_ros.processing.estimation import resolve_calibration
+from ttimpact_ros.processing.readouts import calibration_for
 from ttimpact_ros.processing.processor_schema import processor_values
 from ttimpact_ros.sim.courses import GOAL_MM, QUICK_GOAL_MM, TEXTURE_FAMILIES, AvoidWorld
 from ttimpact_ros.sim.world_table import BENCHMARK_WORLD, course_world
@@ -369,7 +369,7 @@ def _report(cfg: BenchmarkConfig, values: Mapping[str, Any],
     blocks = {m: summarise_method(eps, goal_radius_mm=cfg.episode.goal_radius_mm, kinds=kinds)
               for m, eps in episodes.items()}
     rfs = ring_fields(values)
-    choice = resolve_calibration(values, [rf.name for rf in rfs])
+    choice = calibration_for(values, rfs)   # the processor's own statement
     settle = float(values["warmup_s"]) if cfg.episode.settle_s is None else cfg.episode.settle_s
     settings: dict[str, Any] = {
         "seed": cfg.seed, "quick": cfg.quick, "n_worlds": cfg.n_worlds,

@@ -48,10 +48,11 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration
-from ttimpact_ros.processing.estimation import LEVEL_CLEAR, resolve_calibration
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
+from ttimpact_ros.processing.estimation import LEVEL_CLEAR
 from ttimpact_ros.processing.gyro import GYRO_PARAMETERS
 from ttimpact_ros.processing.processor_schema import processor_values
-from ttimpact_ros.processing.readouts import readout_class
+from ttimpact_ros.processing.readouts import calibration_for, readout_class
 from ttimpact_ros.sim.imu import GyroSpec
 
 from ..dis import DisSettings
@@ -417,9 +418,9 @@ def _settings(values: Mapping[str, Any], overrides: Mapping[str, Any] | None,
               gyro: GyroSpec | None = None) -> dict[str, Any]:
     """The report's ``settings`` (but the DIS block): what the processor ran with, the
     calibration it resolved, and the runs' and metrics' settings."""
-    names = results[0].receptive_fields
     no_flow = list(results[0].no_flow)
-    choice = resolve_calibration(values, [n for n in names if n not in no_flow])
+    # the processor's own statement: the fields it reads from the geometry need no curve
+    choice = calibration_for(values, parse_receptive_fields(values["receptive_fields"]))
     return {
         "algorithm": int(values["algorithm"]),
         "receptive_fields": list(values["receptive_fields"]),

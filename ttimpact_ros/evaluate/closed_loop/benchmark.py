@@ -24,8 +24,8 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.geometry import N_COLS
 from ttimpact_ros.core.statistics import mcnemar_exact, wilson_interval
 from ttimpact_ros.processing.avoidance import AvoidanceConfig, AvoidanceController
-from ttimpact_ros.processing.readouts import calibration_for
 from ttimpact_ros.processing.processor_schema import processor_values
+from ttimpact_ros.processing.readouts import calibration_for
 from ttimpact_ros.sim.courses import GOAL_MM, QUICK_GOAL_MM, TEXTURE_FAMILIES, AvoidWorld
 from ttimpact_ros.sim.world_table import BENCHMARK_WORLD, course_world
 

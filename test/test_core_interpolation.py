@@ -167,6 +167,71 @@ def test_sub_windows_read_the_nearest_surface_of_a_mixed_window() -> None:
         _run(frames, narrow, settings=dataclasses.replace(MATCHED, subwindows=2)))
 
 
+def _translation_frames(u0: float, n: int, seed: int = 5) -> list[np.ndarray]:
+    """Frames of forward translation past a cylinder of one range: a point at column ``c``
+    moves ``u0 |sin theta(c)|`` columns a frame towards the tail, so every field's true rate
+    is the same, ``omega0 = u0 (2 pi / 180) FPS``. The image is a periodic texture
+    ``f(row, xi)`` of the points' starting columns ``xi``, each found by running the flow
+    back from the pixel for ``k`` frames (the texture stretches where the flow varies,
+    exactly as the points move)."""
+    rng = np.random.default_rng(seed)
+    freqs = rng.integers(6, 30, 8)                       # cycles per 360 deg
+    amps = rng.uniform(0.5, 1.0, 8) / freqs
+    phases = rng.uniform(0, 2 * math.pi, (36, 8))
+    cols = np.arange(180, dtype=float)
+    sign = translation_sign(180).astype(float)
+
+    def u(c: np.ndarray) -> np.ndarray:
+        # the column flow at a (fractional) column, towards the tail on either side
+        az = np.radians((134.5 - c) * 2.0)
+        return u0 * np.interp(c % 180, cols, sign, period=180) * np.abs(np.sin(az))
+
+    frames = []
+    xi = cols.copy()
+    for k in range(n):
+        if k:
+            # one frame further back for every pixel: the classical Runge-Kutta step of
+            # dc/dk = -u(c) from where the previous frame's pixel started
+            a = -u(xi)
+            b = -u(xi + 0.5 * a)
+            c = -u(xi + 0.5 * b)
+            xi = xi + (a + 2 * b + 2 * c - u(xi + c)) / 6.0
+        arg = 2 * math.pi * freqs[None, :] * xi[:, None] / 180.0          # (cols, 8)
+        f = (amps[None, None, :] * np.sin(arg[None, :, :] + phases[:, None, :])).sum(-1)
+        frames.append((0.5 + 0.15 * f / np.abs(f).max()).astype(np.float32))
+    return frames
+
+
+def test_a_part_of_a_window_reads_the_geometry_of_its_own_azimuths() -> None:
+    """With translation's flow ``|sin theta|`` times one rate, every window and every part of
+    it reads that rate: a part turns its speed into seconds with the mean ``|sin|`` of its own
+    columns. With the field's centre instead, the outer half of the 22.5 deg field read 10 %
+    fast (its seconds short) and the field, the fastest of its parts, with it."""
+    u0 = 0.1
+    fields = ["left22:22.5:0:6:12", "right22:-22.5:0:6:12", "left45:45:0:6:12",
+              "right45:-45:0:6:12", "left:90:0:6:12"]
+    frames = _translation_frames(u0, 80)
+    omega0 = u0 * (2 * math.pi / 180) * FPS
+    for parts in (1, 2, 3):
+        settings = dataclasses.replace(MATCHED, subwindows=parts)
+        rate = _run(frames, fields, settings=settings)[-20:].mean(0)
+        np.testing.assert_allclose(rate / omega0, 1.0, atol=0.04, err_msg=f"{parts} parts")
+    flow = GradientFlow(parse_receptive_fields(fields[:1]),
+                        dataclasses.replace(MATCHED, subwindows=2))
+    flow.step(frames[0], 1 / FPS)
+    # left22's columns 121-126 lie at 27 ... 17 deg, its halves at 25 and 19: the plain
+    # means of their |sin| where a window has no gradient, the I_x^2-weighted ones else
+    plain = [np.mean(np.abs(np.sin(np.radians(a)))) for a in
+             ([27, 25, 23, 21, 19, 17], [27, 25, 23], [21, 19, 17])]
+    np.testing.assert_allclose(flow._sin, plain, rtol=1e-12)
+    n_cols = 180
+    ixx = np.zeros((36, n_cols), np.float32)
+    ixx[:, 121] = 1.0                                    # all the gradient at 27 deg
+    sines = flow._window_sines(flow._weighted_sums(ixx), flow._window_means(ixx[None])[:, 0])
+    np.testing.assert_allclose(sines, [math.sin(math.radians(27))] * 2 + plain[2:],
+                               rtol=1e-6)
+
+
 def test_a_turning_field_reads_what_is_in_its_window_now() -> None:
     """The low-pass runs per pixel of the world-fixed image: after a turn the field reports
     the surfaces now in its window at once, not a decaying mix of what swept through it."""
@@ -449,9 +514,12 @@ def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSett
     edge[1, 2] = np.nan                      # a NaN residual
     edge[-1, 0] = -edge[-1, 0]               # a part reading the other way
     cases.append(edge)
-    fused = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
+    wsum = flow._weighted_sums(lp[1])
+    assert flow._window_sines(wsum, avg[:, 1])[len(RING)] < 0.1   # the front straddles 0 deg
+    fused = [flow._read_windows(a.copy(), wsum, 180, 5 / FPS) for a in cases]
     monkeypatch.setattr(_kernels, "AVAILABLE", False)
-    plain = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
+    np.testing.assert_allclose(flow._weighted_sums(lp[1]), wsum, rtol=1e-12)
+    plain = [flow._read_windows(a.copy(), wsum, 180, 5 / FPS) for a in cases]
     for got, want in zip(fused, plain):
         for f, p in zip(got, want):
             np.testing.assert_allclose(f, p, rtol=1e-12, atol=0.0)

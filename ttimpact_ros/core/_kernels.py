@@ -474,6 +474,19 @@ def field_means(x, idx, offsets, out):
 
 
 @_jit(**_OPTS)
+def weighted_sums(x, idx, offsets, w, out):
+    """Every window's sum of ``x[idx] * w`` (``x`` a flat float32 map, ``w`` one float64
+    weight per entry of ``idx``), window ``f`` over ``idx[offsets[f]:offsets[f + 1]]``, into
+    ``out[f]``: numpy's ``np.add.reduceat(x[idx] * w, offsets[:-1])`` up to the order of the
+    sum (the interpolation readout's gradient-weighted ``|sin|``)."""
+    for f in range(offsets.size - 1):
+        acc = 0.0
+        for j in range(offsets[f], offsets[f + 1]):
+            acc += x[idx[j]] * w[j]
+        out[f] = acc
+
+
+@_jit(**_OPTS)
 def separable_blur(x, k, wrap, out):
     """The spatial Gaussian of each image of ``x`` (``(B, rows, cols)``) with the symmetric
     1-D kernel ``k``, in the arithmetic of OpenCV's ``sepFilter2D`` (CV_32F) on the image
@@ -771,14 +784,18 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
 
 
 @_jit(**_OPTS)
-def interp_solve(avg, npx, sin, c, span, correction, r, ts):
+def interp_solve(avg, npx, sin, wsum, c, span, correction, r, ts):
     """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 3 or
     4)`` float64), into ``r`` and ``ts``: the expressions of
     :meth:`~ttimpact_ros.core.interpolation.GradientFlow._solve`, in its order, one window at
     a time (``c`` = 2 pi / columns, ``span`` the gap's seconds; NaN rate and t 0 where the
-    window has no gradient or lies on the line of travel)."""
+    window has no gradient or lies on the line of travel), each window's ``|sin|`` its sum
+    of ``I_x^2 |sin|`` (``wsum``) over its sum of ``I_x^2``, ``sin`` where that is not
+    positive (:meth:`~ttimpact_ros.core.interpolation.GradientFlow._window_sines`)."""
     for w in range(avg.shape[0]):
         mxt, mxx, mtt = avg[w, 0], avg[w, 1], avg[w, 2]
+        total = mxx * npx[w]
+        s = wsum[w] / total if total > 0.0 else sin[w]
         u = -mxt / mxx
         res = mtt - mxt * mxt / mxx
         floor = 1e-30 / npx[w]
@@ -790,7 +807,7 @@ def interp_solve(avg, npx, sin, c, span, correction, r, ts):
             k = math.sqrt(k2) if k2 > 0.0 else 0.0
             if k > 1e-9:
                 u = 2.0 * math.atan(0.5 * k * u) / k
-        rate = u * c / span / sin[w] if sin[w] > 1e-6 else math.nan
+        rate = u * c / span / s if s > 1e-6 else math.nan
         if math.isfinite(rate):
             r[w], ts[w] = rate, t
         else:

@@ -68,7 +68,12 @@ or photoreceptor output) holds translation only; the low-passed per-pixel produc
 back at the camera's azimuths, like the LPTC map.
 
 The rate a field reports (``1 / s``) is ``omega / |sin theta|``: the inverse of its time to
-impact; :func:`rate_to_tti` maps it to seconds.
+impact; :func:`rate_to_tti` maps it to seconds. ``|sin theta|`` is each window's own: the
+mean over its pixels weighted by their ``I_x^2``, the weights of its least squares
+(:meth:`GradientFlow._window_sines`). A part of a window lies off the field's centre (the
+halves of the 22.5 deg field at 19 and 25 deg), and a texture need not spread its gradients
+evenly over the columns; with the field's centre the outer half read 10 % fast and, as the
+fastest of three estimates, set the field's seconds short.
 """
 from __future__ import annotations
 
@@ -81,6 +86,7 @@ import numpy as np
 
 from . import _kernels
 from .fused import panorama_blur
+from .geometry import azimuth_of_column
 from .mli import horizontal_sign
 from .receptive_field import BaseReceptiveField
 from .schema import SCHEMA_BY_NAME
@@ -198,6 +204,19 @@ def _columns(x: np.ndarray, *taps: np.ndarray) -> list[np.ndarray]:
     return out
 
 
+def mean_abs_sin(flat_idx: np.ndarray, n_cols: int) -> float:
+    """The mean ``|sin azimuth|`` over a window's pixels (flat row-major indices into a
+    panorama of ``n_cols`` columns): what a least-squares speed over the window is the
+    geometry's multiple of. For a surface at one range the flow of forward translation at a
+    pixel is ``(v / L) sin(theta)`` (eq. 15's geometry), and the window's speed is the
+    gradient-weighted mean of its pixels' speeds, on average ``(v / L)`` times this mean. A
+    part of a window sits off the field's centre: its own mean, not the field's, turns its
+    speed into seconds (with the field's, the outer half of the 22.5 deg field read 10 %
+    short and the inner half 15 % long)."""
+    az = np.radians(azimuth_of_column(np.asarray(flat_idx) % int(n_cols), int(n_cols)))
+    return float(np.mean(np.abs(np.sin(az))))
+
+
 def displacement_from_gradient_ratio(u: np.ndarray, k2: np.ndarray) -> np.ndarray:
     """The displacement ``d`` (px) whose two-frame gradient ratio is ``u``: for a grating of
     frequency ``k`` the difference of two frames ``d`` apart over the derivative of their
@@ -274,6 +293,7 @@ class GradientFlow:
         self._offsets = np.zeros(1, np.intp)
         self._npx = np.zeros(0)
         self._sin = np.zeros(0)
+        self._sin_px = np.zeros(0)                   # |sin azimuth| of each pixel of _idx
         self._sign = np.zeros(0, np.float32)
         self._part_of = np.zeros((len(self._rfs), 0), np.intp)   # (field, slot) -> window
         self._gate = np.zeros(0)                     # each window's smallest t statistic
@@ -290,7 +310,7 @@ class GradientFlow:
             if idx is None:
                 raise ValueError(f"receptive field {rf.name!r} has no pixel window to read")
             windows.append(idx)
-            sins.append(abs(math.sin(math.radians(float(rf.azimuth_deg)))))
+            sins.append(mean_abs_sin(idx, n_cols))
         for f, rf in enumerate(self._rfs if self.settings.subwindows > 1 else ()):
             # flat_indices runs row by row, so the window is (rows, columns) after reshape
             rows, _ = rf.window(n_rows, n_cols)
@@ -300,7 +320,7 @@ class GradientFlow:
                 if cols.size:
                     mine.append(len(windows))
                     windows.append(win[:, cols].ravel())
-                    sins.append(sins[f])
+                    sins.append(mean_abs_sin(windows[-1], n_cols))
             parts.append(mine)
         self._idx = np.concatenate(windows).astype(np.intp)
         self._offsets = np.cumsum([0] + [w.size for w in windows]).astype(np.intp)
@@ -313,6 +333,9 @@ class GradientFlow:
         self._part_of = np.array([m + m[-1:] * (slots - len(m)) for m in parts],
                                  np.intp).reshape(len(parts), slots)
         self._sign = translation_sign(n_cols)
+        # each summed pixel's |sin azimuth| (the windows' gradient-weighted geometry)
+        self._sin_px = np.abs(np.sin(np.radians(azimuth_of_column(self._idx % n_cols,
+                                                                    n_cols))))
         self._shape = (n_rows, n_cols)
         self.reset()
 
@@ -346,24 +369,48 @@ class GradientFlow:
         # all the products back to the camera in one transform (a new array either way)
         lp = self._avg.copy() if to_camera is None else to_camera(self._avg)
         lp[0] *= self._sign                          # along translation, at camera azimuths
-        r, ts = self._read_windows(self._window_means(lp), n_cols, span)
+        r, ts = self._read_windows(self._window_means(lp), self._weighted_sums(lp[1]), n_cols,
+                                   span)
         rate[self._read], t_stat[self._read] = r, ts
         return rate, t_stat
 
-    def _read_windows(self, avg: np.ndarray, n_cols: int,
+    def _weighted_sums(self, ixx: np.ndarray) -> np.ndarray:
+        """Every window's sum of ``I_x^2 |sin azimuth|`` over its pixels (``ixx``: the
+        low-passed ``I_x^2`` at camera azimuths), what :meth:`_window_sines` weighs the
+        geometry with; one numba pass when numba is installed."""
+        flat = np.ascontiguousarray(ixx).reshape(-1)
+        if _kernels.AVAILABLE:
+            out = np.empty(self._npx.size)
+            _kernels.weighted_sums(flat, self._idx, self._offsets, self._sin_px, out)
+            return out
+        return np.add.reduceat(flat[self._idx] * self._sin_px, self._offsets[:-1])
+
+    def _window_sines(self, wsum: np.ndarray, mxx: np.ndarray) -> np.ndarray:
+        """Every window's ``|sin azimuth|`` weighted by the gradient energy ``I_x^2`` of its
+        pixels (``wsum``: :meth:`_weighted_sums`; ``mxx``: the windows' mean ``I_x^2``). The
+        least-squares speed of a window is the ``I_x^2``-weighted mean of its pixels' speeds,
+        so translation past one range gives ``(v / L)`` times this mean, wherever the texture
+        puts its gradients; the plain :func:`mean_abs_sin` where a window has no gradient."""
+        total = mxx * self._npx
+        sines = self._sin.copy()
+        np.divide(wsum, total, out=sines, where=total > 0)
+        return sines
+
+    def _read_windows(self, avg: np.ndarray, wsum: np.ndarray, n_cols: int,
                       span: float) -> tuple[np.ndarray, np.ndarray]:
         """Each read field's ``(rate, t_stat)`` from every window's mean products ``avg``
-        (fields, then parts): :meth:`_solve`, then the fastest approach of each field's
+        (fields, then parts) and its sum of ``I_x^2 |sin|`` (``wsum``: the geometry,
+        :meth:`_window_sines`): :meth:`_solve`, then the fastest approach of each field's
         window and parts that passes the gate, then the gate itself. Two numba passes when
         numba is installed, else numpy: the same expressions in the same order."""
         n_read, min_t = len(self._rfs), float(self.settings.min_t)
         if _kernels.AVAILABLE:
             r, ts = np.empty(avg.shape[0]), np.empty(avg.shape[0])
-            _kernels.interp_solve(avg, self._npx, self._sin, 2.0 * math.pi / n_cols, span,
+            _kernels.interp_solve(avg, self._npx, self._sin, wsum, 2.0 * math.pi / n_cols, span,
                                   self.settings.displacement_correction, r, ts)
             _kernels.interp_pick(r, ts, self._gate, self._part_of, n_read, min_t)
             return r[:n_read], ts[:n_read]
-        r, ts = self._solve(avg, n_cols, span)
+        r, ts = self._solve(avg, self._window_sines(wsum, avg[:, 1]), n_cols, span)
         if self._part_of.size:
             # each part alone: a part the window's mean diluted (a near post in front of the
             # far background) is read at its own speed, and the field reports the fastest
@@ -429,13 +476,13 @@ class GradientFlow:
         return np.stack([flat[:, self._idx[a:b]].mean(axis=1, dtype=np.float64)
                          for a, b in zip(self._offsets[:-1], self._offsets[1:])])
 
-    def _solve(self, avg: np.ndarray, n_cols: int,
+    def _solve(self, avg: np.ndarray, sin: np.ndarray, n_cols: int,
                span: float) -> tuple[np.ndarray, np.ndarray]:
         """``(rate, t_stat)`` of every window (fields, then parts) from its mean low-passed
         products ``avg`` (``(windows, 3 or 4)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2`` and, with
         the displacement correction, ``I_xx^2``); NaN rate and t 0 where the window has no
         gradient or lies on the line of travel. The t gate is the caller's."""
-        npx, sin = self._npx, self._sin
+        npx = self._npx
         mxt, mxx, mtt = avg.T[:3]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = -mxt / mxx                                     # columns per gap

@@ -224,12 +224,71 @@ def test_a_part_of_a_window_reads_the_geometry_of_its_own_azimuths() -> None:
     plain = [np.mean(np.abs(np.sin(np.radians(a)))) for a in
              ([27, 25, 23, 21, 19, 17], [27, 25, 23], [21, 19, 17])]
     np.testing.assert_allclose(flow._sin, plain, rtol=1e-12)
-    n_cols = 180
-    ixx = np.zeros((36, n_cols), np.float32)
+    ixx = np.zeros((36, 180), np.float32)
     ixx[:, 121] = 1.0                                    # all the gradient at 27 deg
-    sines = flow._window_sines(flow._weighted_sums(ixx), flow._window_means(ixx[None])[:, 0])
+    maps = np.stack([ixx, ixx, ixx, ixx, ixx * flow._column_geometry(0.0, 180)[1]])
+    sines = flow._window_sines(flow._window_means(maps))
     np.testing.assert_allclose(sines, [math.sin(math.radians(27))] * 2 + plain[2:],
                                rtol=1e-6)
+
+
+def _turning_translation_frames(u0: float, turn: float, n: int, seed: int = 6
+                                ) -> list[np.ndarray]:
+    """World-fixed frames (what the pipeline hands the readout when it derotates) of a camera
+    that translates as in :func:`_translation_frames` and turns by ``turn`` columns a frame:
+    frame ``k``'s column ``c`` is the camera's column ``c + k turn``, and a point there moves
+    at the translation's flow of that camera azimuth; each pixel's starting column is the
+    flow run back over the ``k`` frames (classical Runge-Kutta, the flow changing with the
+    turn)."""
+    rng = np.random.default_rng(seed)
+    freqs = rng.integers(6, 30, 8)
+    amps = rng.uniform(0.5, 1.0, 8) / freqs
+    phases = rng.uniform(0, 2 * math.pi, (36, 8))
+    cols = np.arange(180, dtype=float)
+    sign = translation_sign(180).astype(float)
+
+    def u(c: np.ndarray, time: float) -> np.ndarray:
+        cam = c + turn * time
+        return u0 * np.interp(cam % 180, cols, sign, period=180) * \
+            np.abs(np.sin(np.radians((134.5 - cam) * 2.0)))
+
+    frames = []
+    for k in range(n):
+        xi = cols.copy()
+        for j in range(k, 0, -1):                # back from frame j to j - 1
+            a = -u(xi, j)
+            b = -u(xi + 0.5 * a, j - 0.5)
+            c = -u(xi + 0.5 * b, j - 0.5)
+            xi = xi + (a + 2 * b + 2 * c - u(xi + c, j - 1)) / 6.0
+        arg = 2 * math.pi * freqs[None, :] * xi[:, None] / 180.0
+        f = (amps[None, None, :] * np.sin(arg[None, :, :] + phases[:, None, :])).sum(-1)
+        frames.append((0.5 + 0.15 * f / np.abs(f).max()).astype(np.float32))
+    return frames
+
+
+def test_a_turning_camera_reads_the_geometry_of_the_azimuths_its_pixels_had() -> None:
+    """The readout low-passes its products per world-fixed pixel, and a turn carries those
+    pixels across the camera's azimuths: 0.2 s into a 1 rad/s turn the pixels of a 22.5 deg
+    field were at 11 or 34 deg, where translation moved them half or 1.5 times as fast.
+    Each product's geometry is weighed in at the azimuth the pixel had when it was taken
+    (the last product, ``I_x^2 |sin|``), so a translating camera that turns reads its rate
+    in every field, on the side the turn sweeps towards the heading and on the other."""
+    u0 = 0.1
+    turn = math.degrees(1.0) / 2.0 / FPS                 # 1 rad/s in 2 deg columns a frame
+    fields = ["left22:22.5:0:6:12", "right22:-22.5:0:6:12", "left45:45:0:6:12",
+              "right45:-45:0:6:12", "left:90:0:6:12", "right:-90:0:6:12"]
+    omega0 = u0 * (2 * math.pi / 180) * FPS
+    frames = _turning_translation_frames(u0, turn, 70)
+    for parts in (1, 2):
+        flow = GradientFlow(parse_receptive_fields(fields),
+                            dataclasses.replace(MATCHED, subwindows=parts))
+        rates = []
+        for k, frame in enumerate(frames):
+            shift = k * turn
+            rates.append(flow.step(frame, 1 / FPS, shift_cols=shift,
+                                   to_camera=lambda m, s=shift: shift_columns(m, -s))[0])
+        rate = np.array(rates)[-20:].mean(0)
+        np.testing.assert_allclose(rate / omega0, 1.0, atol=0.05, err_msg=f"{parts} parts")
 
 
 def test_a_turning_field_reads_what_is_in_its_window_now() -> None:
@@ -514,12 +573,10 @@ def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSett
     edge[1, 2] = np.nan                      # a NaN residual
     edge[-1, 0] = -edge[-1, 0]               # a part reading the other way
     cases.append(edge)
-    wsum = flow._weighted_sums(lp[1])
-    assert flow._window_sines(wsum, avg[:, 1])[len(RING)] < 0.1   # the front straddles 0 deg
-    fused = [flow._read_windows(a.copy(), wsum, 180, 5 / FPS) for a in cases]
+    assert flow._window_sines(avg)[len(RING)] < 0.1   # the front field straddles 0 deg
+    fused = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
     monkeypatch.setattr(_kernels, "AVAILABLE", False)
-    np.testing.assert_allclose(flow._weighted_sums(lp[1]), wsum, rtol=1e-12)
-    plain = [flow._read_windows(a.copy(), wsum, 180, 5 / FPS) for a in cases]
+    plain = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
     for got, want in zip(fused, plain):
         for f, p in zip(got, want):
             np.testing.assert_allclose(f, p, rtol=1e-12, atol=0.0)

@@ -474,19 +474,6 @@ def field_means(x, idx, offsets, out):
 
 
 @_jit(**_OPTS)
-def weighted_sums(x, idx, offsets, w, out):
-    """Every window's sum of ``x[idx] * w`` (``x`` a flat float32 map, ``w`` one float64
-    weight per entry of ``idx``), window ``f`` over ``idx[offsets[f]:offsets[f + 1]]``, into
-    ``out[f]``: numpy's ``np.add.reduceat(x[idx] * w, offsets[:-1])`` up to the order of the
-    sum (the interpolation readout's gradient-weighted ``|sin|``)."""
-    for f in range(offsets.size - 1):
-        acc = 0.0
-        for j in range(offsets[f], offsets[f + 1]):
-            acc += x[idx[j]] * w[j]
-        out[f] = acc
-
-
-@_jit(**_OPTS)
 def separable_blur(x, k, wrap, out):
     """The spatial Gaussian of each image of ``x`` (``(B, rows, cols)``) with the symmetric
     1-D kernel ``k``, in the arithmetic of OpenCV's ``sepFilter2D`` (CV_32F) on the image
@@ -726,14 +713,17 @@ def _row_taps(taps, ext, start, out):
 
 
 @_jit(**_OPTS)
-def interp_products(img, old, pre, d1, d2, avg, a, init):
+def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
     """The interpolation readout's per-pixel least-squares products, low-passed in place
     (:class:`~ttimpact_ros.core.interpolation.GradientFlow`): with ``I_t = pre * (img -
     old)`` (the column correlation by ``pre``; the plain difference when ``pre`` is empty),
     ``I_x = d1 * mean`` and ``I_xx = d2 * mean`` of ``mean = (img + old) / 2`` (columns
-    circular), ``avg[0..2] = I_x I_t, I_x^2, I_t^2`` and, when ``d2`` is not empty,
-    ``avg[3] = I_xx^2``, each advanced by ``avg += a (p - avg)`` (set to ``p`` on
-    ``init``). All taps have odd length; ``img``, ``old`` are ``(rows, cols)`` float32."""
+    circular), ``avg[0..2] = scol I_x I_t, I_x^2, I_t^2``, then, when ``d2`` is not empty,
+    ``avg[3] = I_xx^2``, and last ``I_x^2 wcol`` (``scol``, ``wcol``: one float32 per column,
+    the sign of translation's flow and the ``|sin|`` of its azimuth in the camera now), each
+    advanced by ``avg += a (p - avg)``
+    (set to ``p`` on ``init``). All taps have odd length; ``img``, ``old`` are ``(rows,
+    cols)`` float32."""
     nr, nc = img.shape
     hp, h1, h2 = pre.size // 2, d1.size // 2, d2.size // 2
     h = max(hp, max(h1, h2))
@@ -764,12 +754,12 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
         a0, a1, a2 = avg[0, i], avg[1, i], avg[2, i]
         if init:
             for j in range(nc):
-                a0[j] = ix[j] * it[j]
+                a0[j] = ix[j] * it[j] * scol[j]
                 a1[j] = ix[j] * ix[j]
                 a2[j] = it[j] * it[j]
         else:
             for j in range(nc):
-                a0[j] += a * (ix[j] * it[j] - a0[j])
+                a0[j] += a * (ix[j] * it[j] * scol[j] - a0[j])
                 a1[j] += a * (ix[j] * ix[j] - a1[j])
                 a2[j] += a * (it[j] * it[j] - a2[j])
         if d2.size:
@@ -781,21 +771,28 @@ def interp_products(img, old, pre, d1, d2, avg, a, init):
             else:
                 for j in range(nc):
                     a3[j] += a * (ixx[j] * ixx[j] - a3[j])
+        aw = avg[avg.shape[0] - 1, i]
+        if init:
+            for j in range(nc):
+                aw[j] = ix[j] * ix[j] * wcol[j]
+        else:
+            for j in range(nc):
+                aw[j] += a * (ix[j] * ix[j] * wcol[j] - aw[j])
 
 
 @_jit(**_OPTS)
-def interp_solve(avg, npx, sin, wsum, c, span, correction, r, ts):
+def interp_solve(avg, npx, sin, c, span, correction, r, ts):
     """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 3 or
     4)`` float64), into ``r`` and ``ts``: the expressions of
     :meth:`~ttimpact_ros.core.interpolation.GradientFlow._solve`, in its order, one window at
     a time (``c`` = 2 pi / columns, ``span`` the gap's seconds; NaN rate and t 0 where the
-    window has no gradient or lies on the line of travel), each window's ``|sin|`` its sum
-    of ``I_x^2 |sin|`` (``wsum``) over its sum of ``I_x^2``, ``sin`` where that is not
-    positive (:meth:`~ttimpact_ros.core.interpolation.GradientFlow._window_sines`)."""
+    window has no gradient or lies on the line of travel), each window's ``|sin|`` its
+    mean ``I_x^2 |sin|`` (the last product) over its mean ``I_x^2``, ``sin`` where that is
+    not positive (:meth:`~ttimpact_ros.core.interpolation.GradientFlow._window_sines`)."""
+    last = avg.shape[1] - 1
     for w in range(avg.shape[0]):
         mxt, mxx, mtt = avg[w, 0], avg[w, 1], avg[w, 2]
-        total = mxx * npx[w]
-        s = wsum[w] / total if total > 0.0 else sin[w]
+        s = avg[w, last] / mxx if mxx > 0.0 else sin[w]
         u = -mxt / mxx
         res = mtt - mxt * mxt / mxx
         floor = 1e-30 / npx[w]

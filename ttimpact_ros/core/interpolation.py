@@ -281,8 +281,10 @@ class GradientFlow:
         self._read = np.array([rf.needs_translational_flow for rf in self.receptive_fields],
                               bool)
         self._rfs = [rf for rf, r in zip(self.receptive_fields, self._read) if r]
-        self._buf: deque[tuple[np.ndarray, float]] = deque(maxlen=self.settings.gap_frames + 1)
-        self._avg: np.ndarray | None = None          # (3 or 4, rows, cols) low-passed products
+        # (image, time, shift_cols) of the last gap_frames + 1 frames
+        self._buf: deque[tuple[np.ndarray, float, float]] = deque(
+            maxlen=self.settings.gap_frames + 1)
+        self._avg: np.ndarray | None = None          # (4 or 5, rows, cols) low-passed products
         self._prod: np.ndarray | None = None         # this frame's products (numpy path)
         self._shape: tuple[int, int] | None = None
         self._t = 0.0
@@ -293,7 +295,10 @@ class GradientFlow:
         self._offsets = np.zeros(1, np.intp)
         self._npx = np.zeros(0)
         self._sin = np.zeros(0)
-        self._sin_px = np.zeros(0)                   # |sin azimuth| of each pixel of _idx
+        self._abs_sin = np.zeros(0, np.float32)      # |sin azimuth| of each camera column
+        self._wcol = np.zeros(0, np.float32)         # ... of each world-fixed column now
+        self._scol = np.zeros(0, np.float32)         # translation's sign there
+        self._wcol_shift: float | None = None
         self._sign = np.zeros(0, np.float32)
         self._part_of = np.zeros((len(self._rfs), 0), np.intp)   # (field, slot) -> window
         self._gate = np.zeros(0)                     # each window's smallest t statistic
@@ -333,21 +338,24 @@ class GradientFlow:
         self._part_of = np.array([m + m[-1:] * (slots - len(m)) for m in parts],
                                  np.intp).reshape(len(parts), slots)
         self._sign = translation_sign(n_cols)
-        # each summed pixel's |sin azimuth| (the windows' gradient-weighted geometry)
-        self._sin_px = np.abs(np.sin(np.radians(azimuth_of_column(self._idx % n_cols,
-                                                                    n_cols))))
+        self._abs_sin = np.abs(np.sin(np.radians(azimuth_of_column(
+            np.arange(n_cols), n_cols)))).astype(np.float32)
+        self._wcol_shift = None
         self._shape = (n_rows, n_cols)
         self.reset()
 
     def step(self, image: np.ndarray, dt: float,
-             to_camera: Callable[[np.ndarray], np.ndarray] | None = None
-             ) -> tuple[np.ndarray, np.ndarray]:
+             to_camera: Callable[[np.ndarray], np.ndarray] | None = None,
+             shift_cols: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Read one image (``(rows, cols)`` float32, world-fixed when the pipeline derotates)
         taken ``dt`` s after the previous one. ``to_camera`` maps a stack of per-pixel maps
         (last axis the columns) back to the camera's azimuths as a new array (the pipeline's
-        derotation; identity when ``None``). Returns ``(rate, t_stat)``, one float64 per
-        field: NaN until the buffer holds ``gap_frames`` earlier frames, and always for a
-        looming field."""
+        derotation; identity when ``None``); ``shift_cols`` is how far it shifts them (the
+        world-fixed column ``c`` holds the camera's column ``c + shift_cols``,
+        :func:`~ttimpact_ros.core.derotation.shift_columns`), so that each pixel's
+        geometry is weighed in at the azimuth it has now. Returns ``(rate, t_stat)``, one
+        float64 per field: NaN until the buffer holds ``gap_frames`` earlier frames, and
+        always for a looming field."""
         st = self.settings
         img = np.asarray(image, np.float32)
         if img.ndim != 2:
@@ -358,59 +366,71 @@ class GradientFlow:
         if st.blur_px > 0:     # gaussian_filter1d along the columns (wrap), then the rows
             img = panorama_blur(img, st.blur_px)
         self._t += float(dt)
-        self._buf.append((img, self._t))
+        self._buf.append((img, self._t, float(shift_cols)))
         n = len(self.receptive_fields)
         rate, t_stat = np.full(n, np.nan), np.zeros(n)
         if len(self._buf) <= st.gap_frames or not self._read.any():
             return rate, t_stat
-        old, t_old = self._buf[0]
+        old, t_old, shift_old = self._buf[0]
         span = self._t - t_old
-        self._products(img, old, dt)
+        # the displacement over the gap is the flow's mean over it: its geometry is the
+        # camera's halfway through (a 1 rad/s turn moves a pixel 1.4 deg in half a gap)
+        self._products(img, old, dt,
+                       *self._column_geometry(0.5 * (float(shift_cols) + shift_old), n_cols))
         # all the products back to the camera in one transform (a new array either way)
         lp = self._avg.copy() if to_camera is None else to_camera(self._avg)
-        lp[0] *= self._sign                          # along translation, at camera azimuths
-        r, ts = self._read_windows(self._window_means(lp), self._weighted_sums(lp[1]), n_cols,
-                                   span)
+        r, ts = self._read_windows(self._window_means(lp), n_cols, span)
         rate[self._read], t_stat[self._read] = r, ts
         return rate, t_stat
 
-    def _weighted_sums(self, ixx: np.ndarray) -> np.ndarray:
-        """Every window's sum of ``I_x^2 |sin azimuth|`` over its pixels (``ixx``: the
-        low-passed ``I_x^2`` at camera azimuths), what :meth:`_window_sines` weighs the
-        geometry with; one numba pass when numba is installed."""
-        flat = np.ascontiguousarray(ixx).reshape(-1)
-        if _kernels.AVAILABLE:
-            out = np.empty(self._npx.size)
-            _kernels.weighted_sums(flat, self._idx, self._offsets, self._sin_px, out)
-            return out
-        return np.add.reduceat(flat[self._idx] * self._sin_px, self._offsets[:-1])
+    def _column_geometry(self, shift_cols: float, n_cols: int
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """Per world-fixed column (the camera's column ``c + shift_cols``), float32: the sign
+        of translation's flow and ``|sin azimuth|`` in the camera now, what this frame's
+        ``I_x I_t`` and ``I_x^2`` are weighed with (a pixel the turn carried across the
+        heading moved the other way before)."""
+        if shift_cols != self._wcol_shift:
+            if shift_cols == 0.0:
+                self._scol, self._wcol = self._sign, self._abs_sin
+            else:
+                cam = np.arange(n_cols) + shift_cols
+                az = azimuth_of_column(cam, n_cols)
+                self._wcol = np.abs(np.sin(np.radians(az))).astype(np.float32)
+                self._scol = np.interp(cam % n_cols, np.arange(n_cols), self._sign,
+                                       period=n_cols).astype(np.float32)
+            self._wcol_shift = shift_cols
+        return self._scol, self._wcol
 
-    def _window_sines(self, wsum: np.ndarray, mxx: np.ndarray) -> np.ndarray:
-        """Every window's ``|sin azimuth|`` weighted by the gradient energy ``I_x^2`` of its
-        pixels (``wsum``: :meth:`_weighted_sums`; ``mxx``: the windows' mean ``I_x^2``). The
-        least-squares speed of a window is the ``I_x^2``-weighted mean of its pixels' speeds,
-        so translation past one range gives ``(v / L)`` times this mean, wherever the texture
-        puts its gradients; the plain :func:`mean_abs_sin` where a window has no gradient."""
-        total = mxx * self._npx
+    def _window_sines(self, avg: np.ndarray) -> np.ndarray:
+        """Every window's ``|sin azimuth|`` weighted by its pixels' gradient energy: its mean
+        low-passed ``I_x^2 |sin|`` (the last product; each frame's ``|sin|`` that of the
+        azimuth the pixel had in the camera then) over its mean low-passed ``I_x^2``, the
+        plain :func:`mean_abs_sin` where a window has no gradient. The least-squares speed of
+        a window is the ``I_x^2``-weighted mean of its pixels' speeds over the low-pass, so
+        translation past one range gives ``(v / L)`` times this ratio, wherever the texture
+        puts its gradients and however the camera turned meanwhile (a turn carries the
+        world-fixed pixels across the camera's azimuths: a 22.5 deg field's pixels were at
+        11 or 34 deg 0.2 s into a 1 rad/s turn)."""
+        mxx, mw = avg[:, 1], avg[:, -1]
         sines = self._sin.copy()
-        np.divide(wsum, total, out=sines, where=total > 0)
+        np.divide(mw, mxx, out=sines, where=mxx > 0)
         return sines
 
-    def _read_windows(self, avg: np.ndarray, wsum: np.ndarray, n_cols: int,
+    def _read_windows(self, avg: np.ndarray, n_cols: int,
                       span: float) -> tuple[np.ndarray, np.ndarray]:
         """Each read field's ``(rate, t_stat)`` from every window's mean products ``avg``
-        (fields, then parts) and its sum of ``I_x^2 |sin|`` (``wsum``: the geometry,
-        :meth:`_window_sines`): :meth:`_solve`, then the fastest approach of each field's
+        (fields, then parts; the geometry from the last, :meth:`_window_sines`):
+        :meth:`_solve`, then the fastest approach of each field's
         window and parts that passes the gate, then the gate itself. Two numba passes when
         numba is installed, else numpy: the same expressions in the same order."""
         n_read, min_t = len(self._rfs), float(self.settings.min_t)
         if _kernels.AVAILABLE:
             r, ts = np.empty(avg.shape[0]), np.empty(avg.shape[0])
-            _kernels.interp_solve(avg, self._npx, self._sin, wsum, 2.0 * math.pi / n_cols, span,
+            _kernels.interp_solve(avg, self._npx, self._sin, 2.0 * math.pi / n_cols, span,
                                   self.settings.displacement_correction, r, ts)
             _kernels.interp_pick(r, ts, self._gate, self._part_of, n_read, min_t)
             return r[:n_read], ts[:n_read]
-        r, ts = self._solve(avg, self._window_sines(wsum, avg[:, 1]), n_cols, span)
+        r, ts = self._solve(avg, self._window_sines(avg), n_cols, span)
         if self._part_of.size:
             # each part alone: a part the window's mean diluted (a near post in front of the
             # far background) is read at its own speed, and the field reports the fastest
@@ -425,13 +445,15 @@ class GradientFlow:
         r[np.isfinite(r) & (ts < min_t)] = 0.0
         return r, np.nan_to_num(ts, nan=0.0)
 
-    def _products(self, img: np.ndarray, old: np.ndarray, dt: float) -> None:
+    def _products(self, img: np.ndarray, old: np.ndarray, dt: float, scol: np.ndarray,
+                  wcol: np.ndarray) -> None:
         """Advance the low-passed per-pixel products ``self._avg`` by this frame's (module
-        docstring): one numba pass when numba is installed, else numpy (the same sums to
-        float32 rounding)."""
+        docstring; ``I_x I_t`` signed by ``scol`` and the last, ``I_x^2`` times ``wcol``, by
+        each column's geometry now, :meth:`_column_geometry`): one numba pass when numba is
+        installed, else numpy (the same sums to float32 rounding)."""
         st = self.settings
         prefilter, deriv1, deriv2 = DERIVATIVES[st.derivative]
-        shape = (4 if st.displacement_correction else 3,) + img.shape
+        shape = (5 if st.displacement_correction else 4,) + img.shape
         init = self._avg is None or self._avg.shape != shape or st.tau_s <= 0
         a = 1.0 if st.tau_s <= 0 else 1.0 - math.exp(-float(dt) / st.tau_s)
         if _kernels.AVAILABLE:
@@ -439,7 +461,7 @@ class GradientFlow:
                 self._avg = np.empty(shape, np.float32)
             _kernels.interp_products(img, old, _NO_TAPS if prefilter is None else prefilter,
                                      deriv1, deriv2 if st.displacement_correction else _NO_TAPS,
-                                     self._avg, np.float32(a), init)
+                                     scol, wcol, self._avg, np.float32(a), init)
             return
         it = img - old
         if prefilter is not None:
@@ -451,10 +473,12 @@ class GradientFlow:
             self._prod = np.empty(shape, np.float32)
         prod = self._prod
         np.multiply(ix, it, out=prod[0])
+        prod[0] *= scol
         np.multiply(ix, ix, out=prod[1])
         np.multiply(it, it, out=prod[2])
         if ixx is not None:
             np.multiply(ixx, ixx, out=prod[3])
+        np.multiply(prod[1], wcol, out=prod[-1])
         # the low-pass runs per pixel on the pipeline's (world-fixed, when it derotates)
         # image, before the fields are read: a turning camera's field then averages over the
         # recent past of what is in its window now, not of what swept through it
@@ -479,8 +503,9 @@ class GradientFlow:
     def _solve(self, avg: np.ndarray, sin: np.ndarray, n_cols: int,
                span: float) -> tuple[np.ndarray, np.ndarray]:
         """``(rate, t_stat)`` of every window (fields, then parts) from its mean low-passed
-        products ``avg`` (``(windows, 3 or 4)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2`` and, with
-        the displacement correction, ``I_xx^2``); NaN rate and t 0 where the window has no
+        products ``avg`` (``(windows, 4 or 5)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2``, with
+        the displacement correction ``I_xx^2``, and ``I_x^2 |sin|``) and its geometry ``sin``
+        (:meth:`_window_sines`); NaN rate and t 0 where the window has no
         gradient or lies on the line of travel. The t gate is the caller's."""
         npx = self._npx
         mxt, mxx, mtt = avg.T[:3]

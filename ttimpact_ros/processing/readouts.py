@@ -209,7 +209,7 @@ class InterpolationReadout(EnergyReadout):
             img = log_intensity(img)
         shift = out.shift_cols
         back = (lambda m: shift_columns(m, -shift)) if shift else None
-        rate, self._t_stat = self.flow.step(img, dt, to_camera=back)
+        rate, self._t_stat = self.flow.step(img, dt, to_camera=back, shift_cols=shift)
         for j, rf in enumerate(self.receptive_fields):
             self._values[j] = rate[j] if self._geometry[j] else \
                 self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)

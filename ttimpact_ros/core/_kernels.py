@@ -720,9 +720,8 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
     ``I_x = d1 * mean`` and ``I_xx = d2 * mean`` of ``mean = (img + old) / 2`` (columns
     circular), ``avg[0..2] = scol I_x I_t, I_x^2, I_t^2``, then, when ``d2`` is not empty,
     ``avg[3] = I_xx^2``, and last ``I_x^2 wcol`` (``scol``, ``wcol``: one float32 per column,
-    the sign of translation's flow and the ``|sin|`` of its azimuth in the camera now), each
-    advanced by ``avg += a (p - avg)``
-    (set to ``p`` on ``init``). All taps have odd length; ``img``, ``old`` are ``(rows,
+    the sign of translation's flow and the ``|sin|`` of the column's azimuth in the camera),
+    each advanced by ``avg += a (p - avg)`` (set to ``p`` on ``init``). All taps have odd length; ``img``, ``old`` are ``(rows,
     cols)`` float32."""
     nr, nc = img.shape
     hp, h1, h2 = pre.size // 2, d1.size // 2, d2.size // 2
@@ -782,8 +781,8 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
 
 @_jit(**_OPTS)
 def interp_solve(avg, npx, sin, c, span, correction, r, ts):
-    """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 3 or
-    4)`` float64), into ``r`` and ``ts``: the expressions of
+    """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 4 or
+    5)`` float64), into ``r`` and ``ts``: the expressions of
     :meth:`~ttimpact_ros.core.interpolation.GradientFlow._solve`, in its order, one window at
     a time (``c`` = 2 pi / columns, ``span`` the gap's seconds; NaN rate and t 0 where the
     window has no gradient or lies on the line of travel), each window's ``|sin|`` its

@@ -295,8 +295,8 @@ class GradientFlow:
         self._offsets = np.zeros(1, np.intp)
         self._npx = np.zeros(0)
         self._sin = np.zeros(0)
-        self._abs_sin = np.zeros(0, np.float32)      # |sin azimuth| of each camera column
-        self._wcol = np.zeros(0, np.float32)         # ... of each world-fixed column now
+        # _column_geometry's last result and the shift it was for
+        self._wcol = np.zeros(0, np.float32)         # |sin azimuth| per world-fixed column
         self._scol = np.zeros(0, np.float32)         # translation's sign there
         self._wcol_shift: float | None = None
         self._sign = np.zeros(0, np.float32)
@@ -338,8 +338,6 @@ class GradientFlow:
         self._part_of = np.array([m + m[-1:] * (slots - len(m)) for m in parts],
                                  np.intp).reshape(len(parts), slots)
         self._sign = translation_sign(n_cols)
-        self._abs_sin = np.abs(np.sin(np.radians(azimuth_of_column(
-            np.arange(n_cols), n_cols)))).astype(np.float32)
         self._wcol_shift = None
         self._shape = (n_rows, n_cols)
         self.reset()
@@ -353,7 +351,8 @@ class GradientFlow:
         derotation; identity when ``None``); ``shift_cols`` is how far it shifts them (the
         world-fixed column ``c`` holds the camera's column ``c + shift_cols``,
         :func:`~ttimpact_ros.core.derotation.shift_columns`), so that each pixel's
-        geometry is weighed in at the azimuth it has now. Returns ``(rate, t_stat)``, one
+        geometry is weighed in at the azimuth it had in the camera when its products were
+        taken (halfway through the gap). Returns ``(rate, t_stat)``, one
         float64 per field: NaN until the buffer holds ``gap_frames`` earlier frames, and
         always for a looming field."""
         st = self.settings
@@ -386,18 +385,16 @@ class GradientFlow:
     def _column_geometry(self, shift_cols: float, n_cols: int
                          ) -> tuple[np.ndarray, np.ndarray]:
         """Per world-fixed column (the camera's column ``c + shift_cols``), float32: the sign
-        of translation's flow and ``|sin azimuth|`` in the camera now, what this frame's
+        of translation's flow and ``|sin azimuth|`` at that camera azimuth, what this frame's
         ``I_x I_t`` and ``I_x^2`` are weighed with (a pixel the turn carried across the
-        heading moved the other way before)."""
+        heading moved the other way before). Kept for the last shift: a still or
+        non-derotating camera computes them once."""
         if shift_cols != self._wcol_shift:
-            if shift_cols == 0.0:
-                self._scol, self._wcol = self._sign, self._abs_sin
-            else:
-                cam = np.arange(n_cols) + shift_cols
-                az = azimuth_of_column(cam, n_cols)
-                self._wcol = np.abs(np.sin(np.radians(az))).astype(np.float32)
-                self._scol = np.interp(cam % n_cols, np.arange(n_cols), self._sign,
-                                       period=n_cols).astype(np.float32)
+            cam = np.arange(n_cols) + shift_cols
+            az = azimuth_of_column(cam, n_cols)
+            self._wcol = np.abs(np.sin(np.radians(az))).astype(np.float32)
+            self._scol = np.interp(cam % n_cols, np.arange(n_cols), self._sign,
+                                   period=n_cols).astype(np.float32)
             self._wcol_shift = shift_cols
         return self._scol, self._wcol
 

@@ -44,6 +44,8 @@ processor_node:
     interp_subwindows: 2
     # readout 'interpolation': a window's part (interp_subwindows) counts only from this times interp_min_t (the fastest of several estimates is more often noise than one is; 1 = the same gate as the whole window); [1, 10]
     interp_part_t_factor: 1.0
+    # readout 'interpolation': leave out the pixels whose gradient lies within about 18 deg of the vertical (|I_x| < |I_y| / 3): the readout models horizontal motion only, and a near-horizontal edge that moves vertically (a wall's base line on the floor as the camera approaches) reads as a fast horizontal motion (the aperture problem; docs/bias.md); bool
+    interp_skip_horizontal_edges: true
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
     interp_min_t: 2.0
     # how looming fields read their seconds: 'energy' = their motion energy through the calibration curve; 'expansion' (ours) = the image's scaling about the heading over 0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN where the window's texture is near the noise or too weak to see an approach at level_warning_s (processing/frontal.py); one of energy, expansion
@@ -64,6 +66,8 @@ processor_node:
     level_warning_s: 2.0
     # time to impact at or below which level = MONITOR (>= level_warning_s); [0, 1000] s
     level_monitor_s: 5.0
+    # a field reads WARNING or ALERT only once its raw level has stayed at WARNING or above this long (until then MONITOR, its seconds as measured): one-frame flickers do not turn the robot (0 = off; processing/estimation.py LevelConfirmation); [0, 1] s
+    level_confirm_s: 0.0
     # energy -> time calibration: 'auto' = the fitted file shipped for the algorithm (config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the calibration.* parameters (a placeholder unless set to a fit); receptive fields the file does not name report UNKNOWN; string
     calibration_file: "auto"
     # eq. 18 lower asymptote A; [-1e+06, 1e+06] energy

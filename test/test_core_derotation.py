@@ -12,7 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from ttimpact_ros.core.derotation import YawSteps, shift_columns, yaw_columns
+from ttimpact_ros.core.derotation import (YawSteps, shift_columns, shift_columns_linear,
+                                          yaw_columns)
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS, azimuth_of_column, column_of_azimuth
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import ring_receptive_fields
@@ -53,6 +54,27 @@ def test_whole_column_shifts_are_rolls_and_fractional_ones_exact_for_band_limite
         np.testing.assert_allclose(shift_columns(base, cols), want, atol=2e-5)
     # a round trip of a band-limited image returns it
     np.testing.assert_allclose(shift_columns(shift_columns(base, 0.3), -0.3), base, atol=2e-5)
+
+
+def test_the_linear_shift_interpolates_two_columns_and_never_rings():
+    rng = np.random.default_rng(3)
+    x = rng.random((2, 4, 12)).astype(np.float32)
+    # whole columns: the same roll as the Fourier shift
+    np.testing.assert_array_equal(shift_columns_linear(x, 3.0), shift_columns(x, 3.0))
+    np.testing.assert_array_equal(shift_columns_linear(x, -2.0), np.roll(x, 2, axis=-1))
+    # out[c] = x[c + cols]: between the two nearest columns, circular
+    got = shift_columns_linear(x, 1.25)
+    want = 0.75 * np.roll(x, -1, axis=-1) + 0.25 * np.roll(x, -2, axis=-1)
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    np.testing.assert_allclose(shift_columns_linear(x, -0.5),
+                               0.5 * (x + np.roll(x, 1, axis=-1)), rtol=1e-6)
+    # a sparse non-negative map (spikes among zeros) stays non-negative; Fourier rings
+    sparse = np.zeros((1, 36), np.float32)
+    sparse[0, ::6] = 1.0
+    sparse[0, 1] = 5.0
+    assert shift_columns_linear(sparse, 0.5).min() >= 0.0
+    assert shift_columns(sparse, 0.5).min() < -0.1
+    assert shift_columns_linear(x, 0.3).dtype == np.float32
 
 
 def test_the_sign_of_a_yaw_follows_rep103():

@@ -315,6 +315,81 @@ def test_a_turning_field_reads_what_is_in_its_window_now() -> None:
     assert rates[100] / expect == pytest.approx(1.0, abs=0.1), rates[100:105] / expect
 
 
+def _sinking_edge_frames(n: int, slope_px: float, speed_px: float, seed: int = 3
+                         ) -> list[np.ndarray]:
+    """A base line on the floor seen off the heading: a near-horizontal edge (rising
+    ``slope_px`` rows per column) between a bright wall above and a dark floor below, sinking
+    ``speed_px`` rows a frame, over a faint still texture and sensor-like noise. Nothing in
+    it moves horizontally; the edge's crossing of each row moves ``speed_px / slope_px``
+    columns a frame."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:36, 0:180].astype(np.float64)
+    still = 0.01 * (_texture(seed=seed + 1) - 0.5)
+    frames = []
+    for k in range(n):
+        line = 24.0 + k * speed_px - slope_px * (cols - 90.0)
+        edge = 0.5 * (1.0 + np.tanh((line - rows) / 1.2))          # 1 above the line
+        img = 0.25 + 0.35 * edge + still + 0.002 * rng.standard_normal((36, 180))
+        frames.append(img.astype(np.float32))
+    return frames
+
+
+def test_skipping_horizontal_edges_does_not_read_a_sinking_edge_as_an_approach() -> None:
+    """The aperture problem of a horizontal-only model: a wall's base line sinking through
+    a window reads as a fast horizontal motion (here ``0.02 / 0.06`` = a third of a column a
+    frame), unless the pixels whose gradient is near the vertical are left out."""
+    frames = _sinking_edge_frames(80, slope_px=0.06, speed_px=0.02)
+    fields = ["left22:22.5:0:6:12"]
+    counted = _run(frames, fields, settings=dataclasses.replace(
+        MATCHED, skip_horizontal_edges=False))[-30:, 0]
+    skipped = _run(frames, fields, settings=dataclasses.replace(
+        MATCHED, skip_horizontal_edges=True))[-30:, 0]
+    omega_edge = (0.02 / 0.06) * (2 * math.pi / 180) * FPS        # rad/s, the crossing's
+    # counted: the crossing's speed, read as a rate of several per second (< 1 s)
+    assert np.median(np.abs(counted)) > 0.3 * omega_edge / math.sin(math.radians(22.5))
+    # skipped: what is left is the still texture and the noise, which pass no t gate
+    assert np.median(np.abs(skipped)) < 0.1 * np.median(np.abs(counted))
+
+
+def test_skipping_horizontal_edges_keeps_the_speed_of_a_translating_texture() -> None:
+    tex = _texture(seed=4)
+    u = 0.2
+    frames = [shift_columns(tex, k * u) for k in range(120)]
+    counted = _run(frames, RING, settings=dataclasses.replace(
+        MATCHED, skip_horizontal_edges=False))[-20:].mean(0)
+    skipped = _run(frames, RING, settings=dataclasses.replace(
+        MATCHED, skip_horizontal_edges=True))[-20:].mean(0)
+    np.testing.assert_allclose(skipped, counted, rtol=0.03)
+
+
+def test_the_t_statistic_counts_only_the_pixels_that_counted() -> None:
+    """A window whose pixels are mostly left out has fewer independent measurements: its
+    standard error is that of the pixels kept, not of the whole window."""
+    rng = np.random.default_rng(8)
+    tex = _texture(seed=9)
+    # the top half of every window: horizontal stripes (gradients vertical, all left out)
+    stripes = (0.5 + 0.2 * np.sin(np.arange(36) * 1.3))[:, None] * np.ones((1, 180))
+    base = np.where(np.arange(36)[:, None] < 26, stripes, tex).astype(np.float32)
+    frames = [(shift_columns(base, 0.05 * k) + 0.003 * rng.standard_normal((36, 180))
+               ).astype(np.float32) for k in range(60)]
+    flow = GradientFlow(parse_receptive_fields(["left:90:0:6:12"]), dataclasses.replace(
+        MATCHED, skip_horizontal_edges=True))
+    for f in frames:
+        rate, t = flow.step(f, 1 / FPS)
+    kept = flow._avg[flow._kept_index()]
+    share = float(kept[20:32, 86:92].mean())
+    assert 0.2 < share < 0.8                       # the stripes' rows are left out
+    lp = flow._avg.copy()
+    lp[0] *= flow._sign
+    avg = flow._window_means(lp)
+    mxt, mxx, mtt = avg[0, :3]
+    u = -mxt / mxx
+    res = mtt - mxt * mxt / mxx
+    npx = flow._npx[0]
+    assert flow._solve(avg, flow._window_sines(avg), 180, 5 / FPS)[1][0] == pytest.approx(
+        abs(u) / math.sqrt(res / (mxx * npx * avg[0, flow._kept_index()])), rel=1e-9)
+
+
 def test_a_looming_field_is_not_read() -> None:
     tex = _texture()
     frames = [shift_columns(tex, 0.1 * k) for k in range(20)]
@@ -512,7 +587,8 @@ def test_the_matched_derivative_is_k_times_its_prefilter() -> None:
 
 @pytest.mark.parametrize("settings", [
     InterpolationSettings(derivative="central", displacement_correction=False, subwindows=1),
-    MATCHED, dataclasses.replace(MATCHED, subwindows=2, tau_s=0.0)])
+    MATCHED, dataclasses.replace(MATCHED, subwindows=2, tau_s=0.0),
+    dataclasses.replace(MATCHED, skip_horizontal_edges=True)])
 def test_the_fused_products_are_the_numpy_ones(settings: InterpolationSettings,
                                                monkeypatch: pytest.MonkeyPatch) -> None:
     """The numba pass of the per-pixel products and the low-pass (when numba is installed)
@@ -573,6 +649,9 @@ def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSett
     edge[1, 2] = np.nan                      # a NaN residual
     edge[-1, 0] = -edge[-1, 0]               # a part reading the other way
     cases.append(edge)
+    rang = avg.copy()
+    rang[0, 1] = -abs(rang[0, 1])            # a mean I_x^2 that a shift rang below 0
+    cases.append(rang)
     assert flow._window_sines(avg)[len(RING)] < 0.1   # the front field straddles 0 deg
     fused = [flow._read_windows(a.copy(), 180, 5 / FPS) for a in cases]
     monkeypatch.setattr(_kernels, "AVAILABLE", False)
@@ -580,5 +659,8 @@ def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSett
     for got, want in zip(fused, plain):
         for f, p in zip(got, want):
             np.testing.assert_allclose(f, p, rtol=1e-12, atol=0.0)
-    r, ts = fused[-1]                                        # the edge cases, fused
+    r, ts = fused[-2]                                        # the edge cases, fused
     assert np.all(np.isfinite(ts)) and np.isfinite(r[1:len(RING)]).all()
+    # a negative mean gradient: that window reads nothing (its field may still read a part)
+    r, ts = flow._solve(rang, flow._window_sines(rang), 180, 5 / FPS)
+    assert np.isnan(r[0]) and ts[0] == 0.0 and np.isfinite(r[1])

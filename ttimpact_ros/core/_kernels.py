@@ -712,8 +712,10 @@ def _row_taps(taps, ext, start, out):
             out[j] += tap * src[j]
 
 
+# one numba pass over the rows: a helper per product would re-read the row buffers
+# long: every product's update inline, the fused loop's point
 @_jit(**_OPTS)
-def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
+def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
     """The interpolation readout's per-pixel least-squares products, low-passed in place
     (:class:`~ttimpact_ros.core.interpolation.GradientFlow`): with ``I_t = pre * (img -
     old)`` (the column correlation by ``pre``; the plain difference when ``pre`` is empty),
@@ -721,8 +723,12 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
     circular), ``avg[0..2] = scol I_x I_t, I_x^2, I_t^2``, then, when ``d2`` is not empty,
     ``avg[3] = I_xx^2``, and last ``I_x^2 wcol`` (``scol``, ``wcol``: one float32 per column,
     the sign of translation's flow and the ``|sin|`` of the column's azimuth in the camera),
-    each advanced by ``avg += a (p - avg)`` (set to ``p`` on ``init``). All taps have odd length; ``img``, ``old`` are ``(rows,
-    cols)`` float32."""
+    each advanced by ``avg += a (p - avg)`` (set to ``p`` on ``init``). With ``edges`` a
+    pixel whose gradient lies within about 18 deg of the vertical (``9 I_x^2 < I_y^2``,
+    ``I_y`` the central difference of ``mean`` down the rows, one-sided at the first and
+    last) adds 0 to every product, and the last but one map is the share of the pixel's
+    frames that counted (low-passed 1 or 0). All taps have odd length; ``img``, ``old`` are
+    ``(rows, cols)`` float32."""
     nr, nc = img.shape
     hp, h1, h2 = pre.size // 2, d1.size // 2, d2.size // 2
     h = max(hp, max(h1, h2))
@@ -732,7 +738,10 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
     it = np.empty(nc, np.float32)
     ix = np.empty(nc, np.float32)
     ixx = np.empty(nc, np.float32)
+    cw = np.ones(nc, np.float32)
     half = np.float32(0.5)
+    nine = np.float32(9.0)
+    one, zero = np.float32(1.0), np.float32(0.0)
     # row by row: the padded rows, then each filter tap by tap (:func:`_row_taps`)
     for i in range(nr):
         x, y = img[i], old[i]
@@ -750,54 +759,78 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init):
         else:
             it[:] = dm
         _row_taps(d1, mean, h - h1, ix)
+        if edges:
+            up = i - 1 if i > 0 else i
+            dn = i + 1 if i < nr - 1 else i
+            k = half / np.float32(dn - up) if dn > up else np.float32(0.0)
+            xu, yu, xd, yd = img[up], old[up], img[dn], old[dn]
+            for j in range(nc):
+                iy = k * ((xd[j] + yd[j]) - (xu[j] + yu[j]))
+                cw[j] = zero if nine * ix[j] * ix[j] < iy * iy else one
         a0, a1, a2 = avg[0, i], avg[1, i], avg[2, i]
         if init:
             for j in range(nc):
-                a0[j] = ix[j] * it[j] * scol[j]
-                a1[j] = ix[j] * ix[j]
-                a2[j] = it[j] * it[j]
+                a0[j] = cw[j] * ix[j] * it[j] * scol[j]
+                a1[j] = cw[j] * ix[j] * ix[j]
+                a2[j] = cw[j] * it[j] * it[j]
         else:
             for j in range(nc):
-                a0[j] += a * (ix[j] * it[j] * scol[j] - a0[j])
-                a1[j] += a * (ix[j] * ix[j] - a1[j])
-                a2[j] += a * (it[j] * it[j] - a2[j])
+                a0[j] += a * (cw[j] * ix[j] * it[j] * scol[j] - a0[j])
+                a1[j] += a * (cw[j] * ix[j] * ix[j] - a1[j])
+                a2[j] += a * (cw[j] * it[j] * it[j] - a2[j])
         if d2.size:
             _row_taps(d2, mean, h - h2, ixx)
             a3 = avg[3, i]
             if init:
                 for j in range(nc):
-                    a3[j] = ixx[j] * ixx[j]
+                    a3[j] = cw[j] * ixx[j] * ixx[j]
             else:
                 for j in range(nc):
-                    a3[j] += a * (ixx[j] * ixx[j] - a3[j])
+                    a3[j] += a * (cw[j] * ixx[j] * ixx[j] - a3[j])
         aw = avg[avg.shape[0] - 1, i]
         if init:
             for j in range(nc):
-                aw[j] = ix[j] * ix[j] * wcol[j]
+                aw[j] = cw[j] * ix[j] * ix[j] * wcol[j]
         else:
             for j in range(nc):
-                aw[j] += a * (ix[j] * ix[j] * wcol[j] - aw[j])
+                aw[j] += a * (cw[j] * ix[j] * ix[j] * wcol[j] - aw[j])
+        if edges:
+            ak = avg[avg.shape[0] - 2, i]
+            if init:
+                for j in range(nc):
+                    ak[j] = cw[j]
+            else:
+                for j in range(nc):
+                    ak[j] += a * (cw[j] - ak[j])
 
 
 @_jit(**_OPTS)
-def interp_solve(avg, npx, sin, c, span, correction, r, ts):
-    """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 4 or
-    5)`` float64), into ``r`` and ``ts``: the expressions of
+def interp_solve(avg, npx, sin, c, span, correction, kept, r, ts):
+    """Every window's rate and t statistic from its mean products ``avg`` (``(windows, 4 to
+    6)`` float64), into ``r`` and ``ts``: the expressions of
     :meth:`~ttimpact_ros.core.interpolation.GradientFlow._solve`, in its order, one window at
     a time (``c`` = 2 pi / columns, ``span`` the gap's seconds; NaN rate and t 0 where the
     window has no gradient or lies on the line of travel), each window's ``|sin|`` its
     mean ``I_x^2 |sin|`` (the last product) over its mean ``I_x^2``, ``sin`` where that is
-    not positive (:meth:`~ttimpact_ros.core.interpolation.GradientFlow._window_sines`)."""
+    not positive (:meth:`~ttimpact_ros.core.interpolation.GradientFlow._window_sines`);
+    ``kept`` >= 0: the column of the share of pixels that counted, which scales the pixel
+    count of the standard error (``npx`` otherwise)."""
     last = avg.shape[1] - 1
     for w in range(avg.shape[0]):
         mxt, mxx, mtt = avg[w, 0], avg[w, 1], avg[w, 2]
-        s = avg[w, last] / mxx if mxx > 0.0 else sin[w]
+        if not mxx > 0.0:
+            # no gradient; or a mean that the sub-pixel shift of sparse maps (the skipped
+            # edges' zeros) rang below 0: nothing can be read
+            r[w], ts[w] = math.nan, 0.0
+            continue
+        s = avg[w, last] / mxx
         u = -mxt / mxx
         res = mtt - mxt * mxt / mxx
         floor = 1e-30 / npx[w]
         if res < floor:                     # np.maximum: a NaN stays NaN
             res = floor
-        t = abs(u) / math.sqrt(res / (mxx * npx[w]))
+        n = npx[w] * avg[w, kept] if kept >= 0 else npx[w]
+        t = abs(u) / math.sqrt(res / (mxx * n)) if n > 0.0 else 0.0
         if correction:
             k2 = avg[w, 3] / mxx
             k = math.sqrt(k2) if k2 > 0.0 else 0.0
@@ -828,7 +861,7 @@ def interp_pick(r, ts, gate, part_of, n_read, min_t):
                 best, best_v = w, r[w]
         if best >= 0:
             r[f], ts[f] = r[best], ts[best]
-        if math.isfinite(r[f]) and ts[f] < min_t:
+        if math.isfinite(r[f]) and not ts[f] >= min_t:      # a NaN t is no evidence
             r[f] = 0.0
         if ts[f] != ts[f]:                  # np.nan_to_num
             ts[f] = 0.0

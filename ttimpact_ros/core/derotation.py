@@ -55,6 +55,26 @@ class YawSteps:
         return out
 
 
+def shift_columns_linear(x: np.ndarray, cols: float) -> np.ndarray:
+    """:func:`shift_columns` by linear interpolation between the two nearest columns
+    (circular), float32, a new array: no ringing, so a map of non-negative values stays
+    non-negative. For sparse maps (many zeros beside large values: the interpolation
+    readout's products with the horizontal edges left out), where the Fourier shift's ringing
+    can carry a window's mean below zero; it blurs a little (a half-column shift averages two
+    columns), which a window's mean does not see."""
+    n = x.shape[-1]
+    whole = math.floor(cols)
+    f = np.float32(cols - whole)
+    a = np.roll(x, -int(whole), axis=-1).astype(np.float32, copy=True)
+    if f == 0.0:
+        return a
+    b = np.roll(a, -1, axis=-1)
+    b -= a
+    b *= f
+    a += b
+    return a
+
+
 def shift_columns(x: np.ndarray, cols: float) -> np.ndarray:
     """``out[..., c] = x[..., c + cols]`` on the circle of columns (last axis), for a
     fractional ``cols``, by the Fourier shift theorem; float32, a new array. A whole number of

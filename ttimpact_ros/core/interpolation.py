@@ -135,6 +135,13 @@ class InterpolationSettings:
     #: a part counts only from ``part_t_factor * min_t``: the fastest of several estimates is
     #: more often a noise excursion than one estimate is, so its gate may be stricter
     part_t_factor: float = 1.0
+    #: leave out the pixels whose gradient lies within about 18 deg of the vertical
+    #: (``|I_x| < |I_y| / 3``): the readout models horizontal motion only, and a
+    #: near-horizontal edge moving vertically (a wall's base line on the floor sinking as the
+    #: camera approaches) changes ``I_t`` through ``I_y``, which the model reads as a fast
+    #: horizontal motion (the aperture problem: on a wall 2.5 m ahead, ten times the real
+    #: image speed of the 22.5 deg fields)
+    skip_horizontal_edges: bool = True
 
     def __post_init__(self) -> None:
         if self.derivative not in DERIVATIVES:
@@ -261,6 +268,21 @@ def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
     return math.inf if t > max_tti_s else t
 
 
+def _edge_mask(mean: np.ndarray, ix2: np.ndarray) -> np.ndarray:
+    """Per pixel 0 where the gradient lies within about 18 deg of the vertical (``9 I_x^2 <
+    I_y^2``), else 1 (float32), of the gap's mean image ``mean``: ``I_y`` its central
+    difference down the rows (one-sided at the first and last), ``ix2`` the pixels'
+    ``I_x^2``; the numba kernel's rule in the same float32 operations."""
+    half = np.float32(0.5)
+    s = mean + mean                      # the kernel's (img + old) per row
+    iy = np.zeros_like(mean)
+    if mean.shape[0] > 1:
+        iy[1:-1] = (half / np.float32(2.0)) * (s[2:] - s[:-2])
+        iy[0] = half * (s[1] - s[0])
+        iy[-1] = half * (s[-1] - s[-2])
+    return (np.float32(9.0) * ix2 >= iy * iy).astype(np.float32)
+
+
 class GradientFlow:
     """Streaming readout: one image in (:func:`log_intensity` or a photoreceptor output), each
     field's rate (1/s) and t statistic out (module docstring). State: the last ``gap_frames``
@@ -284,7 +306,7 @@ class GradientFlow:
         # (image, time, shift_cols) of the last gap_frames + 1 frames
         self._buf: deque[tuple[np.ndarray, float, float]] = deque(
             maxlen=self.settings.gap_frames + 1)
-        self._avg: np.ndarray | None = None          # (4 or 5, rows, cols) low-passed products
+        self._avg: np.ndarray | None = None          # (4 to 6, rows, cols) low-passed products
         self._prod: np.ndarray | None = None         # this frame's products (numpy path)
         self._shape: tuple[int, int] | None = None
         self._t = 0.0
@@ -424,7 +446,8 @@ class GradientFlow:
         if _kernels.AVAILABLE:
             r, ts = np.empty(avg.shape[0]), np.empty(avg.shape[0])
             _kernels.interp_solve(avg, self._npx, self._sin, 2.0 * math.pi / n_cols, span,
-                                  self.settings.displacement_correction, r, ts)
+                                  self.settings.displacement_correction, self._kept_index(),
+                                  r, ts)
             _kernels.interp_pick(r, ts, self._gate, self._part_of, n_read, min_t)
             return r[:n_read], ts[:n_read]
         r, ts = self._solve(avg, self._window_sines(avg), n_cols, span)
@@ -439,8 +462,14 @@ class GradientFlow:
             pick = self._part_of[take, best[take] - 1]
             r[:n_read][take], ts[:n_read][take] = r[pick], ts[pick]
         r, ts = r[:n_read], ts[:n_read]
-        r[np.isfinite(r) & (ts < min_t)] = 0.0
+        r[np.isfinite(r) & ~(ts >= min_t)] = 0.0          # a NaN t is no evidence
         return r, np.nan_to_num(ts, nan=0.0)
+
+    def _kept_index(self) -> int:
+        """The product map of the share of pixels that counted (``skip_horizontal_edges``:
+        the last but one), -1 without it."""
+        st = self.settings
+        return (4 if st.displacement_correction else 3) if st.skip_horizontal_edges else -1
 
     def _products(self, img: np.ndarray, old: np.ndarray, dt: float, scol: np.ndarray,
                   wcol: np.ndarray) -> None:
@@ -450,7 +479,8 @@ class GradientFlow:
         installed, else numpy (the same sums to float32 rounding)."""
         st = self.settings
         prefilter, deriv1, deriv2 = DERIVATIVES[st.derivative]
-        shape = (5 if st.displacement_correction else 4,) + img.shape
+        shape = ((5 if st.displacement_correction else 4) + int(st.skip_horizontal_edges),) + \
+            img.shape
         init = self._avg is None or self._avg.shape != shape or st.tau_s <= 0
         a = 1.0 if st.tau_s <= 0 else 1.0 - math.exp(-float(dt) / st.tau_s)
         if _kernels.AVAILABLE:
@@ -458,7 +488,8 @@ class GradientFlow:
                 self._avg = np.empty(shape, np.float32)
             _kernels.interp_products(img, old, _NO_TAPS if prefilter is None else prefilter,
                                      deriv1, deriv2 if st.displacement_correction else _NO_TAPS,
-                                     scol, wcol, self._avg, np.float32(a), init)
+                                     scol, wcol, self._avg, np.float32(a), init,
+                                     bool(st.skip_horizontal_edges))
             return
         it = img - old
         if prefilter is not None:
@@ -476,6 +507,9 @@ class GradientFlow:
         if ixx is not None:
             np.multiply(ixx, ixx, out=prod[3])
         np.multiply(prod[1], wcol, out=prod[-1])
+        if st.skip_horizontal_edges:
+            prod[-2] = 1.0
+            prod *= _edge_mask(mean, prod[1])
         # the low-pass runs per pixel on the pipeline's (world-fixed, when it derotates)
         # image, before the fields are read: a turning camera's field then averages over the
         # recent past of what is in its window now, not of what swept through it
@@ -500,20 +534,26 @@ class GradientFlow:
     def _solve(self, avg: np.ndarray, sin: np.ndarray, n_cols: int,
                span: float) -> tuple[np.ndarray, np.ndarray]:
         """``(rate, t_stat)`` of every window (fields, then parts) from its mean low-passed
-        products ``avg`` (``(windows, 4 or 5)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2``, with
-        the displacement correction ``I_xx^2``, and ``I_x^2 |sin|``) and its geometry ``sin``
+        products ``avg`` (``(windows, 4 to 6)``: ``s I_x I_t``, ``I_x^2``, ``I_t^2``, with
+        the displacement correction ``I_xx^2``, with ``skip_horizontal_edges`` the share of
+        pixels that counted, and ``I_x^2 |sin|``) and its geometry ``sin``
         (:meth:`_window_sines`); NaN rate and t 0 where the window has no
         gradient or lies on the line of travel. The t gate is the caller's."""
         npx = self._npx
         mxt, mxx, mtt = avg.T[:3]
+        kept = self._kept_index()
+        # the pixels that counted: a window's products are means over all of its pixels
+        n = npx * avg[:, kept] if kept >= 0 else npx
         with np.errstate(divide="ignore", invalid="ignore"):
             u = -mxt / mxx                                     # columns per gap
             res = np.maximum(mtt - mxt * mxt / mxx, 1e-30 / npx)   # per pixel
-            ts = np.abs(u) / np.sqrt(res / (mxx * npx))
+            ts = np.where(n > 0.0, np.abs(u) / np.sqrt(res / (mxx * n)), 0.0)
             if self.settings.displacement_correction:
                 u = displacement_from_gradient_ratio(u, avg[:, 3] / mxx)
             omega = u * (2.0 * math.pi / n_cols) / span        # rad/s towards the tail
             r = np.where(sin > 1e-6, omega / sin, np.nan)
-        bad = ~np.isfinite(r)
+        # no gradient; or a mean that the sub-pixel shift of sparse maps (the skipped edges'
+        # zeros) rang below 0: nothing can be read
+        bad = ~np.isfinite(r) | ~(mxx > 0.0)
         r[bad], ts[bad] = np.nan, 0.0
         return r, ts

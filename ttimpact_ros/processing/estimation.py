@@ -136,6 +136,53 @@ def level_of(tti: float, alert_s: float, warning_s: float, monitor_s: float) -> 
     return LEVEL_CLEAR
 
 
+class LevelConfirmation:
+    """A field's WARNING or ALERT only once its raw level has stayed at WARNING or above
+    for ``confirm_s`` seconds of stamps (``level_confirm_s``; 0 = every raw level passes).
+
+    Why: in closed loop most false warnings are one- or two-frame flickers (on the design
+    worlds' timeouts the median false burst lasted 2 frames and 79 % at most 3),
+    while a real approach warns for seconds; a controller that turns for half a second on
+    every flicker loops in front of walls it could have followed. Until confirmed the field
+    reads MONITOR; its seconds are left as measured, so a consumer of the seconds alone
+    (``/tti/scan``, an obstacle memory) is not delayed. Falling below WARNING ends the
+    confirmation at once: releasing is the controller's business (its hold), not this
+    rule's.
+
+    State is per field key; :meth:`reset` on a stream restart. A stamp that does not
+    advance (or goes back) restarts a pending confirmation at that stamp.
+    """
+
+    def __init__(self, confirm_s: float) -> None:
+        c = float(confirm_s)
+        if not (math.isfinite(c) and c >= 0.0):
+            raise ValueError(f"level_confirm_s must be finite and >= 0, got {confirm_s!r}")
+        self.confirm_s = c
+        self.held = 0          # field-frames a raw WARNING / ALERT was reported as MONITOR
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every pending and confirmed warning (the count is kept)."""
+        self._since: dict[Any, float] = {}
+
+    def __call__(self, key: Any, stamp_s: float, level: int) -> int:
+        """The level to report for field ``key`` whose raw level at ``stamp_s`` is ``level``."""
+        if level < LEVEL_WARNING:
+            self._since.pop(key, None)
+            return level
+        if self.confirm_s <= 0.0:
+            return level
+        t = float(stamp_s)
+        since = self._since.get(key)
+        if since is None or not t >= since:
+            self._since[key] = since = t
+        # a hair of slack so that k frames at 1 / fps confirm k / fps (float stamps)
+        if t - since >= self.confirm_s - 1e-6:
+            return level
+        self.held += 1
+        return LEVEL_MONITOR
+
+
 def parameter_calibration(values: Mapping[str, Any]) -> LogisticCalibration:
     """The curve of the ``calibration.{A,K,B,C,Q,V}`` parameters (``ValueError`` if invalid)."""
     coeffs = {k: float(values[f"calibration.{k}"]) for k in ("A", "K", "B", "C", "Q", "V")}

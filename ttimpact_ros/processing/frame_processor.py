@@ -47,8 +47,8 @@ from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, Unsu
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, LEVEL_WARNING, CalibrationChoice,
-                                                direction_agreement, field_in_flow_gap,
-                                                level_thresholds)
+                                                LevelConfirmation, direction_agreement,
+                                                field_in_flow_gap, level_thresholds)
 from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
 from ttimpact_ros.processing.readouts import Readout, calibration_for, readout_class
 
@@ -199,6 +199,8 @@ class FrameProcessor:
         self.frontal: FrontalScale | None = _frontal_for(v, self.receptive_fields)
         #: field-frames a looming field read WARNING for a blank view (``blank_contrast``)
         self.blank_frames = 0
+        #: the fields' WARNING / ALERT confirmation (``level_confirm_s``)
+        self.confirmation = LevelConfirmation(float(v["level_confirm_s"]))
         self._lens: Any = None
         self._frontend: Any = None
         self._frontend_mode: str | None = None
@@ -312,6 +314,10 @@ class FrameProcessor:
             self.readout.adopt(prep.changes)
         if any(k.startswith("frontal_") or k == "receptive_fields" for k in prep.changes):
             self.frontal = _frontal_for(prep.values, self.receptive_fields)
+        if "level_confirm_s" in prep.changes or prep.receptive_fields is not None:
+            # a new time, or field indices that name other fields: confirm from now on
+            self.confirmation.confirm_s = float(prep.values["level_confirm_s"])
+            self.confirmation.reset()
         if prep.lens is not None and self._lens is None:
             self._lens = prep.lens
         if prep.front_end is not None:
@@ -502,6 +508,7 @@ class FrameProcessor:
         if restart:
             self.pipeline.reset()
             self.readout.reset()
+            self.confirmation.reset()
             if self.frontal is not None:
                 self.frontal.reset()
         try:
@@ -543,6 +550,8 @@ class FrameProcessor:
                 # near enough to hide everything behind it (a far scene has texture)
                 tti, conf, level = math.nan, 1.0, LEVEL_WARNING
                 self.blank_frames += 1
+            if self.confirmation.confirm_s > 0.0:
+                level = self.confirmation(j, stamp, level)
             estimates.append({
                 "receptive_field": name, "azimuth_deg": azimuth, "elevation_deg": elevation,
                 "time_to_impact_s": float(tti),

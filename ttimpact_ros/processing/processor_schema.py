@@ -208,6 +208,12 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "readout 'interpolation': a window's part (interp_subwindows) counts only from this "
        "times interp_min_t (the fastest of several estimates is more often noise than one "
        "is; 1 = the same gate as the whole window)"),
+    _b("interp_skip_horizontal_edges", True,
+       "readout 'interpolation': leave out the pixels whose gradient lies within about 18 "
+       "deg of the vertical (|I_x| < |I_y| / 3): the readout models horizontal motion only, "
+       "and a near-horizontal edge that moves vertically (a wall's base line on the floor "
+       "as the camera approaches) reads as a fast horizontal motion (the aperture problem; "
+       "docs/bias.md)"),
     _f("interp_min_t", 2.0, 0.0, 100.0, "",
        "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
        "to report motion; below it the field reads +inf (no evidence of an approach)"),
@@ -239,6 +245,10 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "time to impact at or below which level = WARNING (>= level_alert_s)"),
     _f("level_monitor_s", 5.0, 0.0, 1000.0, "s",
        "time to impact at or below which level = MONITOR (>= level_warning_s)"),
+    _f("level_confirm_s", 0.0, 0.0, 1.0, "s",
+       "a field reads WARNING or ALERT only once its raw level has stayed at WARNING or "
+       "above this long (until then MONITOR, its seconds as measured): one-frame flickers "
+       "do not turn the robot (0 = off; processing/estimation.py LevelConfirmation)"),
     _s("calibration_file", AUTO_CALIBRATION,
        "energy -> time calibration: 'auto' = the fitted file shipped for the algorithm "
        "(config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the "

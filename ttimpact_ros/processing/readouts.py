@@ -32,7 +32,7 @@ from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from ttimpact_ros.core.derotation import shift_columns
+from ttimpact_ros.core.derotation import shift_columns, shift_columns_linear
 from ttimpact_ros.core.interpolation import (GradientFlow, InterpolationSettings, log_intensity,
                                              rate_to_tti)
 from ttimpact_ros.core.pipeline import PipelineOutput
@@ -164,7 +164,8 @@ class InterpolationReadout(EnergyReadout):
 
     name = "interpolation"
     keys = ("interp_gap_frames", "interp_tau_s", "interp_blur_px", "interp_min_t",
-            "interp_derivative", "interp_subwindows", "interp_part_t_factor")
+            "interp_derivative", "interp_subwindows", "interp_part_t_factor",
+            "interp_skip_horizontal_edges")
     by_geometry = True
 
     def __init__(self, values: Mapping[str, Any], receptive_fields: Sequence[BaseReceptiveField],
@@ -208,7 +209,11 @@ class InterpolationReadout(EnergyReadout):
         if self.signal == "log_intensity":
             img = log_intensity(img)
         shift = out.shift_cols
-        back = (lambda m: shift_columns(m, -shift)) if shift else None
+        # the products back to the camera: linearly where edges are left out (sparse maps,
+        # on which the Fourier shift rings)
+        shift_maps = shift_columns_linear if self.flow.settings.skip_horizontal_edges else \
+            shift_columns
+        back = (lambda m: shift_maps(m, -shift)) if shift else None
         rate, self._t_stat = self.flow.step(img, dt, to_camera=back, shift_cols=shift)
         for j, rf in enumerate(self.receptive_fields):
             self._values[j] = rate[j] if self._geometry[j] else \

@@ -25,8 +25,9 @@ from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField, parse_receptive_fields
 from ttimpact_ros.processing.avoidance import DirectionEstimate, level_of
-from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, estimator_for,
-                                                field_in_flow_gap, level_thresholds)
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, LevelConfirmation,
+                                                estimator_for, field_in_flow_gap,
+                                                level_thresholds)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.courses import AvoidWorld
@@ -154,6 +155,8 @@ class DisMethod(Method):
             est = None if cal is None else estimator_for(values, cal)
             self.plan.append((rf, est, floor))
         self._yaw_steps = YawSteps()
+        # the processor's level rule, so that the comparison is between front ends
+        self.confirmation = LevelConfirmation(float(values["level_confirm_s"]))
 
     def estimates(self, t_s: float, raw: np.ndarray | None, yaw_rad: float | None,
                   robot: Unicycle) -> list[DirectionEstimate] | None:
@@ -161,6 +164,10 @@ class DisMethod(Method):
         # compensated: the image shift of the yaw since the last frame
         shift = 0.0 if yaw_rad is None else self._yaw_steps.step(yaw_rad, raw.shape[-1])
         out = self._read(raw, shift, t_s)
+        for j, e in enumerate(out):
+            level = self.confirmation(j, t_s, e.level)
+            if level != e.level:
+                out[j] = replace(e, level=level)
         self.seconds += time.perf_counter() - t0
         return out
 

@@ -498,3 +498,30 @@ def test_cli_controller_planner_is_recorded_in_the_report(tmp_path: Path) -> Non
     assert report["methods"]["oracle"]["collision_rate"] == 0.0
     with pytest.raises(SystemExit):
         main(["avoid", "--quick", "--controller", "nav2"])
+
+
+def test_the_dis_references_confirm_warnings_like_the_processor(values: dict) -> None:
+    """``level_confirm_s`` holds a DIS reference's WARNING as MONITOR until it has lasted,
+    as the processor does with its own fields (the comparison stays one of front ends)."""
+    from ttimpact_ros.evaluate.closed_loop.methods import DisGeometryMethod
+    from ttimpact_ros.processing.avoidance import DirectionEstimate
+    from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_MONITOR, LEVEL_WARNING
+
+    cal, flow = load_dis_calibration(default_dis_calibration_path(), "medium")
+    world = post_ahead_world(post_x_mm=1000.0, post_y_mm=500.0)
+    geo = DisGeometryMethod({**values, "level_confirm_s": 0.03}, world, dis_calibrations=cal,
+                            dis_flow=flow)
+    raw = np.zeros((36, 180), np.uint16)
+    scripted = [LEVEL_WARNING] * 5 + [LEVEL_CLEAR, LEVEL_WARNING]
+    robot = Unicycle(0.0, 0.0, 0.0)
+    got = []
+    for k, lev in enumerate(scripted):
+        geo._read = lambda raw, shift, t, lev=lev: [DirectionEstimate(90.0, 1.5, lev, 1.0),
+                                                     DirectionEstimate(-90.0, 9.0, LEVEL_CLEAR)]
+        out = geo.estimates(0.01 * k, raw, None, robot)
+        got.append(out[0].level)
+        assert out[0].time_to_impact_s == 1.5 and out[1].level == LEVEL_CLEAR
+    assert got == [LEVEL_MONITOR] * 3 + [LEVEL_WARNING] * 2 + [LEVEL_CLEAR, LEVEL_MONITOR]
+    off = DisGeometryMethod(values, world, dis_calibrations=cal, dis_flow=flow)
+    off._read = lambda raw, shift, t: [DirectionEstimate(90.0, 1.5, LEVEL_WARNING, 1.0)]
+    assert off.estimates(0.0, raw, None, robot)[0].level == LEVEL_WARNING

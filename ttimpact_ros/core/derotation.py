@@ -62,7 +62,6 @@ def shift_columns_linear(x: np.ndarray, cols: float) -> np.ndarray:
     readout's products with the horizontal edges left out), where the Fourier shift's ringing
     can carry a window's mean below zero; it blurs a little (a half-column shift averages two
     columns), which a window's mean does not see."""
-    n = x.shape[-1]
     whole = math.floor(cols)
     f = np.float32(cols - whole)
     a = np.roll(x, -int(whole), axis=-1).astype(np.float32, copy=True)

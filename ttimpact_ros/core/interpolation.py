@@ -465,11 +465,17 @@ class GradientFlow:
         r[np.isfinite(r) & ~(ts >= min_t)] = 0.0          # a NaN t is no evidence
         return r, np.nan_to_num(ts, nan=0.0)
 
+    def _n_maps(self) -> int:
+        """How many low-passed product maps the settings keep: ``s I_x I_t``, ``I_x^2``,
+        ``I_t^2``, ``I_xx^2`` with the displacement correction, the share of pixels that
+        counted with ``skip_horizontal_edges``, and last ``I_x^2 |sin|``."""
+        st = self.settings
+        return 4 + int(st.displacement_correction) + int(st.skip_horizontal_edges)
+
     def _kept_index(self) -> int:
         """The product map of the share of pixels that counted (``skip_horizontal_edges``:
         the last but one), -1 without it."""
-        st = self.settings
-        return (4 if st.displacement_correction else 3) if st.skip_horizontal_edges else -1
+        return self._n_maps() - 2 if self.settings.skip_horizontal_edges else -1
 
     def _products(self, img: np.ndarray, old: np.ndarray, dt: float, scol: np.ndarray,
                   wcol: np.ndarray) -> None:
@@ -479,8 +485,7 @@ class GradientFlow:
         installed, else numpy (the same sums to float32 rounding)."""
         st = self.settings
         prefilter, deriv1, deriv2 = DERIVATIVES[st.derivative]
-        shape = ((5 if st.displacement_correction else 4) + int(st.skip_horizontal_edges),) + \
-            img.shape
+        shape = (self._n_maps(),) + img.shape
         init = self._avg is None or self._avg.shape != shape or st.tau_s <= 0
         a = 1.0 if st.tau_s <= 0 else 1.0 - math.exp(-float(dt) / st.tau_s)
         if _kernels.AVAILABLE:

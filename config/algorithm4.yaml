@@ -46,8 +46,8 @@ processor_node:
     interp_part_t_factor: 1.0
     # readout 'interpolation': leave out the pixels whose gradient lies within about 18 deg of the vertical (|I_x| < |I_y| / 3): the readout models horizontal motion only, and a near-horizontal edge that moves vertically (a wall's base line on the floor as the camera approaches) reads as a fast horizontal motion (the aperture problem; docs/bias.md); bool
     interp_skip_horizontal_edges: true
-    # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach); [0, 100]
-    interp_min_t: 2.0
+    # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach). The standard error counts each of the window's pixels once, not the low-pass's frames: it says how consistently the window moves more than how well its speed is known (an oblique or distant surface reads its speed well at t 0.5-2); 1 keeps a still, dark, noisy camera CLEAR (docs/results/closed_loop.md, 'The t gate'); [0, 100]
+    interp_min_t: 1.0
     # how looming fields read their seconds: 'energy' = their motion energy through the calibration curve; 'expansion' (ours) = the image's scaling about the heading over 0.1-0.4 s on the photoreceptor's input, seconds = baseline / (scale - 1), UNKNOWN where the window's texture is near the noise or too weak to see an approach at level_warning_s (processing/frontal.py); one of energy, expansion
     frontal_readout: "energy"
     # frontal_readout 'expansion': smallest t statistic rate / standard error for an approach; below it the field reads +inf, or UNKNOWN where even a warning-level approach would not have passed; [0, 100]

@@ -155,8 +155,10 @@ def test_sub_windows_read_the_nearest_surface_of_a_mixed_window() -> None:
                                                         min_t=0.5))[100:]
     assert np.mean(strict != 0.0) < np.mean(lax != 0.0), (np.mean(strict != 0.0),
                                                           np.mean(lax != 0.0))
+    whole_only = dataclasses.replace(MATCHED, min_t=2.0)
     assert np.allclose(_run(frames, RING[:1], settings=dataclasses.replace(
-        MATCHED, subwindows=3, part_t_factor=10.0))[10:], _run(frames, RING[:1])[10:],
+        whole_only, subwindows=3, part_t_factor=10.0))[10:],
+        _run(frames, RING[:1], settings=whole_only)[10:],
         equal_nan=True)                     # no part passes a gate of 20: the whole window
     with pytest.raises(ValueError, match="part_t_factor"):
         InterpolationSettings(part_t_factor=0.5)

@@ -435,10 +435,10 @@ def test_cli_compare_pairs_two_saved_reports(tmp_path: Path, capsys) -> None:
 
 
 def test_dis_geometry_reads_dis_flow_through_the_geometric_readout(values: dict) -> None:
-    """The fair DIS reference: standing still its ring reads nothing approaching; driving past
-    a post 0.5 m to the left, ``left`` reads the pass within a factor of two of the truth's
-    shortest time, and the room's wall 2.5 m away as far (the same readout as ``tti``:
-    ``|sin azimuth| / omega``, gated by the t statistic)."""
+    """The fair DIS reference: standing still its ring reads nothing approaching (CLEAR);
+    driving past a post 0.5 m to the left, ``left`` reads the pass within a factor of two of
+    the truth's shortest time, and the room's wall 2.5 m away as far (the same readout as
+    ``tti``: ``|sin azimuth| / omega``, gated by the t statistic)."""
     from ttimpact_ros.evaluate.closed_loop.episode import Renderer
     from ttimpact_ros.evaluate.closed_loop.methods import DisGeometryMethod, OracleMethod
 
@@ -459,7 +459,10 @@ def test_dis_geometry_reads_dis_flow_through_the_geometric_readout(values: dict)
             still += [got[i].time_to_impact_s for i in ring]
         est.append(got[j].time_to_impact_s)
         truth.append(oracle.estimates(t, None, None, robot)[j].time_to_impact_s)
-    assert np.mean(np.isinf(still)) >= 0.9
+    # standing still: the gate holds most frames at +inf, and what passes it reads far
+    # (CLEAR: beyond the monitor level), never an approach
+    assert np.mean(np.isinf(still)) >= 0.8
+    assert np.min(still) > float(values["level_monitor_s"]), np.min(still)
     est, truth = np.array(est), np.array(truth)
     k_min = int(np.argmin(truth))
     assert truth[k_min] < 2.0

@@ -120,7 +120,7 @@ class InterpolationSettings:
     gap_frames: int = 5
     tau_s: float = 0.2
     blur_px: float = 0.5
-    min_t: float = 2.0
+    min_t: float = 1.0
     #: the spatial derivative pair: ``"matched"`` (Farid & Simoncelli's 5-tap filters, the
     #: speed at every frequency) or ``"central"`` (the central difference on ``I_x`` and no
     #: prefilter on ``I_t``: the speed overstated on fine texture, docs/bias.md)

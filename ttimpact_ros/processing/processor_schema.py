@@ -214,9 +214,13 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "and a near-horizontal edge that moves vertically (a wall's base line on the floor "
        "as the camera approaches) reads as a fast horizontal motion (the aperture problem; "
        "docs/bias.md)"),
-    _f("interp_min_t", 2.0, 0.0, 100.0, "",
+    _f("interp_min_t", 1.0, 0.0, 100.0, "",
        "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
-       "to report motion; below it the field reads +inf (no evidence of an approach)"),
+       "to report motion; below it the field reads +inf (no evidence of an approach). The "
+       "standard error counts each of the window's pixels once, not the low-pass's frames: "
+       "it says how consistently the window moves more than how well its speed is known "
+       "(an oblique or distant surface reads its speed well at t 0.5-2); 1 keeps a still, "
+       "dark, noisy camera CLEAR (docs/results/closed_loop.md, 'The t gate')"),
     _c("frontal_readout", "energy", ("energy", "expansion"),
        "how looming fields read their seconds: 'energy' = their motion energy through the "
        "calibration curve; 'expansion' (ours) = the image's scaling about the heading over "

@@ -12,7 +12,8 @@ from ttimpact_ros.core.derotation import shift_columns
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
-from ttimpact_ros.processing.estimation import LEVEL_NAMES, Estimate
+from ttimpact_ros.processing.estimation import (LEVEL_NAMES, Estimate, direction_agreement,
+                                                direction_agreements, level_of, levels_of)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import PROCESSOR_SCHEMA, processor_values
 from ttimpact_ros.processing.readouts import (READOUTS, EnergyReadout, InterpolationReadout,
@@ -69,6 +70,48 @@ def test_every_readout_keeps_the_contract(name: str) -> None:
     np.testing.assert_array_equal([readout.value(j) for j in range(n)],
                                   [fresh.value(j) for j in range(n)])
     assert [readout.value(j) for j in range(n)] != seen[-1]
+
+
+@pytest.mark.parametrize("name", sorted(READOUTS))
+@pytest.mark.parametrize("overrides", [{}, {"interp_min_t": 6.0, "warmup_s": 0.0}])
+def test_estimates_of_every_field_at_once_equal_each_field_estimate(name: str,
+                                                                     overrides: dict) -> None:
+    """``Readout.estimates`` (what the processor calls per frame) gives exactly what
+    ``estimate`` gives field by field: the same seconds, confidences and levels to the bit,
+    through the warm-up's NaN, a receding texture's +inf, the t gate and the warm-up ramp."""
+    values = processor_values({"readout": name, **overrides})
+    rfs = parse_receptive_fields(values["receptive_fields"])
+    pipe = Pipeline(int(values["algorithm"]), {k: values[k] for k in SCHEMA_BY_NAME}, rfs)
+    readout = readout_class(name)(values, rfs)
+    rng = np.random.default_rng(5)
+    tex, n, kinds = _texture(), len(rfs), set()
+    for k in range(30):
+        shift = -0.3 * k if k < 20 else -6.0 + 0.4 * (k - 20)   # approach, then recede
+        readout.step(pipe.step(shift_columns(tex, shift), DT), DT)
+        agree = rng.uniform(-1.0, 1.0, n)
+        agree[rng.random(n) < 0.2] = np.nan
+        running = 0.05 * k
+        tti, conf, level = readout.estimates(running, agree)
+        assert tti.shape == conf.shape == level.shape == (n,)
+        one = [readout.estimate(j, running, float(agree[j])) for j in range(n)]
+        np.testing.assert_array_equal(tti, [e.time_to_impact_s for e in one])
+        np.testing.assert_array_equal(conf, [e.confidence for e in one])
+        np.testing.assert_array_equal(level, [e.level for e in one])
+        kinds |= {("nan" if math.isnan(t) else "inf" if math.isinf(t) else "finite")
+                  for t in tti}
+    assert kinds == {"nan", "inf", "finite"}      # every branch was compared
+
+
+def test_levels_of_and_direction_agreements_equal_their_scalar_rules() -> None:
+    t = np.array([np.nan, 0.0, 0.5, 1.0, 1.0000001, 2.0, 3.0, 5.0, 5.5, np.inf])
+    assert levels_of(t, 1.0, 2.0, 5.0).tolist() == [level_of(x, 1.0, 2.0, 5.0) for x in t]
+    assert levels_of(t, 2.0, 2.0, 2.0).tolist() == [level_of(x, 2.0, 2.0, 2.0) for x in t]
+    rng = np.random.default_rng(2)
+    m, e = rng.uniform(-400.0, 400.0, 500), rng.uniform(-180.0, 180.0, 500)
+    m[::7], e[::11] = np.nan, np.nan
+    got = direction_agreements(m, e)
+    np.testing.assert_array_equal(got, [direction_agreement(a, b) for a, b in zip(m, e)])
+    assert np.nanmin(got) >= -1.0 and np.nanmax(got) <= 1.0
 
 
 def test_the_schema_and_the_calibration_choice_follow_the_table() -> None:

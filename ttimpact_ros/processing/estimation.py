@@ -94,6 +94,8 @@ from functools import lru_cache
 from types import MappingProxyType
 from typing import Any, Iterable, Mapping
 
+import numpy as np
+
 from ttimpact_ros.core.calibration import LogisticCalibration, load_calibration_file
 from ttimpact_ros.core.config_files import calibration_file_name, find_config
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, angle_from_axis_deg,
@@ -134,6 +136,18 @@ def level_of(tti: float, alert_s: float, warning_s: float, monitor_s: float) -> 
     if tti <= monitor_s:
         return LEVEL_MONITOR
     return LEVEL_CLEAR
+
+
+def levels_of(tti: np.ndarray, alert_s: float, warning_s: float, monitor_s: float
+              ) -> np.ndarray:
+    """:func:`level_of` of every entry of ``tti`` (int64 levels, the same rule)."""
+    t = np.asarray(tti, np.float64)
+    level = np.full(t.shape, LEVEL_CLEAR, np.int64)
+    level[t <= monitor_s] = LEVEL_MONITOR
+    level[t <= warning_s] = LEVEL_WARNING
+    level[t <= alert_s] = LEVEL_ALERT
+    level[np.isnan(t)] = LEVEL_UNKNOWN
+    return level
 
 
 class LevelConfirmation:
@@ -582,6 +596,13 @@ def direction_agreement(measured_deg: float, expected_deg: float) -> float:
     if math.isnan(m) or math.isnan(e):
         return math.nan
     return max(-1.0, min(1.0, math.cos(math.radians(m - e))))
+
+
+def direction_agreements(measured_deg: np.ndarray, expected_deg: np.ndarray) -> np.ndarray:
+    """:func:`direction_agreement` of arrays, entry by entry (NaN propagates as there)."""
+    d = np.radians(np.asarray(measured_deg, np.float64) - np.asarray(expected_deg, np.float64))
+    c = np.cos(d)
+    return np.maximum(np.minimum(c, 1.0, out=c), -1.0, out=c)   # np.clip costs 4x as much
 
 
 def estimator_for(values: Mapping[str, Any], calibration: LogisticCalibration | None

@@ -38,8 +38,8 @@ from ttimpact_ros.core import _kernels
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
-from ttimpact_ros.core.receptive_field import (BaseReceptiveField, flow_direction_deg,
-                                              parse_receptive_fields,
+from ttimpact_ros.core.receptive_field import (BaseReceptiveField, ReceptiveField,
+                                              flow_direction_deg, parse_receptive_fields,
                                               translation_flow_direction_deg)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
 from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, UnsupportedEncoding,
@@ -47,7 +47,7 @@ from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, Unsu
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, LEVEL_WARNING, CalibrationChoice,
-                                                LevelConfirmation, direction_agreement,
+                                                LevelConfirmation, direction_agreements,
                                                 field_in_flow_gap, level_thresholds)
 from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
 from ttimpact_ros.processing.readouts import Readout, calibration_for, readout_class
@@ -211,7 +211,7 @@ class FrameProcessor:
         self.clipped = 0
         self.events: list[tuple[str, str]] = []
         self._plan_key: tuple[tuple[BaseReceptiveField, ...], float] | None = None
-        self._plan: list[tuple[int, str, float, float, bool, float]] = []
+        self._plan: _FieldPlan | None = None
 
     # -- warm start and live parameter changes --------------------------------------------
     @staticmethod
@@ -523,55 +523,53 @@ class FrameProcessor:
         self._last_stamp = stamp
         start = self._stream_start if self._stream_start is not None else stamp
         running_s = stamp - start  # a stream may start at stamp 0.0
-        estimates = []
-        frontal = self._frontal_index()
+        plan = self._field_plan()
+        flows = out.flow
+        # flow_direction_deg's scalar math, not numpy's arctan2 (which differs in the last
+        # bit); the rest of the ring in array operations (readouts.Readout.estimates)
+        direction = [flow_direction_deg(*flows[name]) for name in plan.names]
+        agree = direction_agreements(np.array(direction), plan.expected_deg)
+        tti, conf, level = self.readout.estimates(running_s, agree)
+        energy = self.readout.values()
+        # no translational flow to measure there (estimation module docstring)
+        tti[plan.no_flow], conf[plan.no_flow], level[plan.no_flow] = np.nan, 0.0, LEVEL_UNKNOWN
+        agree[plan.no_flow] = np.nan
+        for j, k in self._frontal_index().items():
+            energy[j] = self.frontal.fits[k].rate
+            est = self.frontal.estimate(
+                k, running_s, warmup_s=float(self.values["warmup_s"]),
+                max_tti_s=float(self.values["calibration.max_tti_s"]),
+                thresholds=level_thresholds(self.values))
+            tti[j], conf[j], level[j], agree[j] = est.time_to_impact_s, est.confidence, \
+                est.level, np.nan
         blank_below = float(self.values["blank_contrast"])
-        for j, name, azimuth, elevation, no_flow, expected in self._field_plan():
-            energy = self.readout.value(j)
-            direction = flow_direction_deg(*out.flow[name])
-            if j in frontal:
-                energy = self.frontal.fits[frontal[j]].rate
-                est = self.frontal.estimate(
-                    frontal[j], running_s, warmup_s=float(self.values["warmup_s"]),
-                    max_tti_s=float(self.values["calibration.max_tti_s"]),
-                    thresholds=level_thresholds(self.values))
-                tti, conf, level, agree = est.time_to_impact_s, est.confidence, est.level, \
-                    math.nan
-            elif no_flow:
-                # no translational flow to measure there (estimation module docstring)
-                tti, conf, level, agree = math.nan, 0.0, LEVEL_UNKNOWN, math.nan
-            else:
-                agree = direction_agreement(direction, expected)
-                est = self.readout.estimate(j, running_s, agree)
-                tti, conf, level = est.time_to_impact_s, est.confidence, est.level
-            if blank_below > 0.0 and not self.receptive_fields[j].needs_translational_flow \
-                    and window_contrast(self.receptive_fields[j], work) < blank_below:
-                # nothing in the view ahead can move in the image: a blank surface fills it,
-                # near enough to hide everything behind it (a far scene has texture)
-                tti, conf, level = math.nan, 1.0, LEVEL_WARNING
-                self.blank_frames += 1
-            if self.confirmation.confirm_s > 0.0:
-                level = self.confirmation(j, stamp, level)
-            estimates.append({
-                "receptive_field": name, "azimuth_deg": azimuth, "elevation_deg": elevation,
-                "time_to_impact_s": float(tti),
-                "motion_energy": energy if math.isfinite(energy) else math.nan,
-                "confidence": float(conf), "level": int(level),
-                "flow_direction_deg": direction, "direction_agreement": agree})
+        if blank_below > 0.0:
+            for j in plan.looming:
+                if window_contrast(self.receptive_fields[j], work) < blank_below:
+                    # nothing in the view ahead can move in the image: a blank surface fills
+                    # it, near enough to hide everything behind it (a far scene has texture)
+                    tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_WARNING
+                    self.blank_frames += 1
+        if self.confirmation.confirm_s > 0.0:
+            for j in range(len(plan.names)):
+                level[j] = self.confirmation(j, stamp, int(level[j]))
+        energy[~np.isfinite(energy)] = np.nan
+        estimates = [
+            {"receptive_field": name, "azimuth_deg": azimuth, "elevation_deg": elevation,
+             "time_to_impact_s": t, "motion_energy": e, "confidence": c, "level": lv,
+             "flow_direction_deg": d, "direction_agreement": a}
+            for name, azimuth, elevation, t, e, c, lv, d, a in zip(
+                plan.names, plan.azimuth_deg, plan.elevation_deg, _nan_once(tti),
+                _nan_once(energy), conf.tolist(), level.tolist(), direction, _nan_once(agree))]
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
 
-    def _field_plan(self) -> list[tuple[int, str, float, float, bool, float]]:
-        """Per receptive field what a frame's estimate takes from the field alone: its index,
-        name, direction, whether it lies in the flow gap (``min_flow_angle_deg``) and the
-        flow direction translation gives there; built again when the fields or the gap
-        change."""
+    def _field_plan(self) -> "_FieldPlan":
+        """What a frame's estimates take from the fields alone (:class:`_FieldPlan`), built
+        again when the fields or the flow gap (``min_flow_angle_deg``) change."""
         key = (tuple(self.receptive_fields), float(self.settings.min_flow_angle_deg))
         if self._plan_key != key:
-            rfs, gap = key
-            self._plan = [(j, rf.name, float(rf.azimuth_deg), float(rf.elevation_deg),
-                           field_in_flow_gap(rf, gap), _expected_direction(rf))
-                          for j, rf in enumerate(rfs)]
+            self._plan = _FieldPlan.of(*key)
             self._plan_key = key
         return self._plan
 
@@ -584,9 +582,47 @@ class FrameProcessor:
                 if rf.name in names}
 
 
+def _nan_once(values: np.ndarray) -> list[float]:
+    """``values.tolist()`` with every NaN the one ``math.nan`` object: two equal results then
+    compare equal as lists and tuples (which test identity before ``==``, and NaN equals
+    nothing), as they did when each field's NaN was ``math.nan``."""
+    return [v if v == v else math.nan for v in values.tolist()]
+
+
+@dataclass(frozen=True)
+class _FieldPlan:
+    """Per receptive field (in the processor's order) what its estimate takes from the field
+    alone: name, direction, whether it lies in the flow gap, the flow direction translation
+    gives at its centre; and which fields are looming (the blank-view rule's)."""
+
+    names: tuple[str, ...]
+    azimuth_deg: tuple[float, ...]
+    elevation_deg: tuple[float, ...]
+    no_flow: np.ndarray        # bool, per field
+    expected_deg: np.ndarray   # float64, per field (NaN: no flow expected)
+    looming: tuple[int, ...]
+
+    @classmethod
+    def of(cls, rfs: Sequence[BaseReceptiveField], gap_deg: float) -> "_FieldPlan":
+        return cls(tuple(rf.name for rf in rfs), tuple(float(rf.azimuth_deg) for rf in rfs),
+                   tuple(float(rf.elevation_deg) for rf in rfs),
+                   np.array([field_in_flow_gap(rf, gap_deg) for rf in rfs], bool),
+                   np.array([_expected_direction(rf) for rf in rfs], np.float64),
+                   tuple(j for j, rf in enumerate(rfs) if not rf.needs_translational_flow))
+
+
 def window_contrast(rf: BaseReceptiveField, image: np.ndarray) -> float:
     """The RMS contrast of ``image`` in ``rf``'s window: the standard deviation of the pixels
     (as the field weighs them) over their mean; 0 for a window with no light."""
+    if isinstance(rf, ReceptiveField):
+        # one cut of the window for both moments (the same sums as rf.mean's, to the bit)
+        rows, cols = rf.window(image.shape[-2], image.shape[-1])
+        px = image[rows, :][:, cols]
+        m = float(px.mean(axis=(-2, -1), dtype=np.float64))
+        if not m > 0.0:
+            return 0.0
+        var = float(np.square(px, dtype=np.float64).mean(axis=(-2, -1))) - m * m
+        return math.sqrt(max(var, 0.0)) / m
     m = float(rf.mean(image))
     if not m > 0.0:
         return 0.0

@@ -8,7 +8,9 @@ A readout keeps this contract (tested over every entry of the table):
 * :meth:`Readout.reset` forgets its temporal state (a stream restart);
 * :meth:`Readout.step` reads one :class:`~ttimpact_ros.core.pipeline.PipelineOutput`;
 * :meth:`Readout.value` is what field ``j`` reports as ``motion_energy`` after the step;
-* :meth:`Readout.estimate` is its seconds, confidence and level;
+* :meth:`Readout.estimate` is its seconds, confidence and level; :meth:`Readout.estimates`
+  the same for every field at once, as arrays (what the processor calls per frame: a
+  readout may vectorise it, and must give exactly what :meth:`~Readout.estimate` gives);
 * :meth:`Readout.prepared` / :meth:`Readout.adopt` make a live parameter change in two
   halves (built aside, swapped in at a frame boundary), keeping the state the change keeps.
 
@@ -40,6 +42,7 @@ from ttimpact_ros.core.receptive_field import BaseReceptiveField
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, CalibrationChoice, Estimate,
                                                 Estimator, FieldIntegrator, estimators_for,
                                                 field_in_flow_gap, level_of, level_thresholds,
+                                                levels_of,
                                                 resolve_calibration, warmup_factor)
 
 __all__ = ["READOUTS", "EnergyReadout", "InterpolationReadout", "Readout", "calibration_for",
@@ -103,6 +106,22 @@ class Readout(ABC):
         """Field ``j``'s estimate after the last step, ``running_s`` s into the stream;
         ``agreement``: the field's flow direction agreement (weights a finite estimate's
         confidence where the readout uses it)."""
+
+    def values(self) -> np.ndarray:
+        """Every field's :meth:`value` after the last step (a copy, float64)."""
+        return self._values.copy()
+
+    def estimates(self, running_s: float, agreements: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every field's :meth:`estimate` at once: seconds, confidences (float64) and levels
+        (int64), one entry per field; ``agreements[j]`` is field ``j``'s direction agreement.
+        Subclasses vectorise it; the results must equal :meth:`estimate`'s exactly."""
+        n = len(self.receptive_fields)
+        tti, conf, level = np.empty(n), np.empty(n), np.empty(n, np.int64)
+        for j in range(n):
+            est = self.estimate(j, running_s, float(agreements[j]))
+            tti[j], conf[j], level[j] = est.time_to_impact_s, est.confidence, est.level
+        return tti, conf, level
 
     # -- live parameter changes --------------------------------------------------------
     def prepared(self, changes: Mapping[str, Any], values: Mapping[str, Any],
@@ -187,6 +206,7 @@ class InterpolationReadout(EnergyReadout):
         self.thresholds = level_thresholds(values)
         self._geometry = np.array([self.reads_geometry(rf) for rf in self.receptive_fields],
                                   bool)
+        self._curve_fields = tuple(int(j) for j in np.flatnonzero(~self._geometry))
         self._t_stat = np.zeros(len(self.receptive_fields))
 
     @classmethod
@@ -230,6 +250,30 @@ class InterpolationReadout(EnergyReadout):
             need = 2.0 * self.flow.settings.min_t
             conf *= 1.0 if need <= 0 else min(1.0, float(self._t_stat[j]) / need)
         return Estimate(tti, conf, level_of(tti, *self.thresholds))
+
+    def estimates(self, running_s: float, agreements: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # the ring in array operations (17 fields' Python calls cost ~0.04 ms a frame); the
+        # operations are float64 as in estimate(), so the figures are the same to the bit
+        rate = self._values
+        tti = np.full(rate.shape, math.inf)
+        np.divide(1.0, rate, out=tti, where=rate > 0.0)      # <= 0: nothing approaching
+        tti[tti > self.max_tti_s] = math.inf
+        unknown = np.isnan(rate)
+        tti[unknown] = math.nan
+        conf = np.full(rate.shape, warmup_factor(running_s, self.warmup_s))
+        conf[unknown] = 0.0
+        need = 2.0 * self.flow.settings.min_t
+        if need > 0:
+            # fmin: a NaN t gives 1, as min(1.0, nan) does in estimate(); an infinite time
+            # keeps the warm-up's confidence
+            gate = np.fmin(1.0, self._t_stat / need)
+            np.multiply(conf, gate, out=conf, where=np.isfinite(tti))
+        level = levels_of(tti, *self.thresholds)
+        for j in self._curve_fields:                     # the looming field: its curve
+            est = super().estimate(j, running_s, float(agreements[j]))
+            tti[j], conf[j], level[j] = est.time_to_impact_s, est.confidence, est.level
+        return tti, conf, level
 
 
 #: The readouts by their ``readout`` value: a new one is a :class:`Readout` subclass and one

@@ -58,6 +58,10 @@ processor_node:
     frontal_halves: false
     # a looming field whose window's RMS contrast (standard deviation / mean of the input image there) falls below this reads WARNING with NaN seconds: a surface without texture fills the view ahead and no motion can be measured on it (0 = off); [0, 1]
     blank_contrast: 0.035
+    # ring fields within this angle of the heading also read WARNING with NaN seconds while their window's RMS contrast is below blank_ring_contrast (0 = the looming field only); [0, 180] deg
+    blank_ring_deg: 45.0
+    # the contrast below which those ring fields read blank (0 = blank_contrast); their 6 x 12 px windows reach a plain wall's contrast nearer than the looming window does; [0, 1]
+    blank_ring_contrast: 0.028
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

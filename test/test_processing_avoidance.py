@@ -112,6 +112,24 @@ def test_unknown_and_nan_times() -> None:
     assert command([est(45.0, math.nan, LEVEL_ALERT)]).state == "stop"
 
 
+def test_a_warning_without_seconds_counts_as_the_nearer_side() -> None:
+    # a blank view on the left (WARNING, NaN seconds: blank_contrast / blank_ring_deg) and a
+    # measured 1.5 s on the right: the blank side is the nearer, turn right
+    ests = [est(45.0, math.nan, LEVEL_WARNING), est(-45.0, 1.5)]
+    ctl = AvoidanceController()
+    ctl.update(1.0, ests)
+    assert ctl.side_times() == (0.0, 1.5)
+    c = ctl.command(1.0)
+    assert c.state == "turn" and c.angular_rad_s == pytest.approx(-1.0)
+    # blank on both sides: a tie, the previous turn is kept
+    ctl.update(1.1, [est(45.0, math.nan, LEVEL_WARNING), est(-22.5, math.nan, LEVEL_ALERT)])
+    assert ctl.side_times() == (0.0, 0.0)
+    assert ctl.command(1.1).angular_rad_s < 0
+    # a NaN below WARNING still chooses nothing
+    ctl.update(1.2, [est(45.0, math.nan, LEVEL_MONITOR), est(-45.0, 1.5)])
+    assert ctl.side_times() == (math.inf, 1.5)
+
+
 def test_side_tie_keeps_previous_turn() -> None:
     ctl = AvoidanceController()
     ctl.update(1.0, ring({45.0: 1.5}))

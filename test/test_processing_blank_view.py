@@ -1,6 +1,7 @@
 """A blank view ahead (``blank_contrast``, processing/frame_processor.py): a looming field
 whose window holds no texture reads WARNING with NaN seconds; a textured or far scene does
-not, the ring fields never do, and 0 turns it off. Rendered: a still camera in front of a
+not, the ring fields only within ``blank_ring_deg`` (below ``blank_ring_contrast``), and 0
+turns it off. Rendered: a still camera in front of a
 uniform wall and in front of bark."""
 from __future__ import annotations
 
@@ -100,3 +101,65 @@ def test_the_survey_reads_near_uniform_walls_blank_and_bark_not() -> None:
     thr = report["blank_contrast"]
     assert rows[("uniform", 450.0)]["max"] < thr < rows[("bark", 450.0)]["min"]
     assert all(r["min"] > thr for (t, d), r in rows.items() if d == 4000.0)
+
+
+def _field_contrasts(frame: np.ndarray, values: dict) -> dict[str, float]:
+    fp = FrameProcessor(values)
+    work = fp.working_image(frame)
+    return {rf.name: window_contrast(rf, work)
+            for rf in parse_receptive_fields(values["receptive_fields"])}
+
+
+def test_the_ring_rule_is_on_by_default_and_reads_this_scene_clear(walls) -> None:
+    # the defaults: the considered ring (+/-45 deg) below 0.028; the 22.5 deg windows here
+    # (0.036-0.037) are not blank, so only the looming field warns
+    values = processor_values()
+    assert (values["blank_ring_deg"], values["blank_ring_contrast"]) == (45.0, 0.028)
+    fp = FrameProcessor(values)
+    for k, f in enumerate(walls["uniform"]):
+        fp.process(0.01 * k, f)
+    assert fp.blank_frames == len(walls["uniform"])
+
+
+def test_blank_ring_deg_extends_the_rule_to_the_ring_fields_within_it(walls) -> None:
+    # the post's face fills the looming window and the 22.5 deg windows (contrast 0.024 and
+    # 0.036-0.037 in this scene), not the 45 deg ones (0.3-0.4); the ring's threshold is set
+    # above the scene's noise so that the test does not hang on the third digit
+    values = processor_values({"blank_ring_deg": 30.0, "blank_ring_contrast": 0.05})
+    c = _field_contrasts(walls["uniform"][-1], values)
+    assert {n for n in ("left22", "right22", "front", "left45", "right45")
+            if c[n] < 0.05} == {"left22", "right22", "front"}
+    fp = FrameProcessor(values)
+    for k, f in enumerate(walls["uniform"]):
+        res = fp.process(0.01 * k, f)
+    by = {e["receptive_field"]: e for e in res.estimates}
+    for name in ("left22", "right22"):
+        assert by[name]["level"] == LEVEL_WARNING and math.isnan(by[name]["time_to_impact_s"])
+        assert by[name]["confidence"] == 1.0
+    # the heading's own ring field lies in the flow gap (the looming field speaks for it),
+    # and the fields beyond the angle keep their readings
+    assert math.isnan(by["front"]["time_to_impact_s"]) and by["front"]["level"] < LEVEL_WARNING
+    assert all(e["level"] < LEVEL_WARNING for n, e in by.items()
+               if n not in ("left22", "right22", _ahead(values).name))
+    assert fp.blank_frames == 3 * len(walls["uniform"])       # ahead and the two fields
+    # without the angle, with a ring threshold under the scene's, or with the looming
+    # field's rule off (the ring's threshold its own): only the fields the rule covers
+    for over, frames in (({"blank_ring_deg": 0.0, "blank_ring_contrast": 0.05}, 1),
+                         ({"blank_ring_deg": 30.0,
+                          "blank_ring_contrast": 0.02}, 1),
+                         ({"blank_ring_deg": 30.0, "blank_ring_contrast": 0.05,
+                           "blank_contrast": 0.0}, 2)):
+        fp = FrameProcessor(processor_values(over))
+        for k, f in enumerate(walls["uniform"]):
+            fp.process(0.01 * k, f)
+        assert fp.blank_frames == frames * len(walls["uniform"]), over
+    assert min(_field_contrasts(walls["bark"][-1], values).values()) > 0.05
+    fp = FrameProcessor(values)
+    for k, f in enumerate(walls["bark"]):
+        res = fp.process(0.01 * k, f)
+    assert fp.blank_frames == 0
+    assert all(e["level"] < LEVEL_WARNING for e in res.estimates)
+    with pytest.raises(ValueError, match="blank_ring_deg"):
+        processor_values({"blank_ring_deg": 200.0})
+    with pytest.raises(ValueError, match="blank_ring_contrast"):
+        processor_values({"blank_ring_contrast": -0.01})

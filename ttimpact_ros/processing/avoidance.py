@@ -23,7 +23,9 @@ Rules, on the *considered* estimates -- those whose azimuth (wrapped to (-180, 1
 
 Side choice ("the side with the shortest time"): per side, the shortest non-NaN
 ``time_to_impact_s`` of its considered fields (``+inf`` = nothing approaching; a side without
-a known time has ``+inf``); the robot turns away from the side with the smaller one, i.e.
+a known time has ``+inf``; a field at WARNING or ALERT with NaN seconds -- the processor's
+blank view, a surface too near and too plain to measure -- counts as 0 s, the nearest); the
+robot turns away from the side with the smaller one, i.e.
 towards the side with more time. Fields at exactly 0 or 180 deg belong to neither side (they
 report UNKNOWN anyway: no translational flow there). On a tie -- or when the sides' times
 differ by no more than ``turn_hysteresis_s`` -- the previous turn direction is kept (no
@@ -202,7 +204,11 @@ class AvoidanceController:
         for e in self.considered():
             t = e.time_to_impact_s
             if math.isnan(t):
-                continue
+                if e.level < LEVEL_WARNING:
+                    continue
+                # a warning without seconds (a blank view: blank_contrast) is a surface too
+                # near to measure: that side counts as the nearer
+                t = 0.0
             a = wrap_deg(e.azimuth_deg)
             if 0.0 < a < 180.0:
                 left = min(left, t)

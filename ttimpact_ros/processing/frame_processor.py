@@ -38,7 +38,7 @@ from ttimpact_ros.core import _kernels
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
-from ttimpact_ros.core.receptive_field import (BaseReceptiveField, ReceptiveField,
+from ttimpact_ros.core.receptive_field import (BaseReceptiveField, FieldMeans, ReceptiveField,
                                               flow_direction_deg, parse_receptive_fields,
                                               translation_flow_direction_deg)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
@@ -212,6 +212,8 @@ class FrameProcessor:
         self.events: list[tuple[str, str]] = []
         self._plan_key: tuple[tuple[BaseReceptiveField, ...], float] | None = None
         self._plan: _FieldPlan | None = None
+        self._blank_key: tuple[tuple[int, ...], tuple[BaseReceptiveField, ...]] | None = None
+        self._blank_means: FieldMeans | None = None
 
     # -- warm start and live parameter changes --------------------------------------------
     @staticmethod
@@ -543,13 +545,17 @@ class FrameProcessor:
             tti[j], conf[j], level[j], agree[j] = est.time_to_impact_s, est.confidence, \
                 est.level, np.nan
         blank_below = float(self.values["blank_contrast"])
-        if blank_below > 0.0:
-            for j in plan.looming:
-                if window_contrast(self.receptive_fields[j], work) < blank_below:
-                    # nothing in the view ahead can move in the image: a blank surface fills
-                    # it, near enough to hide everything behind it (a far scene has texture)
-                    tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_WARNING
-                    self.blank_frames += 1
+        ring_below = float(self.values["blank_ring_contrast"]) or blank_below
+        ring_deg = float(self.values["blank_ring_deg"])
+        blank = tuple(j for j in plan.looming if blank_below > 0.0) + tuple(
+            j for j in plan.ring_by_angle if ring_below > 0.0 and plan.angle_deg[j] <= ring_deg)
+        if blank:
+            below = np.array([blank_below if j in plan.looming else ring_below for j in blank])
+            for j in np.asarray(blank)[self._blank_contrasts(blank, work) < below].tolist():
+                # nothing in the window can move in the image: a blank surface fills it,
+                # near enough to hide everything behind it (a far scene has texture)
+                tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_WARNING
+                self.blank_frames += 1
         if self.confirmation.confirm_s > 0.0:
             for j in range(len(plan.names)):
                 level[j] = self.confirmation(j, stamp, int(level[j]))
@@ -563,6 +569,20 @@ class FrameProcessor:
                 _nan_once(energy), conf.tolist(), level.tolist(), direction, _nan_once(agree))]
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
+
+    def _blank_contrasts(self, fields: tuple[int, ...], image: np.ndarray) -> np.ndarray:
+        """:func:`window_contrast` of the fields ``fields`` (indices) on ``image`` in two
+        calls for all of them (:class:`FieldMeans`; five windows one by one cost ~0.04 ms a
+        frame): the means to the bit, the mean squares to ~1e-16 (a window across the seam
+        sums its float64 squares in another order)."""
+        if self._blank_key != (fields, tuple(self.receptive_fields)):
+            self._blank_means = FieldMeans([self.receptive_fields[j] for j in fields])
+            self._blank_key = (fields, tuple(self.receptive_fields))
+        m = self._blank_means(image)
+        var = self._blank_means(np.square(image, dtype=np.float64)) - m * m
+        out = np.zeros(len(fields))
+        np.divide(np.sqrt(np.maximum(var, 0.0)), m, out=out, where=m > 0.0)
+        return out
 
     def _field_plan(self) -> "_FieldPlan":
         """What a frame's estimates take from the fields alone (:class:`_FieldPlan`), built
@@ -601,14 +621,20 @@ class _FieldPlan:
     no_flow: np.ndarray        # bool, per field
     expected_deg: np.ndarray   # float64, per field (NaN: no flow expected)
     looming: tuple[int, ...]
+    ring_by_angle: tuple[int, ...]   # the ring fields read (not in the gap), nearest first
+    angle_deg: tuple[float, ...]     # per field: its angle from the heading (0..180)
 
     @classmethod
     def of(cls, rfs: Sequence[BaseReceptiveField], gap_deg: float) -> "_FieldPlan":
+        angle = tuple(abs((float(rf.azimuth_deg) + 180.0) % 360.0 - 180.0) for rf in rfs)
         return cls(tuple(rf.name for rf in rfs), tuple(float(rf.azimuth_deg) for rf in rfs),
                    tuple(float(rf.elevation_deg) for rf in rfs),
                    np.array([field_in_flow_gap(rf, gap_deg) for rf in rfs], bool),
                    np.array([_expected_direction(rf) for rf in rfs], np.float64),
-                   tuple(j for j, rf in enumerate(rfs) if not rf.needs_translational_flow))
+                   tuple(j for j, rf in enumerate(rfs) if not rf.needs_translational_flow),
+                   tuple(sorted((j for j, rf in enumerate(rfs) if rf.needs_translational_flow
+                                 and not field_in_flow_gap(rf, gap_deg)),
+                                key=lambda j: angle[j])), angle)
 
 
 def window_contrast(rf: BaseReceptiveField, image: np.ndarray) -> float:

@@ -114,6 +114,17 @@ ENERGY_MIN_FLOW_ANGLE_DEG: float = 30.0
 #: 4 m.
 BLANK_CONTRAST: float = 0.035
 
+#: Defaults of ``blank_ring_deg`` / ``blank_ring_contrast``: the ring fields the controller
+#: considers (+/-22.5 and +/-45 deg) read blank too, below a lower threshold than the looming
+#: window's. Their 6 x 12 px windows, rendered with the field's ray square to the partitions
+#: of the design worlds (seeds 0-2, 0.45-4 m along the ray; `docs/results/closed_loop.md`,
+#: "A blank wall beside the heading"): uniform walls 0.023-0.030 within 1 m and
+#: 0.030-0.036 at 1.5 m, the cloth 0.011-0.084 within 1 m (median 0.021-0.037), bark and
+#: photographs 0.039 and above everywhere; 0.028 takes a plain wall at about 1 m (4 s at the
+#: cruise speed), not at 1.5 m as 0.035 did.
+BLANK_RING_DEG: float = 45.0
+BLANK_RING_CONTRAST: float = 0.028
+
 #: ``rotation_source`` values; :func:`rotation_sources` says which sources each one reads.
 ROTATION_SOURCES: tuple[str, ...] = ("none", "odom", "imu", "auto")
 
@@ -242,6 +253,13 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "a looming field whose window's RMS contrast (standard deviation / mean of the input "
        "image there) falls below this reads WARNING with NaN seconds: a surface without "
        "texture fills the view ahead and no motion can be measured on it (0 = off)"),
+    _f("blank_ring_deg", BLANK_RING_DEG, 0.0, 180.0, "deg",
+       "ring fields within this angle of the heading also read WARNING with NaN seconds "
+       "while their window's RMS contrast is below blank_ring_contrast (0 = the looming field "
+       "only)"),
+    _f("blank_ring_contrast", BLANK_RING_CONTRAST, 0.0, 1.0, "",
+       "the contrast below which those ring fields read blank (0 = blank_contrast); their "
+       "6 x 12 px windows reach a plain wall's contrast nearer than the looming window does"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

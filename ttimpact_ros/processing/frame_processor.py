@@ -38,7 +38,7 @@ from ttimpact_ros.core import _kernels
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
-from ttimpact_ros.core.receptive_field import (BaseReceptiveField, FieldMeans, ReceptiveField,
+from ttimpact_ros.core.receptive_field import (BaseReceptiveField, FieldMeans,
                                               flow_direction_deg, parse_receptive_fields,
                                               translation_flow_direction_deg)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
@@ -640,15 +640,6 @@ class _FieldPlan:
 def window_contrast(rf: BaseReceptiveField, image: np.ndarray) -> float:
     """The RMS contrast of ``image`` in ``rf``'s window: the standard deviation of the pixels
     (as the field weighs them) over their mean; 0 for a window with no light."""
-    if isinstance(rf, ReceptiveField):
-        # one cut of the window for both moments (the same sums as rf.mean's, to the bit)
-        rows, cols = rf.window(image.shape[-2], image.shape[-1])
-        px = image[rows, :][:, cols]
-        m = float(px.mean(axis=(-2, -1), dtype=np.float64))
-        if not m > 0.0:
-            return 0.0
-        var = float(np.square(px, dtype=np.float64).mean(axis=(-2, -1))) - m * m
-        return math.sqrt(max(var, 0.0)) / m
     m = float(rf.mean(image))
     if not m > 0.0:
         return 0.0

@@ -8,6 +8,7 @@ prints, per texture and distance, the range of the contrast over the worlds.
 """
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from typing import Any, Sequence
 
@@ -26,14 +27,19 @@ DISTANCES_MM: tuple[float, ...] = (4000.0, 2500.0, 1500.0, 1000.0, 700.0, 450.0)
 
 
 def survey(seeds: Sequence[int] = (0, 1, 2), worlds: Sequence[int] = range(1, 30, 3),
-           distances_mm: Sequence[float] = DISTANCES_MM) -> dict[str, Any]:
-    """Per texture and distance: the looming window's contrast in one noisy frame in front of
+           distances_mm: Sequence[float] = DISTANCES_MM, field: str | None = None
+           ) -> dict[str, Any]:
+    """Per texture and distance: a field's window contrast in one noisy frame in front of
     the first partition of each world of ``worlds`` (the ``walls`` kind: every third world
-    from 1) for each seed."""
+    from 1) for each seed. ``field``: the receptive field's name (default the looming
+    field); the camera turns so that its centre ray is square to the partition, at the
+    partition's middle, ``distances_mm`` along the ray."""
     values = benchmark_values()
     fp = FrameProcessor(values)
-    ahead = next(rf for rf in parse_receptive_fields(values["receptive_fields"])
-                 if not rf.needs_translational_flow)
+    rfs = parse_receptive_fields(values["receptive_fields"])
+    ahead = next(rf for rf in rfs if (rf.name == field if field is not None
+                                      else not rf.needs_translational_flow))
+    heading = math.radians(-float(ahead.azimuth_deg))
     cam, sensor = PanoramicCamera(), SensorModel()
     by: dict[tuple[str, float], list[float]] = defaultdict(list)
     for seed in seeds:
@@ -45,7 +51,7 @@ def survey(seeds: Sequence[int] = (0, 1, 2), worlds: Sequence[int] = range(1, 30
             texture = w.textures[len(w.scene.cylinders)]
             y_mid = 0.5 * (panel.y0_mm + panel.y1_mm)
             for d in distances_mm:
-                radiance = cam.render(w.scene, Pose2D(panel.x0_mm - float(d), y_mid, 0.0))
+                radiance = cam.render(w.scene, Pose2D(panel.x0_mm - float(d), y_mid, heading))
                 raw = sensor.expose(radiance, frame_rng(w.noise_seed, 0), t_s=0.0)
                 by[(texture, float(d))].append(window_contrast(ahead, fp.working_image(raw)))
     rows = [{"texture": t, "distance_mm": d, "n": len(v), "min": float(np.min(v)),

@@ -70,8 +70,8 @@ processor_node:
     level_warning_s: 2.0
     # time to impact at or below which level = MONITOR (>= level_warning_s); [0, 1000] s
     level_monitor_s: 5.0
-    # a field reads WARNING or ALERT only once its raw level has stayed at WARNING or above this long (until then MONITOR, its seconds as measured): one-frame flickers do not turn the robot (0 = off; processing/estimation.py LevelConfirmation); [0, 1] s
-    level_confirm_s: 0.0
+    # a field reads WARNING or ALERT only once its raw level has stayed at WARNING or above this long (until then MONITOR, its seconds as measured): flickers of a few frames do not turn the robot (0 = off, every raw level passes; processing/estimation.py LevelConfirmation); [0, 1] s
+    level_confirm_s: 0.04
     # energy -> time calibration: 'auto' = the fitted file shipped for the algorithm (config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the calibration.* parameters (a placeholder unless set to a fit); receptive fields the file does not name report UNKNOWN; string
     calibration_file: "auto"
     # eq. 18 lower asymptote A; [-1e+06, 1e+06] energy

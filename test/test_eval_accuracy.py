@@ -563,3 +563,24 @@ def test_a_simulated_gyro_gives_the_heading_through_the_processors_gyro_path(mon
     counted = [j for j, n in enumerate(r.receptive_fields) if n not in r.no_flow]
     est = r.estimates["tti"][r.t_s >= 6.5][:, counted]
     assert float(np.mean(est <= W)) < 0.01
+
+
+def test_the_dis_reference_of_a_run_confirms_warnings_like_the_processor() -> None:
+    """The accuracy runs' DIS levels take ``level_confirm_s`` as the processor's do (the
+    false-alarm figures compare front ends, not level rules); the seconds are left alone."""
+    from ttimpact_ros.evaluate.closed_loop.runs import _DisReader, _Series
+    from ttimpact_ros.processing.estimation import LEVEL_MONITOR, LEVEL_WARNING, Estimate
+
+    rfs = parse_receptive_fields(["left:90:0:2:8"])
+    dis_cals, dis_flow = load_dis_calibration(default_dis_calibration_path())
+    raw = np.zeros((36, 180), np.uint16)
+    for confirm_s, expected in ((0.03, [LEVEL_MONITOR] * 3 + [LEVEL_WARNING] * 2),
+                                (0.0, [LEVEL_WARNING] * 5)):
+        reader = _DisReader(processor_values({"level_confirm_s": confirm_s}), rfs,
+                            {"left": dis_cals["left"]}, dis_flow)
+        reader.estimators = {"left": lambda flow, t: Estimate(1.5, 1.0, LEVEL_WARNING)}
+        series = _Series.empty(["dis"], (5, 1))
+        for k in range(5):
+            reader.frame(series, k, 0.01 * k, raw, None)
+        assert series.levels["dis"][:, 0].tolist() == expected
+        assert (series.estimates["dis"][:, 0] == 1.5).all()

@@ -525,6 +525,8 @@ def test_the_dis_references_confirm_warnings_like_the_processor(values: dict) ->
         got.append(out[0].level)
         assert out[0].time_to_impact_s == 1.5 and out[1].level == LEVEL_CLEAR
     assert got == [LEVEL_MONITOR] * 3 + [LEVEL_WARNING] * 2 + [LEVEL_CLEAR, LEVEL_MONITOR]
-    off = DisGeometryMethod(values, world, dis_calibrations=cal, dis_flow=flow)
+    assert values["level_confirm_s"] > 0.0            # the default confirms (0.04 s)
+    off = DisGeometryMethod({**values, "level_confirm_s": 0.0}, world, dis_calibrations=cal,
+                            dis_flow=flow)
     off._read = lambda raw, shift, t: [DirectionEstimate(90.0, 1.5, LEVEL_WARNING, 1.0)]
     assert off.estimates(0.0, raw, None, robot)[0].level == LEVEL_WARNING

@@ -267,10 +267,11 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "time to impact at or below which level = WARNING (>= level_alert_s)"),
     _f("level_monitor_s", 5.0, 0.0, 1000.0, "s",
        "time to impact at or below which level = MONITOR (>= level_warning_s)"),
-    _f("level_confirm_s", 0.0, 0.0, 1.0, "s",
+    _f("level_confirm_s", 0.04, 0.0, 1.0, "s",
        "a field reads WARNING or ALERT only once its raw level has stayed at WARNING or "
-       "above this long (until then MONITOR, its seconds as measured): one-frame flickers "
-       "do not turn the robot (0 = off; processing/estimation.py LevelConfirmation)"),
+       "above this long (until then MONITOR, its seconds as measured): flickers of a few "
+       "frames do not turn the robot (0 = off, every raw level passes; "
+       "processing/estimation.py LevelConfirmation)"),
     _s("calibration_file", AUTO_CALIBRATION,
        "energy -> time calibration: 'auto' = the fitted file shipped for the algorithm "
        "(config/calibration_algorithm<N>.yaml), a path = that calibration YAML, '' = the "

@@ -13,7 +13,7 @@ import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration, fit_logistic
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, field_in_flow_gap
+from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LevelConfirmation, field_in_flow_gap
 from ttimpact_ros.processing.readouts import EnergyReadout, readout_class
 
 from .metrics import summarise
@@ -311,9 +311,9 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
     """The same runs with the ``tti`` estimates and levels recomputed from their recorded
     energies through other curves (a field without one: NaN / UNKNOWN), with the processor's
     rules (:class:`~ttimpact_ros.processing.estimation.Estimator` with ``values``' range,
-    levels and warm-up; NaN for fields in the heading/tail gap of
-    ``values["min_flow_angle_deg"]``). The energies do not depend on the calibration, so one
-    drive judges many calibrations. Confidence is not recorded, so the direction agreement is
+    levels, warm-up and warning confirmation ``level_confirm_s``; NaN for fields in the
+    heading/tail gap of ``values["min_flow_angle_deg"]``). The energies do not depend on the
+    calibration, so one drive judges many calibrations. Confidence is not recorded, so the direction agreement is
     not needed. ``method``: whose responses and estimates (``tti`` or ``dis``). The ``tti``
     responses are energies only under ``readout: energy``; anything else raises."""
     if method == "tti" and readout_class(values["readout"]).by_geometry:
@@ -337,6 +337,9 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
                     continue
                 e = e_of(float(energy[k, j]), float(r.t_s[k]))
                 est[k, j], lev[k, j] = e.time_to_impact_s, e.level
+            confirm = LevelConfirmation(float(values["level_confirm_s"]))
+            for k in range(r.t_s.size):      # the processor's last level rule, in stamp order
+                lev[k, j] = confirm(j, float(r.t_s[k]), int(lev[k, j]))
         out.append(RunResult(r.spec, list(r.receptive_fields), r.t_s, r.truth_s, r.moving,
                              r.stationary, {**r.estimates, method: est},
                              {**r.levels, method: lev}, r.responses, r.rejected, r.seconds,

@@ -68,8 +68,8 @@ from ttimpact_ros.core.calibration import LogisticCalibration
 from ttimpact_ros.core.derotation import YawSteps
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.receptive_field import BaseReceptiveField
-from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, estimator_for,
-                                                field_in_flow_gap)
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, Estimator, LevelConfirmation,
+                                                estimator_for, field_in_flow_gap)
 from ttimpact_ros.processing.frame_processor import FrameProcessor, FrameRejected
 from ttimpact_ros.processing.gyro import GyroYaw
 from ttimpact_ros.processing.yaw import FrameYaw
@@ -358,6 +358,8 @@ class _DisReader:
         self.estimators = dis_estimators(values, [rf.name for rf in rfs], calibrations)
         self.scale = intensity_scale(np.uint16, mono16_bits=int(values["mono16_bits"]))
         self.yaw_steps = YawSteps()
+        # the processor's last level rule, so that the levels compare front ends
+        self.confirmation = LevelConfirmation(float(values["level_confirm_s"]))
 
     def frame(self, series: _Series, k: int, t_s: float, raw: np.ndarray,
               yaw: float | None) -> None:
@@ -367,7 +369,8 @@ class _DisReader:
             flow = float(rf.mean(mag))
             e = self.estimators[rf.name](flow, t_s)
             series.estimates["dis"][k, j], series.levels["dis"][k, j], \
-                series.responses["dis"][k, j] = e.time_to_impact_s, e.level, flow
+                series.responses["dis"][k, j] = (e.time_to_impact_s,
+                                                 self.confirmation(j, t_s, e.level), flow)
 
 
 def no_flow_fields(values: Mapping[str, Any], rfs: Sequence[BaseReceptiveField]

@@ -62,6 +62,8 @@ processor_node:
     blank_ring_deg: 45.0
     # the contrast below which those ring fields read blank (0 = blank_contrast); their 6 x 12 px windows reach a plain wall's contrast nearer than the looming window does; [0, 1]
     blank_ring_contrast: 0.028
+    # the blank-view rules measure the contrast from the top of each window down to the image's lowest row: a plain wall covers those rows only once it is nearer than the floor line the lowest row sees (camera height / tan(15 deg), 1.3 m at 350 mm), while the window alone is covered from much farther (3.3 m for the looming window); bool
+    blank_to_floor: false
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

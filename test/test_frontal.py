@@ -156,6 +156,43 @@ def test_a_drive_is_scored_on_its_truth_range_its_far_and_its_still_frames() -> 
     assert sc["warned_before_1s"] and sc["first_warning_truth_s"] == 8.0
 
 
+def test_a_drive_is_scored_on_the_fields_a_controller_considers_each_on_its_own_truth(
+        ) -> None:
+    """``considered_*``: a drive is warned in time only by a field whose own truth is near
+    (a warning of the room far along another ray does not count), and a field's warnings
+    while its own truth is far are false alarms, the still frames included."""
+    import types
+    from ttimpact_ros.evaluate.frontal_drives import score, summarise
+    t = np.arange(0.0, 10.0, 0.5)                     # still until 2 s
+    heading = np.where(t < 2.0, np.inf, 10.0 - t)      # the wall ahead: 8 s down to 0.5 s
+    side = np.where(t < 2.0, np.inf, 12.0)             # the room along the other ray
+    truth = np.stack([heading, side], axis=1)
+    level = np.full(truth.shape, LEVEL_CLEAR)
+    level[t >= 9.0, 0] = LEVEL_WARNING                 # ahead warns at 1 s and 0.5 s: late
+    level[(t >= 3.0) & (t < 4.0), 1] = LEVEL_WARNING   # the side warns of the far room
+    level[0, 1] = LEVEL_WARNING                        # ... and once while still
+    run = types.SimpleNamespace(t_s=t, truth_s=heading, tti_s=heading, level=level[:, 0],
+                                considered=["ahead", "left"], considered_level=level,
+                                considered_truth_s=truth)
+    sc = score(run)
+    far = int((truth > 4.0).sum())
+    assert sc["considered_frames_far"] == far
+    assert sc["considered_false_alarms"] == 3 and sc["considered_false_alarm_rate"] == 3 / far
+    assert sc["considered_warned_before_1s"] and sc["considered_first_warning_truth_s"] == 1.0
+    level[t >= 9.0, 0] = LEVEL_CLEAR                   # only the far room's warnings: not warned
+    level[t == 8.5, 0] = LEVEL_WARNING                 # truth 1.5 s: warned in time
+    sc2 = score(run)
+    assert sc2["considered_warned_before_1s"] and sc2["considered_first_warning_truth_s"] == 1.5
+    level[t == 8.5, 0] = LEVEL_CLEAR
+    assert not score(run)["considered_warned_before_1s"]
+    pooled = summarise([sc, sc2, score(run)], lambda r: "all")["all"]
+    assert pooled["considered_warned_before_1s"] == 2
+    assert pooled["considered_false_alarm_rate"] == 9 / (3 * far)
+    # a drive without the rays' truths keeps the heading-only scores
+    assert "considered_warned_before_1s" not in score(types.SimpleNamespace(
+        t_s=t, truth_s=heading, tti_s=heading, level=level[:, 0]))
+
+
 def test_the_expansion_readout_is_switched_live_and_named_in_the_calibration() -> None:
     proc = FrameProcessor(processor_values({}))
     assert "ahead" in proc.calibration.curves and not proc.calibration.expansion

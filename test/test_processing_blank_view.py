@@ -163,3 +163,56 @@ def test_blank_ring_deg_extends_the_rule_to_the_ring_fields_within_it(walls) -> 
         processor_values({"blank_ring_deg": 200.0})
     with pytest.raises(ValueError, match="blank_ring_contrast"):
         processor_values({"blank_ring_contrast": -0.01})
+
+
+def test_to_lowest_row_stretches_a_window_down_and_keeps_its_columns_and_kind() -> None:
+    from ttimpact_ros.core.geometry import N_ROWS
+    from ttimpact_ros.core.receptive_field import LoomingField
+    from ttimpact_ros.processing.frame_processor import to_lowest_row
+
+    ahead, ring, low = parse_receptive_fields(["looming/ahead:0:0:16:8", "left22:22.5:0:6:12",
+                                               "low:0:-12:4:4"])
+    for rf in (ahead, ring):
+        rows, cols = rf.window()
+        srows, scols = to_lowest_row(rf).window()
+        assert (srows.start, srows.stop) == (rows.start, N_ROWS)
+        assert np.array_equal(scols, cols)
+    assert isinstance(to_lowest_row(ahead), LoomingField)
+    assert to_lowest_row(low) is low                     # already down to the lowest row
+
+
+def _wall_over_floor(floor_from_row: int) -> np.ndarray:
+    """A still view (mono16) of a plain wall, lit a little unevenly from row to row, down to
+    row ``floor_from_row``; below it a textured floor."""
+    rng = np.random.default_rng(3)
+    rows = np.arange(36, dtype=np.float64)[:, None]
+    img = np.repeat(2000.0 * (1.0 - 0.002 * rows), 180, axis=1)
+    img[floor_from_row:] = rng.uniform(800.0, 3200.0, (36 - floor_from_row, 180))
+    return np.rint(img).astype(np.uint16)
+
+
+def test_blank_to_floor_reads_a_plain_wall_blank_only_once_it_covers_the_floor() -> None:
+    """A plain wall over the looming window with the floor's texture in the rows below it
+    (a wall beyond the floor line of the lowest row): blank for the window alone, not with
+    ``blank_to_floor``; the wall over every row (nearer than that line): blank either way."""
+    from ttimpact_ros.processing.frame_processor import to_lowest_row
+
+    ahead = _ahead(processor_values())
+    far, near = _wall_over_floor(31), _wall_over_floor(36)
+    work = FrameProcessor(processor_values()).working_image(far)
+    assert window_contrast(ahead, work) < BLANK_CONTRAST < window_contrast(
+        to_lowest_row(ahead), work)
+    counts = {}
+    for on in (False, True):
+        for name, frame in (("far", far), ("near", near)):
+            fp = FrameProcessor(processor_values({"blank_to_floor": on}))
+            for k in range(5):
+                res = fp.process(0.01 * k, frame)
+            by = {e["receptive_field"]: e for e in res.estimates}
+            counts[on, name] = fp.blank_frames
+            if counts[on, name]:
+                assert by["ahead"]["level"] == LEVEL_WARNING     # confirmed after 5 frames
+                assert math.isnan(by["ahead"]["time_to_impact_s"])
+    # the looming window and the four ring windows within 45 deg, every frame
+    assert counts[False, "far"] >= 5 and counts[True, "far"] == 0
+    assert counts[False, "near"] == counts[True, "near"] == 5 * 5

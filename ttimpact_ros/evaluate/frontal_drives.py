@@ -15,6 +15,14 @@ Scores per drive (:func:`score`): the frames moving with truth in [0.5, 4] s and
 within 25 %; the false alarms (WARNING or ALERT while the truth is over twice
 ``level_warning_s``); the still frames' CLEAR share; whether a WARNING came before the truth
 fell under 1 s.
+
+The same for what a robot's controller reads (``considered_*``, when the drive recorded every
+field): the fields within the example controller's field of regard
+(:data:`CONSIDERED_DEG`), each judged on its own truth (the range along its ray over the
+speed; ``ahead``: along the heading). A drive is *warned in time* when one of them read
+WARNING or above, with its own truth at most twice ``level_warning_s`` (a warning of this
+wall, not of the room), before the truth along the heading fell under 1 s; its false alarms
+are its field-frames at WARNING or above whose own truth is over twice ``level_warning_s``.
 """
 from __future__ import annotations
 
@@ -29,6 +37,8 @@ from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.evaluate.closed_loop.episode import Renderer
 from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
+from ttimpact_ros.processing.avoidance import AvoidanceConfig
 from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_WARNING
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import processor_values
@@ -39,7 +49,7 @@ from ttimpact_ros.sim.courses import (TEXTURE_FAMILIES, AvoidWorld, _room, _surf
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.scene import Panel, Scene
 
-__all__ = ["ANGLES_DEG", "BRIGHTNESS", "brightness_constancy", "drive", "render_drive", "run_grid",
+__all__ = ["ANGLES_DEG", "BRIGHTNESS", "CONSIDERED_DEG", "brightness_constancy", "drive", "render_drive", "run_grid",
            "score", "summarise", "wall_world"]
 
 FPS, STILL_S, CRUISE_M_S, BODY_MM = 100.0, 2.0, 0.25, 150.0
@@ -55,6 +65,9 @@ WARN_BEFORE_S: float = 1.0
 #: The still frames scored from this time on (s): the frontal readout has no baseline before
 #: its longest (0.4 s) has passed, and reads UNKNOWN there.
 STILL_SCORED_FROM_S: float = 1.0
+#: The fields a controller considers (deg either side of the heading): the example
+#: controller's ``field_of_regard_deg`` (processing/avoidance.py AvoidanceConfig).
+CONSIDERED_DEG: float = AvoidanceConfig().field_of_regard_deg
 
 
 def wall_world(texture: str, angle_deg: float, brightness: float, seed: int,
@@ -87,42 +100,72 @@ def render_drive(world: AvoidWorld, oversample: tuple[int, int] | None = None
                  ) -> types.SimpleNamespace:
     """The raw frames (uint16), times, yaws and truths of the drive in ``world``;
     ``oversample``: the camera's supersampling (:class:`PanoramicCamera`; None: its
-    default, the benchmark's)."""
+    default, the benchmark's). ``truth_s`` is along the heading; ``ray_truth_s`` (frames x
+    rays) along each ray of ``ray_azimuth_deg`` (the default fields' azimuths)."""
     height = float(PanoramicCamera().height_mm)
     ren = Renderer(world)
     if oversample is not None:
         ren.camera = PanoramicCamera(oversample=oversample)
+    rays = sorted({float(rf.azimuth_deg) for rf in
+                   parse_receptive_fields(processor_values()["receptive_fields"])})
     rob = Unicycle(0.0, 0.0, 0.0, max_accel_m_s2=1.0)
-    frames, t_s, truth = [], [], []
+    frames, t_s, truth, ray_truth = [], [], [], []
     k = 0
     while float(clearance_mm(world.scene, rob.x_mm, rob.y_mm)) >= BODY_MM:
         t = k / FPS
         frames.append(ren.capture(rob.pose, t, k))
         v = rob.v_m_s * 1000.0
-        L = world.scene.range_at(rob.x_mm, rob.y_mm, math.degrees(rob.heading_rad), height)
+        head = math.degrees(rob.heading_rad)
+        L = world.scene.range_at(rob.x_mm, rob.y_mm, head, height)
         t_s.append(t)
         truth.append(L / v if v > 0 else math.inf)
+        ray_truth.append([world.scene.range_at(rob.x_mm, rob.y_mm, head + a, height) / v
+                          if v > 0 else math.inf for a in rays])
         rob.step(CRUISE_M_S if t >= STILL_S else 0.0, 0.0, 1.0 / FPS)
         k += 1
     return types.SimpleNamespace(frames=np.array(frames), t_s=np.array(t_s),
-                                 truth_s=np.array(truth), yaw_rad=np.zeros(len(t_s)))
+                                 truth_s=np.array(truth), yaw_rad=np.zeros(len(t_s)),
+                                 ray_azimuth_deg=np.array(rays),
+                                 ray_truth_s=np.array(ray_truth).reshape(len(t_s), len(rays)))
 
 
 def drive(recorded: types.SimpleNamespace, params: Mapping[str, Any], field: str = "ahead"
           ) -> types.SimpleNamespace:
     """Field ``field``'s seconds and levels over a rendered drive, through a
-    :class:`FrameProcessor` of processor parameters ``params`` (over the defaults)."""
+    :class:`FrameProcessor` of processor parameters ``params`` (over the defaults); with
+    ``considered_level`` / ``considered_truth_s`` (frames x fields) the levels and own truths
+    of the fields within :data:`CONSIDERED_DEG` when the drive has its rays' truths (a
+    looming field's truth is the heading's; a field whose azimuth has no ray is left out)."""
     proc = FrameProcessor(processor_values(dict(params)))
-    tti, level, conf = [], [], []
+    rays = getattr(recorded, "ray_azimuth_deg", None)
+    cols: dict[str, int | None] = {}
+    if rays is not None:
+        for rf in proc.receptive_fields:
+            if abs(rf.azimuth_deg) > CONSIDERED_DEG:
+                continue
+            if not rf.needs_translational_flow:
+                cols[rf.name] = None                    # looming: along the heading
+            elif np.any(np.isclose(rays, rf.azimuth_deg)):
+                cols[rf.name] = int(np.flatnonzero(np.isclose(rays, rf.azimuth_deg))[0])
+    tti, level, conf, levels = [], [], [], []
     for t, raw, yaw in zip(recorded.t_s, recorded.frames, recorded.yaw_rad):
         res = proc.process(float(t), raw, yaw_rad=float(yaw))
-        est = next(e for e in res.estimates if e["receptive_field"] == field)
+        by_name = {e["receptive_field"]: e for e in res.estimates}
+        est = by_name[field]
         tti.append(est["time_to_impact_s"])
         level.append(est["level"])
         conf.append(est["confidence"])
-    return types.SimpleNamespace(t_s=recorded.t_s, truth_s=recorded.truth_s,
-                                 tti_s=np.array(tti), level=np.array(level),
-                                 confidence=np.array(conf))
+        levels.append([by_name[n]["level"] for n in cols])
+    out = types.SimpleNamespace(t_s=recorded.t_s, truth_s=recorded.truth_s,
+                                tti_s=np.array(tti), level=np.array(level),
+                                confidence=np.array(conf))
+    if cols:
+        out.considered = list(cols)
+        out.considered_level = np.array(levels).reshape(len(recorded.t_s), len(cols))
+        out.considered_truth_s = np.stack(
+            [recorded.truth_s if c is None else recorded.ray_truth_s[:, c]
+             for c in cols.values()], axis=1)
+    return out
 
 
 def score(run: types.SimpleNamespace, level_warning_s: float = 2.0) -> dict[str, Any]:
@@ -135,16 +178,31 @@ def score(run: types.SimpleNamespace, level_warning_s: float = 2.0) -> dict[str,
     alarms = lv[far] >= LEVEL_WARNING
     warned = moving & (lv >= LEVEL_WARNING) & (T >= WARN_BEFORE_S)
     still = ~moving & (run.t_s >= STILL_SCORED_FROM_S)
-    return {"frames_scored": int(inside.sum()),
-            "within_25pct": float(within.mean()) if within.size else math.nan,
-            "finite": float(np.isfinite(E[inside]).mean()) if inside.any() else math.nan,
-            "unknown": float(np.isnan(E[inside]).mean()) if inside.any() else math.nan,
-            "frames_far": int(far.sum()), "false_alarms": int(alarms.sum()),
-            "false_alarm_rate": float(alarms.mean()) if alarms.size else math.nan,
-            "still_frames": int(still.sum()),
-            "still_clear": float(np.mean(lv[still] == LEVEL_CLEAR)) if still.any() else math.nan,
-            "warned_before_1s": bool(warned.any()),
-            "first_warning_truth_s": float(T[warned][0]) if warned.any() else math.nan}
+    out = {"frames_scored": int(inside.sum()),
+           "within_25pct": float(within.mean()) if within.size else math.nan,
+           "finite": float(np.isfinite(E[inside]).mean()) if inside.any() else math.nan,
+           "unknown": float(np.isnan(E[inside]).mean()) if inside.any() else math.nan,
+           "frames_far": int(far.sum()), "false_alarms": int(alarms.sum()),
+           "false_alarm_rate": float(alarms.mean()) if alarms.size else math.nan,
+           "still_frames": int(still.sum()),
+           "still_clear": float(np.mean(lv[still] == LEVEL_CLEAR)) if still.any() else math.nan,
+           "warned_before_1s": bool(warned.any()),
+           "first_warning_truth_s": float(T[warned][0]) if warned.any() else math.nan}
+    if getattr(run, "considered_level", None) is not None:
+        cl, ct = run.considered_level, run.considered_truth_s
+        warning = cl >= LEVEL_WARNING
+        own_far = ct > 2.0 * level_warning_s            # NaN-free: the truths are ranges / v
+        true_warning = (warning & ~own_far).any(axis=1) & moving & (T >= WARN_BEFORE_S)
+        out.update({
+            "considered_fields": list(run.considered),
+            "considered_frames_far": int(own_far.sum()),
+            "considered_false_alarms": int((warning & own_far).sum()),
+            "considered_false_alarm_rate": float((warning & own_far).sum() / own_far.sum())
+            if own_far.any() else math.nan,
+            "considered_warned_before_1s": bool(true_warning.any()),
+            "considered_first_warning_truth_s": float(T[true_warning][0])
+            if true_warning.any() else math.nan})
+    return out
 
 
 def summarise(rows: Iterable[Mapping[str, Any]], key: Callable[[Mapping[str, Any]], str]
@@ -165,6 +223,14 @@ def summarise(rows: Iterable[Mapping[str, Any]], key: Callable[[Mapping[str, Any
             "false_alarm_rate": sum(r["false_alarms"] for r in rs) / n_far if n_far else math.nan,
             "still_clear": _pooled(rs, "still_clear", "still_frames") if n_still else math.nan,
             "warned_before_1s": sum(bool(r["warned_before_1s"]) for r in rs)}
+        if all("considered_warned_before_1s" in r for r in rs):
+            n_cfar = sum(r["considered_frames_far"] for r in rs)
+            out[name].update({
+                "considered_false_alarm_rate":
+                    sum(r["considered_false_alarms"] for r in rs) / n_cfar if n_cfar
+                    else math.nan,
+                "considered_warned_before_1s":
+                    sum(bool(r["considered_warned_before_1s"]) for r in rs)})
     return out
 
 
@@ -202,7 +268,9 @@ def run_grid(seeds: Iterable[int], methods: Mapping[str, Mapping[str, Any]], *,
                         if log is not None:
                             log(f"{name} {tex} {ang:g} deg b{b:g} s{seed}: within "
                                 f"{sc['within_25pct']:.2f} false {sc['false_alarm_rate']:.3f} "
-                                f"still {sc['still_clear']:.2f}")
+                                f"still {sc['still_clear']:.2f} considered warned "
+                                f"{sc.get('considered_warned_before_1s')} false "
+                                f"{sc.get('considered_false_alarm_rate', math.nan):.3f}")
     out: dict[str, Any] = {"drives": rows, "summary": {}}
     for name, _, _ in runs:
         mine = [r for r in rows if r["method"] == name]

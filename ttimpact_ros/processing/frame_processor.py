@@ -29,16 +29,17 @@ import subprocess
 import sys
 import time
 from collections import Counter
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ttimpact_ros.core import _kernels
-from ttimpact_ros.core.geometry import N_COLS, N_ROWS
+from ttimpact_ros.core.geometry import N_COLS, N_ROWS, elevation_of_row
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
-from ttimpact_ros.core.receptive_field import (BaseReceptiveField, FieldMeans,
+from ttimpact_ros.core.receptive_field import (BaseReceptiveField, FieldMeans, ReceptiveField,
                                               flow_direction_deg, parse_receptive_fields,
                                               translation_flow_direction_deg)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
@@ -212,7 +213,7 @@ class FrameProcessor:
         self.events: list[tuple[str, str]] = []
         self._plan_key: tuple[tuple[BaseReceptiveField, ...], float] | None = None
         self._plan: _FieldPlan | None = None
-        self._blank_key: tuple[tuple[int, ...], tuple[BaseReceptiveField, ...]] | None = None
+        self._blank_key: tuple[tuple[int, ...], tuple[BaseReceptiveField, ...], bool] | None = None
         self._blank_means: FieldMeans | None = None
 
     # -- warm start and live parameter changes --------------------------------------------
@@ -575,9 +576,13 @@ class FrameProcessor:
         calls for all of them (:class:`FieldMeans`; five windows one by one cost ~0.04 ms a
         frame): the means to the bit, the mean squares to ~1e-16 (a window across the seam
         sums its float64 squares in another order)."""
-        if self._blank_key != (fields, tuple(self.receptive_fields)):
-            self._blank_means = FieldMeans([self.receptive_fields[j] for j in fields])
-            self._blank_key = (fields, tuple(self.receptive_fields))
+        to_floor = bool(self.values["blank_to_floor"])
+        key = (fields, tuple(self.receptive_fields), to_floor)
+        if self._blank_key != key:
+            rfs = [self.receptive_fields[j] for j in fields]
+            self._blank_means = FieldMeans([to_lowest_row(rf) for rf in rfs] if to_floor
+                                           else rfs)
+            self._blank_key = key
         m = self._blank_means(image)
         var = self._blank_means(np.square(image, dtype=np.float64)) - m * m
         out = np.zeros(len(fields))
@@ -635,6 +640,23 @@ class _FieldPlan:
                    tuple(sorted((j for j, rf in enumerate(rfs) if rf.needs_translational_flow
                                  and not field_in_flow_gap(rf, gap_deg)),
                                 key=lambda j: angle[j])), angle)
+
+
+def to_lowest_row(rf: BaseReceptiveField) -> BaseReceptiveField:
+    """``rf``'s window in the working image (``N_ROWS`` x ``N_COLS``) stretched down to its
+    lowest row, the columns and the top row kept (``blank_to_floor``). Why: a plain wall in
+    front of a ground robot covers the window and every row below it only when it stands
+    nearer than the floor that the lowest row sees; farther, the floor's texture shows
+    beneath it. A kind without a plain window is returned as it is."""
+    if not isinstance(rf, ReceptiveField):
+        return rf
+    rows, _ = rf.window()
+    height = N_ROWS - rows.start
+    if height == rows.stop - rows.start:
+        return rf
+    centre = rows.start + (height - 1) / 2.0           # of rows.start .. N_ROWS - 1
+    return dataclasses.replace(rf, elevation_deg=float(elevation_of_row(centre)),
+                               height_px=height)
 
 
 def window_contrast(rf: BaseReceptiveField, image: np.ndarray) -> float:

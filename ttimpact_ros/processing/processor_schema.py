@@ -260,6 +260,11 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
     _f("blank_ring_contrast", BLANK_RING_CONTRAST, 0.0, 1.0, "",
        "the contrast below which those ring fields read blank (0 = blank_contrast); their "
        "6 x 12 px windows reach a plain wall's contrast nearer than the looming window does"),
+    _b("blank_to_floor", False,
+       "the blank-view rules measure the contrast from the top of each window down to the "
+       "image's lowest row: a plain wall covers those rows only once it is nearer than the "
+       "floor line the lowest row sees (camera height / tan(15 deg), 1.3 m at 350 mm), while "
+       "the window alone is covered from much farther (3.3 m for the looming window)"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

@@ -35,9 +35,9 @@ from scipy.ndimage import gaussian_filter
 
 from ttimpact_ros.core.geometry import N_COLS, N_ROWS
 from ttimpact_ros.core.pipeline import Pipeline
+from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.evaluate.closed_loop.episode import Renderer
 from ttimpact_ros.evaluate.closed_loop.robot import Unicycle
-from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.processing.avoidance import AvoidanceConfig
 from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_WARNING
 from ttimpact_ros.processing.frame_processor import FrameProcessor
@@ -49,8 +49,8 @@ from ttimpact_ros.sim.courses import (TEXTURE_FAMILIES, AvoidWorld, _room, _surf
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.scene import Panel, Scene
 
-__all__ = ["ANGLES_DEG", "BRIGHTNESS", "CONSIDERED_DEG", "brightness_constancy", "drive", "render_drive", "run_grid",
-           "score", "summarise", "wall_world"]
+__all__ = ["ANGLES_DEG", "BRIGHTNESS", "CONSIDERED_DEG", "brightness_constancy", "drive",
+           "render_drive", "run_grid", "score", "summarise", "wall_world"]
 
 FPS, STILL_S, CRUISE_M_S, BODY_MM = 100.0, 2.0, 0.25, 150.0
 #: Distance (mm) from the start to the wall along the heading: 12 s at the cruise speed.

@@ -27,9 +27,9 @@ import json
 import math
 import subprocess
 import sys
+import dataclasses
 import time
 from collections import Counter
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -213,7 +213,8 @@ class FrameProcessor:
         self.events: list[tuple[str, str]] = []
         self._plan_key: tuple[tuple[BaseReceptiveField, ...], float] | None = None
         self._plan: _FieldPlan | None = None
-        self._blank_key: tuple[tuple[int, ...], tuple[BaseReceptiveField, ...], bool] | None = None
+        self._blank_key: tuple[tuple[int, ...], tuple[BaseReceptiveField, ...],
+                               bool] | None = None
         self._blank_means: FieldMeans | None = None
 
     # -- warm start and live parameter changes --------------------------------------------

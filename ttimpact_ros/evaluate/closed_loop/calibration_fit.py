@@ -13,7 +13,8 @@ import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration, fit_logistic
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LevelConfirmation, field_in_flow_gap
+from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, LevelConfirmation,
+                                                field_in_flow_gap)
 from ttimpact_ros.processing.readouts import EnergyReadout, readout_class
 
 from .metrics import summarise
@@ -313,9 +314,10 @@ def reestimate(results: Sequence[RunResult], values: Mapping[str, Any],
     rules (:class:`~ttimpact_ros.processing.estimation.Estimator` with ``values``' range,
     levels, warm-up and warning confirmation ``level_confirm_s``; NaN for fields in the
     heading/tail gap of ``values["min_flow_angle_deg"]``). The energies do not depend on the
-    calibration, so one drive judges many calibrations. Confidence is not recorded, so the direction agreement is
-    not needed. ``method``: whose responses and estimates (``tti`` or ``dis``). The ``tti``
-    responses are energies only under ``readout: energy``; anything else raises."""
+    calibration, so one drive judges many calibrations. Confidence is not recorded, so the
+    direction agreement is not needed. ``method``: whose responses and estimates (``tti`` or
+    ``dis``). The ``tti`` responses are energies only under ``readout: energy``; anything
+    else raises."""
     if method == "tti" and readout_class(values["readout"]).by_geometry:
         raise ValueError("reestimate maps recorded motion energies: drive with readout "
                          f"'{EnergyReadout.name}', not {values['readout']!r}")

@@ -143,10 +143,11 @@ def drive(recorded: types.SimpleNamespace, params: Mapping[str, Any], field: str
         for rf in proc.receptive_fields:
             if abs(rf.azimuth_deg) > CONSIDERED_DEG:
                 continue
+            ray = np.flatnonzero(np.isclose(rays, rf.azimuth_deg))
             if not rf.needs_translational_flow:
                 cols[rf.name] = None                    # looming: along the heading
-            elif np.any(np.isclose(rays, rf.azimuth_deg)):
-                cols[rf.name] = int(np.flatnonzero(np.isclose(rays, rf.azimuth_deg))[0])
+            elif ray.size:
+                cols[rf.name] = int(ray[0])
     tti, level, conf, levels = [], [], [], []
     for t, raw, yaw in zip(recorded.t_s, recorded.frames, recorded.yaw_rad):
         res = proc.process(float(t), raw, yaw_rad=float(yaw))

@@ -23,11 +23,11 @@ the live state (it may run in another thread while frames are processed), and
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import subprocess
 import sys
-import dataclasses
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -47,6 +47,7 @@ from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, Unsu
                                          compressed_to_luminance, image_to_luminance)
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
+from ttimpact_ros.processing.avoidance import wrap_deg
 from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, LEVEL_WARNING, CalibrationChoice,
                                                 LevelConfirmation, direction_agreements,
                                                 field_in_flow_gap, level_thresholds)
@@ -546,14 +547,9 @@ class FrameProcessor:
                 thresholds=level_thresholds(self.values))
             tti[j], conf[j], level[j], agree[j] = est.time_to_impact_s, est.confidence, \
                 est.level, np.nan
-        blank_below = float(self.values["blank_contrast"])
-        ring_below = float(self.values["blank_ring_contrast"]) or blank_below
-        ring_deg = float(self.values["blank_ring_deg"])
-        blank = tuple(j for j in plan.looming if blank_below > 0.0) + tuple(
-            j for j in plan.ring_by_angle if ring_below > 0.0 and plan.angle_deg[j] <= ring_deg)
-        if blank:
-            below = np.array([blank_below if j in plan.looming else ring_below for j in blank])
-            for j in np.asarray(blank)[self._blank_contrasts(blank, work) < below].tolist():
+        if plan.blank:
+            for j in plan.blank_index[self._blank_contrasts(plan.blank, work)
+                                      < plan.blank_below].tolist():
                 # nothing in the window can move in the image: a blank surface fills it,
                 # near enough to hide everything behind it (a far scene has texture)
                 tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_WARNING
@@ -591,9 +587,13 @@ class FrameProcessor:
         return out
 
     def _field_plan(self) -> "_FieldPlan":
-        """What a frame's estimates take from the fields alone (:class:`_FieldPlan`), built
-        again when the fields or the flow gap (``min_flow_angle_deg``) change."""
-        key = (tuple(self.receptive_fields), float(self.settings.min_flow_angle_deg))
+        """What a frame's estimates take from the fields and the parameters alone
+        (:class:`_FieldPlan`), built again when the fields, the flow gap
+        (``min_flow_angle_deg``) or the blank-view rules' parameters change."""
+        looming_below = float(self.values["blank_contrast"])
+        key = (tuple(self.receptive_fields), float(self.settings.min_flow_angle_deg),
+               looming_below, float(self.values["blank_ring_contrast"]) or looming_below,
+               float(self.values["blank_ring_deg"]))
         if self._plan_key != key:
             self._plan = _FieldPlan.of(*key)
             self._plan_key = key
@@ -619,28 +619,34 @@ def _nan_once(values: np.ndarray) -> list[float]:
 class _FieldPlan:
     """Per receptive field (in the processor's order) what its estimate takes from the field
     alone: name, direction, whether it lies in the flow gap, the flow direction translation
-    gives at its centre; and which fields are looming (the blank-view rule's)."""
+    gives at its centre; and which fields the blank-view rules read, with their thresholds
+    (``blank_contrast`` for the looming fields, ``blank_ring_contrast`` for the ring fields
+    outside the gap within ``blank_ring_deg``, nearest the heading first)."""
 
     names: tuple[str, ...]
     azimuth_deg: tuple[float, ...]
     elevation_deg: tuple[float, ...]
     no_flow: np.ndarray        # bool, per field
     expected_deg: np.ndarray   # float64, per field (NaN: no flow expected)
-    looming: tuple[int, ...]
-    ring_by_angle: tuple[int, ...]   # the ring fields read (not in the gap), nearest first
-    angle_deg: tuple[float, ...]     # per field: its angle from the heading (0..180)
+    blank: tuple[int, ...]     # the fields the blank-view rules read
+    blank_index: np.ndarray    # the same, as an index array
+    blank_below: np.ndarray    # float64, each one's threshold
 
     @classmethod
-    def of(cls, rfs: Sequence[BaseReceptiveField], gap_deg: float) -> "_FieldPlan":
-        angle = tuple(abs((float(rf.azimuth_deg) + 180.0) % 360.0 - 180.0) for rf in rfs)
+    def of(cls, rfs: Sequence[BaseReceptiveField], gap_deg: float, looming_below: float,
+           ring_below: float, ring_deg: float) -> "_FieldPlan":
+        angle = [abs(wrap_deg(rf.azimuth_deg)) for rf in rfs]   # the controller's measure
+        looming = [j for j, rf in enumerate(rfs) if not rf.needs_translational_flow
+                   and looming_below > 0.0]
+        ring = sorted((j for j, rf in enumerate(rfs) if rf.needs_translational_flow
+                       and not field_in_flow_gap(rf, gap_deg) and ring_below > 0.0
+                       and angle[j] <= ring_deg), key=lambda j: angle[j])
         return cls(tuple(rf.name for rf in rfs), tuple(float(rf.azimuth_deg) for rf in rfs),
                    tuple(float(rf.elevation_deg) for rf in rfs),
                    np.array([field_in_flow_gap(rf, gap_deg) for rf in rfs], bool),
                    np.array([_expected_direction(rf) for rf in rfs], np.float64),
-                   tuple(j for j, rf in enumerate(rfs) if not rf.needs_translational_flow),
-                   tuple(sorted((j for j, rf in enumerate(rfs) if rf.needs_translational_flow
-                                 and not field_in_flow_gap(rf, gap_deg)),
-                                key=lambda j: angle[j])), angle)
+                   tuple(looming + ring), np.array(looming + ring, np.intp),
+                   np.array([looming_below] * len(looming) + [ring_below] * len(ring)))
 
 
 def to_lowest_row(rf: BaseReceptiveField) -> BaseReceptiveField:

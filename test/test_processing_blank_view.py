@@ -101,6 +101,14 @@ def test_the_survey_reads_near_uniform_walls_blank_and_bark_not() -> None:
     thr = report["blank_contrast"]
     assert rows[("uniform", 450.0)]["max"] < thr < rows[("bark", 450.0)]["min"]
     assert all(r["min"] > thr for (t, d), r in rows.items() if d == 4000.0)
+    # 2.5 m from a uniform wall the floor shows below the window: the stretched window
+    # (blank_to_floor) reads far more contrast than the window alone, on every wall
+    alone = survey(seeds=[0, 1, 2], distances_mm=(2500.0,))
+    floor = survey(seeds=[0, 1, 2], distances_mm=(2500.0,), to_floor=True)
+    assert floor["to_floor"] and not alone["to_floor"]
+    uniform = [next(r for r in rep["rows"] if r["texture"] == "uniform")
+               for rep in (alone, floor)]
+    assert uniform[1]["min"] > 2.0 * uniform[0]["max"]
 
 
 def _field_contrasts(frame: np.ndarray, values: dict) -> dict[str, float]:

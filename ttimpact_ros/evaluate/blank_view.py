@@ -16,7 +16,8 @@ import numpy as np
 
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.evaluate.closed_loop.benchmark import benchmark_values
-from ttimpact_ros.processing.frame_processor import FrameProcessor, window_contrast
+from ttimpact_ros.processing.frame_processor import (FrameProcessor, to_lowest_row,
+                                                    window_contrast)
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.courses import make_world
 from ttimpact_ros.sim.motion import Pose2D
@@ -27,19 +28,22 @@ DISTANCES_MM: tuple[float, ...] = (4000.0, 2500.0, 1500.0, 1000.0, 700.0, 450.0)
 
 
 def survey(seeds: Sequence[int] = (0, 1, 2), worlds: Sequence[int] = range(1, 30, 3),
-           distances_mm: Sequence[float] = DISTANCES_MM, field: str | None = None
-           ) -> dict[str, Any]:
+           distances_mm: Sequence[float] = DISTANCES_MM, field: str | None = None,
+           to_floor: bool = False) -> dict[str, Any]:
     """Per texture and distance: a field's window contrast in one noisy frame in front of
     the first partition of each world of ``worlds`` (the ``walls`` kind: every third world
     from 1) for each seed. ``field``: the receptive field's name (default the looming
     field); the camera turns so that its centre ray is square to the partition, at the
-    partition's middle, ``distances_mm`` along the ray."""
+    partition's middle, ``distances_mm`` along the ray. ``to_floor``: the window stretched
+    down to the image's lowest row, as ``blank_to_floor`` reads it
+    (:func:`~ttimpact_ros.processing.frame_processor.to_lowest_row`)."""
     values = benchmark_values()
     fp = FrameProcessor(values)
     rfs = parse_receptive_fields(values["receptive_fields"])
     ahead = next(rf for rf in rfs if (rf.name == field if field is not None
                                       else not rf.needs_translational_flow))
     heading = math.radians(-float(ahead.azimuth_deg))
+    window = to_lowest_row(ahead) if to_floor else ahead
     cam, sensor = PanoramicCamera(), SensorModel()
     by: dict[tuple[str, float], list[float]] = defaultdict(list)
     for seed in seeds:
@@ -53,9 +57,9 @@ def survey(seeds: Sequence[int] = (0, 1, 2), worlds: Sequence[int] = range(1, 30
             for d in distances_mm:
                 radiance = cam.render(w.scene, Pose2D(panel.x0_mm - float(d), y_mid, heading))
                 raw = sensor.expose(radiance, frame_rng(w.noise_seed, 0), t_s=0.0)
-                by[(texture, float(d))].append(window_contrast(ahead, fp.working_image(raw)))
+                by[(texture, float(d))].append(window_contrast(window, fp.working_image(raw)))
     rows = [{"texture": t, "distance_mm": d, "n": len(v), "min": float(np.min(v)),
              "median": float(np.median(v)), "max": float(np.max(v))}
             for (t, d), v in sorted(by.items())]
-    return {"seeds": list(map(int, seeds)), "field": ahead.name,
+    return {"seeds": list(map(int, seeds)), "field": ahead.name, "to_floor": bool(to_floor),
             "blank_contrast": float(values["blank_contrast"]), "rows": rows}

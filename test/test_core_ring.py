@@ -11,7 +11,8 @@ import pytest
 from ttimpact_ros.core.backend import BACKENDS
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import (FieldMeans, ReceptiveField, angle_from_axis_deg,
-                                              flow_direction_deg, paper_receptive_field,
+                                              flow_direction_deg, flow_directions_deg,
+                                              paper_receptive_field,
                                               parse_receptive_fields, ring_field_name,
                                               ring_receptive_fields, ring_specs,
                                               translation_flow_direction_deg)
@@ -85,6 +86,10 @@ def test_flow_direction_convention() -> None:
     assert flow_direction_deg(0.0, -2.0) == -90.0
     assert math.isnan(flow_direction_deg(0.0, 0.0))
     assert math.isnan(flow_direction_deg(math.nan, 1.0))
+    pairs = [(1.0, 0.0), (0.0, 0.0), (math.nan, 1.0), (math.inf, 0.0), (-0.3, 2e-9),
+             (np.float64(-2.5), np.float64(-1.5))]
+    got, want = flow_directions_deg(pairs), [flow_direction_deg(h, v) for h, v in pairs]
+    assert got[0] == 180.0 and np.array_equal(got, want, equal_nan=True)
 
 
 # -- field means -----------------------------------------------------------------------------
@@ -122,6 +127,15 @@ def test_field_means_kernel_sums_in_numpys_order() -> None:
             assert np.array_equal(got[i], rf.mean(x)), (shape, rf.name)
     a, b = (rng.random((3, 36, 180), dtype=np.float32) for _ in range(2))
     assert np.array_equal(means.pair(a, b), np.stack([means(a), means(b)]))
+    # float64 maps (the blank-view rules' squares) too: numpy's pairwise mean of each
+    # window's pixels, gathered contiguously (a strided gather sums in another order)
+    for shape in ((36, 180), (2, 36, 180)):
+        x = rng.standard_normal(shape) * 1e3
+        got = means(x)
+        flat = x.reshape(shape[:-2] + (-1,))
+        for i, rf in enumerate(rfs):
+            pixels = np.ascontiguousarray(flat[..., rf.flat_indices(36, 180)])
+            assert np.array_equal(got[i], pixels.mean(axis=-1)), (shape, rf.name)
 
 
 def test_field_means_fall_back_to_a_kinds_own_mean() -> None:

@@ -58,6 +58,22 @@ def test_stamps_that_do_not_advance_restart_a_pending_confirmation() -> None:
     assert [conf(0, t, W) for t in (1.00, 1.01, 0.50, 0.51, 0.52, 0.53)] == [M, M, M, M, M, W]
 
 
+@pytest.mark.parametrize("confirm_s", [0.0, 0.03])
+def test_the_array_form_equals_a_call_per_field(confirm_s: float) -> None:
+    # random raw levels of 6 fields over stamps that mostly advance, sometimes repeat or go
+    # back: levels() must give every call's level, the same count held and the same state
+    rng = np.random.default_rng(4)
+    one, many = LevelConfirmation(confirm_s), LevelConfirmation(confirm_s)
+    t = 0.0
+    for k in range(400):
+        t += float(rng.choice([0.01, 0.01, 0.01, 0.0, -0.05]))
+        raw = rng.choice([U, C, M, W, A], size=6, p=[0.1, 0.2, 0.2, 0.3, 0.2])
+        want = [one(j, t, int(raw[j])) for j in range(6)]
+        got = many.levels(t, raw.astype(np.int64))
+        assert got.tolist() == want, k
+    assert many.held == one.held and (confirm_s == 0.0 or many.held > 0)
+
+
 def test_zero_turns_it_off_and_bad_values_are_refused() -> None:
     conf = LevelConfirmation(0.0)
     assert _run(conf, [W, A, C, W]) == [W, A, C, W]

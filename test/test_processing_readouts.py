@@ -12,7 +12,8 @@ from ttimpact_ros.core.derotation import shift_columns
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME
-from ttimpact_ros.processing.estimation import (LEVEL_NAMES, Estimate, direction_agreement,
+from ttimpact_ros.processing.estimation import (LEVEL_NAMES, LEVEL_WARNING, Estimate,
+                                                direction_agreement,
                                                 direction_agreements, level_of, levels_of)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.processor_schema import PROCESSOR_SCHEMA, processor_values
@@ -106,6 +107,9 @@ def test_levels_of_and_direction_agreements_equal_their_scalar_rules() -> None:
     t = np.array([np.nan, 0.0, 0.5, 1.0, 1.0000001, 2.0, 3.0, 5.0, 5.5, np.inf])
     assert levels_of(t, 1.0, 2.0, 5.0).tolist() == [level_of(x, 1.0, 2.0, 5.0) for x in t]
     assert levels_of(t, 2.0, 2.0, 2.0).tolist() == [level_of(x, 2.0, 2.0, 2.0) for x in t]
+    # thresholds out of order (a user's file) keep the scalar rule's precedence
+    assert levels_of(t, 3.0, 2.0, 1.0).tolist() == [level_of(x, 3.0, 2.0, 1.0) for x in t]
+    assert levels_of(np.float64(1.5), 1.0, 2.0, 5.0) == LEVEL_WARNING
     rng = np.random.default_rng(2)
     m, e = rng.uniform(-400.0, 400.0, 500), rng.uniform(-180.0, 180.0, 500)
     m[::7], e[::11] = np.nan, np.nan

@@ -53,8 +53,11 @@ AVAILABLE: bool = numba is not None
 POW_GENERAL, POW_1, POW_2, POW_HALF, POW_1_5 = 0, 1, 2, 3, 4
 
 
+_POW_CODES: dict[float, int] = {1.0: POW_1, 2.0: POW_2, 0.5: POW_HALF, 1.5: POW_1_5}
+
+
 def pow_code(exponent: float) -> int:
-    return {1.0: POW_1, 2.0: POW_2, 0.5: POW_HALF, 1.5: POW_1_5}.get(float(exponent), POW_GENERAL)
+    return _POW_CODES.get(float(exponent), POW_GENERAL)
 
 
 def as3d(x: np.ndarray) -> np.ndarray:
@@ -463,8 +466,8 @@ def _pairwise_sum(x, row, idx, start, n):
 
 @_jit(**_OPTS)
 def field_means(x, idx, offsets, out):
-    """Every receptive field's mean of every map in one pass: ``x`` is ``(maps, pixels)``,
-    field ``f`` reads the flat pixels ``idx[offsets[f]:offsets[f + 1]]``; ``out[f, m]`` is
+    """Every receptive field's mean of every map in one pass: ``x`` is ``(maps, pixels)``
+    (float32 or float64), field ``f`` reads the flat pixels ``idx[offsets[f]:offsets[f + 1]]``; ``out[f, m]`` is
     the float64 mean, numpy's ``x[m, idx[...]].mean(dtype=float64)`` to the bit."""
     for f in range(offsets.size - 1):
         start = offsets[f]

@@ -80,6 +80,9 @@ def _kernel_blur_matches(fwhm_px: float, rows: int, cols: int, wrap: bool) -> bo
     agreement on all of them; what can differ is the arithmetic OpenCV's CPU dispatch chose
     (fused multiply-adds or not, the vector width; kernels of 5 taps or fewer take other
     code), and then the blur stays OpenCV's."""
+    ok = _BLUR_MATCHES.get((fwhm_px, rows, cols, wrap))   # equal numbers hash alike
+    if ok is not None:
+        return ok
     key = (float(fwhm_px), int(rows), int(cols), bool(wrap))
     ok = _BLUR_MATCHES.get(key)
     if ok is None:

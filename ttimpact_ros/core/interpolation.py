@@ -390,7 +390,7 @@ class GradientFlow:
         self._buf.append((img, self._t, float(shift_cols)))
         n = len(self.receptive_fields)
         rate, t_stat = np.full(n, np.nan), np.zeros(n)
-        if len(self._buf) <= st.gap_frames or not self._read.any():
+        if len(self._buf) <= st.gap_frames or not self._rfs:
             return rate, t_stat
         old, t_old, shift_old = self._buf[0]
         span = self._t - t_old
@@ -399,7 +399,8 @@ class GradientFlow:
         self._products(img, old, dt,
                        *self._column_geometry(0.5 * (float(shift_cols) + shift_old), n_cols))
         # all the products back to the camera in one transform (a new array either way)
-        lp = self._avg.copy() if to_camera is None else to_camera(self._avg)
+        # read, never written: the running low-pass itself where nothing maps it back
+        lp = self._avg if to_camera is None else to_camera(self._avg)
         r, ts = self._read_windows(self._window_means(lp), n_cols, span)
         rate[self._read], t_stat[self._read] = r, ts
         return rate, t_stat

@@ -109,6 +109,7 @@ class Pipeline:
         rfs = (parse_receptive_fields(receptive_fields) if receptive_fields is not None
                else [paper_receptive_field()])
         self._rfs: tuple[BaseReceptiveField, ...] = tuple(rfs)
+        self._names = [rf.name for rf in self._rfs]
         self._means = FieldMeans(self._rfs)
         self.record_stages = bool(record_stages)
         # each stage's class in the chosen backend (a subclass of the reference class)
@@ -133,6 +134,7 @@ class Pipeline:
         new = tuple(parse_receptive_fields(rfs))
         if new != self._rfs:
             self._rfs = new
+            self._names = [rf.name for rf in new]
             self._means = FieldMeans(new)
             self.lptc.flow.reset()
             for child in self._chunks:      # the streams of a large batch keep their state
@@ -315,7 +317,7 @@ class Pipeline:
         flow = self.lptc.field_flow(flow_in, dt=dt, params=p)
         values = self._means(lptc)
         scalar = lptc.ndim == 2
-        names = [rf.name for rf in self._rfs]
+        names = self._names
         if scalar:       # Python floats of the same values, converted in one call each
             rf_values = dict(zip(names, values.tolist()))
             flows = dict(zip(names, zip(*flow.tolist())))

@@ -302,6 +302,18 @@ def flow_direction_deg(emd_h: float, emd_v: float) -> float:
     return math.degrees(math.atan2(v, -h))
 
 
+def flow_directions_deg(flows: Iterable[tuple[float, float]]) -> list[float]:
+    """:func:`flow_direction_deg` of each ``(E_h, E_v)`` pair, the same scalar math (numpy's
+    ``arctan2`` differs in the last bit) without a Python call per field."""
+    isfinite, atan2, degrees, nan = math.isfinite, math.atan2, math.degrees, math.nan
+    out = []
+    for a, b in flows:
+        h, v = float(a), float(b)
+        out.append(degrees(atan2(v, -h)) if isfinite(h) and isfinite(v) and
+                   (h != 0.0 or v != 0.0) else nan)
+    return out
+
+
 def angle_from_axis_deg(azimuth_deg: float) -> float:
     """Smallest angle (deg, 0..90) between a direction's azimuth and the line of travel
     (the heading 0 or the tail 180)."""
@@ -309,16 +321,23 @@ def angle_from_axis_deg(azimuth_deg: float) -> float:
     return min(a, 180.0 - a)
 
 
+#: Map dtypes :func:`~ttimpact_ros.core._kernels.field_means` reads (numpy's pairwise sum in
+#: float64 of either: a float32 map's pixels widened, a float64 map's as they are).
+_KERNEL_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
 class FieldMeans:
     """The means of many receptive fields over a map or a batch of maps:
     ``FieldMeans(rfs)(maps)`` is ``(n,)`` float64 (or ``(n,) + batch`` for maps of shape
-    ``batch + (rows, cols)``), entry ``i`` equal to ``rfs[i].mean(maps)`` to the bit (the
-    same float32 pixels summed in float64 in numpy's pairwise order).
+    ``batch + (rows, cols)``), entry ``i`` equal to ``rfs[i].mean(maps)`` to the bit for
+    float32 maps (the same pixels summed in float64 in numpy's pairwise order); float64
+    maps are summed in the same order, which for a batch can differ from ``mean`` over
+    the strided window in the last bit.
 
     The plan of a frame shape is built once: every field's flat pixel indices in one array
-    with its offsets. With numba installed, float32 maps are read by one kernel call for all
-    fields and all maps (:func:`~ttimpact_ros.core._kernels.field_means`); otherwise, and for
-    other dtypes, one numpy gather per window size. Kinds without
+    with its offsets. With numba installed, float32 and float64 maps are read by one kernel
+    call for all fields and all maps (:func:`~ttimpact_ros.core._kernels.field_means`);
+    otherwise, and for other dtypes, one numpy gather per window size. Kinds without
     :meth:`~BaseReceptiveField.flat_indices` fall back to their own ``mean``.
     """
 
@@ -336,7 +355,7 @@ class FieldMeans:
         n_rows, n_cols = maps.shape[-2:]
         batch = maps.shape[:-2]
         plan = self._plan(n_rows, n_cols)
-        if plan.fused and maps.dtype == np.float32:
+        if plan.fused and maps.dtype in _KERNEL_DTYPES:
             flat = np.ascontiguousarray(maps).reshape(-1, n_rows * n_cols)
             out = np.empty((len(self.rfs), flat.shape[0]), dtype=np.float64)
             _kernels.field_means(flat, plan.indices, plan.offsets, out)

@@ -142,6 +142,13 @@ def levels_of(tti: np.ndarray, alert_s: float, warning_s: float, monitor_s: floa
               ) -> np.ndarray:
     """:func:`level_of` of every entry of ``tti`` (int64 levels, the same rule)."""
     t = np.asarray(tti, np.float64)
+    if alert_s <= warning_s <= monitor_s:
+        # ordered thresholds: the level is how many of them lie below t, from ALERT down
+        # (one search instead of four masked writes; a NaN sorts past every threshold)
+        level = np.asarray(LEVEL_ALERT - np.searchsorted((alert_s, warning_s, monitor_s), t),
+                           np.int64)
+        level[np.isnan(t)] = LEVEL_UNKNOWN
+        return level
     level = np.full(t.shape, LEVEL_CLEAR, np.int64)
     level[t <= monitor_s] = LEVEL_MONITOR
     level[t <= warning_s] = LEVEL_WARNING
@@ -195,6 +202,19 @@ class LevelConfirmation:
             return level
         self.held += 1
         return LEVEL_MONITOR
+
+    def levels(self, stamp_s: float, level: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for every entry of ``level`` at once, entry ``j`` keyed ``j``
+        (in place; returned): only the fields at WARNING or above, and those pending or
+        confirmed, take a Python call (all 17 cost ~0.02 ms a frame)."""
+        if self.confirm_s <= 0.0:
+            return level
+        high = np.flatnonzero(level >= LEVEL_WARNING).tolist()
+        for j in [k for k in self._since if k not in high]:
+            self._since.pop(j)                 # fell below WARNING: the confirmation ends
+        for j in high:
+            level[j] = self(j, stamp_s, int(level[j]))
+        return level
 
 
 def parameter_calibration(values: Mapping[str, Any]) -> LogisticCalibration:

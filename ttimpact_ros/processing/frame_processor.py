@@ -40,7 +40,7 @@ from ttimpact_ros.core.geometry import N_COLS, N_ROWS, elevation_of_row
 from ttimpact_ros.core.intensity import intensity_scale
 from ttimpact_ros.core.pipeline import MIN_DT_S, Pipeline
 from ttimpact_ros.core.receptive_field import (BaseReceptiveField, FieldMeans, ReceptiveField,
-                                              flow_direction_deg, parse_receptive_fields,
+                                              flow_directions_deg, parse_receptive_fields,
                                               translation_flow_direction_deg)
 from ttimpact_ros.core.schema import SCHEMA_BY_NAME, ParamSet, typed_settings
 from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, UnsupportedEncoding,
@@ -207,6 +207,9 @@ class FrameProcessor:
         self._frontend: Any = None
         self._frontend_mode: str | None = None
         self._shapes: set[tuple[int, int]] = set()
+        # (dtype, mono16_bits) -> intensity scale of the accepted pixel types (a dict lookup
+        # per frame where the check and the scale cost ~6 us)
+        self._scales: dict[tuple[np.dtype, int], float] = {}
         self._last_stamp: float | None = None
         self._stream_start: float | None = None
         self.handled: Counter[str] = Counter()
@@ -425,10 +428,15 @@ class FrameProcessor:
         if arr.ndim != 2:
             raise FrameRejected("unsupported_encoding",
                                 f"expected one channel, got shape {arr.shape}")
-        if arr.dtype.newbyteorder("=") not in (np.dtype(np.uint8), np.dtype(np.uint16),
-                                               np.dtype(np.float32)):
-            raise FrameRejected("unsupported_encoding", f"unsupported pixel type {arr.dtype} "
-                                "(accepted: mono8, mono16, 32FC1)")
+        bits = self.settings.mono16_bits
+        scale = self._scales.get((arr.dtype, bits))
+        if scale is None:
+            if arr.dtype.newbyteorder("=") not in (np.dtype(np.uint8), np.dtype(np.uint16),
+                                                   np.dtype(np.float32)):
+                raise FrameRejected("unsupported_encoding", f"unsupported pixel type "
+                                    f"{arr.dtype} (accepted: mono8, mono16, 32FC1)")
+            scale = self._scales[(arr.dtype, bits)] = intensity_scale(arr.dtype,
+                                                                      mono16_bits=bits)
         rows, cols = arr.shape
         mode = self.settings.input_mode
         fe = self._front_end()
@@ -451,7 +459,6 @@ class FrameProcessor:
                     self._frontend = None
                     fe = self._front_end()
                 self._shapes.add(shape)
-        scale = intensity_scale(arr.dtype, mono16_bits=self.settings.mono16_bits)
         if arr.dtype.kind == "f":
             if arr.size <= 4 * N_ROWS * N_COLS or shape == (N_ROWS, N_COLS):
                 if not np.all(np.isfinite(arr)):
@@ -471,7 +478,8 @@ class FrameProcessor:
             self.clipped += 1
             self.events.append(("clipped", f"integer data exceed {self.settings.mono16_bits} "
                                 f"bits (max {hi:g} of 1); clipped: check mono16_bits"))
-        np.clip(work, 0.0, 1.0, out=work)
+        if lo < 0.0 or hi > 1.0:               # else the clip changes nothing (8 us saved)
+            np.clip(work, 0.0, 1.0, out=work)
         return work
 
     # -- timing ----------------------------------------------------------------------------
@@ -532,7 +540,7 @@ class FrameProcessor:
         flows = out.flow
         # flow_direction_deg's scalar math, not numpy's arctan2 (which differs in the last
         # bit); the rest of the ring in array operations (readouts.Readout.estimates)
-        direction = [flow_direction_deg(*flows[name]) for name in plan.names]
+        direction = flow_directions_deg([flows[name] for name in plan.names])
         agree = direction_agreements(np.array(direction), plan.expected_deg)
         tti, conf, level = self.readout.estimates(running_s, agree)
         energy = self.readout.values()
@@ -554,9 +562,7 @@ class FrameProcessor:
                 # near enough to hide everything behind it (a far scene has texture)
                 tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_WARNING
                 self.blank_frames += 1
-        if self.confirmation.confirm_s > 0.0:
-            for j in range(len(plan.names)):
-                level[j] = self.confirmation(j, stamp, int(level[j]))
+        self.confirmation.levels(stamp, level)
         energy[~np.isfinite(energy)] = np.nan
         estimates = [
             {"receptive_field": name, "azimuth_deg": azimuth, "elevation_deg": elevation,
@@ -569,10 +575,11 @@ class FrameProcessor:
                            dict(out.stages), restart)
 
     def _blank_contrasts(self, fields: tuple[int, ...], image: np.ndarray) -> np.ndarray:
-        """:func:`window_contrast` of the fields ``fields`` (indices) on ``image`` in two
-        calls for all of them (:class:`FieldMeans`; five windows one by one cost ~0.04 ms a
-        frame): the means to the bit, the mean squares to ~1e-16 (a window across the seam
-        sums its float64 squares in another order)."""
+        """:func:`window_contrast` of the fields ``fields`` (indices) on ``image`` in one
+        :class:`FieldMeans` call for all of them, on the image and its square in float64
+        (five windows one by one cost ~0.04 ms a frame, the squares through numpy's gather
+        ~0.03 ms): the means to the bit, the mean squares to ~1e-16 (a window across the
+        seam sums its float64 squares in another order)."""
         to_floor = bool(self.values["blank_to_floor"])
         key = (fields, tuple(self.receptive_fields), to_floor)
         if self._blank_key != key:
@@ -580,8 +587,11 @@ class FrameProcessor:
             self._blank_means = FieldMeans([to_lowest_row(rf) for rf in rfs] if to_floor
                                            else rfs)
             self._blank_key = key
-        m = self._blank_means(image)
-        var = self._blank_means(np.square(image, dtype=np.float64)) - m * m
+        both = np.empty((2,) + image.shape)
+        np.copyto(both[0], image)              # float32 -> float64 is exact
+        np.square(both[0], out=both[1])
+        m, m2 = self._blank_means(both).T
+        var = m2 - m * m
         out = np.zeros(len(fields))
         np.divide(np.sqrt(np.maximum(var, 0.0)), m, out=out, where=m > 0.0)
         return out

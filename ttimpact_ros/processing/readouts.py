@@ -235,9 +235,10 @@ class InterpolationReadout(EnergyReadout):
             shift_columns
         back = (lambda m: shift_maps(m, -shift)) if shift else None
         rate, self._t_stat = self.flow.step(img, dt, to_camera=back, shift_cols=shift)
-        for j, rf in enumerate(self.receptive_fields):
-            self._values[j] = rate[j] if self._geometry[j] else \
-                self.integrator(rf.name, float(out.receptive_fields[rf.name]), dt)
+        np.copyto(self._values, rate, where=self._geometry)
+        for j in self._curve_fields:
+            name = self.receptive_fields[j].name
+            self._values[j] = self.integrator(name, float(out.receptive_fields[name]), dt)
 
     def estimate(self, j: int, running_s: float, agreement: float) -> Estimate:
         if not self._geometry[j]:

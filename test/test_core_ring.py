@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from ttimpact_ros.core import _kernels
 from ttimpact_ros.core.backend import BACKENDS
 from ttimpact_ros.core.pipeline import Pipeline
 from ttimpact_ros.core.receptive_field import (FieldMeans, ReceptiveField, angle_from_axis_deg,
@@ -136,6 +137,24 @@ def test_field_means_kernel_sums_in_numpys_order() -> None:
         for i, rf in enumerate(rfs):
             pixels = np.ascontiguousarray(flat[..., rf.flat_indices(36, 180)])
             assert np.array_equal(got[i], pixels.mean(axis=-1)), (shape, rf.name)
+
+
+@pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba not installed")
+def test_the_many_maps_kernel_sums_like_the_one_map_kernel() -> None:
+    # window sizes below 8, at and past multiples of 8, at and past 128 (the block size);
+    # 1, 2 and 6 maps; -0.0 pixels (the first block is taken as it is, not added to 0)
+    rng = np.random.default_rng(8)
+    sizes = [1, 3, 7, 8, 9, 15, 16, 17, 72, 127, 128, 129, 300, 36]
+    idx = np.concatenate([rng.integers(0, 6480, s) for s in sizes]).astype(np.intp)
+    offsets = np.cumsum([0] + sizes).astype(np.intp)
+    for maps in (1, 2, 6):
+        for dtype in (np.float32, np.float64):
+            x = (rng.standard_normal((maps, 6480)) * 50.0).astype(dtype)
+            x[:, ::5] = -0.0
+            one, many = (np.empty((len(sizes), maps)) for _ in range(2))
+            _kernels.field_means(x, idx, offsets, one)
+            _kernels.field_means_maps(x, idx, offsets, many)
+            assert np.array_equal(one.view(np.int64), many.view(np.int64)), (maps, dtype)
 
 
 def test_field_means_fall_back_to_a_kinds_own_mean() -> None:

@@ -477,6 +477,62 @@ def field_means(x, idx, offsets, out):
 
 
 @_jit(**_OPTS)
+def field_means_maps(x, idx, offsets, out):
+    """:func:`field_means` to the bit, faster for several maps: a window of at most 128
+    pixels reads each index once for every map (eight running sums per map, as
+    :func:`_block_sum` keeps them), a larger one goes through :func:`_pairwise_sum` map by
+    map. One or two maps are faster through :func:`field_means` (1.9 against 2.9 us for
+    the processor's 17 fields on one map), more here (the readout's 48 windows on its six
+    maps 12 against 19 us, the 17 fields on 32 maps 20 against 53 us)."""
+    nm = x.shape[0]
+    acc = np.empty((8, nm))
+    res = np.empty(nm)
+    for f in range(offsets.size - 1):
+        start = offsets[f]
+        n = offsets[f + 1] - start
+        if n > 128:
+            for m in range(nm):
+                out[f, m] = _pairwise_sum(x, m, idx, start, n) / n
+            continue
+        if n < 8:
+            for m in range(nm):
+                res[m] = 0.0
+            for i in range(n):
+                j = idx[start + i]
+                for m in range(nm):
+                    res[m] += np.float64(x[m, j])
+        else:
+            for k in range(8):
+                j = idx[start + k]
+                for m in range(nm):
+                    acc[k, m] = np.float64(x[m, j])
+            i = 8
+            while i < n - (n % 8):
+                for k in range(8):
+                    j = idx[start + i + k]
+                    for m in range(nm):
+                        acc[k, m] += np.float64(x[m, j])
+                i += 8
+            for m in range(nm):
+                res[m] = ((acc[0, m] + acc[1, m]) + (acc[2, m] + acc[3, m])) + \
+                    ((acc[4, m] + acc[5, m]) + (acc[6, m] + acc[7, m]))
+            while i < n:
+                j = idx[start + i]
+                for m in range(nm):
+                    res[m] += np.float64(x[m, j])
+                i += 1
+        for m in range(nm):
+            out[f, m] = res[m] / n
+
+
+def field_means_any(x: np.ndarray, idx: np.ndarray, offsets: np.ndarray,
+                    out: np.ndarray) -> None:
+    """:func:`field_means` or :func:`field_means_maps`, whichever is faster for the number
+    of maps in ``x`` (the same numbers)."""
+    (field_means_maps if x.shape[0] > 2 else field_means)(x, idx, offsets, out)
+
+
+@_jit(**_OPTS)
 def separable_blur(x, k, wrap, out):
     """The spatial Gaussian of each image of ``x`` (``(B, rows, cols)``) with the symmetric
     1-D kernel ``k``, in the arithmetic of OpenCV's ``sepFilter2D`` (CV_32F) on the image

@@ -532,7 +532,7 @@ class GradientFlow:
         flat = np.ascontiguousarray(maps).reshape(maps.shape[0], -1)
         if _kernels.AVAILABLE:
             out = np.empty((self._npx.size, flat.shape[0]))
-            _kernels.field_means(flat, self._idx, self._offsets, out)
+            _kernels.field_means_any(flat, self._idx, self._offsets, out)
             return out
         return np.stack([flat[:, self._idx[a:b]].mean(axis=1, dtype=np.float64)
                          for a, b in zip(self._offsets[:-1], self._offsets[1:])])

@@ -358,7 +358,7 @@ class FieldMeans:
         if plan.fused and maps.dtype in _KERNEL_DTYPES:
             flat = np.ascontiguousarray(maps).reshape(-1, n_rows * n_cols)
             out = np.empty((len(self.rfs), flat.shape[0]), dtype=np.float64)
-            _kernels.field_means(flat, plan.indices, plan.offsets, out)
+            _kernels.field_means_any(flat, plan.indices, plan.offsets, out)
             return out.reshape((len(self.rfs),) + batch)
         return plan.numpy_means(self.rfs, maps)
 
@@ -371,8 +371,8 @@ class FieldMeans:
             return np.stack([self(a), self(b)])
         out = np.empty((2, len(self.rfs), a.size // (n_rows * n_cols)), dtype=np.float64)
         for k, m in enumerate((a, b)):
-            _kernels.field_means(np.ascontiguousarray(m).reshape(-1, n_rows * n_cols),
-                                 plan.indices, plan.offsets, out[k])
+            _kernels.field_means_any(np.ascontiguousarray(m).reshape(-1, n_rows * n_cols),
+                                     plan.indices, plan.offsets, out[k])
         return out.reshape((2, len(self.rfs)) + a.shape[:-2])
 
 

@@ -432,6 +432,16 @@ def test_cli_compare_pairs_two_saved_reports(tmp_path: Path, capsys) -> None:
     (tmp_path / "bad.json").write_text("[1, 2]")
     assert main(["avoid", "--compare", str(a), str(tmp_path / "bad.json")]) == 2
     assert "not a ttimpact avoid report" in capsys.readouterr().err
+    # two seeds pooled on each side: the worlds of both, paired by name
+    a2 = report(tmp_path / "a2.json", "tti", {"v0": (True, False), "v1": (True, False)})
+    b2 = report(tmp_path / "b2.json", "dis", {"v0": (False, False), "v1": (False, True)})
+    assert main(["avoid", "--compare", f"{a},{a2}", f"{b},{b2}:dis"]) == 0
+    out = capsys.readouterr().out
+    assert "a.json+a2.json:tti (a) vs b.json+b2.json:dis (b) over 5 common worlds" in out
+    assert "collided: both 0, only a 4, only b 0, neither 1" in out
+    # pooling a report with itself would count its worlds twice
+    assert main(["avoid", "--compare", f"{a},{a}", str(c)]) == 2
+    assert "appears twice" in capsys.readouterr().err
 
 
 def test_dis_geometry_reads_dis_flow_through_the_geometric_readout(values: dict) -> None:

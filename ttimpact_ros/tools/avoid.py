@@ -77,7 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--compare", nargs=2, metavar=("A.json[:METHOD]", "B.json[:METHOD]"),
                         help="run nothing: compare two reports' methods world by world (the "
                              "worlds both hold; collisions and goals, exact McNemar p). "
-                             "METHOD may be left out when a report holds one method")
+                             "METHOD may be left out when a report holds one method; "
+                             "reports joined by commas (A13.json,A14.json:tti) are pooled")
 
 
 def _fmt(x: Any, spec: str = ".3f") -> str:
@@ -179,22 +180,38 @@ def _paired_lines(c: dict[str, Any], a: str, b: str) -> list[str]:
 
 
 def _report_method(spec: str) -> tuple[dict[str, Any], str, str]:
-    """``PATH[:METHOD]`` -> (report, method, label) for ``--compare``."""
-    path, method = spec, None
-    if not os.path.exists(spec) and ":" in spec:
-        path, method = spec.rsplit(":", 1)
-    with open(path) as f:
-        report = json.load(f)
-    if not isinstance(report, dict) or "per_world" not in report or "methods" not in report:
-        raise ValueError(f"{path} is not a ttimpact avoid report (no per_world / methods)")
-    have = list(report["methods"])
+    """``PATH[,PATH...][:METHOD]`` -> (report, method, label) for ``--compare``: several
+    reports joined by commas (e.g. two seeds) are pooled, their worlds side by side (a
+    world's name carries its seed); each must hold the method."""
+    paths, method = spec, None
+    if not all(os.path.exists(p) for p in spec.split(",")) and ":" in spec:
+        paths, method = spec.rsplit(":", 1)
+    per_world: list[Any] = []
+    methods: set[str] | None = None
+    for path in paths.split(","):
+        with open(path) as f:
+            report = json.load(f)
+        if not isinstance(report, dict) or "per_world" not in report or \
+                "methods" not in report:
+            raise ValueError(f"{path} is not a ttimpact avoid report (no per_world / methods)")
+        have = list(report["methods"])
+        if method is None:
+            if len(have) != 1:
+                raise ValueError(f"{path} holds methods {have}: say which, as {path}:METHOD")
+        elif method not in have:
+            raise ValueError(f"{path} has no method {method!r} (it holds {have})")
+        methods = set(have) if methods is None else methods & set(have)
+        per_world += report["per_world"]
     if method is None:
-        if len(have) != 1:
-            raise ValueError(f"{path} holds methods {have}: say which, as {path}:METHOD")
-        method = have[0]
-    elif method not in have:
-        raise ValueError(f"{path} has no method {method!r} (it holds {have})")
-    return report, method, f"{os.path.basename(path)}:{method}"
+        if len(methods or ()) != 1:
+            raise ValueError(f"{paths} hold different methods: say which, as PATHS:METHOD")
+        method = next(iter(methods or ()))
+    names = [w.get("name") for w in per_world]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{paths}: a world appears twice (the same report or seed pooled "
+                         f"twice?)")
+    label = "+".join(os.path.basename(p) for p in paths.split(","))
+    return {"per_world": per_world}, method, f"{label}:{method}"
 
 
 def compare(specs: list[str]) -> str:

@@ -9,6 +9,10 @@ memory growth), ``tuning`` (fitness evaluations per hour, local vs Ray).
 Each suite is a function of its own layer; this tool only
 collects them.
 
+Before and after: ``--paired CHECKOUT`` times this checkout against another one in
+alternating blocks on one core and prints the median ratio (:mod:`.bench_paired`), the figure
+to quote for a change on a machine whose speed drifts.
+
 Regression guard: ``--check BASELINE.json`` runs the ``core`` and ``processor`` suites and
 compares their figures, each divided by OpenCV DIS measured in the same run (so the machine
 cancels out), with a committed baseline; it exits 1 when a figure fell below the baseline
@@ -26,6 +30,8 @@ import math
 import sys
 from pathlib import Path
 from typing import Any, Callable, Mapping
+
+from . import bench_paired
 
 COMMAND = "bench"
 HELP = "benchmark the pipeline, optics, simulator and nodes; prints JSON figures"
@@ -63,6 +69,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"baseline's, else {DEFAULT_TOLERANCE:g})")
     parser.add_argument("--write-baseline", metavar="PATH", default=None,
                         help="write the DIS-normalised figures of this run as a baseline")
+    parser.add_argument("--paired", metavar="CHECKOUT", default=None,
+                        help="time this checkout against another one's (its root, e.g. made "
+                             "by 'git worktree add') in alternating blocks on one core; "
+                             "prints the median ratio of their times instead of the suites")
+    parser.add_argument("--workload", action="append", choices=bench_paired.WORKLOADS,
+                        help="--paired: what to time (repeatable; default processor)")
+    parser.add_argument("--pairs", type=int, default=None,
+                        help="--paired: pairs of blocks (default 200; --quick 20)")
 
 
 def _suite(name: str) -> Callable[..., Any] | None:
@@ -199,7 +213,33 @@ def _argument_error(args: argparse.Namespace, names: list[str]) -> str | None:
             read_baseline(args.check)
         except ValueError as exc:
             return str(exc)
+    if args.paired is None and (args.workload or args.pairs is not None):
+        return "--workload and --pairs apply to --paired only"
+    if args.paired is not None:
+        if args.check or args.write_baseline or args.suite:
+            return "--paired runs on its own (not with --suite, --check or --write-baseline)"
+        if args.pairs is not None and args.pairs < 1:
+            return "--pairs must be >= 1"
+        try:
+            bench_paired.checkout_root(args.paired)
+        except ValueError as exc:
+            return str(exc)
     return None
+
+
+def _run_paired(args: argparse.Namespace) -> dict[str, Any]:
+    pairs = args.pairs if args.pairs is not None else (20 if args.quick else 200)
+    out = []
+    for workload in args.workload or ["processor"]:
+        print(f"ttimpact bench: pairing {workload} against {args.paired} ...",
+              file=sys.stderr, flush=True)
+        result = bench_paired.paired_times(args.paired, workload, pairs)
+        print(f"ttimpact bench: {bench_paired.summary_line(result)}", file=sys.stderr,
+              flush=True)
+        out.append(result)
+    command = " ".join(["ttimpact bench --paired", str(args.paired), "--pairs", str(pairs),
+                        *(f"--workload {w}" for w in args.workload or [])])
+    return {"command": command, "paired": out}
 
 
 def _write_baseline(report: Mapping[str, Any], args: argparse.Namespace) -> None:
@@ -219,6 +259,17 @@ def run(args: argparse.Namespace) -> int:
     if error:
         print(f"ttimpact bench: {error}", file=sys.stderr)
         return 2
+    if args.paired is not None:
+        try:
+            report = _run_paired(args)
+        except (RuntimeError, ValueError) as exc:
+            print(f"ttimpact bench: {exc}", file=sys.stderr)
+            return 2
+        text = json.dumps(report, indent=2)
+        print(text)
+        if args.out:
+            Path(args.out).write_text(text + "\n")
+        return 0
     report = _run_suites(names, args)
     try:
         status = _check(report, args) if args.check else 0

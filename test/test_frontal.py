@@ -11,7 +11,8 @@ from scipy.ndimage import gaussian_filter, map_coordinates
 
 from ttimpact_ros.core.geometry import azimuth_of_column, elevation_of_row
 from ttimpact_ros.core.receptive_field import AHEAD_LOOMING_SPEC, parse_receptive_fields
-from ttimpact_ros.processing.estimation import LEVEL_CLEAR, LEVEL_UNKNOWN, LEVEL_WARNING
+from ttimpact_ros.processing.estimation import (LEVEL_CLEAR, LEVEL_MONITOR, LEVEL_UNKNOWN,
+                                                LEVEL_WARNING)
 from ttimpact_ros.processing.frame_processor import FrameProcessor
 from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
 from ttimpact_ros.processing.processor_schema import processor_values
@@ -153,7 +154,12 @@ def test_a_drive_is_scored_on_its_truth_range_its_far_and_its_still_frames() -> 
     assert sc["frames_scored"] == int(inside.sum()) and sc["within_25pct"] == 1.0
     assert sc["false_alarms"] == 4 and sc["frames_far"] == int((truth > 4.0).sum())
     assert sc["still_frames"] == 2 and sc["still_clear"] == 1.0     # from 1 s on
+    assert sc["still_no_warning"] == 1.0
     assert sc["warned_before_1s"] and sc["first_warning_truth_s"] == 8.0
+    # a still frame at MONITOR is not CLEAR but no warning; one at WARNING is neither
+    level[t == 1.0], level[t == 1.5] = LEVEL_MONITOR, LEVEL_WARNING
+    sc = score(types.SimpleNamespace(t_s=t, truth_s=truth, tti_s=est, level=level))
+    assert sc["still_clear"] == 0.0 and sc["still_no_warning"] == 0.5
 
 
 def test_a_drive_is_scored_on_the_fields_a_controller_considers_each_on_its_own_truth(

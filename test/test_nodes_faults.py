@@ -711,6 +711,7 @@ def test_processor_node_defaults_are_calibrated_and_say_so(probe):
     assert d["no_flow_receptive_fields"] == "front"
     assert d["calibration_mismatch"] == ""                # the file's own pipeline
     assert d["blank_view_field_frames"] == "0"            # a textured stream is never blank
+    assert d["blank_view_still_field_frames"] == "0"      # ... so never blank and still
     assert "uncalibrated (UNKNOWN): wide" in log           # said at start-up too
     assert "heading/tail (UNKNOWN, no translational flow): front" in log
     for m in est.messages:

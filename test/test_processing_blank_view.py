@@ -13,7 +13,7 @@ import pytest
 
 from ttimpact_ros.core.receptive_field import parse_receptive_fields
 from ttimpact_ros.processing import FrameProcessor
-from ttimpact_ros.processing.estimation import LEVEL_WARNING
+from ttimpact_ros.processing.estimation import LEVEL_MONITOR, LEVEL_WARNING
 from ttimpact_ros.processing.frame_processor import window_contrast
 from ttimpact_ros.processing.processor_schema import BLANK_CONTRAST, processor_values
 from ttimpact_ros.sim.camera import PanoramicCamera
@@ -21,6 +21,11 @@ from ttimpact_ros.sim.courses import post_ahead_world
 from ttimpact_ros.sim.motion import Pose2D
 from ttimpact_ros.sim.sensor import SensorModel, frame_rng
 from ttimpact_ros.sim.textures import uniform_albedo
+
+
+#: The rule's WARNING on a still camera's frames is tested without ``blank_needs_motion``
+#: (which reads MONITOR once the readout has seen the still texture; tested at the end).
+STILL = {"blank_needs_motion": False}
 
 
 def _ahead(values: dict):
@@ -59,7 +64,7 @@ def walls() -> dict[str, list[np.ndarray]]:
 
 
 def test_a_uniform_wall_ahead_reads_warning_with_nan_seconds(walls) -> None:
-    values = processor_values()
+    values = processor_values(STILL)
     assert values["blank_contrast"] == BLANK_CONTRAST > 0
     fp = FrameProcessor(values)
     for k, f in enumerate(walls["uniform"]):
@@ -121,7 +126,7 @@ def _field_contrasts(frame: np.ndarray, values: dict) -> dict[str, float]:
 def test_the_ring_rule_is_on_by_default_and_reads_this_scene_clear(walls) -> None:
     # the defaults: the considered ring (+/-45 deg) below 0.028; the 22.5 deg windows here
     # (0.036-0.037) are not blank, so only the looming field warns
-    values = processor_values()
+    values = processor_values(STILL)
     assert (values["blank_ring_deg"], values["blank_ring_contrast"]) == (45.0, 0.028)
     fp = FrameProcessor(values)
     for k, f in enumerate(walls["uniform"]):
@@ -133,7 +138,7 @@ def test_blank_ring_deg_extends_the_rule_to_the_ring_fields_within_it(walls) -> 
     # the post's face fills the looming window and the 22.5 deg windows (contrast 0.024 and
     # 0.036-0.037 in this scene), not the 45 deg ones (0.3-0.4); the ring's threshold is set
     # above the scene's noise so that the test does not hang on the third digit
-    values = processor_values({"blank_ring_deg": 30.0, "blank_ring_contrast": 0.05})
+    values = processor_values({**STILL, "blank_ring_deg": 30.0, "blank_ring_contrast": 0.05})
     c = _field_contrasts(walls["uniform"][-1], values)
     assert {n for n in ("left22", "right22", "front", "left45", "right45")
             if c[n] < 0.05} == {"left22", "right22", "front"}
@@ -157,7 +162,7 @@ def test_blank_ring_deg_extends_the_rule_to_the_ring_fields_within_it(walls) -> 
                           "blank_ring_contrast": 0.02}, 1),
                          ({"blank_ring_deg": 30.0, "blank_ring_contrast": 0.05,
                            "blank_contrast": 0.0}, 2)):
-        fp = FrameProcessor(processor_values(over))
+        fp = FrameProcessor(processor_values({**STILL, **over}))
         for k, f in enumerate(walls["uniform"]):
             fp.process(0.01 * k, f)
         assert fp.blank_frames == frames * len(walls["uniform"]), over
@@ -224,3 +229,87 @@ def test_blank_to_floor_reads_a_plain_wall_blank_only_once_it_covers_the_floor()
     # the looming window and the four ring windows within 45 deg, every frame
     assert counts[False, "far"] >= 5 and counts[True, "far"] == 0
     assert counts[False, "near"] == counts[True, "near"] == 5 * 5
+
+
+def _moving_frames(world, x0_mm: float, n: int, v_mm_s: float = 250.0) -> list[np.ndarray]:
+    cam, sensor = PanoramicCamera(), SensorModel()
+    return [sensor.expose(cam.render(world.scene, Pose2D(x0_mm + v_mm_s * 0.01 * k, 0.0, 0.0)),
+                          frame_rng(7, k), t_s=0.01 * k) for k in range(n)]
+
+
+def _uniform_wall_world():
+    """:func:`walls`' uniform wall: a wide post (radius 1.2 m) 1.8 m ahead, plain grey."""
+    bark = post_ahead_world(post_x_mm=1800.0, radius_mm=1200.0, goal_mm=4000.0)
+    post = bark.scene.cylinders[0]
+    flat = dataclasses.replace(post, albedo=uniform_albedo(
+        0.6, size_mm=(2.0 * math.pi * post.radius_mm, post.height_mm), texel_mm=20.0))
+    return dataclasses.replace(bark, scene=dataclasses.replace(bark.scene, cylinders=(flat,)))
+
+
+def test_a_still_camera_reads_a_blank_view_as_monitor_with_blank_needs_motion() -> None:
+    """``blank_needs_motion``: standing still 0.6 m in front of the uniform wall, once the
+    readout's statistics have settled (the room's texture around, none of it moving; from a
+    cold start its t runs above the gate for ~0.3 s, which counts as motion) the blank view
+    reads MONITOR, not WARNING; without the option WARNING throughout."""
+    frames = _frames(_uniform_wall_world(), 0.0, 80)
+    values = processor_values({"blank_needs_motion": True})
+    name = _ahead(values).name
+    levels = {}
+    for on in (False, True):
+        fp = FrameProcessor(processor_values({"blank_needs_motion": on}))
+        levels[on] = [next(e for e in fp.process(0.01 * k, f, yaw_rad=0.0).estimates
+                           if e["receptive_field"] == name)["level"]
+                      for k, f in enumerate(frames)]
+        assert fp.blank_frames == len(frames)
+    # (the first four frames of a warning read MONITOR until it is confirmed, 0.04 s)
+    assert levels[False][4:] == [LEVEL_WARNING] * (len(frames) - 4)
+    assert fp.readout.motion_seen() is False
+    assert levels[True][-30:] == [LEVEL_MONITOR] * 30
+    # the first frames, before the readout has a settled rate to judge by, still warn
+    assert LEVEL_WARNING in levels[True][:40]
+    assert 30 <= fp.still_blank_frames < len(frames)
+
+
+def test_a_camera_driving_at_the_blank_wall_still_reads_warning(walls) -> None:
+    """Driving at 250 mm/s from 0.7 m towards the uniform wall the readout sees the room's
+    texture move, so the blank view warns with ``blank_needs_motion`` too, and a frame whose
+    yaw turns faster than 1 deg/s is never still; the energy readout, which has no motion
+    statistic, keeps the warning."""
+    frames = _moving_frames(_uniform_wall_world(), -100.0, 40)
+    values = processor_values({"blank_needs_motion": True})
+    name = _ahead(values).name
+    fp = FrameProcessor(values)
+    levels = [next(e for e in fp.process(0.01 * k, f, yaw_rad=0.0).estimates
+                   if e["receptive_field"] == name)["level"] for k, f in enumerate(frames)]
+    assert fp.readout.motion_seen() is True
+    assert levels[-20:] == [LEVEL_WARNING] * 20
+    assert fp.still_blank_frames < 10            # at most the first frames, before motion
+    # the yaw: still only while it turns by at most 1 deg/s over the last 0.5 s, whatever
+    # a gyro's noise does frame to frame, across the +-pi seam too; not until a quarter
+    # second of yaws is kept, and never without a yaw kept after a restart
+    rng = np.random.default_rng(3)
+
+    def still_after(rate_deg_s: float, noise_deg: float, start: float = 3.1) -> list[bool]:
+        fp2 = FrameProcessor(values)
+        out = []
+        for k in range(100):
+            yaw = start + math.radians(rate_deg_s * 0.01 * k + noise_deg *
+                                       rng.standard_normal())
+            fp2._note_yaw(yaw, 0.01 * k, k == 0)
+            out.append(fp2._yaw_still(True))
+        return out
+
+    quiet = still_after(0.0, 0.02)           # 0.02 deg a frame: 2 deg/s frame to frame
+    assert not any(quiet[:25]) and all(quiet[25:])
+    assert all(still_after(0.5, 0.0)[25:])                      # 0.5 deg/s: still
+    assert not any(still_after(3.0, 0.0))                       # 3 deg/s across the seam
+    assert not any(still_after(-40.0, 0.0, start=-3.1))         # turning on the spot
+    fp3 = FrameProcessor(values)
+    assert fp3._yaw_still(False) is True and fp3._yaw_still(True) is False
+    energy = FrameProcessor(processor_values({"blank_needs_motion": True,
+                                              "readout": "energy"}))
+    for k, f in enumerate(walls["uniform"]):
+        res = energy.process(0.01 * k, f)
+    assert energy.readout.motion_seen() is None and energy.still_blank_frames == 0
+    assert next(e for e in res.estimates if e["receptive_field"] == name)["level"] == \
+        LEVEL_WARNING

@@ -19,6 +19,9 @@ from ttimpact_ros.sim.sensor import SensorModel, frame_rng
 from ttimpact_ros.sim.textures import uniform_albedo
 
 W, A, M, C, U = LEVEL_WARNING, LEVEL_ALERT, LEVEL_MONITOR, LEVEL_CLEAR, LEVEL_UNKNOWN
+#: the frames below are a still camera's: without ``blank_needs_motion`` the blank view
+#: warns on every one of them (with it, MONITOR once the readout has seen the still room)
+STILL = {"blank_needs_motion": False}
 
 
 def _run(conf: LevelConfirmation, levels: list[int], key: int = 0, dt: float = 0.01
@@ -113,7 +116,7 @@ def _ahead_levels(fp: FrameProcessor, frames: list[np.ndarray], t0: float = 0.0
 
 def test_the_processor_confirms_after_its_own_rules_and_restarts_with_the_stream(
         uniform_wall) -> None:
-    fp = FrameProcessor(processor_values({"level_confirm_s": 0.05}))
+    fp = FrameProcessor(processor_values({"level_confirm_s": 0.05, **STILL}))
     got = _ahead_levels(fp, uniform_wall)
     assert [lev for lev, _ in got] == [M] * 5 + [W] * 7
     assert all(math.isnan(t) for _, t in got)          # the seconds are left as measured
@@ -123,12 +126,12 @@ def test_the_processor_confirms_after_its_own_rules_and_restarts_with_the_stream
     again = _ahead_levels(fp, uniform_wall[:7], t0=10.0)
     assert [lev for lev, _ in again] == [M] * 5 + [W] * 2
     # off (the default keeps every raw level): the blank view warns from the first frame
-    off = FrameProcessor(processor_values({"level_confirm_s": 0.0}))
+    off = FrameProcessor(processor_values({"level_confirm_s": 0.0, **STILL}))
     assert [lev for lev, _ in _ahead_levels(off, uniform_wall[:3])] == [W] * 3
 
 
 def test_a_live_change_takes_effect_on_the_next_frame(uniform_wall) -> None:
-    fp = FrameProcessor(processor_values({"level_confirm_s": 0.0}))
+    fp = FrameProcessor(processor_values({"level_confirm_s": 0.0, **STILL}))
     assert _ahead_levels(fp, uniform_wall[:2])[-1][0] == W
     fp.apply({"level_confirm_s": 0.5})
     # the confirmation starts with the next frame: held
@@ -137,7 +140,7 @@ def test_a_live_change_takes_effect_on_the_next_frame(uniform_wall) -> None:
 
 
 def test_switching_it_off_and_on_again_forgets_old_warnings(uniform_wall) -> None:
-    fp = FrameProcessor(processor_values({"level_confirm_s": 0.02}))
+    fp = FrameProcessor(processor_values({"level_confirm_s": 0.02, **STILL}))
     assert [lev for lev, _ in _ahead_levels(fp, uniform_wall[:4])] == [M, M, W, W]
     fp.apply({"level_confirm_s": 0.0})
     assert fp.process(0.04, uniform_wall[4]).estimates[-1]["level"] == W

@@ -187,6 +187,8 @@ def score(run: types.SimpleNamespace, level_warning_s: float = 2.0) -> dict[str,
            "false_alarm_rate": float(alarms.mean()) if alarms.size else math.nan,
            "still_frames": int(still.sum()),
            "still_clear": float(np.mean(lv[still] == LEVEL_CLEAR)) if still.any() else math.nan,
+           "still_no_warning": float(np.mean(lv[still] < LEVEL_WARNING)) if still.any()
+           else math.nan,
            "warned_before_1s": bool(warned.any()),
            "first_warning_truth_s": float(T[warned][0]) if warned.any() else math.nan}
     if getattr(run, "considered_level", None) is not None:
@@ -223,6 +225,8 @@ def summarise(rows: Iterable[Mapping[str, Any]], key: Callable[[Mapping[str, Any
             "unknown": _pooled(rs, "unknown", "frames_scored"),
             "false_alarm_rate": sum(r["false_alarms"] for r in rs) / n_far if n_far else math.nan,
             "still_clear": _pooled(rs, "still_clear", "still_frames") if n_still else math.nan,
+            "still_no_warning": _pooled(rs, "still_no_warning", "still_frames")
+            if n_still and all("still_no_warning" in r for r in rs) else math.nan,
             "warned_before_1s": sum(bool(r["warned_before_1s"]) for r in rs)}
         if all("considered_warned_before_1s" in r for r in rs):
             n_cfar = sum(r["considered_frames_far"] for r in rs)

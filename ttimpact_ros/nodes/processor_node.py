@@ -682,8 +682,10 @@ class ProcessorNode(Node):
             "uncalibrated_receptive_fields": ",".join(calibration.uncalibrated),
             "no_flow_receptive_fields": ",".join(calibration.no_flow),
             "calibration_mismatch": ",".join(calibration.mismatched),
-            # looming field-frames read WARNING for a view without texture (blank_contrast)
+            # field-frames read WARNING for a view without texture (blank_contrast), and of
+            # them those read MONITOR because the camera stood still (blank_needs_motion)
             "blank_view_field_frames": str(self.frames.blank_frames),
+            "blank_view_still_field_frames": str(self.frames.still_blank_frames),
         }
         for encoding, n in sorted(st.by_encoding.items()):
             values[f"frames.{encoding}"] = str(n)

@@ -29,7 +29,7 @@ import math
 import subprocess
 import sys
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -48,11 +48,21 @@ from ttimpact_ros.io.image_codec import (LUMINANCE_ENCODINGS, CorruptImage, Unsu
 from ttimpact_ros.optics.lens import LensCalibration
 from ttimpact_ros.optics.unwrap import FrontEnd
 from ttimpact_ros.processing.avoidance import wrap_deg
-from ttimpact_ros.processing.estimation import (LEVEL_UNKNOWN, LEVEL_WARNING, CalibrationChoice,
+from ttimpact_ros.processing.estimation import (LEVEL_MONITOR, LEVEL_UNKNOWN, LEVEL_WARNING,
+                                                CalibrationChoice,
                                                 LevelConfirmation, direction_agreements,
                                                 field_in_flow_gap, level_thresholds)
 from ttimpact_ros.processing.frontal import FrontalScale, FrontalSettings
 from ttimpact_ros.processing.readouts import Readout, calibration_for, readout_class
+
+#: Largest mean yaw rate (rad/s, 1 deg/s) over :data:`STILL_YAW_WINDOW_S` at which the camera
+#: counts as still for ``blank_needs_motion``: a robot turning on the spot turns tens of
+#: degrees a second.
+STILL_YAW_RATE_RAD_S: float = math.radians(1.0)
+#: The span (s) the yaw's stillness is judged over. Frame to frame, a cheap gyro's noise
+#: (0.005 rad/s/sqrt(Hz): ~3 deg/s averaged over 10 ms) exceeds any useful threshold; its
+#: yaw over 0.5 s wanders by ~0.2 deg, against the 0.5 deg that 1 deg/s allows.
+STILL_YAW_WINDOW_S: float = 0.5
 
 #: Distinct panorama shapes kept (each has a precomputed resampler); more means a broken
 #: publisher, and the cache is rebuilt rather than grown.
@@ -201,6 +211,10 @@ class FrameProcessor:
         self.frontal: FrontalScale | None = _frontal_for(v, self.receptive_fields)
         #: field-frames a looming field read WARNING for a blank view (``blank_contrast``)
         self.blank_frames = 0
+        #: of those, field-frames read MONITOR because the camera was still
+        #: (``blank_needs_motion``)
+        self.still_blank_frames = 0
+        self._yaws: deque[tuple[float, float]] = deque()   # (stamp, yaw) of the last 0.5 s
         #: the fields' WARNING / ALERT confirmation (``level_confirm_s``)
         self.confirmation = LevelConfirmation(float(v["level_confirm_s"]))
         self._lens: Any = None
@@ -555,13 +569,20 @@ class FrameProcessor:
                 thresholds=level_thresholds(self.values))
             tti[j], conf[j], level[j], agree[j] = est.time_to_impact_s, est.confidence, \
                 est.level, np.nan
-        if plan.blank:
-            for j in plan.blank_index[self._blank_contrasts(plan.blank, work)
-                                      < plan.blank_below].tolist():
-                # nothing in the window can move in the image: a blank surface fills it,
-                # near enough to hide everything behind it (a far scene has texture)
-                tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_WARNING
-                self.blank_frames += 1
+        self._note_yaw(yaw_rad, stamp, restart)
+        blank = plan.blank_index[self._blank_contrasts(plan.blank, work)
+                                 < plan.blank_below].tolist() if plan.blank else []
+        if blank:
+            # nothing in the window can move in the image: a blank surface fills it, near
+            # enough to hide everything behind it (a far scene has texture); a camera that
+            # does not move cannot hit it (blank_needs_motion)
+            still = bool(self.values["blank_needs_motion"]) and \
+                self.readout.motion_seen() is False and self._yaw_still(yaw_rad is not None)
+            for j in blank:
+                tti[j], conf[j], level[j] = np.nan, 1.0, LEVEL_MONITOR if still else \
+                    LEVEL_WARNING
+            self.blank_frames += len(blank)
+            self.still_blank_frames += len(blank) if still else 0
         self.confirmation.levels(stamp, level)
         energy[~np.isfinite(energy)] = np.nan
         estimates = [
@@ -573,6 +594,32 @@ class FrameProcessor:
                 _nan_once(energy), conf.tolist(), level.tolist(), direction, _nan_once(agree))]
         return FrameResult(stamp, estimates, np.ascontiguousarray(out.lptc, np.float32),
                            dict(out.stages), restart)
+
+    def _note_yaw(self, yaw_rad: float | None, stamp: float, restart: bool) -> None:
+        """Keep the yaws (with their stamps) of the last :data:`STILL_YAW_WINDOW_S`; a restart
+        or a frame without a yaw forgets them."""
+        if restart or yaw_rad is None:
+            self._yaws.clear()
+        if yaw_rad is None:
+            return
+        while self._yaws and stamp - self._yaws[0][0] > STILL_YAW_WINDOW_S:
+            self._yaws.popleft()
+        self._yaws.append((stamp, float(yaw_rad)))
+
+    def _yaw_still(self, with_yaw: bool) -> bool:
+        """Whether the camera does not turn: True without a yaw; else the newest yaw within
+        :data:`STILL_YAW_RATE_RAD_S` times the age of every kept yaw at least half the window
+        old (younger ones are within a gyro's noise of anything), False until one is that
+        old."""
+        if not with_yaw:
+            return True
+        if not self._yaws:
+            return False
+        stamp, yaw = self._yaws[-1]
+        old = [(t, y) for t, y in self._yaws if stamp - t >= 0.5 * STILL_YAW_WINDOW_S]
+        return bool(old) and all(
+            abs((yaw - y + math.pi) % (2.0 * math.pi) - math.pi)
+            <= STILL_YAW_RATE_RAD_S * (stamp - t) for t, y in old)
 
     def _blank_contrasts(self, fields: tuple[int, ...], image: np.ndarray) -> np.ndarray:
         """:func:`window_contrast` of the fields ``fields`` (indices) on ``image`` in one

@@ -265,6 +265,12 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "image's lowest row: a plain wall covers those rows only once it is nearer than the "
        "floor line the lowest row sees (camera height / tan(15 deg), 1.3 m at 350 mm), while "
        "the window alone is covered from much farther (3.3 m for the looming window)"),
+    _b("blank_needs_motion", True,
+       "a blank view reads MONITOR instead of WARNING while the camera is still: the "
+       "interpolation readout sees texture in some read window and motion in none (every t "
+       "below interp_min_t) and the yaw (when given) turned by at most 1 deg/s over the "
+       "last 0.5 s. A still camera cannot hit the wall; moving, the rule warns again as "
+       "soon as the readout sees the motion"),
     _f("warmup_s", 2.0, 0.0, 600.0, "s",
        "time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles)"),
     _f("level_alert_s", 1.0, 0.0, 1000.0, "s", "time to impact at or below which level = ALERT"),

@@ -111,6 +111,11 @@ class Readout(ABC):
         """Every field's :meth:`value` after the last step (a copy, float64)."""
         return self._values.copy()
 
+    def motion_seen(self) -> bool | None:
+        """Whether the last step saw image motion in any field; ``None`` when this readout
+        cannot tell (no field with texture to judge by, or no motion statistic at all)."""
+        return None
+
     def estimates(self, running_s: float, agreements: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every field's :meth:`estimate` at once: seconds, confidences (float64) and levels
@@ -239,6 +244,16 @@ class InterpolationReadout(EnergyReadout):
         for j in self._curve_fields:
             name = self.receptive_fields[j].name
             self._values[j] = self.integrator(name, float(out.receptive_fields[name]), dt)
+
+    def motion_seen(self) -> bool | None:
+        # a read window with texture has a finite rate (0 where its t failed the gate); its
+        # t is the evidence of motion, the same gate the rates pass (interp_min_t): on the
+        # rendered wall drives a still camera's largest t over the ring stayed below 0.5,
+        # a driving one's above 1.4 in 99 % of the frames
+        rate, t = self._values[self._geometry], self._t_stat[self._geometry]
+        if not np.isfinite(rate).any():
+            return None
+        return bool((t >= self.flow.settings.min_t).any())
 
     def estimate(self, j: int, running_s: float, agreement: float) -> Estimate:
         if not self._geometry[j]:

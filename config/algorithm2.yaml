@@ -65,7 +65,7 @@ processor_node:
     # the blank-view rules measure the contrast from the top of each window down to the image's lowest row: a plain wall covers those rows only once it is nearer than the floor line the lowest row sees (camera height / tan(15 deg), 1.3 m at 350 mm), while the window alone is covered from much farther (3.3 m for the looming window); bool
     blank_to_floor: false
     # a blank view reads MONITOR instead of WARNING while the camera is still: the interpolation readout sees texture in some read window and motion in none (every t below interp_min_t) and the yaw (when given) turned by at most 1 deg/s over the last 0.5 s. A still camera cannot hit the wall; moving, the rule warns again as soon as the readout sees the motion; bool
-    blank_needs_motion: true
+    blank_needs_motion: false
     # time after a (re)start over which confidence ramps from 0 to 1 (adaptation settles); [0, 600] s
     warmup_s: 2.0
     # time to impact at or below which level = ALERT; [0, 1000] s

@@ -265,7 +265,7 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "image's lowest row: a plain wall covers those rows only once it is nearer than the "
        "floor line the lowest row sees (camera height / tan(15 deg), 1.3 m at 350 mm), while "
        "the window alone is covered from much farther (3.3 m for the looming window)"),
-    _b("blank_needs_motion", True,
+    _b("blank_needs_motion", False,
        "a blank view reads MONITOR instead of WARNING while the camera is still: the "
        "interpolation readout sees texture in some read window and motion in none (every t "
        "below interp_min_t) and the yaw (when given) turned by at most 1 deg/s over the "

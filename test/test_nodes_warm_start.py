@@ -118,20 +118,17 @@ tex = MovingTexture(20)
 lens_frame = np.full(LensCalibration.default().shape, 1500, np.uint16)
 lens_frame[::5] = 2500
 def frames(fp, t0, stages=False):
-    '''mono16, mono8, 32FC1 working images, and an annular sensor frame'''
-    for i in range(4):
-        fp.process(t0 + i / 100, tex.mono16(i), stages=stages and i == 3)
-    fp.process(t0 + 0.04, np.round(tex.frame(4) * 255).astype(np.uint8))
-    fp.process(t0 + 0.05, tex.frame(5).astype(np.float32))
-    fp.process(t0 + 0.06, lens_frame)
+    '''mono16 working images (20: past the readout's first full buffer, whose window sums
+    take a kernel of their own), mono8, 32FC1, and an annular sensor frame'''
+    for i in range(20):
+        fp.process(t0 + i / 100, tex.mono16(i), stages=stages and i == 19)
+    fp.process(t0 + 0.20, np.round(tex.frame(20) * 255).astype(np.uint8))
+    fp.process(t0 + 0.21, tex.frame(1).astype(np.float32))
+    fp.process(t0 + 0.22, lens_frame)
 
 out = {}
-# control: without a warm-up the first frames load kernels and build the unwrap tables
-fp = FrameProcessor(processor_values({}, algorithm=1))
-a, b = loaded(), len(built)
-frames(fp, 10.0)
-out["control"] = [loaded() - a, len(built) - b]
-# warm_up() before the first frame: nothing is loaded or built by the frames
+# warm_up() before the first frame of this process: nothing is loaded or built by the frames
+# (first, so that no earlier stream has loaded a kernel the warm-up should have)
 fp = FrameProcessor(processor_values({}, algorithm=4))
 a, b = loaded(), len(built)
 fp.warm_up()
@@ -139,6 +136,12 @@ out["warm_up_built"] = [loaded() - a, len(built) - b]
 a, b = loaded(), len(built)
 frames(fp, 20.0, stages=True)
 out["after_warm_up"] = [loaded() - a, len(built) - b]
+# control: without a warm-up the first frames of another algorithm load its kernels and
+# build the unwrap tables
+fp = FrameProcessor(processor_values({}, algorithm=1))
+a, b = loaded(), len(built)
+frames(fp, 10.0)
+out["control"] = [loaded() - a, len(built) - b]
 # a change switching contrast adaptation on (algorithm 2 runs without it): prepare() warms
 fp = FrameProcessor(processor_values({}, algorithm=2))
 fp.warm_up()
@@ -147,7 +150,7 @@ prep = fp.prepare({"contrast_adaptation_enabled": True, "ca_source": 1,
                    "mli_output": "opponent"})
 a, b = loaded(), len(built)
 fp.commit(prep)
-frames(fp, 30.1)
+frames(fp, 31.0)
 out["after_prepare"] = [loaded() - a, len(built) - b]
 print(json.dumps(out))
 """
@@ -162,9 +165,11 @@ def test_warm_up_loads_every_kernel_and_table_the_first_frames_use():
     out = json.loads(res.stdout.strip().splitlines()[-1])
     if out is None:
         pytest.skip("numba is not installed: no kernels to warm")
-    # the check can fail: frames without a warm-up do load kernels and build tables
-    assert out["control"][0] > 0 and out["control"][1] == 1, out
+    # the check can fail: the warm-up loads kernels and builds the tables, frames without a
+    # warm-up build them (without _kernels.warm_field_means in the warm-up, the frames after
+    # it loaded one kernel: the readout's window sums, at its first full buffer)
     assert out["warm_up_built"][0] > 0 and out["warm_up_built"][1] == 1, out
+    assert out["control"][1] == 1, out
     assert out["after_warm_up"] == [0, 0], out
     assert out["after_prepare"] == [0, 0], out
 

@@ -525,6 +525,19 @@ def field_means_maps(x, idx, offsets, out):
             out[f, m] = res[m] / n
 
 
+def warm_field_means() -> None:
+    """Compile (or load from numba's cache) both field-means kernels for the map dtypes the
+    processor reads, float32 (the pipeline's fields, the readout's windows) and float64 (the
+    blank-view squares): otherwise the first frame that reads one of them -- the readout's
+    first full buffer, the first plain wall -- stalls for the compilation (1.4 s seen)."""
+    idx, offsets = np.zeros(1, np.intp), np.array([0, 1], np.intp)
+    out = np.empty((1, 3))
+    for dtype in (np.float32, np.float64):
+        x = np.zeros((3, 1), dtype)
+        field_means(x, idx, offsets, out)
+        field_means_maps(x, idx, offsets, out)
+
+
 def field_means_any(x: np.ndarray, idx: np.ndarray, offsets: np.ndarray,
                     out: np.ndarray) -> None:
     """:func:`field_means` or :func:`field_means_maps`, whichever is faster for the number

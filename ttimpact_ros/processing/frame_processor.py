@@ -370,6 +370,10 @@ class FrameProcessor:
         """Exercise a scratch pipeline and a scratch readout of ``values`` (the live ones are
         not touched); ``estimators``: the curves already built for ``values`` (stateless, so
         shared), else built."""
+        if _kernels.AVAILABLE:
+            # kernels the scratch steps below do not reach (the readout's window sums once
+            # its buffer is full, the blank-view squares at the first plain wall)
+            _kernels.warm_field_means()
         scratch = Pipeline(self.algorithm, params, rfs, backend=self.pipeline.backend)
         readout = readout_class(values["readout"])(values, rfs, estimators=estimators)
         dt = 1.0 / self.settings.nominal_rate_hz

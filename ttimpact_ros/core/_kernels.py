@@ -526,16 +526,17 @@ def field_means_maps(x, idx, offsets, out):
 
 
 def warm_field_means() -> None:
-    """Compile (or load from numba's cache) both field-means kernels for the map dtypes the
-    processor reads, float32 (the pipeline's fields, the readout's windows) and float64 (the
-    blank-view squares): otherwise the first frame that reads one of them -- the readout's
-    first full buffer, the first plain wall -- stalls for the compilation (1.4 s seen)."""
+    """Compile (or load from numba's cache) the field-means kernels for the maps the
+    processor reads: float32 through both (the pipeline's fields, the readout's six maps)
+    and float64 through :func:`field_means` (the blank-view rules' two maps, image and
+    square): otherwise the first frame that reads one of them -- the readout's first full
+    buffer -- stalls for the compilation (1.4 s seen)."""
     idx, offsets = np.zeros(1, np.intp), np.array([0, 1], np.intp)
     out = np.empty((1, 3))
-    for dtype in (np.float32, np.float64):
-        x = np.zeros((3, 1), dtype)
-        field_means(x, idx, offsets, out)
-        field_means_maps(x, idx, offsets, out)
+    x = np.zeros((3, 1), np.float32)
+    field_means(x, idx, offsets, out)
+    field_means_maps(x, idx, offsets, out)
+    field_means(x.astype(np.float64), idx, offsets, out)
 
 
 def field_means_any(x: np.ndarray, idx: np.ndarray, offsets: np.ndarray,

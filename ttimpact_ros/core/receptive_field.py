@@ -296,15 +296,13 @@ def flow_direction_deg(emd_h: float, emd_v: float) -> float:
     mean EMD output: ``E_h`` is positive for motion towards increasing column (decreasing
     azimuth), ``E_v`` for upward motion (:mod:`.emd`), so the direction is
     ``atan2(E_v, -E_h)``; ``NaN`` when both are 0 (no motion) or not finite."""
-    h, v = float(emd_h), float(emd_v)
-    if not (math.isfinite(h) and math.isfinite(v)) or (h == 0.0 and v == 0.0):
-        return math.nan
-    return math.degrees(math.atan2(v, -h))
+    return flow_directions_deg([(emd_h, emd_v)])[0]
 
 
 def flow_directions_deg(flows: Iterable[tuple[float, float]]) -> list[float]:
-    """:func:`flow_direction_deg` of each ``(E_h, E_v)`` pair, the same scalar math (numpy's
-    ``arctan2`` differs in the last bit) without a Python call per field."""
+    """:func:`flow_direction_deg` of each ``(E_h, E_v)`` pair (the rule lives here), in
+    scalar math (numpy's ``arctan2`` differs in the last bit) without a Python call per
+    field."""
     isfinite, atan2, degrees, nan = math.isfinite, math.atan2, math.degrees, math.nan
     out = []
     for a, b in flows:

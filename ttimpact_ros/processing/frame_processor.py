@@ -573,7 +573,10 @@ class FrameProcessor:
                 thresholds=level_thresholds(self.values))
             tti[j], conf[j], level[j], agree[j] = est.time_to_impact_s, est.confidence, \
                 est.level, np.nan
-        self._note_yaw(yaw_rad, stamp, restart)
+        if self.values["blank_needs_motion"]:   # (off: no yaw history on the hot path)
+            self._note_yaw(yaw_rad, stamp, restart)
+        else:
+            self._yaws.clear()                   # switched on later: an empty history
         blank = plan.blank_index[self._blank_contrasts(plan.blank, work)
                                  < plan.blank_below].tolist() if plan.blank else []
         if blank:

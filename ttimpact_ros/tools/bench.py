@@ -265,19 +265,16 @@ def run(args: argparse.Namespace) -> int:
         except (RuntimeError, ValueError) as exc:
             print(f"ttimpact bench: {exc}", file=sys.stderr)
             return 2
-        text = json.dumps(report, indent=2)
-        print(text)
-        if args.out:
-            Path(args.out).write_text(text + "\n")
-        return 0
-    report = _run_suites(names, args)
-    try:
-        status = _check(report, args) if args.check else 0
-        if args.write_baseline:
-            _write_baseline(report, args)
-    except ValueError as exc:          # a suite that did not run: nothing to compare
-        print(f"ttimpact bench: {exc}", file=sys.stderr)
-        status = 2
+        status = 0
+    else:
+        report = _run_suites(names, args)
+        try:
+            status = _check(report, args) if args.check else 0
+            if args.write_baseline:
+                _write_baseline(report, args)
+        except ValueError as exc:          # a suite that did not run: nothing to compare
+            print(f"ttimpact bench: {exc}", file=sys.stderr)
+            status = 2
     text = json.dumps(report, indent=2, default=str)
     print(text)
     if args.out:

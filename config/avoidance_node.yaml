@@ -17,6 +17,8 @@ avoidance_node:
     unknown_speed_factor: 1.0
     # keep the previous turn direction unless the sides' shortest times differ by more; [0, 100] s
     turn_hysteresis_s: 0.0
+    # a turn commanded within this keeps its direction unless the side it turns towards holds a WARNING or ALERT nearer than anything on the other side (0: off); [0, 100] s
+    turn_commit_s: 0.0
     # no estimates received for longer than this -> zero command (fail safe); [0.001, 60] s
     stale_timeout_s: 0.3
     # receptive fields with |azimuth| <= this are considered; [0, 180] deg

@@ -501,6 +501,61 @@ def test_false_warnings_count_warnings_the_truth_does_not_back() -> None:
     assert fw.counts["looming"] == [1, 3] and fw.counts["bark"] == [1, 3]
 
 
+def test_false_warnings_take_the_nearest_surface_in_the_window() -> None:
+    """A field whose centre ray meets the far wall but whose window's outer columns hold a
+    post 1.6 s away warns rightly: not false on the window's truth, false on the centre
+    ray's (counted apart under "centre:"); a field with no offsets is read on its centre."""
+    from ttimpact_ros.core.receptive_field import ReceptiveField
+    from ttimpact_ros.evaluate.closed_loop.episode import FalseWarnings, window_offsets_deg
+    from ttimpact_ros.processing.avoidance import DirectionEstimate
+    from ttimpact_ros.processing.estimation import LEVEL_WARNING
+
+    # the post spans 3.5-10.7 deg: the centre ray (0 deg) misses it, the column at 5 deg not
+    world = post_ahead_world(post_x_mm=400.0, post_y_mm=50.0, radius_mm=25.0)
+    rf = ReceptiveField("front", 0.0, 0.0, 6, 12)
+    offsets = window_offsets_deg([rf])
+    assert offsets == [(5.0, 3.0, 1.0, -1.0, -3.0, -5.0)]
+    fw = FalseWarnings(world, 2.0, [False], offsets)
+    robot = Unicycle(0.0, 0.0, 0.0)
+    robot.v_m_s = 0.25
+    warn = [DirectionEstimate(0.0, 1.5, LEVEL_WARNING, 1.0)]
+    fw.observe(robot, warn)
+    assert fw.counts["photo"] == [0, 1] and fw.counts["centre:photo"] == [1, 1]
+    assert fw.frames == [0, 1] and fw.centre_frames == [1, 1]
+    robot.heading_rad = math.radians(90.0)          # the post now outside the window
+    fw.observe(robot, warn)
+    assert fw.counts["photo"] == [1, 2] and fw.frames == [1, 2]
+    centre_only = FalseWarnings(world, 2.0, [False])
+    centre_only.observe(Unicycle(0.0, 0.0, 0.0, v_m_s=0.25), warn)   # the post in view
+    assert centre_only.counts["photo"] == [1, 1]
+    with pytest.raises(ValueError, match="one entry per field"):
+        FalseWarnings(world, 2.0, [False, True], offsets)
+
+
+def test_cli_controller_param_sets_the_benchmark_controller(tmp_path: Path) -> None:
+    """``--controller-param NAME=VALUE`` replaces one of the benchmark controller's settings
+    (recorded in the report and its command); a bad name, value or range is refused."""
+    from ttimpact_ros.evaluate.closed_loop.episode import BENCHMARK_CONTROLLER
+    from ttimpact_ros.tools.avoid import controller_config
+
+    cfg = controller_config(["turn_commit_s=1.5", "turn_rate_rad_s=0.8"])
+    assert cfg.turn_commit_s == 1.5 and cfg.turn_rate_rad_s == 0.8
+    assert cfg.field_of_regard_deg == BENCHMARK_CONTROLLER.field_of_regard_deg
+    assert controller_config([]) == BENCHMARK_CONTROLLER
+    for bad, match in (("turn_commit", "expected NAME=VALUE"), ("nope=1", "expected NAME"),
+                       ("turn_commit_s=fast", "is not a number"),
+                       ("turn_commit_s=-1", "turn_commit_s must be >= 0")):
+        with pytest.raises(ValueError, match=match):
+            controller_config([bad])
+    path = tmp_path / "commit.json"
+    assert main(["avoid", "--quick", "--worlds", "1", "--methods", "oracle",
+                 "--controller-param", "turn_commit_s=1", "--json", str(path), "--quiet"]) == 0
+    report = json.loads(path.read_text())
+    assert report["settings"]["controller"]["turn_commit_s"] == 1.0
+    assert "--controller-param turn_commit_s=1" in report["command"]
+    assert main(["avoid", "--quick", "--controller-param", "nope=1"]) == 2
+
+
 def test_cli_controller_planner_is_recorded_in_the_report(tmp_path: Path) -> None:
     path = tmp_path / "planner.json"
     assert main(["avoid", "--quick", "--methods", "oracle", "--controller", "planner",

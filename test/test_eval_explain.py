@@ -15,7 +15,8 @@ from ttimpact_ros.evaluate.closed_loop.episode import Episode, EpisodeConfig, ru
 from ttimpact_ros.evaluate.closed_loop.explain import (CAUSES, COLLISION_KEYS, WINDOW_S,
                                                        FieldView, StepWindow,
                                                        explain_collision)
-from ttimpact_ros.processing.estimation import LEVEL_ALERT, LEVEL_CLEAR, LEVEL_UNKNOWN
+from ttimpact_ros.processing.estimation import (LEVEL_ALERT, LEVEL_CLEAR, LEVEL_MONITOR,
+                                                LEVEL_UNKNOWN, LEVEL_WARNING)
 from ttimpact_ros.sim.courses import post_ahead_world
 
 FPS = 100.0
@@ -50,7 +51,7 @@ def _head_on(report: str, *, warn_at_true_s: float | None = None,
 
 
 def _explain(window: StepWindow) -> dict:
-    return explain_collision(WORLD, "tti", ("post0", "bark"), window, FIELDS, warning_s=2.0,
+    return explain_collision(WORLD, "tti", ("post0", "bark"), window, FIELDS,
                              min_flow_angle_deg=30.0, field_of_regard_deg=45.0)
 
 
@@ -69,6 +70,20 @@ def test_a_head_on_collision_is_read_from_the_looming_field_and_classed() -> Non
     early = _explain(_head_on("truth", warn_at_true_s=1.5))
     assert early["cause"] == "seen, wrong choice" and early["state_at_contact"] == "cruise"
     assert early["state_share"] == {"cruise": 1.0} and early["masked_share"] == 0.0
+
+
+def test_a_blank_view_warning_is_a_warning() -> None:
+    """A blank view warns with NaN seconds (the processor's blank_contrast): the controller
+    turns on it, so the row counts it -- seen, and when."""
+    w = _head_on("clear")
+    truth = (2000.0 - 100.0 - w.x_mm) / (V * 1000.0)
+    on = truth <= 1.5
+    w.tti_s[on, 0], w.level[on, 0] = math.nan, LEVEL_WARNING
+    row = _explain(w)
+    assert row["cause"] == "seen, wrong choice" and row["reported_min_s"] is None
+    assert row["true_s_at_first_warning"] == pytest.approx(1.5, abs=0.02)
+    w.level[on, 0] = LEVEL_MONITOR                   # NaN seconds below WARNING: not seen
+    assert _explain(w)["cause"] == "not seen"
 
 
 def test_a_turn_towards_a_surface_beside_the_path_is_turned_into_it() -> None:

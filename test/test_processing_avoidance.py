@@ -150,6 +150,49 @@ def test_turn_hysteresis() -> None:
     assert ctl.command(1.2).angular_rad_s > 0
 
 
+def ahead_blank(sides: dict[float, float]) -> list[DirectionEstimate]:
+    """The ring (``sides``: azimuth -> seconds) plus the frontal looming field at 0 deg
+    reading a blank view: WARNING with NaN seconds, on neither side."""
+    return ring(sides) + [est(0.0, math.nan, LEVEL_WARNING)]
+
+
+def test_turn_commit_keeps_a_turn_the_far_sides_would_flip() -> None:
+    """The frontal field warns (on neither side); the side fields read 4-7 s, swapping which
+    is nearer as the robot turns. Without a commitment the turn flips with them (no net
+    turn); with ``turn_commit_s`` it is kept -- until a threat (WARNING or nearer) appears on
+    the side turned towards, nearer than the other side, or the turn has lapsed."""
+    swaps = [{-22.5: 4.75}, {45.0: 4.8, -45.0: 6.9}, {-45.0: 4.5, 45.0: 4.7},
+             {22.5: 3.8, -45.0: 4.0}]
+    for commit, want in ((0.0, [1.0, -1.0, 1.0, -1.0]), (1.0, [1.0, 1.0, 1.0, 1.0])):
+        ctl = AvoidanceController(AvoidanceConfig(turn_commit_s=commit))
+        got = []
+        for k, sides in enumerate(swaps):
+            ctl.update(1.0 + 0.1 * k, ahead_blank(sides))
+            c = ctl.command(1.0 + 0.1 * k)
+            assert c.state == "turn"
+            got.append(math.copysign(1.0, c.angular_rad_s))
+        assert got == want, (commit, got)
+    assert "turn kept" in c.reason
+    # a WARNING on the side turned towards (left), nearer than the right: flip
+    ctl.update(1.5, ahead_blank({22.5: 1.5, -45.0: 4.0}))
+    assert ctl.command(1.5).angular_rad_s < 0
+    # turning right now: a WARNING on the right nearer than the left's MONITOR flips it back
+    ctl.update(1.6, ahead_blank({-22.5: 1.9, 45.0: 2.5}))
+    assert ctl.command(1.6).angular_rad_s > 0
+    # a blank view (NaN seconds at WARNING) on the side turned towards is the nearest threat
+    ctl.update(1.7, ring({22.5: math.nan, -45.0: 0.9}) + [est(22.5, math.nan, LEVEL_WARNING)])
+    c = ctl.command(1.7)
+    assert c.state == "stop" and c.angular_rad_s < 0
+    # lapsed: no turn for longer than turn_commit_s, the next one chooses afresh
+    ctl.update(1.8, ring({}))
+    assert ctl.command(1.8).state == "cruise"
+    ctl.update(3.0, ahead_blank({45.0: 4.8, -45.0: 6.9}))
+    assert ctl.command(3.0).angular_rad_s < 0       # away from the nearer left side
+    ctl.update(3.1, ahead_blank({-45.0: 4.5, 45.0: 4.7}))
+    assert ctl.command(3.1).angular_rad_s < 0       # kept again
+    assert ctl.side_times(LEVEL_WARNING) == (math.inf, math.inf)
+
+
 def test_failsafe_missing_and_stale() -> None:
     ctl = AvoidanceController()
     c = ctl.command(5.0)
@@ -204,6 +247,7 @@ def test_levels_agree_with_estimator() -> None:
     ({"field_of_regard_deg": 200.0}, r"field_of_regard_deg must be in \[0, 180\]"),
     ({"min_confidence": 2.0}, r"min_confidence must be in \[0, 1\]"),
     ({"turn_hysteresis_s": -1.0}, "turn_hysteresis_s must be >= 0"),
+    ({"turn_commit_s": -0.5}, "turn_commit_s must be >= 0"),
     ({"cruise_speed_m_s": True}, "must be a finite number"),
 ])
 def test_config_validation(kwargs: dict, match: str) -> None:

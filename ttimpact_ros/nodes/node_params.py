@@ -230,6 +230,9 @@ AVOIDANCE_PARAMS: tuple[NodeParam, ...] = (
            "speed factor when no considered field has a known level"),
     _avoid("turn_hysteresis_s", 0.0, 100.0, "s",
            "keep the previous turn direction unless the sides' shortest times differ by more"),
+    _avoid("turn_commit_s", 0.0, 100.0, "s",
+           "a turn commanded within this keeps its direction unless the side it turns towards "
+           "holds a WARNING or ALERT nearer than anything on the other side (0: off)"),
     _avoid("stale_timeout_s", 0.001, 60.0, "s",
            "no estimates received for longer than this -> zero command (fail safe)"),
     _avoid("field_of_regard_deg", 0.0, 180.0, "deg",

@@ -30,6 +30,15 @@ towards the side with more time. Fields at exactly 0 or 180 deg belong to neithe
 report UNKNOWN anyway: no translational flow there). On a tie -- or when the sides' times
 differ by no more than ``turn_hysteresis_s`` -- the previous turn direction is kept (no
 dithering between two walls of a corridor); the first turn without a preference goes left.
+With ``turn_commit_s`` > 0 a turn in progress (a ``turn`` or ``stop`` commanded within the
+last ``turn_commit_s``) keeps its direction unless the side it turns towards holds a field at
+WARNING or ALERT nearer than anything on the other side: what it turns into must itself be a
+threat, not a far surface that reads a little nearer than the far surface on the other side.
+Why: the frontal looming field lies on neither side, so when it warns, fields several
+seconds away decide the turn, and as the robot turns those swap sides every few tenths of a
+second -- the robot dithers with no net turn and drives on into what the frontal field saw.
+Off by default: on the benchmark's design worlds it changed 6 of 100 outcomes, more of them
+for the worse (docs/results/closed_loop.md, "A turn kept while it lasts").
 
 A robot that stops against something it did not see measures no image motion, so its
 estimates read "nothing approaching": :class:`StallWatch` (odometry against the commands)
@@ -108,6 +117,7 @@ class AvoidanceConfig:
     alert_turn_rate_rad_s: float = 1.0  # on ALERT: in-place turn away (0 = stand still)
     unknown_speed_factor: float = 1.0   # speed factor when no considered field is known
     turn_hysteresis_s: float = 0.0      # keep the previous turn unless sides differ by more
+    turn_commit_s: float = 0.0          # a turn in progress keeps its direction (module doc)
 
     def __post_init__(self) -> None:
         def need(name: str, ok: bool, what: str) -> None:
@@ -128,6 +138,7 @@ class AvoidanceConfig:
         need("field_of_regard_deg", 0.0 <= self.field_of_regard_deg <= 180.0, "in [0, 180]")
         need("min_confidence", 0.0 <= self.min_confidence <= 1.0, "in [0, 1]")
         need("turn_hysteresis_s", self.turn_hysteresis_s >= 0.0, ">= 0")
+        need("turn_commit_s", self.turn_commit_s >= 0.0, ">= 0")
         # a slower level must not be faster than a milder one: WARNING <= MONITOR
         if self.warning_speed_factor > self.monitor_speed_factor:
             raise ValueError("AvoidanceConfig.warning_speed_factor must be <= "
@@ -160,6 +171,7 @@ class AvoidanceController:
         self._received_s: float | None = None
         self._estimates: tuple[DirectionEstimate, ...] = ()
         self._turn_sign = 0.0   # last turn direction: +1 left, -1 right, 0 none yet
+        self._turn_s = -math.inf  # when the last turn or stop was commanded
         self.updates = 0
 
     def reconfigure(self, config: AvoidanceConfig) -> None:
@@ -197,11 +209,14 @@ class AvoidanceController:
                 if abs(wrap_deg(e.azimuth_deg)) <= c.field_of_regard_deg
                 and e.confidence >= c.min_confidence]   # NaN confidence: never considered
 
-    def side_times(self) -> tuple[float, float]:
+    def side_times(self, min_level: int = LEVEL_UNKNOWN) -> tuple[float, float]:
         """``(left, right)``: the shortest known time to impact of the considered fields on
-        each side (+inf where none is known)."""
+        each side (+inf where none is known); only of the fields at ``min_level`` or above
+        when given (e.g. ``LEVEL_WARNING``: the threats)."""
         left = right = math.inf
         for e in self.considered():
+            if e.level < min_level:
+                continue
             t = e.time_to_impact_s
             if math.isnan(t):
                 if e.level < LEVEL_WARNING:
@@ -216,18 +231,27 @@ class AvoidanceController:
                 right = min(right, t)
         return left, right
 
-    def _turn_away(self) -> tuple[float, str]:
-        """Turn sign (+1 left, -1 right) away from the side with the shorter time."""
+    def _turn_away(self, now: float) -> tuple[float, str]:
+        """Turn sign (+1 left, -1 right) away from the side with the shorter time; a turn in
+        progress kept (``turn_commit_s``, module docstring)."""
+        c = self.config
         left, right = self.side_times()
         keep = self._turn_sign
-        if left == right or (keep != 0.0 and math.isfinite(left) and math.isfinite(right)
-                             and abs(left - right) <= self.config.turn_hysteresis_s):
+        committed = keep != 0.0 and now - self._turn_s <= c.turn_commit_s
+        if committed:
+            # flip only for a threat on the side turned towards, nearer than the other side
+            threat = self.side_times(LEVEL_WARNING)[0 if keep > 0 else 1]
+            committed = not threat < (right if keep > 0 else left)
+        if committed:
+            sign, why = keep, "turn kept"
+        elif left == right or (keep != 0.0 and math.isfinite(left) and math.isfinite(right)
+                               and abs(left - right) <= c.turn_hysteresis_s):
             sign = keep if keep != 0.0 else 1.0
             why = "sides equal" if left == right else "within hysteresis"
         else:
             sign = -1.0 if left < right else 1.0
             why = f"{'left' if sign < 0 else 'right'} side nearer"
-        self._turn_sign = sign
+        self._turn_sign, self._turn_s = sign, now
         return sign, f"{why} (left {left:.2f} s, right {right:.2f} s)"
 
     def command(self, now_s: float) -> Command:
@@ -248,12 +272,12 @@ class AvoidanceController:
         worst = max(levels, default=LEVEL_UNKNOWN)
         n = len(considered)
         if worst == LEVEL_ALERT:
-            sign, why = self._turn_away()
+            sign, why = self._turn_away(now)
             k = levels.count(LEVEL_ALERT)
             return Command(0.0, sign * c.alert_turn_rate_rad_s, "stop",
                            f"ALERT in {k} of {n} fields; {why}")
         if worst == LEVEL_WARNING:
-            sign, why = self._turn_away()
+            sign, why = self._turn_away(now)
             k = levels.count(LEVEL_WARNING)
             return Command(c.cruise_speed_m_s * c.warning_speed_factor,
                            sign * c.turn_rate_rad_s, "turn",

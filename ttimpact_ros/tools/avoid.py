@@ -66,6 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reactive: the example controller on each frame's levels; "
                              "planner: steer around the obstacle memory's points "
                              "(processing/local_planner.py)")
+    parser.add_argument("--controller-param", action="append", default=[],
+                        metavar="NAME=VALUE",
+                        help="set one of the benchmark controller's settings (AvoidanceConfig, "
+                             "processing/avoidance.py; e.g. turn_commit_s=1), for every "
+                             "method alike; repeatable")
     add_processor_and_dis_arguments(parser)
     parser.add_argument("--explain", action="store_true",
                         help="one row per collision: the surface, the field that should have "
@@ -166,6 +171,8 @@ def command_line(args: argparse.Namespace) -> str:
         parts.append("--memory")
     if args.controller != "reactive":
         parts += ["--controller", args.controller]
+    for item in args.controller_param:
+        parts += ["--controller-param", item]
     for item in args.param:
         parts += ["-p", item]
     return " ".join(shlex.quote(p) for p in parts)
@@ -227,6 +234,30 @@ def compare(specs: list[str]) -> str:
                       *_paired_lines(c, "a", "b")])
 
 
+def controller_config(items: list[str]) -> Any:
+    """The benchmark's controller (``BENCHMARK_CONTROLLER``) with ``NAME=VALUE`` settings
+    replaced; an unknown name, a value that is not a number or one out of range is a
+    ValueError that names it."""
+    from dataclasses import fields, replace
+
+    from ttimpact_ros.evaluate.closed_loop.episode import BENCHMARK_CONTROLLER
+
+    known = {f.name for f in fields(BENCHMARK_CONTROLLER)}
+    changes: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in known:
+            raise ValueError(f"--controller-param {item!r}: expected NAME=VALUE with NAME one "
+                             f"of {', '.join(sorted(known))}")
+        try:
+            changes[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--controller-param {item!r}: {value!r} is not a number") \
+                from None
+    return replace(BENCHMARK_CONTROLLER, **changes)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.compare:
         print(compare(list(args.compare)))
@@ -257,7 +288,8 @@ def run(args: argparse.Namespace) -> int:
         warn_untrusted_calibration("avoid", calibration_for(values, ring_fields(values)))
     n = args.worlds if args.worlds is not None else (2 if args.quick else 50)
     cfg = BenchmarkConfig(n_worlds=n, seed=args.seed, quick=args.quick, methods=methods,
-                          episode=episode, overrides=overrides, algorithm=algorithm,
+                          episode=episode, controller=controller_config(args.controller_param),
+                          overrides=overrides, algorithm=algorithm,
                           dis_calibration=args.dis_calibration, dis_preset=args.dis_preset,
                           keep_trajectories=args.trajectories, explain=args.explain)
 

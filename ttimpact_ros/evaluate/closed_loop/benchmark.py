@@ -154,7 +154,9 @@ def spl_of(episodes: Sequence[Episode], goal_radius_mm: float) -> float:
 def false_warning_summary(episodes: Sequence[Episode]) -> dict[str, Any]:
     """The episodes' :class:`~.episode.FalseWarnings` pooled: the share of frames with a false
     warning, and of field-frames per texture seen and for the looming fields (None where no
-    frame was counted)."""
+    frame was counted); the truth the nearest surface in each field's window. The same on
+    each field's centre ray alone (the older measure, which counts a warning of a surface in
+    the window's outer columns as false) under ``..._centre_ray``."""
     total: dict[str, list[int]] = {}
     for e in episodes:
         for key, (bad, n) in e.false_warnings.items():
@@ -166,10 +168,15 @@ def false_warning_summary(episodes: Sequence[Episode]) -> dict[str, Any]:
         bad, n = total.get(key, (0, 0))
         return bad / n if n else None
 
-    textures = sorted(k for k in total if k not in ("frames", "looming"))
+    textures = sorted(k for k in total if k not in ("frames", "looming")
+                      and not k.startswith("centre:"))
     return {"false_warning_frame_rate": rate("frames"),
             "false_warning_rate_looming": rate("looming"),
             "false_warning_rate_by_texture": {k: rate(k) for k in textures},
+            "false_warning_frame_rate_centre_ray": rate("centre:frames"),
+            "false_warning_rate_looming_centre_ray": rate("centre:looming"),
+            "false_warning_rate_by_texture_centre_ray": {k: rate("centre:" + k)
+                                                         for k in textures},
             "false_warning_counts": {k: list(v) for k, v in sorted(total.items())}}
 
 
@@ -425,7 +432,6 @@ def explain_collisions(cfg: BenchmarkConfig, values: Mapping[str, Any],
             if e.collided and e.window is not None and e.hit is not None:
                 rows.append(explain_collision(
                     worlds[e.world], m, e.hit, e.window, fields,
-                    warning_s=float(values["level_warning_s"]),
                     min_flow_angle_deg=min_flow_angle(values),
                     field_of_regard_deg=cfg.controller.field_of_regard_deg))
     return rows

@@ -16,6 +16,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ttimpact_ros.core.calibration import LogisticCalibration
+from ttimpact_ros.core.geometry import N_COLS, N_ROWS, azimuth_of_column
+from ttimpact_ros.core.receptive_field import BaseReceptiveField
 from ttimpact_ros.processing.avoidance import (AvoidanceConfig, AvoidanceController, Command,
                                                DirectionEstimate, wrap_deg)
 from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LEVEL_WARNING, level_thresholds
@@ -134,38 +136,81 @@ class FalseWarnings:
     warning level away -- a robot braking or turning for nothing -- counted per texture of
     the surface the field looks at, for the frontal looming field and per frame.
 
-    ``counts[key] = [false warnings, field-frames]`` with ``key`` a texture family, or
-    ``"looming"`` for the looming fields; ``frames = [frames with a false warning, frames]``.
+    A field's truth is the nearest surface in its window: the time to impact ``d / v`` of
+    each of the window's columns at the camera's height, the shortest of them. That is what a
+    field claims (the interpolation readout reports the fastest approach among its window's
+    parts, so that a post beside the far background is seen): a field at 45 deg warning of a
+    post 0.4 m away in its window's outer columns, while its centre ray meets a wall at 2.8 m,
+    is right. Each field's column azimuths come as offsets from its centre
+    (``window_offsets_deg``; the centre ray alone when not given). Counted beside it, under
+    ``"centre:" + key``, is the older measure on the centre ray alone, which calls such a
+    warning false.
+
+    ``counts[key] = [false warnings, field-frames]`` with ``key`` a texture family (of the
+    surface on the field's centre ray), or ``"looming"`` for the looming fields; ``frames =
+    [frames with a false warning, frames]`` (``centre_frames`` the same on the centre ray).
     Every observed frame counts, the ones standing still after the start included (the truth
     is then +inf, so any warning is false).
     """
 
-    def __init__(self, world: AvoidWorld, warning_s: float, looming: list[bool]) -> None:
+    def __init__(self, world: AvoidWorld, warning_s: float, looming: list[bool],
+                 window_offsets_deg: list[tuple[float, ...]] | None = None) -> None:
         self.world, self.limit_s, self.looming = world, 2.0 * float(warning_s), looming
+        if window_offsets_deg is None:
+            window_offsets_deg = [(0.0,)] * len(looming)
+        if len(window_offsets_deg) != len(looming):
+            raise ValueError(f"window_offsets_deg: one entry per field ({len(looming)}), got "
+                             f"{len(window_offsets_deg)}")
+        self.offsets = [tuple(float(o) for o in offs) for offs in window_offsets_deg]
         self.height_mm = float(PanoramicCamera().height_mm)
         self.counts: dict[str, list[int]] = {}
         self.frames = [0, 0]
+        self.centre_frames = [0, 0]
 
     def observe(self, robot: Unicycle, ests: list[DirectionEstimate]) -> None:
         """One frame's estimates (what the controller got) at the robot's pose."""
         v = robot.v_m_s * 1000.0
         head = math.degrees(robot.heading_rad)
         textures = self.world.textures
-        any_false = False
-        for e, loom in zip(ests, self.looming):
-            dist, which = self.world.scene.hit_at(robot.x_mm, robot.y_mm, head + e.azimuth_deg,
-                                                  self.height_mm)
-            truth = dist / v if v > 0 else math.inf
-            false = e.level >= LEVEL_WARNING and truth > self.limit_s
+        hit_at = self.world.scene.hit_at
+        any_false = any_centre = False
+        for e, loom, offs in zip(ests, self.looming, self.offsets):
+            az = head + e.azimuth_deg
+            dist, which = hit_at(robot.x_mm, robot.y_mm, az, self.height_mm)
+            warned = e.level >= LEVEL_WARNING
+            centre = warned and (v <= 0 or dist / v > self.limit_s)
+            false = centre
+            if centre and v > 0:   # the window's other columns, only where it matters
+                false = all(hit_at(robot.x_mm, robot.y_mm, az + o, self.height_mm)[0] / v
+                            > self.limit_s for o in offs if o != 0.0)
             for key in ("looming" if loom else None,
                         "photo" if which < 0 else textures[which]):
                 if key is not None:
-                    c = self.counts.setdefault(key, [0, 0])
-                    c[0] += int(false)
-                    c[1] += 1
+                    for k, bad in ((key, false), ("centre:" + key, centre)):
+                        c = self.counts.setdefault(k, [0, 0])
+                        c[0] += int(bad)
+                        c[1] += 1
             any_false |= false
+            any_centre |= centre
         self.frames[0] += int(any_false)
         self.frames[1] += 1
+        self.centre_frames[0] += int(any_centre)
+        self.centre_frames[1] += 1
+
+
+def window_offsets_deg(rfs: list[BaseReceptiveField], n_rows: int = N_ROWS,
+                       n_cols: int = N_COLS) -> list[tuple[float, ...]]:
+    """Each field's window columns as azimuth offsets (deg) from its centre: what
+    :class:`FalseWarnings` takes the nearest surface over."""
+    out = []
+    for rf in rfs:
+        cols = rf.flat_indices(n_rows, n_cols)
+        if cols is None:
+            out.append((0.0,))
+            continue
+        az = azimuth_of_column(np.unique(cols % n_cols), n_cols)
+        out.append(tuple(float(wrap_deg(a - rf.azimuth_deg)) for a in np.atleast_1d(az)))
+    return out
 
 
 @dataclass
@@ -195,7 +240,8 @@ class Episode:
     #: the last WINDOW_S s before a collision, with the estimates the controller got (for
     #: :func:`~.explain.explain_collision`); None without a collision or estimates
     window: StepWindow | None = None
-    #: :class:`FalseWarnings`' counts (``counts``, and ``frames`` under the key "frames");
+    #: :class:`FalseWarnings`' counts (``counts``, ``frames`` under the key "frames" and
+    #: ``centre_frames`` under "centre:frames");
     #: empty for a method that gives no estimates
     false_warnings: dict[str, list[int]] = field(default_factory=dict)
 
@@ -289,8 +335,10 @@ def run_episode(world: AvoidWorld, method: str, values: Mapping[str, Any], *,
     source = kind(values, world, dis_calibrations=dis_calibrations, dis_flow=dis_flow,
                   dis_preset=dis_preset)
     if source.avoids:
+        rfs = ring_fields(values)
         run.false_warnings = FalseWarnings(
-            world, run.levels[1], [not rf.needs_translational_flow for rf in ring_fields(values)])
+            world, run.levels[1], [not rf.needs_translational_flow for rf in rfs],
+            window_offsets_deg(rfs))
     dt = 1.0 / ep.fps
     with single_cv2_thread():
         for k in range(n_settle + n_drive):
@@ -473,7 +521,8 @@ class _Drive:
                        if self.collided else None,
                        window=self._window() if self.collided and self.recent else None,
                        false_warnings={} if self.false_warnings is None else
-                       {**self.false_warnings.counts, "frames": self.false_warnings.frames})
+                       {**self.false_warnings.counts, "frames": self.false_warnings.frames,
+                        "centre:frames": self.false_warnings.centre_frames})
 
     def _window(self) -> StepWindow:
         """The kept estimates beside the record's poses of the same (last) steps: once the

@@ -20,7 +20,8 @@ For a collision the row names:
       at the window's start the contact point lay outside the controller's field of regard
       and the robot turned towards it (by more than :data:`TURN_DEG`);
   ``not seen``
-      the field never reported WARNING or ALERT in the window;
+      the field never reported WARNING or ALERT in the window (a blank view's WARNING, with
+      NaN seconds, is a warning: the controller turns on it);
   ``seen late``
       its first warning came only after the true time had fallen under :data:`LATE_S`;
   ``seen, wrong choice``
@@ -35,7 +36,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ttimpact_ros.processing.avoidance import wrap_deg
-from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, in_flow_gap
+from ttimpact_ros.processing.estimation import LEVEL_UNKNOWN, LEVEL_WARNING, in_flow_gap
 from ttimpact_ros.sim.camera import PanoramicCamera
 from ttimpact_ros.sim.courses import AvoidWorld
 
@@ -147,13 +148,13 @@ def _cause(turned_in: bool, first: int | None, truth_at_first: float) -> str:
 
 
 def explain_collision(world: AvoidWorld, method: str, hit: tuple[str, str], window: StepWindow,
-                      fields: Sequence[FieldView], *, warning_s: float,
+                      fields: Sequence[FieldView], *,
                       min_flow_angle_deg: float, field_of_regard_deg: float) -> dict[str, Any]:
     """The row of one collision (module docstring; keys :data:`COLLISION_KEYS`).
 
-    ``warning_s``: the processor's ``level_warning_s`` (a field warns at or below it: level
-    WARNING or ALERT); ``min_flow_angle_deg``: the heading/tail gap the method blanks;
-    ``field_of_regard_deg``: the controller's."""
+    A field warns where its level is WARNING or ALERT -- what the controller acts on, a
+    blank view's warning with NaN seconds included; ``min_flow_angle_deg``: the heading/tail
+    gap the method blanks; ``field_of_regard_deg``: the controller's."""
     if window.t_s.size == 0:
         raise ValueError("an empty window explains nothing")
     height = float(PanoramicCamera().height_mm)
@@ -164,7 +165,8 @@ def explain_collision(world: AvoidWorld, method: str, hit: tuple[str, str], wind
     j = _field_for(bearing, fields, min_flow_angle_deg)
     f = fields[j]
     tti, level = window.tti_s[:, j], window.level[:, j]
-    warned = np.flatnonzero((level != LEVEL_UNKNOWN) & (tti <= warning_s))
+    # the level the controller got: a blank view warns with NaN seconds (blank_contrast)
+    warned = np.flatnonzero(level >= LEVEL_WARNING)
     first = int(warned[0]) if warned.size else None
     truth = _true_s(world, window, f, height)
     t_contact = float(window.t_s[last])

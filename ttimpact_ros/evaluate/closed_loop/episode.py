@@ -142,7 +142,9 @@ class FalseWarnings:
     parts, so that a post beside the far background is seen): a field at 45 deg warning of a
     post 0.4 m away in its window's outer columns, while its centre ray meets a wall at 2.8 m,
     is right. Each field's column azimuths come as offsets from its centre
-    (``window_offsets_deg``; the centre ray alone when not given). Counted beside it, under
+    (``window_offsets_deg``, the columns' centres: +-5 deg for a 6-column ring field; the
+    centre ray alone when not given; ``--explain``'s rows sample the window to its edges, every
+    1 deg, for the truth they print). Counted beside it, under
     ``"centre:" + key``, is the older measure on the centre ray alone, which calls such a
     warning false.
 

@@ -74,6 +74,10 @@ def test_quick_json_keys_and_types(quick_report: tuple[dict, Path]) -> None:
     ora = report["methods"]["oracle"]
     assert ora["false_warning_frame_rate"] == 0.0 and ora["false_warning_rate_looming"] == 0.0
     assert set(ora["false_warning_rate_by_texture"]) >= {"photo"}
+    for split in ("false_warning_rate_by_texture_centre_ray",
+                  "false_warning_rate_blank_by_texture"):
+        assert ora[split] == {k: 0.0 for k in ora["false_warning_rate_by_texture"]}
+    assert ora["false_warning_counts"]["centre:frames"] == ora["false_warning_counts"]["frames"]
     frames = ora["false_warning_counts"]["frames"][1]
     assert frames >= 2 * 200                 # 2 worlds x at least the 2 s standing still
     assert ora["false_warning_counts"]["looming"][1] == frames
@@ -525,6 +529,9 @@ def test_false_warnings_take_the_nearest_surface_in_the_window() -> None:
     robot.heading_rad = math.radians(90.0)          # the post now outside the window
     fw.observe(robot, warn)
     assert fw.counts["photo"] == [1, 2] and fw.frames == [1, 2]
+    assert fw.counts["blank:photo"] == [0, 2]       # a measured time, not a blank view
+    fw.observe(robot, [DirectionEstimate(0.0, math.nan, LEVEL_WARNING, 1.0)])
+    assert fw.counts["photo"] == [2, 3] and fw.counts["blank:photo"] == [1, 3]
     centre_only = FalseWarnings(world, 2.0, [False])
     centre_only.observe(Unicycle(0.0, 0.0, 0.0, v_m_s=0.25), warn)   # the post in view
     assert centre_only.counts["photo"] == [1, 1]

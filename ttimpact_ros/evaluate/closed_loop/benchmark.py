@@ -156,7 +156,8 @@ def false_warning_summary(episodes: Sequence[Episode]) -> dict[str, Any]:
     warning, and of field-frames per texture seen and for the looming fields (None where no
     frame was counted); the truth the nearest surface in each field's window. The same on
     each field's centre ray alone (the older measure, which counts a warning of a surface in
-    the window's outer columns as false) under ``..._centre_ray``."""
+    the window's outer columns as false) under ``..._centre_ray``; the part of the false
+    warnings that the blank-view rule gave (NaN seconds) under ``..._blank``."""
     total: dict[str, list[int]] = {}
     for e in episodes:
         for key, (bad, n) in e.false_warnings.items():
@@ -169,7 +170,7 @@ def false_warning_summary(episodes: Sequence[Episode]) -> dict[str, Any]:
         return bad / n if n else None
 
     textures = sorted(k for k in total if k not in ("frames", "looming")
-                      and not k.startswith("centre:"))
+                      and not k.startswith(("centre:", "blank:")))
     return {"false_warning_frame_rate": rate("frames"),
             "false_warning_rate_looming": rate("looming"),
             "false_warning_rate_by_texture": {k: rate(k) for k in textures},
@@ -177,6 +178,8 @@ def false_warning_summary(episodes: Sequence[Episode]) -> dict[str, Any]:
             "false_warning_rate_looming_centre_ray": rate("centre:looming"),
             "false_warning_rate_by_texture_centre_ray": {k: rate("centre:" + k)
                                                          for k in textures},
+            "false_warning_rate_blank_by_texture": {k: rate("blank:" + k) for k in textures},
+            "false_warning_rate_looming_blank": rate("blank:looming"),
             "false_warning_counts": {k: list(v) for k, v in sorted(total.items())}}
 
 

@@ -146,7 +146,8 @@ class FalseWarnings:
     centre ray alone when not given; ``--explain``'s rows sample the window to its edges, every
     1 deg, for the truth they print). Counted beside it, under
     ``"centre:" + key``, is the older measure on the centre ray alone, which calls such a
-    warning false.
+    warning false; under ``"blank:" + key`` the false warnings that came with NaN seconds
+    (the processor's blank-view rule) rather than from a measured time.
 
     ``counts[key] = [false warnings, field-frames]`` with ``key`` a texture family (of the
     surface on the field's centre ray), or ``"looming"`` for the looming fields; ``frames =
@@ -185,10 +186,12 @@ class FalseWarnings:
             if centre and v > 0:   # the window's other columns, only where it matters
                 false = all(hit_at(robot.x_mm, robot.y_mm, az + o, self.height_mm)[0] / v
                             > self.limit_s for o in offs if o != 0.0)
+            blank = false and math.isnan(e.time_to_impact_s)
             for key in ("looming" if loom else None,
                         "photo" if which < 0 else textures[which]):
                 if key is not None:
-                    for k, bad in ((key, false), ("centre:" + key, centre)):
+                    for k, bad in ((key, false), ("centre:" + key, centre),
+                                   ("blank:" + key, blank)):
                         c = self.counts.setdefault(k, [0, 0])
                         c[0] += int(bad)
                         c[1] += 1

@@ -13,6 +13,7 @@ times in the fields a flow method can measure). Definitions and the JSON layout:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -238,11 +239,10 @@ def controller_config(items: list[str]) -> Any:
     """The benchmark's controller (``BENCHMARK_CONTROLLER``) with ``NAME=VALUE`` settings
     replaced; an unknown name, a value that is not a number or one out of range is a
     ValueError that names it."""
-    from dataclasses import fields, replace
-
+    # lazy: start-up time -- the episode module pulls in the simulator and OpenCV
     from ttimpact_ros.evaluate.closed_loop.episode import BENCHMARK_CONTROLLER
 
-    known = {f.name for f in fields(BENCHMARK_CONTROLLER)}
+    known = {f.name for f in dataclasses.fields(BENCHMARK_CONTROLLER)}
     changes: dict[str, float] = {}
     for item in items:
         name, sep, value = item.partition("=")
@@ -255,7 +255,7 @@ def controller_config(items: list[str]) -> Any:
         except ValueError:
             raise ValueError(f"--controller-param {item!r}: {value!r} is not a number") \
                 from None
-    return replace(BENCHMARK_CONTROLLER, **changes)
+    return dataclasses.replace(BENCHMARK_CONTROLLER, **changes)
 
 
 def run(args: argparse.Namespace) -> int:

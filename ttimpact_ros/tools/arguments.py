@@ -24,7 +24,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import yaml
 
@@ -226,6 +226,22 @@ def csv_list(text: str | None, what: str) -> list[str] | None:
     if not items:
         raise ValueError(f"--{what} is empty")
     return items
+
+
+def number_settings(items: list[str], option: str, names: Sequence[str]) -> dict[str, float]:
+    """``NAME=VALUE`` items of option ``--option`` as ``{NAME: float(VALUE)}``; a NAME not in
+    ``names`` or a VALUE that is not a number is a ValueError naming the item."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        if not eq or name not in names:
+            raise ValueError(f"--{option} {item!r}: expected NAME=VALUE with NAME one of "
+                             f"{', '.join(names)}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--{option} {item!r}: {value!r} is not a number") from None
+    return out
 
 
 def int_list(text: str | None, what: str, example: str) -> list[int] | None:

@@ -24,7 +24,7 @@ from typing import Any
 from ttimpact_ros.processing.local_planner import CONTROLLERS
 from ttimpact_ros.processing.readouts import calibration_for
 from ttimpact_ros.tools.arguments import (add_processor_and_dis_arguments, add_progress_argument,
-                                          overrides_from_args, progress_enabled,
+                                          number_settings, overrides_from_args, progress_enabled,
                                           warn_untrusted_calibration)
 
 COMMAND = "avoid"
@@ -242,19 +242,8 @@ def controller_config(items: list[str]) -> Any:
     # lazy: start-up time -- the episode module pulls in the simulator and OpenCV
     from ttimpact_ros.evaluate.closed_loop.episode import BENCHMARK_CONTROLLER
 
-    known = {f.name for f in dataclasses.fields(BENCHMARK_CONTROLLER)}
-    changes: dict[str, float] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        name = name.strip()
-        if not sep or name not in known:
-            raise ValueError(f"--controller-param {item!r}: expected NAME=VALUE with NAME one "
-                             f"of {', '.join(sorted(known))}")
-        try:
-            changes[name] = float(value)
-        except ValueError:
-            raise ValueError(f"--controller-param {item!r}: {value!r} is not a number") \
-                from None
+    known = sorted(f.name for f in dataclasses.fields(BENCHMARK_CONTROLLER))
+    changes = number_settings(items, "controller-param", known)
     return dataclasses.replace(BENCHMARK_CONTROLLER, **changes)
 
 

@@ -55,7 +55,7 @@ from ttimpact_ros.processing.processor_schema import (ENERGY_MIN_FLOW_ANGLE_DEG,
                                                       read_parameter_file)
 from ttimpact_ros.processing.readouts import EnergyReadout
 from ttimpact_ros.tools.arguments import (add_grid_evaluation_arguments, build_grid_evaluation,
-                                          int_list, progress_enabled)
+                                          int_list, number_settings, progress_enabled)
 
 COMMAND = "calibrate"
 HELP = "fit the eq. 18 logistic per receptive field to responses vs ground-truth TTI"
@@ -122,17 +122,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _fixed(items: list[str]) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for item in items:
-        name, eq, value = item.partition("=")
-        if not eq or name not in PARAM_NAMES:
-            raise ValueError(f"--fix {item!r}: expected NAME=VALUE with NAME one of "
-                             f"{', '.join(PARAM_NAMES)}")
-        try:
-            out[name] = float(value)
-        except ValueError:
-            raise ValueError(f"--fix {item!r}: {value!r} is not a number") from None
-    return out or {"C": 1.0}
+    return number_settings(items, "fix", PARAM_NAMES) or {"C": 1.0}
 
 
 def responses_from_file(path: str, algorithm: int | None) -> dict[str, tuple[list[float],

@@ -666,3 +666,94 @@ def test_the_fused_solve_and_pick_are_the_numpy_ones(settings: InterpolationSett
     # a negative mean gradient: that window reads nothing (its field may still read a part)
     r, ts = flow._solve(rang, flow._window_sines(rang), 180, 5 / FPS)
     assert np.isnan(r[0]) and ts[0] == 0.0 and np.isfinite(r[1])
+
+
+def _bar_through_plain_wall(n: int = 120) -> list[np.ndarray]:
+    """A faint texture (0.3 % noise, drifting 0.02 columns a frame) with a dark bar sweeping
+    through the ``left`` field's window at 1.5 columns a frame in frames 20-40: a near post
+    passing in front of a plain wall."""
+    rng = np.random.default_rng(1)
+    faint = (0.5 + 0.003 * rng.standard_normal((36, 180))).astype(np.float32)
+    cols = np.arange(180)
+    frames = []
+    for k in range(n):
+        img = shift_columns(faint, 0.02 * k).copy()
+        if 20 <= k <= 40:
+            img += (-0.4 * np.exp(-0.5 * ((cols - (100 - 1.5 * (k - 20))) / 1.5) ** 2)
+                    ).astype(np.float32)[None, :]
+        frames.append(img.astype(np.float32))
+    return frames
+
+
+def test_the_release_forgets_a_gradient_that_left_the_window() -> None:
+    """``release_tau_s``: once the bar has left, the window's low-passed ``I_x^2`` (the
+    weights of its least squares) falls back towards the plain wall's own within a few tenths
+    of a second; without it the bar outweighs the wall by 70x and more for over half a second, since its
+    gradients are 1000x the wall's and decay with ``tau_s`` alone."""
+    rf = parse_receptive_fields(["left:90:0:6:12"])
+    rows, cols = rf[0].window(36, 180)
+
+    def weights(release_tau_s: float) -> np.ndarray:
+        flow = GradientFlow(rf, dataclasses.replace(InterpolationSettings(),
+                                                    release_tau_s=release_tau_s))
+        out = []
+        for f in _bar_through_plain_wall():
+            flow.step(f, 1 / FPS)
+            out.append(np.nan if flow._avg is None else
+                       float(flow._avg[1][rows][:, cols].mean()))
+        w = np.array(out)
+        return w / np.nanmedian(w[8:18])           # in units of the wall's own
+
+    plain, released = weights(0.0), weights(0.02)
+    np.testing.assert_array_equal(plain[:21], released[:21])   # nothing left yet: the same
+    assert plain[34] > 500 and released[34] > 500               # the bar in the low-pass
+    assert plain[30 + 60] > 50                  # 0.6 s after: still ~70x the wall
+    assert released[30 + 20] < 30 and released[30 + 60] < 6
+    assert np.all(released[30:] <= plain[30:] * 1.0001)        # a release only shortens
+
+
+def test_the_release_keeps_a_drifting_texture_at_its_speed() -> None:
+    """A texture with crests every few columns always has one within the release's reach,
+    so a drifting texture reads its speed with the release as without it (within 2 %)."""
+    tex = _texture()
+    frames = [shift_columns(tex, k * 0.2) for k in range(120)]
+    plain = _run(frames, RING, settings=InterpolationSettings())[-20:].mean(0)
+    released = _run(frames, RING, settings=dataclasses.replace(
+        InterpolationSettings(), release_tau_s=0.02))[-20:].mean(0)
+    np.testing.assert_allclose(released, plain, rtol=0.02)
+
+
+def test_the_fused_release_is_the_numpy_one(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The numba pass's release (each pixel's own low-pass step) gives the numpy path's
+    rates on the bar that triggers it."""
+    from ttimpact_ros.core import _kernels
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed: the numpy path is the only one")
+    settings = dataclasses.replace(InterpolationSettings(), release_tau_s=0.02)
+    frames = _bar_through_plain_wall()
+    fields = ["left:90:0:6:12", "left67:67.5:0:6:12"]
+    flow = GradientFlow(parse_receptive_fields(fields), settings)
+    fused = []
+    for f in frames:
+        fused.append(flow.step(f, 1 / FPS)[0])
+    lp = flow._avg.copy()
+    monkeypatch.setattr(_kernels, "AVAILABLE", False)
+    flow = GradientFlow(parse_receptive_fields(fields), settings)
+    plain = [flow.step(f, 1 / FPS)[0] for f in frames]
+    np.testing.assert_allclose(np.array(fused)[5:], np.array(plain)[5:], rtol=1e-4, atol=1e-6)
+    # both released (a pixel's float32 rounding may tip one of its tests the other way: each
+    # map agrees on average to a thousandth of its largest value)
+    unreleased = GradientFlow(parse_receptive_fields(fields), InterpolationSettings())
+    for f in frames:
+        unreleased.step(f, 1 / FPS)
+    scale = np.abs(lp).max(axis=(1, 2), keepdims=True)
+    assert np.all(np.abs(lp - flow._avg).mean(axis=(1, 2)) < 1e-3 * scale.ravel())
+    assert np.abs(unreleased._avg[1] - lp[1]).max() > 0.01 * scale[1].max()
+
+
+@pytest.mark.parametrize("bad", [dict(release_tau_s=-0.1), dict(release_ratio=-1.0),
+                                 dict(release_tau_s=math.inf)])
+def test_the_release_settings_are_checked(bad: dict) -> None:
+    name = next(iter(bad))
+    with pytest.raises(ValueError, match=name):
+        InterpolationSettings(**bad)

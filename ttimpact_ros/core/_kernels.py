@@ -49,6 +49,12 @@ except ImportError:  # pragma: no cover
 #: :func:`ttimpact_ros.core.backend.resolve_backend`'s).
 AVAILABLE: bool = numba is not None
 
+#: The interpolation readout's release (``interp_products``): a pixel's gradient counts as
+#: gone when the largest ``I_x^2`` within this many columns either side of it is small
+#: against its low-passed ``I_x^2``. Two columns: a texture whose period is at least five
+#: columns keeps a crest within reach at every phase, so a passing trough is no release.
+RELEASE_RADIUS_PX: int = 2
+
 #: Exponent codes for ``_abs_pow``: the presets' exponents without a transcendental pow.
 POW_GENERAL, POW_1, POW_2, POW_HALF, POW_1_5 = 0, 1, 2, 3, 4
 
@@ -788,7 +794,8 @@ def _row_taps(taps, ext, start, out):
 # one numba pass over the rows: a helper per product would re-read the row buffers
 # long: every product's update inline, the fused loop's point
 @_jit(**_OPTS)
-def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
+def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges, a_release,
+                    release_ratio):
     """The interpolation readout's per-pixel least-squares products, low-passed in place
     (:class:`~ttimpact_ros.core.interpolation.GradientFlow`): with ``I_t = pre * (img -
     old)`` (the column correlation by ``pre``; the plain difference when ``pre`` is empty),
@@ -800,8 +807,11 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
     pixel whose gradient lies within about 18 deg of the vertical (``9 I_x^2 < I_y^2``,
     ``I_y`` the central difference of ``mean`` down the rows, one-sided at the first and
     last) adds 0 to every product, and the last but one map is the share of the pixel's
-    frames that counted (low-passed 1 or 0). All taps have odd length; ``img``, ``old`` are
-    ``(rows, cols)`` float32."""
+    frames that counted (low-passed 1 or 0). With ``release_ratio`` > 0 a pixel whose
+    largest ``I_x^2`` within :data:`RELEASE_RADIUS_PX` columns is below ``release_ratio``
+    times its low-passed ``I_x^2`` advances every product by ``a_release`` instead of ``a``
+    (the release of a gradient that has left; ``GradientFlow``'s ``release_tau_s``). All
+    taps have odd length; ``img``, ``old`` are ``(rows, cols)`` float32."""
     nr, nc = img.shape
     hp, h1, h2 = pre.size // 2, d1.size // 2, d2.size // 2
     h = max(hp, max(h1, h2))
@@ -812,6 +822,9 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
     ix = np.empty(nc, np.float32)
     ixx = np.empty(nc, np.float32)
     cw = np.ones(nc, np.float32)
+    aj = np.full(nc, a, np.float32)      # each pixel's low-pass step this row
+    e2 = np.empty(nc, np.float32)
+    rr = RELEASE_RADIUS_PX
     half = np.float32(0.5)
     nine = np.float32(9.0)
     one, zero = np.float32(1.0), np.float32(0.0)
@@ -841,6 +854,14 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
                 iy = k * ((xd[j] + yd[j]) - (xu[j] + yu[j]))
                 cw[j] = zero if nine * ix[j] * ix[j] < iy * iy else one
         a0, a1, a2 = avg[0, i], avg[1, i], avg[2, i]
+        if release_ratio > 0 and not init:
+            for j in range(nc):
+                e2[j] = ix[j] * ix[j]
+            for j in range(nc):
+                m = e2[j]
+                for o in range(1, rr + 1):
+                    m = max(m, max(e2[(j + o) % nc], e2[(j - o + nc) % nc]))
+                aj[j] = a_release if m < release_ratio * a1[j] else a
         if init:
             for j in range(nc):
                 a0[j] = cw[j] * ix[j] * it[j] * scol[j]
@@ -848,9 +869,9 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
                 a2[j] = cw[j] * it[j] * it[j]
         else:
             for j in range(nc):
-                a0[j] += a * (cw[j] * ix[j] * it[j] * scol[j] - a0[j])
-                a1[j] += a * (cw[j] * ix[j] * ix[j] - a1[j])
-                a2[j] += a * (cw[j] * it[j] * it[j] - a2[j])
+                a0[j] += aj[j] * (cw[j] * ix[j] * it[j] * scol[j] - a0[j])
+                a1[j] += aj[j] * (cw[j] * ix[j] * ix[j] - a1[j])
+                a2[j] += aj[j] * (cw[j] * it[j] * it[j] - a2[j])
         if d2.size:
             _row_taps(d2, mean, h - h2, ixx)
             a3 = avg[3, i]
@@ -859,14 +880,14 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
                     a3[j] = cw[j] * ixx[j] * ixx[j]
             else:
                 for j in range(nc):
-                    a3[j] += a * (cw[j] * ixx[j] * ixx[j] - a3[j])
+                    a3[j] += aj[j] * (cw[j] * ixx[j] * ixx[j] - a3[j])
         aw = avg[avg.shape[0] - 1, i]
         if init:
             for j in range(nc):
                 aw[j] = cw[j] * ix[j] * ix[j] * wcol[j]
         else:
             for j in range(nc):
-                aw[j] += a * (cw[j] * ix[j] * ix[j] * wcol[j] - aw[j])
+                aw[j] += aj[j] * (cw[j] * ix[j] * ix[j] * wcol[j] - aw[j])
         if edges:
             ak = avg[avg.shape[0] - 2, i]
             if init:
@@ -874,7 +895,7 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges):
                     ak[j] = cw[j]
             else:
                 for j in range(nc):
-                    ak[j] += a * (cw[j] - ak[j])
+                    ak[j] += aj[j] * (cw[j] - ak[j])
 
 
 @_jit(**_OPTS)

@@ -142,6 +142,13 @@ class InterpolationSettings:
     #: horizontal motion (the aperture problem: on a wall 2.5 m ahead, ten times the real
     #: image speed of the 22.5 deg fields)
     skip_horizontal_edges: bool = True
+    #: the release (0 = off): a pixel whose gradient has left -- the largest ``I_x^2``
+    #: within two columns of it below ``release_ratio`` times its low-passed ``I_x^2`` --
+    #: advances its products with this time constant instead of ``tau_s``, so that a near
+    #: edge that swept through a window of plain surface stops outweighing it (module
+    #: docstring)
+    release_tau_s: float = 0.0
+    release_ratio: float = 0.1
 
     def __post_init__(self) -> None:
         if self.derivative not in DERIVATIVES:
@@ -152,7 +159,8 @@ class InterpolationSettings:
         if not (isinstance(self.subwindows, (int, np.integer)) and 1 <= self.subwindows <= 16):
             raise ValueError(f"subwindows must be an integer in [1, 16], got {self.subwindows!r}")
         for name, low in (("tau_s", 0.0), ("blur_px", 0.0), ("min_t", 0.0),
-                          ("part_t_factor", 1.0)):
+                          ("part_t_factor", 1.0), ("release_tau_s", 0.0),
+                          ("release_ratio", 0.0)):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= low):
                 raise ValueError(f"{name} must be finite and >= {low}, got {v!r}")
@@ -266,6 +274,16 @@ def rate_to_tti(rate: float, max_tti_s: float = math.inf) -> float:
         return math.inf
     t = 1.0 / r
     return math.inf if t > max_tti_s else t
+
+
+def _neighbourhood_max(x: np.ndarray) -> np.ndarray:
+    """Per pixel the largest value of ``x`` within ``_kernels.RELEASE_RADIUS_PX`` columns
+    either side (columns circular): the numba kernel's release test."""
+    out = x.copy()
+    for o in range(1, _kernels.RELEASE_RADIUS_PX + 1):
+        np.maximum(out, np.roll(x, o, axis=-1), out=out)
+        np.maximum(out, np.roll(x, -o, axis=-1), out=out)
+    return out
 
 
 def _edge_mask(mean: np.ndarray, ix2: np.ndarray) -> np.ndarray:
@@ -489,13 +507,18 @@ class GradientFlow:
         shape = (self._n_maps(),) + img.shape
         init = self._avg is None or self._avg.shape != shape or st.tau_s <= 0
         a = 1.0 if st.tau_s <= 0 else 1.0 - math.exp(-float(dt) / st.tau_s)
+        # the release only shortens the memory: never a slower step than the low-pass's own
+        releasing = st.release_tau_s > 0 and st.release_ratio > 0 and st.tau_s > 0
+        a_rel = max(a, 1.0 - math.exp(-float(dt) / st.release_tau_s)) if releasing else a
+        ratio = float(st.release_ratio) if releasing else 0.0
         if _kernels.AVAILABLE:
             if init:
                 self._avg = np.empty(shape, np.float32)
             _kernels.interp_products(img, old, _NO_TAPS if prefilter is None else prefilter,
                                      deriv1, deriv2 if st.displacement_correction else _NO_TAPS,
                                      scol, wcol, self._avg, np.float32(a), init,
-                                     bool(st.skip_horizontal_edges))
+                                     bool(st.skip_horizontal_edges), np.float32(a_rel),
+                                     np.float32(ratio))
             return
         it = img - old
         if prefilter is not None:
@@ -521,6 +544,12 @@ class GradientFlow:
         # recent past of what is in its window now, not of what swept through it
         if init:
             self._avg = prod.copy()
+        elif ratio > 0:
+            step = np.where(_neighbourhood_max(ix * ix) < np.float32(ratio) * self._avg[1],
+                            np.float32(a_rel), np.float32(a))
+            prod -= self._avg
+            prod *= step
+            self._avg += prod
         else:
             prod -= self._avg
             prod *= np.float32(a)

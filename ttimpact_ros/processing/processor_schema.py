@@ -225,6 +225,15 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "and a near-horizontal edge that moves vertically (a wall's base line on the floor "
        "as the camera approaches) reads as a fast horizontal motion (the aperture problem; "
        "docs/bias.md)"),
+    _f("interp_release_tau_s", 0.0, 0.0, 5.0, "s",
+       "readout 'interpolation': the low-pass's time constant at a pixel whose gradient has "
+       "left (its largest I_x^2 within two columns below interp_release_ratio times its "
+       "low-passed I_x^2), so that a near edge that swept through a window of plain surface "
+       "stops outweighing the surface's own faint gradients (0 = off: interp_tau_s "
+       "everywhere; docs/results/closed_loop.md, 'A gradient that has left')"),
+    _f("interp_release_ratio", 0.1, 0.0, 1.0, "",
+       "readout 'interpolation', with interp_release_tau_s > 0: a pixel's gradient counts as "
+       "gone when its neighbourhood's I_x^2 falls below this share of its low-passed I_x^2"),
     _f("interp_min_t", 1.0, 0.0, 100.0, "",
        "readout 'interpolation': smallest t statistic |speed| / standard error for a field "
        "to report motion; below it the field reads +inf (no evidence of an approach). The "

@@ -189,7 +189,7 @@ class InterpolationReadout(EnergyReadout):
     name = "interpolation"
     keys = ("interp_gap_frames", "interp_tau_s", "interp_blur_px", "interp_min_t",
             "interp_derivative", "interp_subwindows", "interp_part_t_factor",
-            "interp_skip_horizontal_edges")
+            "interp_skip_horizontal_edges", "interp_release_tau_s", "interp_release_ratio")
     by_geometry = True
 
     def __init__(self, values: Mapping[str, Any], receptive_fields: Sequence[BaseReceptiveField],

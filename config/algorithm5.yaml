@@ -47,7 +47,7 @@ processor_node:
     # readout 'interpolation': leave out the pixels whose gradient lies within about 18 deg of the vertical (|I_x| < |I_y| / 3): the readout models horizontal motion only, and a near-horizontal edge that moves vertically (a wall's base line on the floor as the camera approaches) reads as a fast horizontal motion (the aperture problem; docs/bias.md); bool
     interp_skip_horizontal_edges: true
     # readout 'interpolation': the low-pass's time constant at a pixel whose gradient has left (its largest I_x^2 within two columns below interp_release_ratio times its low-passed I_x^2), so that a near edge that swept through a window of plain surface stops outweighing the surface's own faint gradients (0 = off: interp_tau_s everywhere; docs/results/closed_loop.md, 'A gradient that has left'); [0, 5] s
-    interp_release_tau_s: 0.0
+    interp_release_tau_s: 0.05
     # readout 'interpolation', with interp_release_tau_s > 0: a pixel's gradient counts as gone when its neighbourhood's I_x^2 falls below this share of its low-passed I_x^2; [0, 1]
     interp_release_ratio: 0.1
     # readout 'interpolation': smallest t statistic |speed| / standard error for a field to report motion; below it the field reads +inf (no evidence of an approach). The standard error counts each of the window's pixels once, not the low-pass's frames: it says how consistently the window moves more than how well its speed is known (an oblique or distant surface reads its speed well at t 0.5-2); 1 keeps a still, dark, noisy camera CLEAR (docs/results/closed_loop.md, 'The t gate'); [0, 100]

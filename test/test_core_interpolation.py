@@ -439,7 +439,7 @@ def test_the_processor_reads_seconds_from_the_geometry_and_switches_readout_live
     assert processor_values()["interp_subwindows"] == 2
     assert processor_values()["interp_signal"] == "log_intensity"
     assert dataclasses.asdict(InterpolationSettings()) == dataclasses.asdict(
-        dataclasses.replace(MATCHED, subwindows=2, blur_px=0.5)
+        dataclasses.replace(MATCHED, subwindows=2, blur_px=0.5, release_tau_s=0.05)
     )                                                     # the core's defaults are the node's
     assert {k.removeprefix("interp_"): v for k, v in processor_values().items()
             if k.startswith("interp_") and k != "interp_signal"} == {
@@ -704,11 +704,15 @@ def test_the_release_forgets_a_gradient_that_left_the_window() -> None:
         w = np.array(out)
         return w / np.nanmedian(w[8:18])           # in units of the wall's own
 
-    plain, released = weights(0.0), weights(0.02)
+    default = InterpolationSettings().release_tau_s
+    assert default == 0.05                                      # the processor's default
+    plain, released = weights(0.0), weights(default)
     np.testing.assert_array_equal(plain[:21], released[:21])   # nothing left yet: the same
     assert plain[34] > 500 and released[34] > 500               # the bar in the low-pass
-    assert plain[30 + 60] > 50                  # 0.6 s after: still ~70x the wall
-    assert released[30 + 20] < 30 and released[30 + 60] < 6
+    assert plain[30 + 20] > 400 and plain[30 + 60] > 50        # 0.6 s after: still ~70x
+    assert released[30 + 20] < 100 and released[30 + 60] < 10
+    faster = weights(0.02)                                      # a shorter release: sooner
+    assert faster[30 + 20] < 30 and faster[30 + 60] < 6
     assert np.all(released[30:] <= plain[30:] * 1.0001)        # a release only shortens
 
 
@@ -717,7 +721,8 @@ def test_the_release_keeps_a_drifting_texture_at_its_speed() -> None:
     so a drifting texture reads its speed with the release as without it (within 2 %)."""
     tex = _texture()
     frames = [shift_columns(tex, k * 0.2) for k in range(120)]
-    plain = _run(frames, RING, settings=InterpolationSettings())[-20:].mean(0)
+    plain = _run(frames, RING, settings=dataclasses.replace(
+        InterpolationSettings(), release_tau_s=0.0))[-20:].mean(0)
     released = _run(frames, RING, settings=dataclasses.replace(
         InterpolationSettings(), release_tau_s=0.02))[-20:].mean(0)
     np.testing.assert_allclose(released, plain, rtol=0.02)
@@ -743,7 +748,8 @@ def test_the_fused_release_is_the_numpy_one(monkeypatch: pytest.MonkeyPatch) -> 
     np.testing.assert_allclose(np.array(fused)[5:], np.array(plain)[5:], rtol=1e-4, atol=1e-6)
     # both released (a pixel's float32 rounding may tip one of its tests the other way: each
     # map agrees on average to a thousandth of its largest value)
-    unreleased = GradientFlow(parse_receptive_fields(fields), InterpolationSettings())
+    unreleased = GradientFlow(parse_receptive_fields(fields), dataclasses.replace(
+        InterpolationSettings(), release_tau_s=0.0))
     for f in frames:
         unreleased.step(f, 1 / FPS)
     scale = np.abs(lp).max(axis=(1, 2), keepdims=True)

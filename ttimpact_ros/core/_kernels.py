@@ -823,8 +823,8 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges, a_re
     ixx = np.empty(nc, np.float32)
     cw = np.ones(nc, np.float32)
     aj = np.full(nc, a, np.float32)      # each pixel's low-pass step this row
-    e2 = np.empty(nc, np.float32)
     rr = RELEASE_RADIUS_PX
+    e2 = np.empty(nc + 2 * rr, np.float32)   # I_x^2 with rr columns wrapped either side
     half = np.float32(0.5)
     nine = np.float32(9.0)
     one, zero = np.float32(1.0), np.float32(0.0)
@@ -856,11 +856,14 @@ def interp_products(img, old, pre, d1, d2, scol, wcol, avg, a, init, edges, a_re
         a0, a1, a2 = avg[0, i], avg[1, i], avg[2, i]
         if release_ratio > 0 and not init:
             for j in range(nc):
-                e2[j] = ix[j] * ix[j]
+                e2[rr + j] = ix[j] * ix[j]
+            for o in range(rr):
+                e2[o] = e2[nc + o]
+                e2[nc + rr + o] = e2[rr + o]
             for j in range(nc):
                 m = e2[j]
-                for o in range(1, rr + 1):
-                    m = max(m, max(e2[(j + o) % nc], e2[(j - o + nc) % nc]))
+                for o in range(1, 2 * rr + 1):
+                    m = max(m, e2[j + o])
                 aj[j] = a_release if m < release_ratio * a1[j] else a
         if init:
             for j in range(nc):

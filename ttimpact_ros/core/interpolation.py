@@ -38,7 +38,12 @@ makes a texture that moved and stopped read as moving for about a second:
   recent past) before the window sums and the ratio, on the pipeline's image: world-fixed
   when it derotates, so a turning camera's field averages the recent past of the surfaces
   now in its window, not a mix of those that swept through it (a post the turn carried out
-  of the window stops counting at once);
+  of the window stops counting at once); a pixel whose gradient has left (its largest
+  ``I_x^2`` within two columns under ``release_ratio`` of its low-passed ``I_x^2``) is
+  low-passed with the shorter ``release_tau_s``, because the weights of a near edge that
+  swept through a window of plain surface are ~1000x the surface's and would otherwise
+  outweigh it for ``tau_s ln 1000``, over a second (docs/results/closed_loop.md, "A
+  gradient that has left");
 * a window is also solved in parts (``subwindows``: its columns split evenly, each part a
   least squares of its own): a window that holds a near post and the far background behind
   it reads a gradient-weighted mean of both speeds, a part clear of the post's edge reads
@@ -147,7 +152,7 @@ class InterpolationSettings:
     #: advances its products with this time constant instead of ``tau_s``, so that a near
     #: edge that swept through a window of plain surface stops outweighing it (module
     #: docstring)
-    release_tau_s: float = 0.0
+    release_tau_s: float = 0.05
     release_ratio: float = 0.1
 
     def __post_init__(self) -> None:
@@ -186,9 +191,9 @@ DERIVATIVES: dict[str, tuple[np.ndarray | None, np.ndarray, np.ndarray]] = {
 
 #: The unbiased estimator on the whole window, as docs/bias.md studies it (a 1 px blur): the
 #: matched 5-tap pair with the two-frame difference's sampling error undone. The defaults
-#: (the processor's) add the parts and blur half as much.
+#: (the processor's) add the parts, blur half as much and release a gradient that has left.
 MATCHED = InterpolationSettings(derivative="matched", displacement_correction=True,
-                                subwindows=1, blur_px=1.0)
+                                subwindows=1, blur_px=1.0, release_tau_s=0.0)
 
 
 def _columns(x: np.ndarray, *taps: np.ndarray) -> list[np.ndarray]:

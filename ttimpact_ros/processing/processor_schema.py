@@ -225,7 +225,7 @@ PROCESSOR_PARAMS: tuple[NodeParam, ...] = (
        "and a near-horizontal edge that moves vertically (a wall's base line on the floor "
        "as the camera approaches) reads as a fast horizontal motion (the aperture problem; "
        "docs/bias.md)"),
-    _f("interp_release_tau_s", 0.0, 0.0, 5.0, "s",
+    _f("interp_release_tau_s", 0.05, 0.0, 5.0, "s",
        "readout 'interpolation': the low-pass's time constant at a pixel whose gradient has "
        "left (its largest I_x^2 within two columns below interp_release_ratio times its "
        "low-passed I_x^2), so that a near edge that swept through a window of plain surface "

@@ -758,7 +758,7 @@ def test_the_fused_release_is_the_numpy_one(monkeypatch: pytest.MonkeyPatch) -> 
 
 
 @pytest.mark.parametrize("bad", [dict(release_tau_s=-0.1), dict(release_ratio=-1.0),
-                                 dict(release_tau_s=math.inf)])
+                                 dict(release_tau_s=math.inf), dict(release_ratio=1.5)])
 def test_the_release_settings_are_checked(bad: dict) -> None:
     name = next(iter(bad))
     with pytest.raises(ValueError, match=name):

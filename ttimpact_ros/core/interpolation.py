@@ -169,6 +169,8 @@ class InterpolationSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= low):
                 raise ValueError(f"{name} must be finite and >= {low}, got {v!r}")
+        if self.release_ratio > 1.0:    # a share of the low-passed gradient energy
+            raise ValueError(f"release_ratio must be in [0, 1], got {self.release_ratio!r}")
 
 
 #: Farid & Simoncelli (2004, "Differentiation of discrete multidimensional signals", IEEE

@@ -551,15 +551,13 @@ class GradientFlow:
         # recent past of what is in its window now, not of what swept through it
         if init:
             self._avg = prod.copy()
-        elif ratio > 0:
-            step = np.where(_neighbourhood_max(ix * ix) < np.float32(ratio) * self._avg[1],
-                            np.float32(a_rel), np.float32(a))
+        else:
+            # each pixel's step: the release where its gradient has left (the kernel's rule)
+            step = np.float32(a) if ratio <= 0 else np.where(
+                _neighbourhood_max(ix * ix) < np.float32(ratio) * self._avg[1],
+                np.float32(a_rel), np.float32(a))
             prod -= self._avg
             prod *= step
-            self._avg += prod
-        else:
-            prod -= self._avg
-            prod *= np.float32(a)
             self._avg += prod
 
     def _window_means(self, maps: np.ndarray) -> np.ndarray:
